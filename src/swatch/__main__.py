@@ -1,0 +1,5 @@
+import sys
+
+from swatch.cli import main
+
+sys.exit(main())
