@@ -74,6 +74,22 @@ def render(
     typer.echo(f"wrote {output} ({svbrdf.width}x{svbrdf.height}, scene {scene}, seed {seed})")
 
 
+@app.command()
+def pretrain(
+    config: Annotated[Path, typer.Argument(help="YAML file of a PretrainConfig (see configs/).")],
+    resume: Annotated[bool, typer.Option(help="Continue from the run folder's last checkpoint.")] = False,
+    max_steps: Annotated[int | None, typer.Option(help="Stop (with a checkpoint) after this many steps in this call.")] = None,
+    no_progress: Annotated[bool, typer.Option("--no-progress", help="Log lines instead of a progress bar.")] = False,
+) -> None:
+    """Pre-train the ambient (transfer) or flash (capture) prior; works under torchrun."""
+    from swatch.train.pretrain import PretrainConfig
+    from swatch.train.pretrain import pretrain as run_pretrain
+
+    cfg = PretrainConfig.from_yaml(config)
+    run = run_pretrain(cfg, resume=resume, progress=not no_progress, max_steps=max_steps)
+    typer.echo(f"run folder: {run}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, mapping user errors to one line and exit code 2."""
     try:

@@ -1,0 +1,15 @@
+# The shipped capture prior: compact preset, flash input scene, procedural SVBRDFs.
+output_dir: runs/pretrain_flash
+scene: flash
+preset: compact
+steps: 40000
+batch_size: 1
+crop_size: 256
+lr: 2.0e-4
+lr_final: 2.0e-5
+warmup_steps: 500
+mix_probability: 0.5
+val_count: 16
+val_every: 500
+checkpoint_every: 250
+compile_loss: true

@@ -1,0 +1,85 @@
+"""Geometric augmentation of SVBRDFs that keeps them physically consistent.
+
+Rotating or mirroring a material's pixels is not enough: its normal *vectors* must rotate and
+mirror with them, or the augmented material lights from the wrong side. Every function here is
+exact for the renderer's OpenGL frame (x right, y up): rendering a transformed material under a
+transformed light equals transforming the render (tests/test_augment.py).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from swatch.maps import Svbrdf
+
+
+def rotate90(svbrdf: Svbrdf, k: int) -> Svbrdf:
+    """Rotate the material by k·90° counter-clockwise (as displayed), vectors included.
+
+    On screen (y up) a CCW quarter turn maps (x, y) → (−y, x).
+    """
+    k = k % 4
+    if k == 0:
+        return svbrdf
+    out = svbrdf.map(lambda t: torch.rot90(t, k, dims=(2, 3)))
+    n = out.normal
+    nx, ny, nz = n[:, 0:1], n[:, 1:2], n[:, 2:3]
+    for _ in range(k):
+        nx, ny = -ny, nx
+    out.normal = torch.cat([nx, ny, nz], 1)
+    return out
+
+
+def flip(svbrdf: Svbrdf, horizontal: bool = True) -> Svbrdf:
+    """Mirror left↔right (n_x → −n_x) or top↔bottom (n_y → −n_y)."""
+    dim = 3 if horizontal else 2
+    out = svbrdf.map(lambda t: torch.flip(t, dims=(dim,)))
+    sign = torch.tensor([-1.0, 1.0, 1.0] if horizontal else [1.0, -1.0, 1.0], dtype=out.dtype, device=out.device)
+    out.normal = out.normal * sign.view(1, 3, 1, 1)
+    return out
+
+
+def scale_crop(svbrdf: Svbrdf, scale: float, top: int, left: int, size: int) -> Svbrdf:
+    """Crop a ``size/scale`` window at (top, left) and resample it to ``size`` (scale > 1 zooms in)."""
+    src = max(1, round(size / scale))
+    src = min(src, svbrdf.height, svbrdf.width)
+    top = min(max(0, top), svbrdf.height - src)
+    left = min(max(0, left), svbrdf.width - src)
+    return svbrdf.crop(top, left, src, src).resize(size, size)
+
+
+def random_transform(
+    svbrdf: Svbrdf,
+    size: int,
+    generator: torch.Generator,
+    scale_range: tuple[float, float] = (1.0, 1.0),
+    rotate: bool = True,
+) -> Svbrdf:
+    """Random log-uniform scale, crop, 90° rotation and flip of a batch-1 material.
+
+    The scale is capped so the source window fits inside the material.
+    """
+    lo, hi = scale_range
+    u = float(torch.rand((), generator=generator))
+    scale = float(torch.exp(torch.tensor(lo).log() * (1 - u) + torch.tensor(hi).log() * u))
+    scale = max(scale, size / min(svbrdf.height, svbrdf.width))
+    src = min(max(1, round(size / scale)), svbrdf.height, svbrdf.width)
+    top = int(torch.randint(0, svbrdf.height - src + 1, (), generator=generator))
+    left = int(torch.randint(0, svbrdf.width - src + 1, (), generator=generator))
+    out = scale_crop(svbrdf, size / src, top, left, size)
+    if rotate:
+        out = rotate90(out, int(torch.randint(0, 4, (), generator=generator)))
+        if bool(torch.rand((), generator=generator) < 0.5):
+            out = flip(out, horizontal=True)
+    return out
+
+
+def resize_to_multiple(image: torch.Tensor, multiple: int) -> torch.Tensor:
+    """Reflect-pad ``[B, C, H, W]`` up to the next multiple (used for small inputs)."""
+    h, w = image.shape[-2:]
+    ph, pw = (-h) % multiple, (-w) % multiple
+    if ph == 0 and pw == 0:
+        return image
+    mode = "reflect" if ph < h and pw < w else "replicate"
+    return F.pad(image, (0, pw, 0, ph), mode=mode)

@@ -1,0 +1,1 @@
+"""Training: the SVBRDF loss, pre-training and guided fine-tuning."""

@@ -1,0 +1,98 @@
+"""The training loss of the paper (notes §4):
+
+    L = L_render + (1 − MS-SSIM) + 0.1 · L_maps
+
+* L_render: mean |ln(R_gt + 0.01) − ln(R_pred + 0.01)| over K random light/view configurations
+  (3 directional + 6 mirror by default) rendered from both SVBRDFs with the *same* configuration;
+* MS-SSIM on the same log renders (pytorch-msssim: 5 scales, 11×11 Gaussian σ = 1.5, data range 1
+  as in the reference's nominal ``max_val``);
+* L_maps: L1 on normals and roughness in [−1, 1] space, L1 on log albedos.
+
+The render path is memory-bound elementwise work and dominates small networks' step time, so
+:func:`make_loss` can wrap it in ``torch.compile`` (measured in benchmarks/bench_net.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from pytorch_msssim import ms_ssim
+
+from swatch.maps import Svbrdf
+from swatch.render.scenes import LossViews, render_loss_views
+
+RENDER_EPS = 0.01
+MAP_LOG_EPS = 0.01
+MAP_WEIGHT = 0.1
+# pytorch-msssim needs min(H, W) > (win − 1) · 2⁴ = 160 for its 5 scales.
+MSSSIM_MIN_SIZE = 161
+
+
+@dataclass
+class LossTerms:
+    total: torch.Tensor
+    render: torch.Tensor
+    ssim: torch.Tensor
+    maps: torch.Tensor
+
+    def as_floats(self) -> dict[str, float]:
+        return {k: float(getattr(self, k).detach()) for k in ("total", "render", "ssim", "maps")}
+
+
+def map_loss(pred: Svbrdf, target: Svbrdf) -> torch.Tensor:
+    """Sum of four mean L1 terms (normals, log diffuse, roughness ×2 for [−1,1] space, log specular)."""
+    ln = torch.log
+    return (
+        (pred.normal - target.normal).abs().mean()
+        + (ln(pred.diffuse + MAP_LOG_EPS) - ln(target.diffuse + MAP_LOG_EPS)).abs().mean()
+        + 2 * (pred.roughness - target.roughness).abs().mean()
+        + (ln(pred.specular + MAP_LOG_EPS) - ln(target.specular + MAP_LOG_EPS)).abs().mean()
+    )
+
+
+def log_renders(svbrdf: Svbrdf, views: LossViews) -> torch.Tensor:
+    return torch.log(render_loss_views(svbrdf, views) + RENDER_EPS)
+
+
+def svbrdf_loss(pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True) -> LossTerms:
+    """The full loss for one batch; ``views`` must be drawn once and shared by both renders."""
+    lp = log_renders(pred, views)
+    with torch.no_grad():
+        lt = log_renders(target, views)
+    render = (lp - lt).abs().mean()
+    if use_ssim and min(pred.height, pred.width) >= MSSSIM_MIN_SIZE:
+        b, k = lp.shape[:2]
+        flat_p = lp.reshape(b * k, 3, pred.height, pred.width)
+        flat_t = lt.reshape(b * k, 3, pred.height, pred.width)
+        ssim = 1 - ms_ssim(flat_p, flat_t, data_range=1.0, size_average=True)
+    else:
+        ssim = torch.zeros((), dtype=lp.dtype)
+    maps = map_loss(pred, target)
+    return LossTerms(render + ssim + MAP_WEIGHT * maps, render, ssim, maps)
+
+
+def make_loss(compile_loss: bool = False):
+    """Return ``svbrdf_loss`` or a compiled copy (falls back to eager if the compiler fails)."""
+    if not compile_loss:
+        return svbrdf_loss
+    compiled = torch.compile(svbrdf_loss, dynamic=False)
+    state = {"ok": True}
+
+    def loss(pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True) -> LossTerms:
+        if state["ok"]:
+            try:
+                return compiled(pred, target, views, use_ssim)
+            except Exception as e:  # inductor needs a working C++ toolchain; never fail a run on it
+                import warnings
+
+                warnings.warn(f"torch.compile of the loss failed ({type(e).__name__}); using eager", stacklevel=2)
+                state["ok"] = False
+        return svbrdf_loss(pred, target, views, use_ssim)
+
+    return loss
+
+
+def rmse(a: torch.Tensor, b: torch.Tensor) -> float:
+    return math.sqrt(float(((a - b) ** 2).mean()))
