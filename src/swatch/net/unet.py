@@ -44,6 +44,8 @@ PRESETS: dict[str, NetConfig] = {
     "medium": NetConfig(ngf=32),
     # The default: ≈3.6 M parameters, sized for minutes-long fine-tuning on 2 CPU cores.
     "compact": NetConfig(ngf=16),
+    # For tests and smoke runs only: learns nothing useful.
+    "tiny": NetConfig(ngf=4),
 }
 
 

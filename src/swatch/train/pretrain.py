@@ -320,8 +320,17 @@ def _dist_info() -> tuple[int, int]:
     return (dist.get_rank(), dist.get_world_size()) if world > 1 else (0, 1)
 
 
-def pretrain(cfg: PretrainConfig, resume: bool = False, progress: bool = True, max_steps: int | None = None) -> Path:
-    """Run (or resume) pre-training; returns the run folder.
+@dataclass
+class PretrainResult:
+    run: Path
+    model: SvbrdfUNet
+    step: int
+
+
+def pretrain(
+    cfg: PretrainConfig, resume: bool = False, progress: bool = True, max_steps: int | None = None
+) -> PretrainResult:
+    """Run (or resume) pre-training; returns the run folder, the trained model and its step.
 
     Args:
         max_steps: stop after this many steps *in this call* (checkpointing first), e.g. to fit a
@@ -434,4 +443,4 @@ def pretrain(cfg: PretrainConfig, resume: bool = False, progress: bool = True, m
         plot_curves(run)
     if world > 1:
         dist.barrier()
-    return run
+    return PretrainResult(run, model, end)

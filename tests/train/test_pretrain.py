@@ -1,0 +1,78 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+from safetensors.torch import load_file
+
+from swatch.errors import SwatchError
+from swatch.train.pretrain import VALIDATION_SEED_BASE, PretrainConfig, learning_rate, pretrain, training_seed
+
+
+def _config(tmp_path: Path, name: str, **kw) -> PretrainConfig:
+    base = dict(
+        output_dir=str(tmp_path / name), preset="tiny", steps=4, val_count=2, val_every=2,
+        checkpoint_every=2, log_every=1, compile_loss=False, warmup_steps=2,
+    )
+    base.update(kw)
+    return PretrainConfig(**base)
+
+
+def test_tiny_run_writes_everything(tmp_path):
+    cfg = _config(tmp_path, "a")
+    result = pretrain(cfg, progress=False)
+    run = result.run
+    for name in ("config.yaml", "train.csv", "val.csv", "loss_curve.png", "checkpoint.safetensors", "weights.safetensors", "weights.json"):
+        assert (run / name).exists(), name
+    assert yaml.safe_load((run / "config.yaml").read_text())["preset"] == "tiny"
+    assert len((run / "val.csv").read_text().splitlines()) == 3  # header + steps 2 and 4
+
+
+def test_resume_is_bit_exact(tmp_path):
+    straight = pretrain(_config(tmp_path, "s"), progress=False).model.state_dict()
+    cfg = _config(tmp_path, "r")
+    first = pretrain(cfg, progress=False, max_steps=2)
+    assert first.step == 2
+    resumed = pretrain(cfg, resume=True, progress=False).model.state_dict()
+    for k, v in straight.items():
+        assert torch.equal(v, resumed[k]), k
+    with pytest.raises(SwatchError, match="--resume"):
+        pretrain(cfg, progress=False)  # an existing run is never silently restarted
+
+
+def test_seeds_never_reach_validation_range_and_schedule_warms_up():
+    cfg = PretrainConfig(seed=123456)
+    seeds = {training_seed(cfg, s, r, i) for s in (0, 10**6) for r in (0, 1) for i in range(4)}
+    assert all(s < VALIDATION_SEED_BASE for s in seeds) and len(seeds) == 16
+    assert learning_rate(cfg, 0) < learning_rate(cfg, cfg.warmup_steps - 1) <= cfg.lr
+    assert learning_rate(cfg, cfg.steps) == pytest.approx(cfg.lr_final)
+
+
+def test_bad_config_is_one_line(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("scene: sunny\n")
+    with pytest.raises(SwatchError, match="scene must be ambient or flash"):
+        PretrainConfig.from_yaml(p)
+    p.write_text("lerning_rate: 1\n")
+    with pytest.raises(SwatchError, match="unknown config keys"):
+        PretrainConfig.from_yaml(p)
+
+
+def test_two_gloo_replicas_agree(tmp_path):
+    cfg = _config(tmp_path, "ddp", steps=3, val_count=0, checkpoint_every=3)
+    cfg_path = tmp_path / "ddp.yaml"
+    cfg_path.write_text(cfg.to_yaml())
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29533",
+           str(Path(__file__).with_name("ddp_worker.py")), str(cfg_path), str(tmp_path)]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    a = load_file(str(tmp_path / "rank0.safetensors"))
+    b = load_file(str(tmp_path / "rank1.safetensors"))
+    init = pretrain(_config(tmp_path, "init", steps=1, val_count=0), progress=False, max_steps=0).model.state_dict()
+    assert any(not torch.equal(a[k], init[k]) for k in a), "replicas did not train"
+    for k in a:
+        assert torch.allclose(a[k], b[k], atol=1e-6), k
