@@ -2,7 +2,7 @@
 output_dir: runs/pretrain_ambient
 scene: ambient
 preset: compact
-steps: 40000
+steps: 12000
 batch_size: 1
 crop_size: 256
 lr: 2.0e-4
@@ -13,3 +13,5 @@ val_count: 16
 val_every: 500
 checkpoint_every: 250
 compile_loss: true
+ssim_views: 3
+threads: 1

@@ -56,16 +56,37 @@ def log_renders(svbrdf: Svbrdf, views: LossViews) -> torch.Tensor:
     return torch.log(render_loss_views(svbrdf, views) + RENDER_EPS)
 
 
-def svbrdf_loss(pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True) -> LossTerms:
-    """The full loss for one batch; ``views`` must be drawn once and shared by both renders."""
+def ssim_view_indices(n_views: int, ssim_views: int, n_diffuse: int = 3) -> list[int]:
+    """Which loss views get the MS-SSIM term: all of them, or a spread of diffuse and mirror ones.
+
+    MS-SSIM costs ≈ 4× the nine renders themselves on CPU (benchmarks/bench_loss.py), so the
+    shipped configs evaluate it on a subset; ``ssim_views = 9`` is the paper's setting.
+    """
+    if ssim_views >= n_views:
+        return list(range(n_views))
+    n_d = min(n_diffuse, max(1, ssim_views // 3))
+    idx = list(range(n_d)) + list(range(n_diffuse, n_diffuse + ssim_views - n_d))
+    return [i for i in idx if i < n_views][:ssim_views]
+
+
+def svbrdf_loss(
+    pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True, ssim_views: int = 9
+) -> LossTerms:
+    """The full loss for one batch; ``views`` must be drawn once and shared by both renders.
+
+    Args:
+        ssim_views: number of the K views that also enter MS-SSIM (see :func:`ssim_view_indices`).
+    """
     lp = log_renders(pred, views)
     with torch.no_grad():
         lt = log_renders(target, views)
     render = (lp - lt).abs().mean()
-    if use_ssim and min(pred.height, pred.width) >= MSSSIM_MIN_SIZE:
-        b, k = lp.shape[:2]
-        flat_p = lp.reshape(b * k, 3, pred.height, pred.width)
-        flat_t = lt.reshape(b * k, 3, pred.height, pred.width)
+    if use_ssim and ssim_views > 0 and min(pred.height, pred.width) >= MSSSIM_MIN_SIZE:
+        idx = ssim_view_indices(lp.shape[1], ssim_views)
+        sp, st = (lp, lt) if len(idx) == lp.shape[1] else (lp[:, idx], lt[:, idx])
+        b, k = sp.shape[:2]
+        flat_p = sp.reshape(b * k, 3, pred.height, pred.width)
+        flat_t = st.reshape(b * k, 3, pred.height, pred.width)
         ssim = 1 - ms_ssim(flat_p, flat_t, data_range=1.0, size_average=True)
     else:
         ssim = torch.zeros((), dtype=lp.dtype)
@@ -80,16 +101,16 @@ def make_loss(compile_loss: bool = False):
     compiled = torch.compile(svbrdf_loss, dynamic=False)
     state = {"ok": True}
 
-    def loss(pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True) -> LossTerms:
+    def loss(pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True, ssim_views: int = 9) -> LossTerms:
         if state["ok"]:
             try:
-                return compiled(pred, target, views, use_ssim)
+                return compiled(pred, target, views, use_ssim, ssim_views)
             except Exception as e:  # inductor needs a working C++ toolchain; never fail a run on it
                 import warnings
 
                 warnings.warn(f"torch.compile of the loss failed ({type(e).__name__}); using eager", stacklevel=2)
                 state["ok"] = False
-        return svbrdf_loss(pred, target, views, use_ssim)
+        return svbrdf_loss(pred, target, views, use_ssim, ssim_views)
 
     return loss
 

@@ -50,6 +50,7 @@ class PretrainConfig:
     beta1: float = 0.5
     n_diffuse: int = 3
     n_specular: int = 6
+    ssim_views: int = 3  # views that also enter MS-SSIM (9 = paper; see losses.ssim_view_indices)
     mix_probability: float = 0.5  # pair mixing α ~ U[0.1, 0.9] (notes §5)
     roughness_remap: bool = True  # r' = 0.9 r + 0.1 (notes §5)
     material_dirs: list[str] = field(default_factory=list)  # optional real materials
@@ -397,7 +398,8 @@ def pretrain(
             g = torch.Generator().manual_seed(training_seed(cfg, step, rank, 62))
             inputs = render_scene(cfg.scene, target, g, jitter=True)
             pred = Svbrdf.from_network(train_model(inputs))
-            terms = loss_fn(pred, target, sample_loss_views(cfg.batch_size, g, cfg.n_diffuse, cfg.n_specular))
+            views = sample_loss_views(cfg.batch_size, g, cfg.n_diffuse, cfg.n_specular)
+            terms = loss_fn(pred, target, views, True, cfg.ssim_views)
             opt.zero_grad(set_to_none=True)
             terms.total.backward()
             opt.step()
