@@ -35,7 +35,9 @@ def flip(svbrdf: Svbrdf, horizontal: bool = True) -> Svbrdf:
     """Mirror left↔right (n_x → −n_x) or top↔bottom (n_y → −n_y)."""
     dim = 3 if horizontal else 2
     out = svbrdf.map(lambda t: torch.flip(t, dims=(dim,)))
-    sign = torch.tensor([-1.0, 1.0, 1.0] if horizontal else [1.0, -1.0, 1.0], dtype=out.dtype, device=out.device)
+    sign = torch.tensor(
+        [-1.0, 1.0, 1.0] if horizontal else [1.0, -1.0, 1.0], dtype=out.dtype, device=out.device
+    )
     out.normal = out.normal * sign.view(1, 3, 1, 1)
     return out
 
@@ -83,3 +85,40 @@ def resize_to_multiple(image: torch.Tensor, multiple: int) -> torch.Tensor:
         return image
     mode = "reflect" if ph < h and pw < w else "replicate"
     return F.pad(image, (0, pw, 0, ph), mode=mode)
+
+
+def exemplar_sample(
+    exemplars: list[Svbrdf],
+    size: int,
+    generator: torch.Generator,
+    augment: bool = True,
+    scale_range: tuple[float, float] = (0.5, 2.0),
+    rotate: bool = True,
+    single_probability: float = 0.1,
+) -> Svbrdf:
+    """One fine-tuning target (paper §3.4): a random pair of exemplars, each randomly scaled,
+    cropped, rotated and flipped, composed through a thresholded low-frequency Perlin mask.
+
+    With one exemplar (or with probability ``single_probability``) no mask is used. With
+    ``augment=False`` (the paper's ablation) it is a plain random crop of one exemplar.
+    """
+    from swatch.synth.mixing import perlin_mask
+
+    k = len(exemplars)
+    if not augment:
+        src = exemplars[int(torch.randint(k, (), generator=generator))]
+        return random_transform(src, size, generator, scale_range=(1.0, 1.0), rotate=False)
+    i = int(torch.randint(k, (), generator=generator))
+    a = random_transform(exemplars[i], size, generator, scale_range, rotate)
+    if k == 1 or float(torch.rand((), generator=generator)) < single_probability:
+        return a
+    j = int(torch.randint(k - 1, (), generator=generator))
+    j = j + 1 if j >= i else j
+    b = random_transform(exemplars[j], size, generator, scale_range, rotate)
+    mask = perlin_mask(size, size, generator)
+    return _switch(a, b, mask)
+
+
+def _switch(a: Svbrdf, b: Svbrdf, mask: torch.Tensor) -> Svbrdf:
+    """Hard per-pixel choice between two materials (the mask is binary)."""
+    return Svbrdf(**{n: torch.where(mask > 0.5, ta, getattr(b, n)) for n, ta in a.items()})

@@ -51,8 +51,8 @@ def render(
 
     from swatch.images import linear_to_srgb, save_image
     from swatch.materials import load_material
-    from swatch.render import PointLight, render_flash_input, render_input
-    from swatch.render.scenes import INPUT_LIGHT_INTENSITY
+    from swatch.render import PointLight, render_flash_input, render_input, render_point_light
+    from swatch.render.scenes import INPUT_LIGHT_INTENSITY, SKY_DOME_FACTOR, sensor
 
     if scene not in ("ambient", "flash"):
         raise SwatchError(f"unknown --scene {scene!r} — use ambient or flash")
@@ -62,10 +62,9 @@ def render(
         if light is not None:
             pos = torch.tensor(_parse_vec3(light, "--light")).view(1, 1, 3)
             point = PointLight(pos, torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY))
-            boost = scene == "ambient"
-            image = render_input(svbrdf, generator, light=point, augment=False) if boost else None
-            if image is None:
-                image = render_flash_input(svbrdf, generator, augment=False)
+            # The ambient scene adds the sky-dome term ρd + 0.15·ρs; a flash scene has none.
+            boost = SKY_DOME_FACTOR if scene == "ambient" else 0.0
+            image = sensor(render_point_light(svbrdf, point, diffuse_boost=boost)[:, 0], generator)
         elif scene == "ambient":
             image = render_input(svbrdf, generator)
         else:
@@ -86,8 +85,171 @@ def pretrain(
     from swatch.train.pretrain import pretrain as run_pretrain
 
     cfg = PretrainConfig.from_yaml(config)
-    run = run_pretrain(cfg, resume=resume, progress=not no_progress, max_steps=max_steps)
-    typer.echo(f"run folder: {run}")
+    result = run_pretrain(cfg, resume=resume, progress=not no_progress, max_steps=max_steps)
+    typer.echo(f"run folder: {result.run} (step {result.step})")
+
+
+@app.command()
+def synth(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder (one sub-folder per material).")],
+    count: Annotated[int, typer.Option(help="Number of materials.")] = 16,
+    size: Annotated[int, typer.Option(help="Side of each material in pixels.")] = 512,
+    seed: Annotated[int, typer.Option(help="Seed of the first material (then seed+1, ...).")] = 0,
+    family: Annotated[str | None, typer.Option(help="Only this family (default: a weighted draw per seed).")] = None,
+    tileable: Annotated[bool, typer.Option(help="Make the maps tile seamlessly.")] = False,
+    force: Annotated[bool, typer.Option(help="Overwrite an existing output folder.")] = False,
+) -> None:
+    """Write procedural materials (the pre-training data) and a contact sheet to judge them."""
+    import shutil
+
+    import torch
+
+    from swatch.synth.procedural import FAMILIES, generate, sample_family
+    from swatch.synth.stats import contact_sheet, save_png
+
+    try:
+        from swatch.materials import save_material
+    except ImportError:  # materials.py not written yet: minimal writer of the same layout
+        from swatch.synth.stats import write_material_fallback as save_material
+
+    if count < 1 or size < 8:
+        raise SwatchError(f"--count must be >= 1 and --size >= 8, got {count} and {size}")
+    if family is not None and family not in FAMILIES:
+        raise SwatchError(f"unknown --family {family!r} — use one of: {', '.join(FAMILIES)}")
+    if output.exists() and not force:
+        raise SwatchError("output folder exists", path=output, fix="pass --force to overwrite it")
+    tmp = output.with_name(f".{output.name}.partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        thumbs = []
+        for i in range(count):
+            s = seed + i
+            m = generate(s, size, family=family, tileable=tileable)
+            fam = family or sample_family(s)
+            meta = {"provenance": {"command": "swatch synth", "family": fam, "seed": s, "size": size, "tileable": tileable}}
+            save_material(m, tmp / f"{i:04d}_{fam}_s{s}", force=False, bits=8, metadata=meta)
+            thumbs.append(m.resize(128, 128) if size > 128 else m)
+        with torch.no_grad():
+            save_png(contact_sheet(thumbs, thumb=128, seed=seed), tmp / "contact_sheet.png")
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if output.exists():
+        shutil.rmtree(output)
+    tmp.rename(output)
+    typer.echo(f"wrote {count} materials and contact_sheet.png to {output}")
+
+
+@app.command()
+def info(
+    material: Annotated[
+        Path, typer.Argument(help="Material folder (any layout) or Deschaintre strip image.")
+    ],
+    size: Annotated[
+        int | None,
+        typer.Option(help="Resample to this many pixels on the long side while checking (faster)."),
+    ] = None,
+) -> None:
+    """Show which file became which map: sizes, bit depths, colour spaces, normal convention."""
+    import logging
+
+    from swatch.materials import load_exemplars_with_report
+
+    # The report lists every warning; keep the loader's log records from printing them twice.
+    quiet = logging.NullHandler()
+    log = logging.getLogger("swatch")
+    log.addHandler(quiet)
+    try:
+        _, report = load_exemplars_with_report(material, size=size)
+    finally:
+        log.removeHandler(quiet)
+    typer.echo(report.format())
+
+
+@app.command("export")
+def export_cmd(
+    material: Annotated[Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")],
+    fmt: Annotated[str, typer.Option("--format", "-f", help="gltf, mtlx, usd, unreal, unity or blender.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder (gltf: a .glb file or a folder).")],
+    normal: Annotated[str | None, typer.Option(help="Normal map convention gl or dx (default: the target's own; glTF is always gl).")] = None,
+    size: Annotated[int | None, typer.Option(help="Resample to this many pixels on the long side.")] = None,
+    texture_format: Annotated[str, typer.Option("--texture-format", "--image-format", help="Texture files: png, jpg or exr (glTF: png or jpg).")] = "png",
+    bits: Annotated[int | None, typer.Option(help="Bits per channel: 8 or 16 (PNG), 8 (JPEG), 16 or 32 (EXR).")] = None,
+    tileable: Annotated[bool, typer.Option("--tileable", help="Make the material seamless for use as a repeating texture.")] = False,
+    height: Annotated[bool, typer.Option("--height/--no-height", help="Derive a height map from the normals.")] = True,
+    ao: Annotated[bool, typer.Option("--ao", help="Derive ambient occlusion from the height.")] = False,
+    name: Annotated[str | None, typer.Option(help="Material name in files and nodes (default: the folder name).")] = None,
+    force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
+) -> None:
+    """Export a material as glTF (.glb), MaterialX, USD, or an Unreal/Unity/Blender texture set."""
+    from swatch.export import check_export_options, export_material
+    from swatch.export.prepare import safe_name
+    from swatch.materials import load_material
+
+    label = safe_name(name or material.resolve().name)
+    check_export_options(
+        fmt, output, name=label, normal=normal, texture_format=texture_format, bits=bits, force=force
+    )  # fail on bad options before reading the material
+    svbrdf = load_material(material, size=size)
+    out = export_material(
+        svbrdf, output, fmt, name=label, normal=normal, texture_format=texture_format, bits=bits,
+        tileable=tileable, height=height, ao=ao, force=force,
+    )
+    typer.echo(f"wrote {out} ({fmt}, {svbrdf.width}x{svbrdf.height}{', tileable' if tileable else ''})")
+
+
+@app.command()
+def view(
+    material: Annotated[Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")],
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Output page (default: MATERIAL/viewer.html).")] = None,
+    size: Annotated[int, typer.Option(help="Longest side of the textures in the page.")] = 1024,
+    exposure: Annotated[float, typer.Option(help="Initial exposure in EV.")] = 0.0,
+    open_browser: Annotated[bool, typer.Option("--open/--no-open", help="Open the page in the default browser.")] = True,
+    force: Annotated[bool, typer.Option(help="Overwrite an existing page.")] = False,
+) -> None:
+    """Write a self-contained relightable WebGL viewer (viewer.html) and open it."""
+    from swatch.export.viewer import write_viewer
+    from swatch.materials import load_material
+
+    svbrdf = load_material(material, size=size)
+    target = output if output is not None else material / "viewer.html"
+    write_viewer(svbrdf, target, force=force, name=material.resolve().name, max_size=size, exposure=exposure)
+    typer.echo(f"wrote {target} ({svbrdf.width}x{svbrdf.height})")
+    if open_browser:
+        import webbrowser
+
+        webbrowser.open(target.resolve().as_uri())
+
+
+@app.command()
+def preview(
+    material: Annotated[Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Animation file: .gif or .mp4.")],
+    sheet: Annotated[Path | None, typer.Option(help="Contact sheet PNG (default: OUTPUT with _sheet.png).")] = None,
+    no_sheet: Annotated[bool, typer.Option("--no-sheet", help="Skip the contact sheet.")] = False,
+    size: Annotated[int, typer.Option(help="Longest side of the frames in pixels.")] = 256,
+    frames: Annotated[int, typer.Option(help="Frames per orbit of the light.")] = 48,
+    fps: Annotated[int, typer.Option(help="Frames per second.")] = 24,
+    exposure: Annotated[float, typer.Option(help="Exposure in EV.")] = 0.0,
+    force: Annotated[bool, typer.Option(help="Overwrite existing outputs.")] = False,
+) -> None:
+    """Render an orbiting-light animation and a still contact sheet of a material."""
+    from swatch.export.previews import write_animation, write_contact_sheet
+    from swatch.export.textures import check_writable
+    from swatch.materials import load_material
+
+    sheet_path = None if no_sheet else (sheet or output.with_name(f"{output.stem}_sheet.png"))
+    check_writable(output, force)  # fail before rendering anything
+    if sheet_path is not None:
+        check_writable(sheet_path, force)
+    svbrdf = load_material(material, size=size)
+    write_animation(svbrdf, output, frames=frames, fps=fps, exposure=exposure, force=force)
+    typer.echo(f"wrote {output} ({frames} frames, {svbrdf.width}x{svbrdf.height})")
+    if sheet_path is not None:
+        write_contact_sheet(svbrdf, sheet_path, force=force, exposure=exposure)
+        typer.echo(f"wrote {sheet_path}")
 
 
 def main(argv: list[str] | None = None) -> int:

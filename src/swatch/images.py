@@ -2,13 +2,53 @@
 
 Real photos and synthetic renders take the same path into the network (notes §2):
 sRGB-encoded 8-bit → linear → log encoding L(x) = ln((x+0.01)/0.01)/ln(101) → 2x−1.
+
+File I/O lives here too (DESIGN §2, "Photos"):
+
+* :func:`read_image` / :func:`read_image_with_info` decode PNG (8 and **16** bit), JPEG, TIFF
+  (integer and float), EXR (when the optional ``OpenEXR`` package is installed) and whatever
+  else Pillow reads, apply the EXIF orientation and return float32 ``H×W×C`` with C ∈ {1, 3}.
+  Integer files are scaled to [0, 1]; float files (EXR, float TIFF) are returned as stored.
+* :func:`load_photo` turns a photo into the linear ``[1, 3, H, W]`` tensor the pipeline uses.
+* :func:`save_image` writes an already *encoded* image atomically (PNG 8/16-bit, JPEG, TIFF).
+
+Decisions worth knowing:
+
+* Pillow reads 16-bit RGB(A) PNGs as 8-bit. We keep the precision by letting Pillow's own
+  decoder unfilter the stream twice, once taking the high and once the low byte of every
+  sample (raw modes ``RGB;16B`` and ``RGB;16L``), so no extra dependency is needed.
+* Alpha is dropped (``ImageInfo.had_alpha`` records it; callers log a warning), gray + alpha
+  becomes gray, and more than four channels is an error.
+* CMYK files (print JPEGs) are converted to RGB with Pillow's uncalibrated formula and a
+  logged warning: better an approximate photo than a refusal, and the warning says why the
+  colours may be off.
+* Images larger than :data:`MAX_SIDE` px on a side or :data:`MAX_PIXELS` in total are refused
+  before decoding (decompression bombs); Pillow's own bomb guard (≈179 MP) applies to the
+  formats Pillow decodes and is reported the same way.
+* Warnings go through :mod:`logging` (logger ``swatch.images``), so the CLI and tests can
+  route or capture them.
 """
 
 from __future__ import annotations
 
+import io
+import logging
 import math
+import os
+import secrets
+import struct
+import warnings
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
 
+import numpy as np
 import torch
+
+from swatch.errors import SwatchError
+
+logger = logging.getLogger(__name__)
 
 LOG_EPS = 0.01
 _LOG_NORM = math.log((1 + LOG_EPS) / LOG_EPS)  # = ln(101): maps [0, 1] onto [0, 1]
@@ -44,3 +84,736 @@ def log_encode(linear: torch.Tensor) -> torch.Tensor:
 def log_decode(encoded: torch.Tensor) -> torch.Tensor:
     """Inverse of :func:`log_encode`."""
     return torch.exp((encoded + 1) / 2 * _LOG_NORM) * LOG_EPS - LOG_EPS
+
+
+# ====================================================================== file I/O
+MAX_SIDE = 20000
+MAX_PIXELS = 400_000_000
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".webp", ".bmp", ".tga")
+_NOT_AN_IMAGE = "file is truncated or not an image"
+_NOT_AN_IMAGE_FIX = "re-export or re-download it"
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_EXR_MAGIC = b"\x76\x2f\x31\x01"
+_TIFF_MAGICS = (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")
+_ORIENTATION_TAG = 0x0112
+_ICC_TIFF_TAG = 34675
+# Errors the decoders raise on corrupt or truncated data (Pillow uses all of these).
+_DECODE_ERRORS = (
+    OSError,
+    SyntaxError,
+    ValueError,
+    EOFError,
+    struct.error,
+    zlib.error,
+    KeyError,
+    IndexError,
+)
+
+
+@dataclass
+class ImageInfo:
+    """What :func:`read_image_with_info` found in a file.
+
+    Attributes:
+        path: the file.
+        format: container format: ``"PNG"``, ``"JPEG"``, ``"TIFF"``, ``"EXR"``, ...
+        width: width after the EXIF orientation was applied.
+        height: height after the EXIF orientation was applied.
+        channels: channels stored in the file (before alpha was dropped).
+        bits: bits per channel as stored (8, 16, 32; 16 or 32 for float files).
+        is_float: True for floating-point files (EXR, float TIFF): linear, not scaled.
+        mode: the decoder's description of the pixel layout (e.g. ``"RGB;16"``, ``"L"``).
+        had_alpha: an alpha channel was present and has been dropped.
+        had_icc: an ICC profile was embedded (it is never applied).
+        icc_description: the profile's description, when Pillow can read it.
+        orientation: the EXIF orientation tag (1 = none) that was applied.
+        notes: conversions made while decoding (CMYK → RGB, palette, multi-page ...).
+    """
+
+    path: Path
+    format: str
+    width: int
+    height: int
+    channels: int
+    bits: int
+    is_float: bool
+    mode: str
+    had_alpha: bool = False
+    had_icc: bool = False
+    icc_description: str | None = None
+    orientation: int = 1
+    notes: list[str] = field(default_factory=list)
+
+
+def _not_an_image(path: Path, detail: str | None = None) -> SwatchError:
+    msg = _NOT_AN_IMAGE if not detail else f"{_NOT_AN_IMAGE} ({detail})"
+    return SwatchError(msg, path=path, fix=_NOT_AN_IMAGE_FIX)
+
+
+def _check_size(path: Path, width: int, height: int) -> None:
+    if width <= 0 or height <= 0:
+        raise _not_an_image(path, f"size {width}x{height}")
+    if max(width, height) > MAX_SIDE or width * height > MAX_PIXELS:
+        raise SwatchError(
+            f"image is {width}x{height} px, larger than the limit of {MAX_SIDE} px per side "
+            f"and {MAX_PIXELS // 1_000_000} MP (decompression-bomb guard)",
+            path=path,
+            fix="downscale or crop it first",
+        )
+
+
+def _check_input_file(path: Path) -> None:
+    if not path.exists():
+        raise SwatchError("no such file", path=path, fix="check the path")
+    if path.is_dir():
+        raise SwatchError(
+            "is a folder, expected an image file", path=path, fix="pass the image file itself"
+        )
+    if path.stat().st_size == 0:
+        raise _not_an_image(path, "empty file")
+
+
+def apply_orientation(arr: np.ndarray, orientation: int) -> np.ndarray:
+    """Apply an EXIF orientation tag (1–8) to an ``H×W[×C]`` array, as viewers display it."""
+    if orientation == 2:
+        return arr[:, ::-1]
+    if orientation == 3:
+        return arr[::-1, ::-1]
+    if orientation == 4:
+        return arr[::-1]
+    if orientation == 5:
+        return arr.swapaxes(0, 1)
+    if orientation == 6:
+        return np.rot90(arr, -1)
+    if orientation == 7:
+        return arr.swapaxes(0, 1)[::-1, ::-1]
+    if orientation == 8:
+        return np.rot90(arr, 1)
+    return arr
+
+
+def _scale_to_unit(arr: np.ndarray, path: Path) -> tuple[np.ndarray, int, bool]:
+    """Integer samples → float32 in [0, 1]; floats kept. Returns ``(array, bits, is_float)``."""
+    kind = arr.dtype.kind
+    if kind == "b":
+        return arr.astype(np.float32), 1, False
+    if kind == "u":
+        bits = arr.dtype.itemsize * 8
+        return np.divide(arr, np.float32(2**bits - 1), dtype=np.float32), bits, False
+    if kind == "f":
+        bits = arr.dtype.itemsize * 8
+        out = arr.astype(np.float32)
+        if not np.isfinite(out).all():
+            bad = int((~np.isfinite(out)).sum())
+            raise SwatchError(
+                f"contains NaN or infinite values ({bad} samples)",
+                path=path,
+                fix="fix or re-export the image with finite values",
+            )
+        return out, bits, True
+    raise SwatchError(
+        f"has unsupported sample type {arr.dtype} (signed integers)",
+        path=path,
+        fix="re-save it as an 8/16-bit unsigned or float image",
+    )
+
+
+def _fold_channels(arr: np.ndarray, path: Path) -> tuple[np.ndarray, bool]:
+    """Normalise to ``H×W×C`` with C ∈ {1, 3}. Returns ``(array, had_alpha)``."""
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    if arr.ndim != 3:
+        raise SwatchError(
+            f"has array shape {list(arr.shape)}, expected a single 2D image",
+            path=path,
+            fix="save one image per file",
+        )
+    c = arr.shape[2]
+    if c == 1 or c == 3:
+        return arr, False
+    if c == 2:  # gray + alpha
+        return arr[:, :, :1], True
+    if c == 4:
+        return arr[:, :, :3], True
+    raise SwatchError(
+        f"has {c} channels; expected gray, gray+alpha, RGB or RGBA",
+        path=path,
+        fix="export the image with at most 4 channels",
+    )
+
+
+# ---------------------------------------------------------------------- Pillow
+def _pillow_16bit_png(path: Path, rawmode: str) -> np.ndarray | None:
+    """Read a 16-bit RGB/RGBA/LA PNG at full precision with Pillow's own decoder.
+
+    Pillow maps these to 8-bit modes. Its zip decoder unfilters by the *raw* pixel size, so we
+    decode twice with raw modes that pick the high and the low byte of each big-endian sample.
+    For LA (4 bytes/pixel) a single 8-bit RGBA decode yields the bytes [Lhi, Llo, Ahi, Alo].
+    Returns None when Pillow's internals do not allow it (then the caller falls back to 8 bit).
+    """
+    from PIL import Image
+
+    def decode(raw: str) -> np.ndarray:
+        with Image.open(path) as im:
+            im.tile = [im.tile[0]._replace(args=raw)]
+            im.load()
+            return np.asarray(im)
+
+    try:
+        if rawmode == "LA;16B":
+            b = decode("RGBA").astype(np.uint16)
+            return np.stack([b[..., 0] * 256 + b[..., 1], b[..., 2] * 256 + b[..., 3]], axis=-1)
+        base = rawmode[: -len(";16B")]
+        hi = decode(f"{base};16B").astype(np.uint16)
+        lo = decode(f"{base};16L").astype(np.uint16)
+        return hi * 256 + lo
+    except (AttributeError, TypeError, ValueError) as e:  # pragma: no cover - Pillow changed
+        logger.debug("16-bit PNG trick failed on %s: %s", path, e)
+        return None
+
+
+def _rawmode(im) -> str:
+    """The raw pixel layout of a not-yet-loaded Pillow image (e.g. ``"RGB;16B"``), or ``""``."""
+    if not getattr(im, "tile", None):
+        return ""
+    args = im.tile[0].args if hasattr(im.tile[0], "args") else im.tile[0][3]
+    if isinstance(args, str):
+        return args
+    return args[0] if args and isinstance(args[0], str) else ""
+
+
+def _pillow_pixels(im, path: Path, info: ImageInfo, rawmode: str) -> np.ndarray:
+    """Decode a Pillow image into an integer or float array, filling ``info``."""
+    mode = im.mode
+    info.mode = mode
+    if im.format == "PNG" and rawmode in ("RGB;16B", "RGBA;16B", "LA;16B"):
+        arr = _pillow_16bit_png(path, rawmode)
+        if arr is not None:
+            info.mode = {"RGB;16B": "RGB;16", "RGBA;16B": "RGBA;16", "LA;16B": "LA;16"}[rawmode]
+            return arr
+        info.notes.append("16-bit PNG read at 8-bit precision")
+        logger.warning(
+            "%s: 16-bit PNG read at 8-bit precision (Pillow could not keep 16 bits)", path
+        )
+    if mode in ("I;16", "I;16B", "I;16L", "I;16N"):
+        return np.asarray(im).astype(np.uint16)
+    if mode == "I":
+        arr = np.asarray(im)
+        if "16" in rawmode or (
+            arr.size and arr.min() >= 0 and arr.max() <= 65535 and im.format == "PNG"
+        ):
+            return arr.astype(np.uint16)
+        if arr.size and arr.min() < 0:
+            raise SwatchError(
+                "has signed 32-bit samples", path=path, fix="re-save it as 16-bit or float"
+            )
+        return arr.astype(np.uint32)
+    if mode == "F":
+        return np.asarray(im).astype(np.float32)
+    if mode in ("L", "RGB", "LA", "RGBA"):
+        return np.asarray(im)
+    if mode == "1":
+        return np.asarray(im.convert("L"))
+    if mode in ("P", "PA"):
+        transparent = mode == "PA" or "transparency" in im.info
+        info.notes.append("palette image expanded")
+        return np.asarray(im.convert("RGBA" if transparent else "RGB"))
+    if mode == "CMYK":
+        info.notes.append("CMYK converted to RGB without colour management (colours approximate)")
+        logger.warning(
+            "%s: CMYK image converted to RGB without colour management; colours are approximate "
+            "— save it as RGB for exact colours",
+            path,
+        )
+        return np.asarray(im.convert("RGB"))
+    if mode in ("RGBX", "YCbCr", "LAB", "HSV"):
+        return np.asarray(im.convert("RGB"))
+    if mode in ("RGBa", "La"):
+        return np.asarray(im.convert("RGBA" if mode == "RGBa" else "LA"))
+    try:
+        converted = im.convert("RGB")
+    except (ValueError, OSError) as e:
+        raise SwatchError(
+            f"has unsupported pixel mode {mode!r}", path=path, fix="re-save it as RGB"
+        ) from e
+    info.notes.append(f"pixel mode {mode} converted to RGB")
+    return np.asarray(converted)
+
+
+def _icc_description(icc: bytes) -> str | None:
+    try:
+        from PIL import ImageCms
+
+        return ImageCms.getProfileDescription(ImageCms.ImageCmsProfile(io.BytesIO(icc))).strip()
+    except Exception:  # noqa: BLE001 - a broken profile is ignored like any other
+        return None
+
+
+def _read_pillow(path: Path) -> tuple[np.ndarray, ImageInfo]:
+    from PIL import Image, UnidentifiedImageError
+
+    with warnings.catch_warnings():
+        # We apply our own size guard; Pillow's warning would only repeat it.
+        warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+        try:
+            im = Image.open(path)
+        except Image.DecompressionBombError as e:
+            raise SwatchError(
+                f"image is too large to decode safely ({e})".replace(
+                    ", could be decompression bomb DOS attack.", ""
+                ),
+                path=path,
+                fix="downscale or crop it first",
+            ) from None
+        except (UnidentifiedImageError, *_DECODE_ERRORS):
+            raise _not_an_image(path) from None
+        with im:
+            _check_size(path, im.width, im.height)
+            rawmode = _rawmode(im)  # before getexif(), which may load (and so clear) the tiles
+            info = ImageInfo(
+                path, im.format or "?", im.width, im.height, len(im.getbands()), 8, False, im.mode
+            )
+            icc = im.info.get("icc_profile")
+            if icc:
+                info.had_icc = True
+                info.icc_description = _icc_description(icc)
+            try:
+                info.orientation = int(im.getexif().get(_ORIENTATION_TAG, 1) or 1)
+            except Exception:  # noqa: BLE001 - corrupt EXIF must not stop the photo from loading
+                info.orientation = 1
+            try:
+                arr = _pillow_pixels(im, path, info, rawmode)
+            except SwatchError:
+                raise
+            except _DECODE_ERRORS:
+                raise _not_an_image(path) from None
+    return arr, info
+
+
+# ---------------------------------------------------------------------- TIFF (tifffile)
+def _read_tiff(path: Path) -> tuple[np.ndarray, ImageInfo] | None:
+    """Read the first page with tifffile; None means "let Pillow try" (e.g. LZW without imagecodecs)."""
+    import tifffile
+
+    try:
+        tif = tifffile.TiffFile(path)
+    except Exception:  # noqa: BLE001 - tifffile raises many types; Pillow gets a second opinion
+        return None
+    with tif:
+        if not tif.pages:
+            raise _not_an_image(path, "no pages")
+        page = tif.pages[0]
+        shape = page.shape
+        axes = page.axes
+        try:
+            h, w = shape[axes.index("Y")], shape[axes.index("X")]
+        except ValueError:
+            return None
+        _check_size(path, w, h)
+        photometric = int(page.photometric)
+        # 0 MINISWHITE, 1 MINISBLACK, 2 RGB; others (palette, CMYK, YCbCr, ...) go to Pillow.
+        if photometric not in (0, 1, 2):
+            return None
+        try:
+            arr = page.asarray()
+        except Exception:  # noqa: BLE001 - compression tifffile cannot decode without imagecodecs
+            if page.bitspersample > 8 and (len(shape) > 2):
+                raise SwatchError(
+                    f"{page.bitspersample}-bit TIFF with {page.compression.name} compression needs "
+                    "the imagecodecs package",
+                    path=path,
+                    fix="pip install imagecodecs, or re-save it uncompressed or with zlib",
+                ) from None
+            return None
+        if "S" in axes and axes.index("S") < axes.index("Y"):  # planar: S Y X
+            arr = np.moveaxis(arr, axes.index("S"), -1)
+        arr = np.squeeze(arr) if arr.ndim > 3 else arr
+        tags = page.tags
+        info = ImageInfo(
+            path,
+            "TIFF",
+            w,
+            h,
+            1 if arr.ndim == 2 else arr.shape[-1],
+            page.bitspersample,
+            arr.dtype.kind == "f",
+            f"{axes} {arr.dtype}",
+        )
+        icc_tag = tags.get(_ICC_TIFF_TAG)
+        if icc_tag is not None:
+            info.had_icc = True
+            info.icc_description = _icc_description(bytes(icc_tag.value))
+        orient = tags.get("Orientation")
+        if orient is not None:
+            info.orientation = int(orient.value)
+        if len(tif.pages) > 1:
+            info.notes.append(f"first of {len(tif.pages)} pages read")
+        if photometric == 0 and arr.dtype.kind in "ub":
+            arr = (np.iinfo(arr.dtype).max - arr) if arr.dtype.kind == "u" else ~arr
+            info.notes.append("min-is-white inverted")
+    return arr, info
+
+
+# ---------------------------------------------------------------------- EXR
+def _read_exr(path: Path) -> tuple[np.ndarray, ImageInfo]:
+    try:
+        import OpenEXR
+    except ImportError:
+        raise SwatchError(
+            "reading EXR files needs the OpenEXR package",
+            path=path,
+            fix="pip install openexr, or convert the file to a float TIFF or 16-bit PNG",
+        ) from None
+    try:
+        with OpenEXR.File(str(path), header_only=True) as f:
+            (x0, y0), (x1, y1) = (tuple(int(v) for v in p) for p in f.header()["dataWindow"])
+        _check_size(path, x1 - x0 + 1, y1 - y0 + 1)
+        with OpenEXR.File(str(path), separate_channels=True) as f:
+            channels = {name: ch.pixels for name, ch in f.channels().items()}
+    except SwatchError:
+        raise
+    except Exception:  # noqa: BLE001 - the bindings raise RuntimeError for anything unreadable
+        raise _not_an_image(path) from None
+    names = list(channels)
+    # Pick R, G, B (optionally in a layer "name.R"), else Y, else a single channel.
+    chosen: list[str] | None = None
+    for prefix in [""] + sorted({n.rsplit(".", 1)[0] + "." for n in names if "." in n}):
+        rgb = [f"{prefix}{c}" for c in "RGB"]
+        if all(c in channels for c in rgb):
+            chosen = rgb
+            break
+    if chosen is None:
+        if "Y" in channels:
+            chosen = ["Y"]
+        elif len([n for n in names if not n.endswith("A")]) == 1:
+            chosen = [n for n in names if not n.endswith("A")]
+        else:
+            raise SwatchError(
+                f"has EXR channels {names}, none of them R, G, B or Y",
+                path=path,
+                fix="export the image with RGB channels",
+            )
+    arr = np.stack([channels[c] for c in chosen], axis=-1)
+    had_alpha = any(n == "A" or n.endswith(".A") for n in names)
+    if arr.dtype.kind == "u":
+        raise SwatchError("has integer EXR channels", path=path, fix="export it as half or float")
+    info = ImageInfo(
+        path,
+        "EXR",
+        arr.shape[1],
+        arr.shape[0],
+        len(chosen) + (1 if had_alpha else 0),
+        arr.dtype.itemsize * 8,
+        True,
+        "+".join(chosen),
+        had_alpha=had_alpha,
+    )
+    return arr, info
+
+
+# ---------------------------------------------------------------------- public readers
+def read_image_with_info(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo]:
+    """Decode an image file into float32 ``H×W×C`` (C ∈ {1, 3}) plus what was found in it.
+
+    Integer samples are scaled to [0, 1] at their own bit depth (8-bit by 255, 16-bit by
+    65535); float files are returned as stored (linear, possibly above 1). The EXIF orientation
+    is applied; alpha is dropped (``info.had_alpha``); ICC profiles are reported, never applied.
+
+    Args:
+        path: a PNG, JPEG, TIFF, EXR (with the ``openexr`` package) or other Pillow-readable file.
+
+    Returns:
+        ``(array, info)``.
+
+    Raises:
+        SwatchError: missing, empty, truncated or non-image files, decompression bombs,
+            NaN/inf samples, unsupported channel counts or sample types.
+
+    Example:
+        >>> arr, info = read_image_with_info("photo.jpg")  # doctest: +SKIP
+        >>> arr.shape, info.bits  # doctest: +SKIP
+        ((3024, 4032, 3), 8)
+    """
+    path = Path(path)
+    _check_input_file(path)
+    with open(path, "rb") as fh:
+        head = fh.read(16)
+    result: tuple[np.ndarray, ImageInfo] | None = None
+    if head.startswith(_EXR_MAGIC):
+        result = _read_exr(path)
+    elif head[:4] in _TIFF_MAGICS:
+        result = _read_tiff(path)
+    if result is None:
+        result = _read_pillow(path)
+    arr, info = result
+    arr, had_alpha = _fold_channels(arr, path)
+    info.had_alpha = info.had_alpha or had_alpha
+    arr, info.bits, info.is_float = _scale_to_unit(arr, path)
+    if info.orientation not in (1, 0) and 1 <= info.orientation <= 8:
+        arr = apply_orientation(arr, info.orientation)
+    arr = np.ascontiguousarray(arr, dtype=np.float32)
+    info.height, info.width = arr.shape[:2]
+    return arr, info
+
+
+def read_image(path: str | os.PathLike) -> np.ndarray:
+    """Decode an image file into float32 ``H×W×C`` (C ∈ {1, 3}); see :func:`read_image_with_info`."""
+    return read_image_with_info(path)[0]
+
+
+def _is_srgb_profile(description: str | None) -> bool:
+    return description is None or "srgb" in description.lower() or "61966" in description
+
+
+def load_photo(path: str | os.PathLike, gamma: float | None = None) -> torch.Tensor:
+    """Load a photo as the linear ``[1, 3, H, W]`` float32 tensor the pipeline works on.
+
+    Gray becomes RGB; alpha is dropped with a logged warning. 8/16-bit files are decoded with
+    the sRGB curve (or ``x ** gamma`` when ``gamma`` is given, e.g. 2.2 as in the paper);
+    float files (EXR, float TIFF) are already linear and only clamped at 0 (values above 1 are
+    kept: exposure is the caller's business).
+
+    Args:
+        path: the photo.
+        gamma: decode with a pure power curve instead of sRGB.
+
+    Example:
+        >>> load_photo("wall.jpg").shape  # doctest: +SKIP
+        torch.Size([1, 3, 3024, 4032])
+    """
+    arr, info = read_image_with_info(path)
+    if info.had_alpha:
+        logger.warning("%s: alpha channel dropped (a photo is treated as opaque)", info.path)
+    if info.had_icc and not _is_srgb_profile(info.icc_description):
+        logger.warning(
+            "%s: embedded ICC profile %r is not sRGB; the pixels are read as sRGB — convert the "
+            "photo to sRGB for exact colours",
+            info.path,
+            info.icc_description,
+        )
+    t = torch.from_numpy(arr).permute(2, 0, 1).unsqueeze(0)
+    if t.shape[1] == 1:
+        t = t.expand(1, 3, -1, -1)
+    if info.is_float:
+        if gamma is not None:
+            logger.info("%s: float image is linear; gamma %s ignored", info.path, gamma)
+        t = t.clamp_min(0)
+        peak = float(t.max()) if t.numel() else 0.0
+        if peak > 1:
+            logger.warning("%s: linear values up to %.3g kept (above 1)", info.path, peak)
+        return t.contiguous()
+    return srgb_to_linear(t, gamma).contiguous()
+
+
+# ---------------------------------------------------------------------- writers
+def _to_hwc(image: torch.Tensor | np.ndarray) -> np.ndarray:
+    """``[C,H,W]`` / ``[1,C,H,W]`` tensor or ``H×W[×C]`` array → float32 ``H×W×C``, C ∈ 1..4."""
+    if isinstance(image, torch.Tensor):
+        t = image.detach().to("cpu", torch.float32)
+        if t.ndim == 4 and t.shape[0] == 1:
+            t = t[0]
+        if t.ndim == 2:
+            t = t.unsqueeze(0)
+        if t.ndim != 3 or t.shape[0] not in (1, 2, 3, 4):
+            raise SwatchError(
+                f"an image tensor must be [C, H, W] with C in 1..4, got {list(image.shape)}"
+            )
+        arr = t.permute(1, 2, 0).numpy()
+    elif isinstance(image, np.ndarray):
+        arr = image.astype(np.float32, copy=False)
+        if arr.ndim == 2:
+            arr = arr[:, :, None]
+        if arr.ndim != 3 or arr.shape[2] not in (1, 2, 3, 4):
+            raise SwatchError(
+                f"an image array must be H x W x C with C in 1..4, got {list(image.shape)}"
+            )
+    else:
+        raise SwatchError(
+            f"an image must be a torch.Tensor or numpy array, got {type(image).__name__}"
+        )
+    if arr.shape[0] == 0 or arr.shape[1] == 0:
+        raise SwatchError(f"cannot save an empty image of shape {list(arr.shape)}")
+    if not np.isfinite(arr).all():
+        raise SwatchError("cannot save an image with NaN or infinite values")
+    return np.clip(arr, 0.0, 1.0)
+
+
+def _png_chunk(tag: bytes, payload: bytes) -> bytes:
+    crc = zlib.crc32(tag + payload) & 0xFFFFFFFF
+    return struct.pack(">I", len(payload)) + tag + payload + struct.pack(">I", crc)
+
+
+def encode_png16(levels: np.ndarray) -> bytes:
+    """A 16-bit PNG of a ``uint16`` ``H×W×C`` array (C = 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA).
+
+    Pillow cannot write 16-bit RGB, so this writes the format directly: every row uses the
+    "Sub" filter, computed for the whole image at once.
+    """
+    if levels.dtype != np.uint16 or levels.ndim != 3 or levels.shape[2] not in (1, 2, 3, 4):
+        raise ValueError(
+            f"expected uint16 H x W x C with C in 1..4, got {levels.dtype} {levels.shape}"
+        )
+    h, w, c = levels.shape
+    color_type = {1: 0, 2: 4, 3: 2, 4: 6}[c]
+    raw = np.ascontiguousarray(levels.astype(">u2")).view(np.uint8).reshape(h, w * c * 2)
+    bpp = 2 * c
+    rows = np.empty((h, raw.shape[1] + 1), np.uint8)
+    rows[:, 0] = 1  # filter type Sub: x - left (bytewise, modulo 256)
+    rows[:, 1 : 1 + bpp] = raw[:, :bpp]
+    rows[:, 1 + bpp :] = raw[:, bpp:] - raw[:, :-bpp]
+    ihdr = struct.pack(">IIBBBBB", w, h, 16, color_type, 0, 0, 0)
+    return (
+        _PNG_SIGNATURE
+        + _png_chunk(b"IHDR", ihdr)
+        + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), 6))
+        + _png_chunk(b"IEND", b"")
+    )
+
+
+_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".tif": "TIFF", ".tiff": "TIFF"}
+_BITS = {"PNG": (8, 16), "JPEG": (8,), "TIFF": (8, 16, 32)}
+
+
+def image_format(path: str | os.PathLike, bits: int = 8) -> str:
+    """The writer format for ``path``'s extension, checking ``bits`` is possible for it."""
+    path = Path(path)
+    fmt = _FORMATS.get(path.suffix.lower())
+    if fmt is None:
+        raise SwatchError(
+            f"cannot write {path.suffix or 'files without an extension'!r}",
+            path=path,
+            fix="use .png, .jpg or .tif",
+        )
+    if bits not in _BITS[fmt]:
+        raise SwatchError(
+            f"cannot write {bits}-bit {fmt}",
+            path=path,
+            fix=f"use bits in {_BITS[fmt]} for {fmt}"
+            + (" or write a .png" if fmt == "JPEG" else ""),
+        )
+    return fmt
+
+
+def _levels(arr: np.ndarray, bits: int) -> np.ndarray:
+    """Round [0, 1] values to integer levels, in float64 so ties round the same everywhere."""
+    return np.round(arr.astype(np.float64) * (2**bits - 1))
+
+
+def encode_image(image: torch.Tensor | np.ndarray, fh: BinaryIO, fmt: str, bits: int = 8) -> None:
+    """Encode an already-encoded image (values in [0, 1], clipped) into the open binary file ``fh``.
+
+    Args:
+        image: ``[C, H, W]`` tensor or ``H×W×C`` array, C ∈ {1, 2, 3, 4}.
+        fh: a binary file object.
+        fmt: ``"PNG"``, ``"JPEG"`` or ``"TIFF"`` (see :func:`image_format`).
+        bits: 8 or 16 (PNG, TIFF); 32 writes float32 TIFF.
+    """
+    arr = _to_hwc(image)
+    if fmt == "TIFF":
+        import tifffile
+
+        if bits == 32:
+            data = arr.astype(np.float32)
+        else:
+            data = _levels(arr, bits).astype(np.uint8 if bits == 8 else np.uint16)
+        photometric = "minisblack" if data.shape[2] <= 2 else "rgb"
+        extra = ["unassalpha"] if data.shape[2] in (2, 4) else None
+        buf = io.BytesIO()  # tifffile wants a named file or a seekable buffer, not any stream
+        tifffile.imwrite(
+            buf,
+            data if data.shape[2] > 1 else data[:, :, 0],
+            photometric=photometric,
+            extrasamples=extra,
+            compression="zlib",
+        )
+        fh.write(buf.getvalue())
+        return
+    if fmt == "PNG" and bits == 16:
+        fh.write(encode_png16(_levels(arr, 16).astype(np.uint16)))
+        return
+    from PIL import Image
+
+    levels = _levels(arr, 8).astype(np.uint8)
+    if fmt == "JPEG" and levels.shape[2] in (2, 4):
+        levels = levels[:, :, : levels.shape[2] - 1]  # JPEG has no alpha
+    pil = Image.fromarray(levels[:, :, 0] if levels.shape[2] == 1 else levels)
+    if fmt == "JPEG":
+        pil.save(fh, format="JPEG", quality=95, subsampling=0)
+    else:
+        pil.save(fh, format="PNG")
+
+
+def check_output_path(path: Path, force: bool, what: str = "file") -> None:
+    """Raise :class:`SwatchError` unless ``path`` can be created (or replaced, with ``force``)."""
+    parent = path.parent
+    if not parent.exists():
+        raise SwatchError(f"folder {parent} does not exist", path=path, fix="create it first")
+    if not parent.is_dir():
+        raise SwatchError(
+            f"{parent} is not a folder", path=path, fix="choose an output inside a folder"
+        )
+    if path.exists() or path.is_symlink():
+        if not force:
+            raise SwatchError(
+                "already exists",
+                path=path,
+                fix="pass --force (force=True) to overwrite it, or choose another name",
+            )
+        if what == "file" and path.is_dir():
+            raise SwatchError("is a folder", path=path, fix="choose a file name")
+        if what == "folder" and not path.is_dir():
+            raise SwatchError("exists and is not a folder", path=path, fix="choose another name")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise SwatchError(
+            f"folder {parent} is not writable",
+            path=path,
+            fix="choose a writable folder or fix its permissions",
+        )
+
+
+def save_image(
+    image: torch.Tensor | np.ndarray, path: str | os.PathLike, force: bool = False, bits: int = 8
+) -> Path:
+    """Write an *encoded* image (values in [0, 1]) atomically: PNG 8/16-bit, JPEG or TIFF.
+
+    The caller applies :func:`linear_to_srgb` where the file should be sRGB. The data go to a
+    temporary file in the same folder, which then replaces ``path`` in one step, so a failure
+    never leaves a half-written file.
+
+    Args:
+        image: ``[C, H, W]`` (or ``[1, C, H, W]``) tensor, or ``H×W[×C]`` numpy array; C ∈ 1..4.
+        path: output file; the extension picks the format (.png, .jpg/.jpeg, .tif/.tiff).
+        force: replace an existing file.
+        bits: 8 or 16 (PNG, TIFF; JPEG is 8-bit only); 32 writes a float TIFF.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        SwatchError: existing output without ``force``, missing or read-only folder, unsupported
+            extension or bit depth, NaN/inf values, or an OS error while writing.
+
+    Example:
+        >>> save_image(linear_to_srgb(torch.rand(3, 8, 8)), "out.png")  # doctest: +SKIP
+    """
+    path = Path(path)
+    fmt = image_format(path, bits)
+    check_output_path(path, force)
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
+    try:
+        # os.open with 0o666 lets the umask decide the final permissions (mkstemp would give 0600).
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with os.fdopen(fd, "wb") as fh:
+            encode_image(image, fh, fmt, bits)
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise SwatchError(
+            f"could not write the image: {e.strerror or e}",
+            path=path,
+            fix="check free space and permissions; nothing was written",
+        ) from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path

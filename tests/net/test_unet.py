@@ -14,7 +14,9 @@ def test_compact_is_smaller_and_outputs_nine_tanh_channels():
     out = net(torch.randn(2, 3, 256, 512))
     assert out.shape == (2, 9, 256, 512)
     assert out.abs().max() <= 1
-    assert count_parameters(SvbrdfUNet(PRESETS["compact"])) < count_parameters(SvbrdfUNet(PRESETS["medium"]))
+    assert count_parameters(SvbrdfUNet(PRESETS["compact"])) < count_parameters(
+        SvbrdfUNet(PRESETS["medium"])
+    )
 
 
 def test_inference_is_deterministic_and_training_uses_dropout():

@@ -9,13 +9,26 @@ import yaml
 from safetensors.torch import load_file
 
 from swatch.errors import SwatchError
-from swatch.train.pretrain import VALIDATION_SEED_BASE, PretrainConfig, learning_rate, pretrain, training_seed
+from swatch.train.pretrain import (
+    VALIDATION_SEED_BASE,
+    PretrainConfig,
+    learning_rate,
+    pretrain,
+    training_seed,
+)
 
 
 def _config(tmp_path: Path, name: str, **kw) -> PretrainConfig:
     base = dict(
-        output_dir=str(tmp_path / name), preset="tiny", steps=4, val_count=2, val_every=2,
-        checkpoint_every=2, log_every=1, compile_loss=False, warmup_steps=2,
+        output_dir=str(tmp_path / name),
+        preset="tiny",
+        steps=4,
+        val_count=2,
+        val_every=2,
+        checkpoint_every=2,
+        log_every=1,
+        compile_loss=False,
+        warmup_steps=2,
     )
     base.update(kw)
     return PretrainConfig(**base)
@@ -25,7 +38,15 @@ def test_tiny_run_writes_everything(tmp_path):
     cfg = _config(tmp_path, "a")
     result = pretrain(cfg, progress=False)
     run = result.run
-    for name in ("config.yaml", "train.csv", "val.csv", "loss_curve.png", "checkpoint.safetensors", "weights.safetensors", "weights.json"):
+    for name in (
+        "config.yaml",
+        "train.csv",
+        "val.csv",
+        "loss_curve.png",
+        "checkpoint.safetensors",
+        "weights.safetensors",
+        "weights.json",
+    ):
         assert (run / name).exists(), name
     assert yaml.safe_load((run / "config.yaml").read_text())["preset"] == "tiny"
     assert len((run / "val.csv").read_text().splitlines()) == 3  # header + steps 2 and 4
@@ -66,13 +87,25 @@ def test_two_gloo_replicas_agree(tmp_path):
     cfg_path = tmp_path / "ddp.yaml"
     cfg_path.write_text(cfg.to_yaml())
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29533",
-           str(Path(__file__).with_name("ddp_worker.py")), str(cfg_path), str(tmp_path)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node",
+        "2",
+        "--master_port",
+        "29533",
+        str(Path(__file__).with_name("ddp_worker.py")),
+        str(cfg_path),
+        str(tmp_path),
+    ]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     a = load_file(str(tmp_path / "rank0.safetensors"))
     b = load_file(str(tmp_path / "rank1.safetensors"))
-    init = pretrain(_config(tmp_path, "init", steps=1, val_count=0), progress=False, max_steps=0).model.state_dict()
+    init = pretrain(
+        _config(tmp_path, "init", steps=1, val_count=0), progress=False, max_steps=0
+    ).model.state_dict()
     assert any(not torch.equal(a[k], init[k]) for k in a), "replicas did not train"
     for k in a:
         assert torch.allclose(a[k], b[k], atol=1e-6), k

@@ -131,11 +131,14 @@ class SvbrdfUNet(nn.Module):
         g_dec = [8 * c, 8 * c, 8 * c, 8 * c, 4 * c, 2 * c, c]  # after d8..d2
 
         self.down = nn.ModuleList(
-            [_Down(self.config.in_channels, enc[0])] + [_Down(enc[i - 1], enc[i]) for i in range(1, 8)]
+            [_Down(self.config.in_channels, enc[0])]
+            + [_Down(enc[i - 1], enc[i]) for i in range(1, 8)]
         )
         self.enc_norm = nn.ModuleList([_InstanceNorm(enc[i]) for i in range(1, 7)])  # e2..e7
         self.global_in = _GlobalFC(self.config.in_channels, g_enc[0])
-        self.enc_global = nn.ModuleList([_GlobalFC(g_enc[i - 1] + enc[i], g_enc[i]) for i in range(1, 8)])
+        self.enc_global = nn.ModuleList(
+            [_GlobalFC(g_enc[i - 1] + enc[i], g_enc[i]) for i in range(1, 8)]
+        )
         self.enc_inject = nn.ModuleList([_injection(g_enc[i - 1], enc[i]) for i in range(1, 8)])
 
         skips = enc[::-1]  # e8, e7, ..., e1
@@ -163,9 +166,13 @@ class SvbrdfUNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != self.config.in_channels:
-            raise ValueError(f"SvbrdfUNet expects [B, {self.config.in_channels}, H, W], got {list(x.shape)}")
+            raise ValueError(
+                f"SvbrdfUNet expects [B, {self.config.in_channels}, H, W], got {list(x.shape)}"
+            )
         if x.shape[2] % SIZE_MULTIPLE or x.shape[3] % SIZE_MULTIPLE:
-            raise ValueError(f"input height and width must be multiples of {SIZE_MULTIPLE}, got {list(x.shape[2:])}")
+            raise ValueError(
+                f"input height and width must be multiples of {SIZE_MULTIPLE}, got {list(x.shape[2:])}"
+            )
         g = self.global_in(x.mean((2, 3)))
         feats = [self.down[0](x)]
         for i in range(1, 8):

@@ -71,18 +71,26 @@ def save_weights(
         "sha256": file_sha256(path),
         **(metadata or {}),
     }
-    _atomic_write_bytes(sidecar_path(path), lambda tmp: Path(tmp).write_text(json.dumps(info, indent=2)))
+    _atomic_write_bytes(
+        sidecar_path(path), lambda tmp: Path(tmp).write_text(json.dumps(info, indent=2))
+    )
     return path
 
 
 def read_sidecar(path: str | Path) -> dict:
     side = sidecar_path(Path(path))
     if not side.exists():
-        raise SwatchError("weights sidecar is missing", path=side, fix="keep the .json next to the .safetensors file")
+        raise SwatchError(
+            "weights sidecar is missing",
+            path=side,
+            fix="keep the .json next to the .safetensors file",
+        )
     try:
         return json.loads(side.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise SwatchError(f"weights sidecar is not valid JSON ({e.msg if hasattr(e, 'msg') else e})", path=side) from None
+        raise SwatchError(
+            f"weights sidecar is not valid JSON ({e.msg if hasattr(e, 'msg') else e})", path=side
+        ) from None
 
 
 def load_weights(
@@ -101,12 +109,18 @@ def load_weights(
     """
     path = Path(path)
     if not path.exists():
-        raise SwatchError("weights file not found", path=path, fix="pass --weights with an existing .safetensors file")
+        raise SwatchError(
+            "weights file not found",
+            path=path,
+            fix="pass --weights with an existing .safetensors file",
+        )
     info = read_sidecar(path)
     try:
         config = NetConfig(**info["net"])
     except (KeyError, TypeError) as e:
-        raise SwatchError(f"weights sidecar has no valid 'net' config ({e})", path=sidecar_path(path)) from None
+        raise SwatchError(
+            f"weights sidecar has no valid 'net' config ({e})", path=sidecar_path(path)
+        ) from None
     if expect is not None and config != expect:
         raise SwatchError(
             f"weights are for ngf={config.ngf}, expected ngf={expect.ngf}",
@@ -116,7 +130,11 @@ def load_weights(
     try:
         state = load_file(str(path), device="cpu")
     except (SafetensorError, OSError, ValueError) as e:
-        raise SwatchError(f"weights file is corrupt or truncated ({e})", path=path, fix="re-download or re-train it") from None
+        raise SwatchError(
+            f"weights file is corrupt or truncated ({e})",
+            path=path,
+            fix="re-download or re-train it",
+        ) from None
     model = SvbrdfUNet(config)
     own = model.state_dict()
     missing = sorted(set(own) - set(state))
@@ -129,9 +147,15 @@ def load_weights(
         )
     for k, v in state.items():
         if v.shape != own[k].shape:
-            raise SwatchError(f"tensor {k} has shape {list(v.shape)}, expected {list(own[k].shape)}", path=path)
+            raise SwatchError(
+                f"tensor {k} has shape {list(v.shape)}, expected {list(own[k].shape)}", path=path
+            )
         if not torch.isfinite(v).all():
-            raise SwatchError(f"tensor {k} contains NaN or inf", path=path, fix="re-train or re-download the weights")
+            raise SwatchError(
+                f"tensor {k} contains NaN or inf",
+                path=path,
+                fix="re-train or re-download the weights",
+            )
     model.load_state_dict({k: v.float() for k, v in state.items()})
     return model.to(device).eval(), info
 

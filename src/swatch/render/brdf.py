@@ -25,7 +25,11 @@ def _dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def ggx_distribution(n_dot_h: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
     """GGX / Trowbridge-Reitz normal distribution D(h); ∫ D(h)(n·h) dω_h = 1."""
     a2 = alpha * alpha
-    denom = (n_dot_h * n_dot_h * (a2 - 1) + 1).clamp_min(_DENOM_EPS)
+    # (n·h)²(α²−1)+1 ≥ α² for n·h ≤ 1, so flooring at α² only absorbs rounding (n·h a hair above
+    # 1) and keeps D normalised. The reference floors at 1e-3 instead, which cuts the peak for
+    # r < 0.18 and leaves ∫D(n·h)dω = 0.19 at r = 0.1 (tests/render/test_brdf.py).
+    a2 = torch.as_tensor(a2, dtype=n_dot_h.dtype, device=n_dot_h.device)
+    denom = torch.maximum(n_dot_h * n_dot_h * (a2 - 1) + 1, a2)
     return a2 / (torch.pi * denom * denom)
 
 
@@ -40,7 +44,9 @@ def schlick_fresnel(v_dot_h: torch.Tensor, f0: torch.Tensor) -> torch.Tensor:
     return f0 + (1 - f0) * (m2 * m2 * m)
 
 
-def smith_schlick_visibility(n_dot_l: torch.Tensor, n_dot_v: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
+def smith_schlick_visibility(
+    n_dot_l: torch.Tensor, n_dot_v: torch.Tensor, alpha: torch.Tensor
+) -> torch.Tensor:
     """G / (n·l · n·v) for Smith–Schlick with k = α/2."""
     k = alpha / 2
     g1l = 1 / (n_dot_l * (1 - k) + k).clamp_min(_DENOM_EPS)
@@ -82,7 +88,9 @@ def cook_torrance(
     return f_diff + f_spec, n_dot_l
 
 
-def shade(svbrdf: Svbrdf, wi: torch.Tensor, wo: torch.Tensor, diffuse_boost: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+def shade(
+    svbrdf: Svbrdf, wi: torch.Tensor, wo: torch.Tensor, diffuse_boost: float = 0.0
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Evaluate :func:`cook_torrance` for K light/view pairs of a batched material.
 
     Args:
@@ -93,7 +101,9 @@ def shade(svbrdf: Svbrdf, wi: torch.Tensor, wo: torch.Tensor, diffuse_boost: flo
     Returns:
         ``(f [B, K, 3, H, W], n_dot_l [B, K, 1, H, W])``.
     """
-    diffuse = svbrdf.diffuse if diffuse_boost == 0 else svbrdf.diffuse + diffuse_boost * svbrdf.specular
+    diffuse = (
+        svbrdf.diffuse if diffuse_boost == 0 else svbrdf.diffuse + diffuse_boost * svbrdf.specular
+    )
     return cook_torrance(
         svbrdf.normal.unsqueeze(1),
         diffuse.unsqueeze(1),

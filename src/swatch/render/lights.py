@@ -17,9 +17,13 @@ class PointLight:
 
     def __post_init__(self) -> None:
         if self.position.ndim != 3 or self.position.shape[-1] != 3:
-            raise ValueError(f"PointLight.position must be [B, K, 3], got {list(self.position.shape)}")
+            raise ValueError(
+                f"PointLight.position must be [B, K, 3], got {list(self.position.shape)}"
+            )
         if self.intensity.ndim != 3 or self.intensity.shape[-1] not in (1, 3):
-            raise ValueError(f"PointLight.intensity must be [B, K, 1|3], got {list(self.intensity.shape)}")
+            raise ValueError(
+                f"PointLight.intensity must be [B, K, 1|3], got {list(self.intensity.shape)}"
+            )
 
 
 @dataclass
@@ -31,7 +35,9 @@ class DirectionalLight:
 
     def __post_init__(self) -> None:
         if self.direction.ndim != 3 or self.direction.shape[-1] != 3:
-            raise ValueError(f"DirectionalLight.direction must be [B, K, 3], got {list(self.direction.shape)}")
+            raise ValueError(
+                f"DirectionalLight.direction must be [B, K, 3], got {list(self.direction.shape)}"
+            )
 
 
 def sample_hemisphere(

@@ -169,7 +169,9 @@ def sample_loss_views(
     """Draw the loss configurations: ``n_diffuse`` directional pairs and ``n_specular`` mirror pairs."""
     lights, views, point = [], [], []
     if n_diffuse:
-        lights.append(sample_hemisphere(batch * n_diffuse, generator, 0.9).view(batch, n_diffuse, 3))
+        lights.append(
+            sample_hemisphere(batch * n_diffuse, generator, 0.9).view(batch, n_diffuse, 3)
+        )
         views.append(sample_hemisphere(batch * n_diffuse, generator, 0.9).view(batch, n_diffuse, 3))
         point.append(torch.zeros(batch, n_diffuse, 1))
     if n_specular:

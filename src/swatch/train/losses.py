@@ -101,14 +101,19 @@ def make_loss(compile_loss: bool = False):
     compiled = torch.compile(svbrdf_loss, dynamic=False)
     state = {"ok": True}
 
-    def loss(pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True, ssim_views: int = 9) -> LossTerms:
+    def loss(
+        pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True, ssim_views: int = 9
+    ) -> LossTerms:
         if state["ok"]:
             try:
                 return compiled(pred, target, views, use_ssim, ssim_views)
             except Exception as e:  # inductor needs a working C++ toolchain; never fail a run on it
                 import warnings
 
-                warnings.warn(f"torch.compile of the loss failed ({type(e).__name__}); using eager", stacklevel=2)
+                warnings.warn(
+                    f"torch.compile of the loss failed ({type(e).__name__}); using eager",
+                    stacklevel=2,
+                )
                 state["ok"] = False
         return svbrdf_loss(pred, target, views, use_ssim, ssim_views)
 

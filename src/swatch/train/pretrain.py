@@ -71,11 +71,15 @@ class PretrainConfig:
         try:
             data = yaml.safe_load(path.read_text()) or {}
         except yaml.YAMLError as e:
-            raise SwatchError(f"config is not valid YAML ({str(e).splitlines()[0]})", path=path) from None
+            raise SwatchError(
+                f"config is not valid YAML ({str(e).splitlines()[0]})", path=path
+            ) from None
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise SwatchError(f"unknown config keys {unknown}", path=path, fix=f"valid keys: {sorted(known)}")
+            raise SwatchError(
+                f"unknown config keys {unknown}", path=path, fix=f"valid keys: {sorted(known)}"
+            )
         cfg = cls(**data)
         cfg.check(path)
         return cfg
@@ -144,7 +148,10 @@ class MaterialStream:
                 src = self.real[int(torch.randint(len(self.real), (), generator=g))]
                 items.append(random_transform(src, cfg.crop_size, g, scale_range=(1.0, 2.0)))
                 continue
-            seeds = [training_seed(cfg, step, self.rank, 2 * i), training_seed(cfg, step, self.rank, 2 * i + 1)]
+            seeds = [
+                training_seed(cfg, step, self.rank, 2 * i),
+                training_seed(cfg, step, self.rank, 2 * i + 1),
+            ]
             a = _procedural(seeds[:1], cfg.crop_size)
             if float(torch.rand((), generator=g)) < cfg.mix_probability:
                 alpha = float(torch.rand((), generator=g)) * 0.8 + 0.1
@@ -156,7 +163,9 @@ class MaterialStream:
         return out
 
 
-def render_scene(scene: str, svbrdf: Svbrdf, generator: torch.Generator, jitter: bool = True) -> torch.Tensor:
+def render_scene(
+    scene: str, svbrdf: Svbrdf, generator: torch.Generator, jitter: bool = True
+) -> torch.Tensor:
     """The network input for a scene: log-encoded synthetic photo in [−1, 1]."""
     render = render_input if scene == "ambient" else render_flash_input
     return log_encode(render(svbrdf, generator, jitter=jitter))
@@ -166,12 +175,16 @@ def validation_set(cfg: PretrainConfig) -> tuple[Svbrdf, torch.Tensor]:
     """Fixed validation materials (seeds ≥ VALIDATION_SEED_BASE) and their inputs."""
     mats = _procedural([VALIDATION_SEED_BASE + i for i in range(cfg.val_count)], cfg.crop_size)
     g = torch.Generator().manual_seed(VALIDATION_SEED_BASE)
-    inputs = torch.cat([render_scene(cfg.scene, mats.index(i), g, jitter=False) for i in range(mats.batch)])
+    inputs = torch.cat(
+        [render_scene(cfg.scene, mats.index(i), g, jitter=False) for i in range(mats.batch)]
+    )
     return mats, inputs
 
 
 @torch.no_grad()
-def evaluate_prior(model: SvbrdfUNet, mats: Svbrdf, inputs: torch.Tensor, seed: int = 1) -> dict[str, float]:
+def evaluate_prior(
+    model: SvbrdfUNet, mats: Svbrdf, inputs: torch.Tensor, seed: int = 1
+) -> dict[str, float]:
     """Validation loss and per-map RMSE (in [0, 1] encodings, normals as (n+1)/2)."""
     was_training = model.training
     model.eval()
@@ -196,7 +209,9 @@ def _checkpoint_paths(run: Path) -> tuple[Path, Path]:
     return run / "checkpoint.safetensors", run / "checkpoint.json"
 
 
-def save_checkpoint(run: Path, model: SvbrdfUNet, opt: torch.optim.Optimizer, step: int, extra: dict) -> None:
+def save_checkpoint(
+    run: Path, model: SvbrdfUNet, opt: torch.optim.Optimizer, step: int, extra: dict
+) -> None:
     """Model + Adam moments + RNG state in safetensors, scalars in JSON; both written atomically.
 
     The JSON is written last and names the step, so a crash between the two writes leaves the
@@ -223,7 +238,9 @@ def save_checkpoint(run: Path, model: SvbrdfUNet, opt: torch.optim.Optimizer, st
 def load_checkpoint(run: Path, model: SvbrdfUNet, opt: torch.optim.Optimizer) -> dict:
     st_path, js_path = _checkpoint_paths(run)
     if not st_path.exists() or not js_path.exists():
-        raise SwatchError("no checkpoint to resume from", path=run, fix="run without --resume to start fresh")
+        raise SwatchError(
+            "no checkpoint to resume from", path=run, fix="run without --resume to start fresh"
+        )
     info = json.loads(js_path.read_text())
     tensors = load_file(str(st_path))
     if int(tensors["meta/step"][0]) != info["step"]:
@@ -243,6 +260,30 @@ def load_checkpoint(run: Path, model: SvbrdfUNet, opt: torch.optim.Optimizer) ->
             opt.state[p] = st
     torch.set_rng_state(tensors["rng/torch"])
     return info
+
+
+def weights_from_checkpoint(
+    run: str | Path, out: str | Path, half: bool = False, metadata: dict | None = None
+) -> Path:
+    """Write the network of a run's latest checkpoint as a weights file (e.g. to ship it)."""
+    run = Path(run)
+    cfg = PretrainConfig.from_yaml(run / "config.yaml")
+    st_path, js_path = _checkpoint_paths(run)
+    if not st_path.exists():
+        raise SwatchError("run has no checkpoint yet", path=run)
+    info = json.loads(js_path.read_text())
+    tensors = load_file(str(st_path))
+    model = SvbrdfUNet(cfg.net)
+    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model/")})
+    meta = {
+        "scene": cfg.scene,
+        "preset": cfg.preset,
+        "steps": info["step"],
+        "loss_ema": info.get("loss_ema"),
+        "pretrain_config": asdict(cfg),
+        **(metadata or {}),
+    }
+    return save_weights(model, out, metadata=meta, half=half)
 
 
 # ---------------------------------------------------------------------- schedule
@@ -271,7 +312,11 @@ def plot_curves(run: Path) -> None:
         if p.exists():
             rows = list(csv.DictReader(p.open()))
             if rows:
-                axis.plot([int(r["step"]) for r in rows], [float(r[col]) for r in rows], label=f"{name[:-4]} {col}")
+                axis.plot(
+                    [int(r["step"]) for r in rows],
+                    [float(r[col]) for r in rows],
+                    label=f"{name[:-4]} {col}",
+                )
     p = run / "val.csv"
     if p.exists():
         rows = list(csv.DictReader(p.open()))
@@ -344,7 +389,11 @@ def pretrain(
     run = Path(cfg.output_dir)
     if rank == 0:
         if run.exists() and not resume and (run / "checkpoint.json").exists():
-            raise SwatchError("run folder already has a checkpoint", path=run, fix="pass --resume or choose another output_dir")
+            raise SwatchError(
+                "run folder already has a checkpoint",
+                path=run,
+                fix="pass --resume or choose another output_dir",
+            )
         run.mkdir(parents=True, exist_ok=True)
         (run / "config.yaml").write_text(cfg.to_yaml())
     torch.manual_seed(cfg.seed * 7919 + rank)
@@ -376,7 +425,13 @@ def pretrain(
 
     bar = None
     if progress and rank == 0:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeRemainingColumn,
+        )
 
         bar = Progress(
             TextColumn("pretrain {task.fields[scene]}"),
@@ -386,7 +441,9 @@ def pretrain(
             TextColumn("{task.fields[rate]:.2f} step/s"),
             TimeRemainingColumn(),
         )
-        task = bar.add_task("train", total=cfg.steps, completed=start, scene=cfg.scene, loss=float("nan"), rate=0.0)
+        task = bar.add_task(
+            "train", total=cfg.steps, completed=start, scene=cfg.scene, loss=float("nan"), rate=0.0
+        )
         bar.start()
     t0 = time.time()
     step = start
@@ -411,8 +468,16 @@ def pretrain(
                 if bar is not None:
                     bar.update(task, completed=done, loss=ema, rate=rate)
                 if done % cfg.log_every == 0:
-                    row = {"step": done, "loss": value, "loss_ema": ema, "lr": opt.param_groups[0]["lr"], "steps_per_s": rate}
-                    row.update({f"term_{k}": v for k, v in terms.as_floats().items() if k != "total"})
+                    row = {
+                        "step": done,
+                        "loss": value,
+                        "loss_ema": ema,
+                        "lr": opt.param_groups[0]["lr"],
+                        "steps_per_s": rate,
+                    }
+                    row.update(
+                        {f"term_{k}": v for k, v in terms.as_floats().items() if k != "total"}
+                    )
                     _append_csv(run / "train.csv", row)
                     if bar is None:
                         print(f"step {done} loss_ema {ema:.4f} {rate:.2f} step/s", flush=True)

@@ -1,0 +1,1 @@
+"""Evaluation: baselines, metrics and the paper's Table 1 protocol."""

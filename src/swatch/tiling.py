@@ -1,0 +1,234 @@
+"""Tiled inference over photos of any size at constant memory (paper §3.5, DESIGN §6).
+
+The photo is reflect-padded so every pixel lies well inside some tile, cut into ``tile``-pixel
+tiles at stride ``tile − overlap``, each tile goes through the network, and the predictions are
+blended with Gaussian weights w(u, v) = g(u)·g(v) (σ = 0.2·tile) in **linear** space. Normals are
+renormalised after blending. Only the accumulators of the output size are kept (memory-mapped
+above ``memmap_pixels``), so memory does not grow with the photo beyond the output arrays.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from swatch.errors import SwatchError
+from swatch.maps import Svbrdf
+
+# 10 output channels: normal (3), diffuse (3), roughness (1), specular (3).
+_CHANNELS = 10
+# Above this many output pixels the accumulators live in a memory-mapped temp file (≈ 176 MB).
+MEMMAP_PIXELS = 4096 * 4096
+NETWORK_MULTIPLE = 256
+
+
+@dataclass(frozen=True)
+class TileGrid:
+    """Where tiles go: ``pad`` pixels of reflection on the top/left, ``ny × nx`` tiles at ``stride``."""
+
+    height: int
+    width: int
+    tile: int
+    stride: int
+    pad_top: int
+    pad_left: int
+    padded_height: int
+    padded_width: int
+
+    @property
+    def ny(self) -> int:
+        return (self.padded_height - self.tile) // self.stride + 1
+
+    @property
+    def nx(self) -> int:
+        return (self.padded_width - self.tile) // self.stride + 1
+
+    @property
+    def count(self) -> int:
+        return self.ny * self.nx
+
+    def origins(self) -> Iterator[tuple[int, int]]:
+        """Top-left corners in padded coordinates, row by row."""
+        for iy in range(self.ny):
+            for ix in range(self.nx):
+                yield iy * self.stride, ix * self.stride
+
+
+def check_tiling(tile: int, overlap: int) -> None:
+    if tile <= 0 or tile % NETWORK_MULTIPLE:
+        raise SwatchError(
+            f"--tile must be a positive multiple of {NETWORK_MULTIPLE} (the network halves the size 8 times), got {tile}",
+            fix="use --tile 256, 512 or 768",
+        )
+    if overlap < 0 or overlap >= tile:
+        raise SwatchError(
+            f"--overlap must be in [0, tile), got {overlap}",
+            fix="use --overlap 256 with --tile 512",
+        )
+
+
+def plan_grid(height: int, width: int, tile: int = 512, overlap: int = 256) -> TileGrid:
+    """Pad by half an overlap on every side (so image borders are not tile borders), then up to
+    the grid."""
+    check_tiling(tile, overlap)
+    stride = tile - overlap
+    margin = overlap // 2
+
+    def axis(n: int) -> tuple[int, int]:
+        need = max(n + 2 * margin, tile)
+        k = math.ceil((need - tile) / stride)
+        total = tile + k * stride
+        return (total - n) // 2, total
+
+    pt, ph = axis(height)
+    pl, pw = axis(width)
+    return TileGrid(height, width, tile, stride, pt, pl, ph, pw)
+
+
+def pad_image(image: torch.Tensor, grid: TileGrid) -> torch.Tensor:
+    """Reflect-pad ``[B, C, H, W]`` to the grid (repeating the reflection for tiny images)."""
+    top, left = grid.pad_top, grid.pad_left
+    bottom = grid.padded_height - grid.height - top
+    right = grid.padded_width - grid.width - left
+    x = image
+    while top or bottom or left or right:
+        h, w = x.shape[-2:]
+        if h == 1 or w == 1:  # reflection needs two pixels
+            return F.pad(x, (left, right, top, bottom), mode="replicate")
+        step = [min(v, n - 1) for v, n in ((left, w), (right, w), (top, h), (bottom, h))]
+        x = F.pad(x, tuple(step), mode="reflect")
+        left, right, top, bottom = (
+            v - s for v, s in zip((left, right, top, bottom), step, strict=True)
+        )
+    return x
+
+
+def gaussian_window(tile: int, sigma: float = 0.2, dtype=torch.float32) -> torch.Tensor:
+    """``[tile, tile]`` weights, 1 at the centre, ≈ 0.044 at an edge for σ = 0.2 (notes §6)."""
+    u = torch.linspace(0, 1, tile, dtype=torch.float64)
+    g = torch.exp(-0.5 * ((u - 0.5) / sigma) ** 2)
+    return (g[:, None] * g[None, :]).to(dtype)
+
+
+def _accumulators(height: int, width: int, memmap_pixels: int, tmpdir: Path | None):
+    shape = (_CHANNELS + 1, height, width)
+    if height * width <= memmap_pixels:
+        return np.zeros(shape, dtype=np.float32), None
+    # Kept open for the lifetime of the maps (the memmap reads from it); closed by GC.
+    handle = tempfile.NamedTemporaryFile(dir=tmpdir, prefix="swatch-tiles-", suffix=".f32")  # noqa: SIM115
+    return np.memmap(handle, dtype=np.float32, mode="w+", shape=shape), handle
+
+
+def _svbrdf_channels(s: Svbrdf) -> torch.Tensor:
+    return torch.cat([s.normal, s.diffuse, s.roughness, s.specular], 1)
+
+
+@torch.no_grad()
+def predict_tiled(
+    predict: Callable[[torch.Tensor], Svbrdf],
+    encoded: torch.Tensor,
+    tile: int = 512,
+    overlap: int = 256,
+    batch_size: int = 1,
+    sigma: float = 0.2,
+    on_tile: Callable[[int, int], None] | None = None,
+    memmap_pixels: int = MEMMAP_PIXELS,
+    tmpdir: Path | None = None,
+) -> Svbrdf:
+    """Run ``predict`` tile by tile over a network-encoded photo and blend the maps.
+
+    Args:
+        predict: maps a ``[N, 3, tile, tile]`` batch to an :class:`Svbrdf` (e.g.
+            ``model.predict`` with the model in eval mode).
+        encoded: ``[1, 3, H, W]`` photo, already log-encoded to [−1, 1].
+        batch_size: tiles per forward pass (results do not depend on it).
+        on_tile: progress callback ``(done, total)``.
+
+    Returns:
+        The blended ``[1, C, H, W]`` SVBRDF (normals unit length).
+    """
+    if encoded.ndim != 4 or encoded.shape[:2] != (1, 3):
+        raise ValueError(f"predict_tiled expects [1, 3, H, W], got {list(encoded.shape)}")
+    if batch_size < 1:
+        raise SwatchError(f"tile batch size must be ≥ 1, got {batch_size}")
+    height, width = encoded.shape[-2:]
+    grid = plan_grid(height, width, tile, overlap)
+    padded = pad_image(encoded, grid)
+    window = gaussian_window(tile, sigma).numpy()
+    acc, handle = _accumulators(height, width, memmap_pixels, tmpdir)
+    origins = list(grid.origins())
+    done = 0
+    for start in range(0, len(origins), batch_size):
+        chunk = origins[start : start + batch_size]
+        batch = torch.cat([padded[:, :, y : y + tile, x : x + tile] for y, x in chunk])
+        maps = _svbrdf_channels(predict(batch)).float().cpu().numpy()
+        for (y, x), m in zip(chunk, maps, strict=True):
+            # Intersect the tile with the unpadded image.
+            y0, x0 = max(y, grid.pad_top), max(x, grid.pad_left)
+            y1 = min(y + tile, grid.pad_top + height)
+            x1 = min(x + tile, grid.pad_left + width)
+            if y0 >= y1 or x0 >= x1:
+                continue
+            ty, tx = slice(y0 - y, y1 - y), slice(x0 - x, x1 - x)
+            oy, ox = (
+                slice(y0 - grid.pad_top, y1 - grid.pad_top),
+                slice(x0 - grid.pad_left, x1 - grid.pad_left),
+            )
+            w = window[ty, tx]
+            acc[:_CHANNELS, oy, ox] += m[:, ty, tx] * w
+            acc[_CHANNELS, oy, ox] += w
+        done += len(chunk)
+        if on_tile is not None:
+            on_tile(done, len(origins))
+    # Normalise in place, row band by row band, to keep peak memory at the accumulator size.
+    band = max(1, (1 << 22) // max(1, width))
+    for y in range(0, height, band):
+        acc[:_CHANNELS, y : y + band] /= np.maximum(
+            acc[_CHANNELS : _CHANNELS + 1, y : y + band], 1e-12
+        )
+        n = acc[0:3, y : y + band]
+        n /= np.maximum(np.sqrt((n * n).sum(0, keepdims=True)), 1e-12)
+        np.clip(acc[3:_CHANNELS, y : y + band], 0, 1, out=acc[3:_CHANNELS, y : y + band])
+    t = (
+        torch.from_numpy(acc[:_CHANNELS])
+        if handle is None
+        else torch.from_numpy(np.asarray(acc[:_CHANNELS]))
+    )
+    t = t.unsqueeze(0)
+    out = Svbrdf(t[:, 0:3], t[:, 3:6], t[:, 6:7], t[:, 7:10])
+    if handle is not None:
+        out._tile_buffer = handle  # keep the temp file alive as long as the maps
+    return out
+
+
+def seam_ratio(image: torch.Tensor, tile: int = 512, overlap: int = 256) -> float:
+    """Gradient energy on tile borders over that of the interior (goal ≤ 1.1; issue 4).
+
+    Borders are the columns/rows where the stride grid puts a tile edge, in image coordinates.
+    """
+    if image.ndim == 3:
+        image = image.unsqueeze(0)
+    height, width = image.shape[-2:]
+    grid = plan_grid(height, width, tile, overlap)
+    gx = (image[..., :, 1:] - image[..., :, :-1]).pow(2).sum(1)[0]  # [H, W-1]
+    gy = (image[..., 1:, :] - image[..., :-1, :]).pow(2).sum(1)[0]  # [H-1, W]
+    cols = {i * grid.stride + off - grid.pad_left for i in range(grid.nx) for off in (0, tile)}
+    rows = {i * grid.stride + off - grid.pad_top for i in range(grid.ny) for off in (0, tile)}
+    cols = sorted(c - 1 for c in cols if 1 <= c < width)
+    rows = sorted(r - 1 for r in rows if 1 <= r < height)
+    border = []
+    if cols:
+        border.append(gx[:, cols].flatten())
+    if rows:
+        border.append(gy[rows, :].flatten())
+    if not border:
+        return 1.0
+    interior = torch.cat([gx.flatten(), gy.flatten()]).mean()
+    return float(torch.cat(border).mean() / interior.clamp_min(1e-12))

@@ -1,0 +1,137 @@
+"""Guided fine-tuning on the user's exemplars (paper §3.3–3.4).
+
+Each step draws a training SVBRDF from the exemplars (:func:`swatch.augment.exemplar_sample`:
+random pair, scale, crop, rotation/flip, Perlin-mask composition), renders it under the ambient
+input scene, and takes one Adam step on the pre-training loss. Everything random comes from one
+``torch.Generator`` seeded by ``seed`` and the global RNG (dropout) is forked and seeded too, so
+the same seed gives bit-identical weights.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import torch
+
+from swatch.augment import exemplar_sample
+from swatch.errors import SwatchError
+from swatch.images import log_encode
+from swatch.maps import Svbrdf
+from swatch.net.unet import SvbrdfUNet
+from swatch.render.scenes import render_input, sample_loss_views
+from swatch.train.losses import make_loss
+
+
+@dataclass
+class FinetuneConfig:
+    """Fine-tuning hyper-parameters (saved in material.json with every result)."""
+
+    iterations: int = 400
+    crop_size: int = 256
+    lr: float = 1e-4
+    beta1: float = 0.5
+    augment: bool = True
+    scale_range: tuple[float, float] = (0.5, 2.0)
+    exemplar_scale: float = 1.0  # known photo/exemplar pixel-scale ratio; centres scale_range
+    rotate: bool = True
+    single_probability: float = 0.1
+    n_diffuse: int = 3
+    n_specular: int = 6
+    ssim_views: int = 3
+    compile_loss: bool = True
+    seed: int = 0
+
+    def check(self) -> None:
+        if self.iterations < 0:
+            raise SwatchError(f"--iterations must be ≥ 0, got {self.iterations}")
+        if self.crop_size % 256 or self.crop_size <= 0:
+            raise SwatchError(
+                f"fine-tune crop size must be a multiple of 256, got {self.crop_size}"
+            )
+        if self.exemplar_scale <= 0:
+            raise SwatchError(f"--exemplar-scale must be positive, got {self.exemplar_scale}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class FinetuneHistory:
+    losses: list[float] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def prepare_exemplars(exemplars: list[Svbrdf], crop_size: int) -> list[Svbrdf]:
+    """Validate and make every exemplar at least ``crop_size`` on its short side."""
+    if not exemplars:
+        raise SwatchError("at least one exemplar is needed", fix="pass -e EXEMPLAR_DIR")
+    out = []
+    for i, e in enumerate(exemplars):
+        e = e.validate(source=f"exemplar {i + 1}")
+        short = min(e.height, e.width)
+        if short < crop_size:
+            f = crop_size / short
+            e = e.resize(max(crop_size, round(e.height * f)), max(crop_size, round(e.width * f)))
+        out.append(e.index(0) if e.batch > 1 else e)
+    return out
+
+
+def finetune(
+    model: SvbrdfUNet,
+    exemplars: list[Svbrdf],
+    cfg: FinetuneConfig,
+    on_step: Callable[[int, float], None] | None = None,
+    checkpoints: tuple[int, ...] = (),
+    on_checkpoint: Callable[[int, SvbrdfUNet], None] | None = None,
+) -> FinetuneHistory:
+    """Fine-tune ``model`` in place; returns the loss of every step.
+
+    Args:
+        on_step: progress callback ``(step, loss)``.
+        checkpoints: steps after which ``on_checkpoint(step, model)`` is called (convergence
+            curves; the model is in eval mode during the call).
+    """
+    cfg.check()
+    exemplars = prepare_exemplars(exemplars, cfg.crop_size)
+    lo, hi = cfg.scale_range
+    scale_range = (lo * cfg.exemplar_scale, hi * cfg.exemplar_scale)
+    history = FinetuneHistory()
+    if cfg.iterations == 0:
+        return history
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, 0.999))
+    loss_fn = make_loss(cfg.compile_loss)
+    g = torch.Generator().manual_seed(cfg.seed)
+    t0 = time.perf_counter()
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        model.train()
+        for step in range(1, cfg.iterations + 1):
+            target = exemplar_sample(
+                exemplars,
+                cfg.crop_size,
+                g,
+                cfg.augment,
+                scale_range,
+                cfg.rotate,
+                cfg.single_probability,
+            )
+            inputs = log_encode(render_input(target, g))
+            pred = Svbrdf.from_network(model(inputs))
+            views = sample_loss_views(1, g, cfg.n_diffuse, cfg.n_specular)
+            terms = loss_fn(pred, target, views, True, cfg.ssim_views)
+            opt.zero_grad(set_to_none=True)
+            terms.total.backward()
+            opt.step()
+            value = float(terms.total.detach())
+            history.losses.append(value)
+            if on_step is not None:
+                on_step(step, value)
+            if step in checkpoints and on_checkpoint is not None:
+                model.eval()
+                on_checkpoint(step, model)
+                model.train()
+    model.eval()
+    history.seconds = time.perf_counter() - t0
+    return history

@@ -1,0 +1,278 @@
+"""Shared fixtures: the real test materials in ``../shared/data`` and synthetic material folders."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+SHARED_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+
+
+@pytest.fixture
+def single_thread():
+    """Run a test on one torch thread (restored afterwards).
+
+    The I/O tests do many small tensor operations; on a busy 2-core machine extra intra-op
+    threads only add contention (a strip loads 20x slower with 2 threads than with 1 there).
+    """
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """``../shared/data`` next to the repository, or skip the test when it is absent."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"shared test data not found at {SHARED_DATA}")
+    return SHARED_DATA.resolve()
+
+
+# Which file (and channel) must become which map, for every PBR folder in ../shared/data.
+# Written by hand from MANIFEST.md, not from the loader's output.
+EXPECTED_MAPS: dict[str, dict[str, tuple[str | None, str | None]]] = {
+    "ambientcg_via_renderer_rs/Bricks102_1K-JPG": {
+        "basecolor": ("Bricks102_1K-JPG_Color.jpg", "RGB"),
+        "normal": ("Bricks102_1K-JPG_NormalGL.jpg", "RGB"),
+        "roughness": ("Bricks102_1K-JPG_Roughness.jpg", "gray"),
+        "metallic": (None, None),
+    },
+    "ambientcg_via_renderer_rs/Ground054_1K-JPG": {
+        "basecolor": ("Ground054_1K-JPG_Color.jpg", "RGB"),
+        "normal": ("Ground054_1K-JPG_NormalGL.jpg", "RGB"),
+        "roughness": ("Ground054_1K-JPG_Roughness.jpg", "gray"),
+        "metallic": (None, None),
+    },
+    "ambientcg_via_renderer_rs/Metal049A_1K-JPG": {
+        "basecolor": ("Metal049A_1K-JPG_Color.jpg", "RGB"),
+        "normal": ("Metal049A_1K-JPG_NormalGL.jpg", "RGB"),
+        "roughness": ("Metal049A_1K-JPG_Roughness.jpg", "gray"),
+        "metallic": ("Metal049A_1K-JPG_Metalness.jpg", "gray"),
+    },
+    "ambientcg_via_simonwadsack/bark": {
+        "basecolor": ("albedo.jpg", "RGB"),
+        "normal": ("normal.jpg", "RGB"),
+        "roughness": ("roughness.jpg", "gray"),
+        "metallic": (None, None),
+    },
+    "ambientcg_via_simonwadsack/facade": {
+        "basecolor": ("albedo.jpg", "RGB"),
+        "normal": ("normal.jpg", "RGB"),
+        "roughness": ("roughness.jpg", "gray"),
+        "metallic": ("metallic.jpg", "gray"),
+    },
+    "ambientcg_via_simonwadsack/metal": {
+        "basecolor": ("albedo.jpg", "RGB"),
+        "normal": ("normal.jpg", "RGB"),
+        "roughness": ("roughness.jpg", "gray"),
+        "metallic": ("metallic.jpg", "gray"),
+    },
+    "ambientcg_via_simonwadsack/mossyrock": {
+        "basecolor": ("albedo.jpg", "RGB"),
+        "normal": ("normal.jpg", "RGB"),
+        "roughness": ("roughness.jpg", "gray"),
+        "metallic": (None, None),
+    },
+    "ambientcg_via_simonwadsack/onyx": {
+        "basecolor": ("albedo.jpg", "RGB"),
+        "normal": ("normal.jpg", "RGB"),
+        "roughness": ("roughness.jpg", "gray"),
+        "metallic": (None, None),
+    },
+    "polyhaven_via_edward_h26_personalwebsite/cliff_side": {
+        "basecolor": ("cliff_side_diff_2k.jpg", "RGB"),
+        "normal": ("cliff_side_nor_gl_2k.jpg", "RGB"),
+        "roughness": ("cliff_side_arm_2k.jpg", "G"),
+        "metallic": ("cliff_side_arm_2k.jpg", "B"),
+    },
+    "polyhaven_via_liminal/interior_concrete_wall_001": {
+        "basecolor": ("interior_concrete_wall_001_diff_1k.jpg", "RGB"),
+        "normal": ("interior_concrete_wall_001_nor_gl_1k.jpg", "RGB"),
+        "roughness": ("interior_concrete_wall_001_rough_1k.jpg", "mean of RGB (gray)"),
+        "metallic": (None, None),
+    },
+    "polyhaven_via_robotlocomotion_models/rosewood_veneer1": {
+        "basecolor": ("rosewood_veneer1_diff_1k.jpg", "RGB"),
+        "normal": ("rosewood_veneer1_nor_gl_1k.png", "RGB"),
+        "roughness": ("rosewood_veneer1_rough_1k.png", "G"),
+        "metallic": (None, None),
+    },
+    "polyhaven_via_wirehouse/metal_plate_02": {
+        "basecolor": ("metal_plate_02_diff_1k.jpg", "RGB"),
+        "normal": ("metal_plate_02_nor_gl_1k.jpg", "RGB"),
+        "roughness": ("metal_plate_02_rough_1k.jpg", "gray"),
+        "metallic": (None, None),
+    },
+    "polyhaven_via_wirehouse/rusty_metal_05": {
+        "basecolor": ("rusty_metal_05_diff_1k.jpg", "RGB"),
+        "normal": ("rusty_metal_05_nor_gl_1k.jpg", "RGB"),
+        "roughness": ("rusty_metal_05_rough_1k.jpg", "gray"),
+        "metallic": (None, None),
+    },
+}
+STRIP = "deschaintre2020_guided_finetuning/crane1/crane1_example.png"
+
+
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    """Tests that take ``expected_folder`` run once per entry of :data:`EXPECTED_MAPS`."""
+    if "expected_folder" in metafunc.fixturenames:
+        metafunc.parametrize("expected_folder", sorted(EXPECTED_MAPS))
+
+
+@pytest.fixture(scope="session")
+def expected_maps() -> dict[str, dict[str, tuple[str | None, str | None]]]:
+    """Folder (relative to shared data) → map → (expected file name, expected channels)."""
+    return EXPECTED_MAPS
+
+
+@pytest.fixture(scope="session")
+def shared_material_folders(shared_data: Path) -> list[str]:
+    """Every folder in the shared data with PBR maps (ambientCG / Poly Haven sources), relative."""
+    out = []
+    for pattern in ("ambientcg_via_*/*", "polyhaven_via_*/*"):
+        out.extend(
+            str(p.relative_to(shared_data)) for p in sorted(shared_data.glob(pattern)) if p.is_dir()
+        )
+    return out
+
+
+@pytest.fixture(scope="session")
+def crane_strip(shared_data: Path) -> Path:
+    """The Deschaintre 2020 exemplar strip ``crane1_example.png`` (2 rows of 4 tiles), or skip."""
+    path = shared_data / STRIP
+    if not path.is_file():
+        pytest.skip(f"{STRIP} not in the shared data")
+    return path
+
+
+# ---------------------------------------------------------------------- synthetic folders
+@dataclass
+class SyntheticMaterial:
+    """A material folder written by :func:`tmp_material` and the 8-bit arrays in its files."""
+
+    path: Path
+    arrays: dict[str, np.ndarray]  # role -> uint8 H x W x C as written
+    files: dict[str, str]  # role -> file name
+
+
+_LAYOUT_NAMES = {
+    "ambientcg": {
+        "color": "{n}_1K-PNG_Color{e}",
+        "normal": "{n}_1K-PNG_NormalGL{e}",
+        "roughness": "{n}_1K-PNG_Roughness{e}",
+        "metallic": "{n}_1K-PNG_Metalness{e}",
+        "ao": "{n}_1K-PNG_AmbientOcclusion{e}",
+        "preview": "{n}{e}",
+    },
+    "polyhaven": {
+        "color": "{n}_diff_1k{e}",
+        "normal": "{n}_nor_gl_1k{e}",
+        "arm": "{n}_arm_1k{e}",
+        "disp": "{n}_disp_1k{e}",
+    },
+    "generic": {
+        "color": "albedo{e}",
+        "normal": "normal{e}",
+        "roughness": "roughness{e}",
+        "metallic": "metallic{e}",
+    },
+    "gltf": {
+        "color": "{n}_baseColor{e}",
+        "normal": "{n}_normal{e}",
+        "metal_rough": "{n}_metallicRoughness{e}",
+    },
+    "swatch": {
+        "diffuse": "diffuse{e}",
+        "specular": "specular{e}",
+        "normal": "normal{e}",
+        "roughness": "roughness{e}",
+    },
+}
+
+
+def _synthetic_arrays(h: int, w: int, seed: int) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    # A smooth height field gives a plausible, tilted-but-outward normal map.
+    height = 0.15 * np.sin(2 * np.pi * x / max(w, 2)) * np.cos(2 * np.pi * y / max(h, 2))
+    gy, gx = np.gradient(height)
+    n = np.stack([-gx * 8, gy * 8, np.ones_like(gx)], -1)  # OpenGL: +y up, rows grow downwards
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    color = np.clip(0.2 + 0.6 * rng.random((h, w, 3)), 0, 1)
+    rough = np.clip(0.2 + 0.6 * x / max(w - 1, 1), 0, 1)[..., None]
+    metal = (x > w / 2).astype(np.float64)[..., None]
+    ao = np.full((h, w, 1), 0.9)
+
+    def u8(a: np.ndarray) -> np.ndarray:
+        return np.round(np.clip(a, 0, 1) * 255).astype(np.uint8)
+
+    return {
+        "color": u8(color),
+        "diffuse": u8(color * 0.8),
+        "specular": u8(np.full((h, w, 3), 0.25)),
+        "normal": u8((n + 1) / 2),
+        "roughness": u8(rough),
+        "metallic": u8(metal),
+        "ao": u8(ao),
+        "preview": u8(rng.random((h, w, 3))),
+        "disp": u8(np.clip(height + 0.5, 0, 1)[..., None]),
+        "arm": np.concatenate([u8(ao), u8(rough), u8(metal)], -1),
+        "metal_rough": np.concatenate([u8(np.ones_like(ao)), u8(rough), u8(metal)], -1),
+    }
+
+
+@pytest.fixture
+def tmp_material(tmp_path: Path) -> Callable[..., SyntheticMaterial]:
+    """Factory: ``tmp_material(layout, size=(w, h), ext=".png", name="Test", omit=(), seed=0)``.
+
+    Writes a small synthetic material folder in one of the layouts ``ambientcg``, ``polyhaven``,
+    ``generic``, ``gltf`` or ``swatch`` with Pillow (independent of the code under test) and
+    returns the folder, the arrays written and the file names.
+    """
+    counter = {"n": 0}
+
+    def make(
+        layout: str,
+        size: tuple[int, int] = (32, 24),
+        ext: str = ".png",
+        name: str = "Test",
+        omit: tuple[str, ...] = (),
+        seed: int = 0,
+    ) -> SyntheticMaterial:
+        counter["n"] += 1
+        folder = tmp_path / f"{layout}_{counter['n']}"
+        folder.mkdir()
+        w, h = size
+        arrays = _synthetic_arrays(h, w, seed)
+        written: dict[str, np.ndarray] = {}
+        files: dict[str, str] = {}
+        for role, pattern in _LAYOUT_NAMES[layout].items():
+            if role in omit:
+                continue
+            fname = pattern.format(n=name, e=ext)
+            a = arrays[role]
+            Image.fromarray(a[..., 0] if a.shape[2] == 1 else a).save(folder / fname, quality=100)
+            written[role] = a
+            files[role] = fname
+        if layout == "swatch":
+            (folder / "material.json").write_text(
+                json.dumps(
+                    {
+                        "format": "swatch-material",
+                        "format_version": 1,
+                        "normal_convention": "opengl",
+                    }
+                )
+            )
+        (folder / "README.txt").write_text("not an image\n")
+        return SyntheticMaterial(folder, written, files)
+
+    return make

@@ -1,0 +1,460 @@
+"""Tests for photo/image file I/O in swatch.images (reading, orientation, guards, writing)."""
+
+from __future__ import annotations
+
+import errno
+import logging
+import os
+import struct
+import sys
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tifffile
+import torch
+from PIL import Image, ImageOps
+
+import swatch.images as images
+from swatch.errors import SwatchError
+from swatch.images import (
+    MAX_SIDE,
+    apply_orientation,
+    encode_png16,
+    linear_to_srgb,
+    load_photo,
+    read_image,
+    read_image_with_info,
+    save_image,
+    srgb_to_linear,
+)
+
+ROSEWOOD_NORMAL = (
+    "polyhaven_via_robotlocomotion_models/rosewood_veneer1/rosewood_veneer1_nor_gl_1k.png"
+)
+
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+
+
+def _rgb8(h: int = 12, w: int = 17, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, (h, w, 3), dtype=np.uint8)
+
+
+def _u16(h: int, w: int, c: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 65536, (h, w, c), dtype=np.uint16)
+
+
+def _one_line_naming(err: pytest.ExceptionInfo, path: Path) -> str:
+    text = str(err.value)
+    assert "\n" not in text
+    assert path.name in text
+    return text
+
+
+def _png_header_only(path: Path, width: int, height: int) -> Path:
+    """A PNG whose header claims ``width``×``height`` (the pixel data is a tiny stub)."""
+
+    def chunk(tag: bytes, payload: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(payload))
+            + tag
+            + payload
+            + struct.pack(">I", zlib.crc32(tag + payload))
+        )
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    data = (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", ihdr)
+        + chunk(b"IDAT", zlib.compress(b"\0" * 64))
+        + chunk(b"IEND", b"")
+    )
+    path.write_bytes(data)
+    return path
+
+
+# ---------------------------------------------------------------------- reading: values
+def test_read_8bit_png_exact(tmp_path):
+    a = _rgb8()
+    Image.fromarray(a).save(tmp_path / "a.png")
+    arr, info = read_image_with_info(tmp_path / "a.png")
+    assert arr.dtype == np.float32 and arr.shape == (12, 17, 3)
+    np.testing.assert_array_equal(arr, a.astype(np.float32) / 255)
+    assert (info.bits, info.is_float, info.had_alpha, info.format) == (8, False, False, "PNG")
+
+
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_read_16bit_png_keeps_precision(tmp_path, channels):
+    a = _u16(9, 13, channels, seed=channels)
+    path = tmp_path / "a16.png"
+    path.write_bytes(encode_png16(a))
+    arr, info = read_image_with_info(path)
+    expected = a[..., : 3 if channels >= 3 else 1].astype(np.float32) / 65535
+    np.testing.assert_array_equal(arr, expected)
+    assert info.bits == 16
+    assert info.had_alpha == (channels in (2, 4))
+
+
+def test_read_16bit_gray_png_written_by_pillow(tmp_path):
+    a = _u16(10, 11, 1)[..., 0]
+    Image.fromarray(a).save(
+        tmp_path / "g16.png"
+    )  # Pillow writes I;16 itself: an independent encoder
+    arr, info = read_image_with_info(tmp_path / "g16.png")
+    assert info.bits == 16
+    np.testing.assert_array_equal(arr[..., 0], a.astype(np.float32) / 65535)
+
+
+def test_rosewood_16bit_normal_keeps_16_bits(shared_data):
+    path = shared_data / ROSEWOOD_NORMAL
+    arr, info = read_image_with_info(path)
+    assert info.bits == 16 and arr.shape == (1024, 1024, 3)
+    levels8 = arr * 255
+    assert not np.allclose(levels8, np.round(levels8), atol=1e-3), (
+        "values are all multiples of 1/255"
+    )
+    # Pillow's 8-bit reading keeps the high byte: ours must agree with it exactly.
+    with Image.open(path) as im:
+        high = np.asarray(im.convert("RGB")).astype(np.int64)
+    levels16 = np.round(arr.astype(np.float64) * 65535).astype(np.int64)
+    np.testing.assert_array_equal(levels16 // 256, high)
+
+
+def test_read_jpeg_matches_pillow(tmp_path):
+    Image.fromarray(_rgb8(32, 40)).save(tmp_path / "a.jpg", quality=90)
+    with Image.open(tmp_path / "a.jpg") as im:
+        ref = np.asarray(im.convert("RGB")).astype(np.float32) / 255
+    arr, info = read_image_with_info(tmp_path / "a.jpg")
+    np.testing.assert_array_equal(arr, ref)
+    assert info.format == "JPEG"
+
+
+def test_gray_and_gray_alpha(tmp_path):
+    g = _rgb8()[..., 0]
+    Image.fromarray(g).save(tmp_path / "g.png")
+    la = np.stack([g, np.full_like(g, 128)], -1)
+    Image.fromarray(la, mode="LA").save(tmp_path / "la.png")
+    assert read_image(tmp_path / "g.png").shape == (12, 17, 1)
+    arr, info = read_image_with_info(tmp_path / "la.png")
+    assert arr.shape == (12, 17, 1) and info.had_alpha
+    np.testing.assert_array_equal(arr[..., 0], g.astype(np.float32) / 255)
+
+
+def test_rgba_drops_alpha(tmp_path):
+    a = np.concatenate([_rgb8(), np.full((12, 17, 1), 7, np.uint8)], -1)
+    Image.fromarray(a).save(tmp_path / "a.png")
+    arr, info = read_image_with_info(tmp_path / "a.png")
+    assert arr.shape == (12, 17, 3) and info.had_alpha
+    np.testing.assert_array_equal(arr, a[..., :3].astype(np.float32) / 255)
+
+
+def test_palette_with_transparency(tmp_path):
+    im = Image.fromarray(_rgb8()).convert("P", palette=Image.Palette.ADAPTIVE, colors=16)
+    im.info["transparency"] = 0
+    im.save(tmp_path / "p.png", transparency=0)
+    arr, info = read_image_with_info(tmp_path / "p.png")
+    assert arr.shape == (12, 17, 3) and info.had_alpha
+
+
+def test_cmyk_jpeg_converted_with_warning(tmp_path, caplog):
+    Image.fromarray(_rgb8(16, 16)).convert("CMYK").save(tmp_path / "c.jpg")
+    with caplog.at_level(logging.WARNING, logger="swatch"):
+        arr, info = read_image_with_info(tmp_path / "c.jpg")
+    assert arr.shape == (16, 16, 3)
+    assert any("CMYK" in n for n in info.notes)
+    assert "CMYK" in caplog.text and "c.jpg" in caplog.text
+
+
+@pytest.mark.parametrize("orientation", range(1, 9))
+def test_exif_orientation_matches_pillow(tmp_path, orientation):
+    a = _rgb8(6, 10, seed=orientation)
+    exif = Image.Exif()
+    exif[0x0112] = orientation
+    Image.fromarray(a).save(tmp_path / "o.png", exif=exif)
+    with Image.open(tmp_path / "o.png") as im:
+        ref = np.asarray(ImageOps.exif_transpose(im).convert("RGB")).astype(np.float32) / 255
+    arr, info = read_image_with_info(tmp_path / "o.png")
+    assert info.orientation == orientation
+    assert (info.height, info.width) == arr.shape[:2] == ref.shape[:2]
+    np.testing.assert_array_equal(arr, ref)
+
+
+def test_apply_orientation_is_invertible_shape():
+    a = np.arange(6).reshape(2, 3)
+    assert apply_orientation(a, 6).shape == (3, 2)
+    assert apply_orientation(a, 1) is a
+
+
+# ---------------------------------------------------------------------- TIFF / EXR
+def test_tiff_uint16_and_float(tmp_path):
+    a = _u16(8, 9, 3)
+    tifffile.imwrite(tmp_path / "a.tif", a, photometric="rgb")
+    arr, info = read_image_with_info(tmp_path / "a.tif")
+    np.testing.assert_array_equal(arr, a.astype(np.float32) / 65535)
+    assert info.bits == 16 and not info.is_float
+
+    f = np.random.default_rng(1).random((8, 9, 3)).astype(np.float32) * 3  # HDR: > 1 kept
+    tifffile.imwrite(tmp_path / "f.tif", f, photometric="rgb")
+    arr, info = read_image_with_info(tmp_path / "f.tif")
+    np.testing.assert_array_equal(arr, f)
+    assert info.is_float and info.bits == 32
+
+
+def test_tiff_planar_and_gray_alpha(tmp_path):
+    a = _u16(5, 7, 3)
+    tifffile.imwrite(
+        tmp_path / "p.tif", np.moveaxis(a, -1, 0), photometric="rgb", planarconfig="separate"
+    )
+    np.testing.assert_array_equal(read_image(tmp_path / "p.tif"), a.astype(np.float32) / 65535)
+    ga = _u16(5, 7, 2)
+    tifffile.imwrite(tmp_path / "ga.tif", ga, photometric="minisblack", extrasamples=["unassalpha"])
+    arr, info = read_image_with_info(tmp_path / "ga.tif")
+    assert arr.shape == (5, 7, 1) and info.had_alpha
+
+
+def test_nan_in_float_tiff_is_an_error(tmp_path):
+    f = np.full((4, 4, 3), 0.5, np.float32)
+    f[1, 2, 0] = np.nan
+    path = tmp_path / "nan.tif"
+    tifffile.imwrite(path, f, photometric="rgb")
+    with pytest.raises(SwatchError, match="NaN") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
+def test_too_many_channels_is_an_error(tmp_path):
+    path = tmp_path / "five.tif"
+    tifffile.imwrite(path, _u16(4, 4, 5), photometric="minisblack", planarconfig="contig")
+    with pytest.raises(SwatchError, match="5 channels") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
+def test_exr_round_trip_or_clear_error(tmp_path, monkeypatch):
+    f = np.random.default_rng(2).random((6, 5, 3)).astype(np.float32) * 2
+    path = tmp_path / "a.exr"
+    try:
+        import OpenEXR
+    except ImportError:
+        OpenEXR = None
+    if OpenEXR is not None:
+        with OpenEXR.File(
+            {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {"RGB": f}
+        ) as x:
+            x.write(str(path))
+        arr, info = read_image_with_info(path)
+        np.testing.assert_array_equal(arr, f)
+        assert info.is_float and info.format == "EXR"
+        t = load_photo(path)
+        np.testing.assert_array_equal(t[0].permute(1, 2, 0).numpy(), f)  # linear: no decoding
+    else:
+        path.write_bytes(b"\x76\x2f\x31\x01" + b"\0" * 64)
+    monkeypatch.setitem(sys.modules, "OpenEXR", None)  # as if the package were not installed
+    with pytest.raises(SwatchError, match="OpenEXR") as e:
+        read_image(path)
+    assert "pip install openexr" in _one_line_naming(e, path)
+
+
+# ---------------------------------------------------------------------- bad files
+def test_missing_file_and_folder(tmp_path):
+    with pytest.raises(SwatchError, match="no such file") as e:
+        read_image(tmp_path / "nope.png")
+    _one_line_naming(e, tmp_path / "nope.png")
+    with pytest.raises(SwatchError, match="folder"):
+        read_image(tmp_path)
+
+
+def test_zero_byte_file(tmp_path):
+    path = tmp_path / "empty.png"
+    path.write_bytes(b"")
+    with pytest.raises(SwatchError, match="truncated or not an image") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
+def test_text_file_named_png(tmp_path):
+    path = tmp_path / "notes.png"
+    path.write_text("hello, I am not a PNG\n")
+    with pytest.raises(SwatchError, match="truncated or not an image") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
+@pytest.mark.parametrize("ext", [".png", ".jpg"])
+def test_truncated_files(tmp_path, ext):
+    full = tmp_path / f"full{ext}"
+    Image.fromarray(_rgb8(64, 64)).save(full, quality=90)
+    data = full.read_bytes()
+    path = tmp_path / f"cut{ext}"
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(SwatchError, match="truncated or not an image") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
+def test_decompression_bomb_guard_side(tmp_path):
+    path = _png_header_only(tmp_path / "wide.png", MAX_SIDE + 1, 10)
+    with pytest.raises(SwatchError, match="decompression-bomb guard") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
+def test_decompression_bomb_guard_pillow(tmp_path):
+    # 15000² = 225 MP: under our side limit but over Pillow's own bomb limit, which is caught.
+    path = _png_header_only(tmp_path / "big.png", 15000, 15000)
+    with pytest.raises(SwatchError, match="too large") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
+# ---------------------------------------------------------------------- load_photo
+def test_load_photo_gray_to_rgb_and_srgb_decode(tmp_path):
+    g = _rgb8()[..., 0]
+    Image.fromarray(g).save(tmp_path / "g.png")
+    t = load_photo(tmp_path / "g.png")
+    assert t.shape == (1, 3, 12, 17) and t.dtype == torch.float32
+    expected = srgb_to_linear(torch.from_numpy(g.astype(np.float32) / 255))
+    for c in range(3):
+        torch.testing.assert_close(t[0, c], expected, rtol=0, atol=1e-7)
+    t22 = load_photo(tmp_path / "g.png", gamma=2.2)
+    torch.testing.assert_close(t22[0, 0], torch.from_numpy(g.astype(np.float32) / 255) ** 2.2)
+
+
+def test_load_photo_rgba_warns(tmp_path, caplog):
+    a = np.concatenate([_rgb8(), np.full((12, 17, 1), 200, np.uint8)], -1)
+    Image.fromarray(a).save(tmp_path / "rgba.png")
+    with caplog.at_level(logging.WARNING, logger="swatch"):
+        t = load_photo(tmp_path / "rgba.png")
+    assert t.shape == (1, 3, 12, 17)
+    assert "alpha" in caplog.text and "rgba.png" in caplog.text
+
+
+def test_load_photo_16bit_precision(tmp_path):
+    a = _u16(6, 7, 3)
+    (tmp_path / "p16.png").write_bytes(encode_png16(a))
+    t = load_photo(tmp_path / "p16.png")
+    expected = srgb_to_linear(torch.from_numpy(a.astype(np.float32) / 65535)).permute(2, 0, 1)
+    torch.testing.assert_close(t[0], expected, rtol=0, atol=1e-7)
+
+
+def test_load_photo_float_tiff_is_linear(tmp_path):
+    f = np.random.default_rng(3).random((5, 6, 3)).astype(np.float32)
+    tifffile.imwrite(tmp_path / "lin.tif", f, photometric="rgb")
+    t = load_photo(tmp_path / "lin.tif", gamma=2.2)
+    np.testing.assert_array_equal(t[0].permute(1, 2, 0).numpy(), f)
+
+
+# ---------------------------------------------------------------------- save_image
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: torch.rand(3, 10, 14, generator=torch.Generator().manual_seed(0)),
+        lambda: torch.rand(1, 10, 14, generator=torch.Generator().manual_seed(1)),
+        lambda: torch.rand(1, 3, 10, 14, generator=torch.Generator().manual_seed(2)),
+        lambda: np.random.default_rng(0).random((10, 14, 3)).astype(np.float32),
+        lambda: np.random.default_rng(0).random((10, 14)).astype(np.float32),
+    ],
+)
+def test_save_image_shapes_and_8bit_round_trip(tmp_path, make):
+    img = make()
+    out = save_image(img, tmp_path / "x.png")
+    back = read_image(out)
+    arr = img.detach().numpy() if isinstance(img, torch.Tensor) else img
+    if isinstance(img, torch.Tensor):
+        arr = arr.reshape(-1, *arr.shape[-2:]).transpose(1, 2, 0)
+    elif arr.ndim == 2:
+        arr = arr[..., None]
+    expected = np.round(arr.astype(np.float64) * 255).astype(np.float32) / np.float32(255)
+    np.testing.assert_array_equal(back, expected)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_save_image_16bit_exact(tmp_path, seed):
+    img = torch.rand(3, 9, 11, generator=torch.Generator().manual_seed(seed))
+    save_image(img, tmp_path / "x16.png", bits=16)
+    back = read_image(tmp_path / "x16.png")
+    expected = np.round(img.permute(1, 2, 0).numpy().astype(np.float64) * 65535) / 65535
+    np.testing.assert_allclose(back, expected, rtol=0, atol=1e-7)
+    # Pillow can decode what we wrote (as 8-bit high bytes): the file is a valid PNG.
+    with Image.open(tmp_path / "x16.png") as im:
+        im.load()
+
+
+def test_save_image_jpeg_and_tiff(tmp_path):
+    img = linear_to_srgb(torch.rand(3, 16, 16, generator=torch.Generator().manual_seed(0)))
+    save_image(img, tmp_path / "x.jpg")
+    assert read_image(tmp_path / "x.jpg").shape == (16, 16, 3)
+    save_image(img, tmp_path / "x.tif", bits=16)
+    np.testing.assert_allclose(
+        read_image(tmp_path / "x.tif"), img.permute(1, 2, 0).numpy(), atol=1 / 65535
+    )
+
+
+def test_save_image_refuses_overwrite_unless_forced(tmp_path):
+    path = tmp_path / "x.png"
+    save_image(torch.zeros(3, 4, 4), path)
+    with pytest.raises(SwatchError, match="already exists") as e:
+        save_image(torch.ones(3, 4, 4), path)
+    _one_line_naming(e, path)
+    assert read_image(path).max() == 0
+    save_image(torch.ones(3, 4, 4), path, force=True)
+    assert read_image(path).min() == 1
+
+
+def test_save_image_errors(tmp_path):
+    with pytest.raises(SwatchError, match="does not exist") as e:
+        save_image(torch.zeros(3, 4, 4), tmp_path / "missing" / "x.png")
+    _one_line_naming(e, tmp_path / "missing" / "x.png")
+    with pytest.raises(SwatchError, match="16-bit JPEG"):
+        save_image(torch.zeros(3, 4, 4), tmp_path / "x.jpg", bits=16)
+    with pytest.raises(SwatchError, match="cannot write"):
+        save_image(torch.zeros(3, 4, 4), tmp_path / "x.gif")
+    with pytest.raises(SwatchError, match="NaN"):
+        save_image(torch.full((3, 4, 4), float("nan")), tmp_path / "x.png")
+    with pytest.raises(SwatchError, match="C in 1..4"):
+        save_image(torch.zeros(5, 4, 4), tmp_path / "x.png")
+    assert not list(tmp_path.glob("*.png"))
+
+
+def test_save_image_read_only_folder(tmp_path, monkeypatch):
+    monkeypatch.setattr(images.os, "access", lambda *a, **k: False)
+    with pytest.raises(SwatchError, match="not writable") as e:
+        save_image(torch.zeros(3, 4, 4), tmp_path / "x.png")
+    _one_line_naming(e, tmp_path / "x.png")
+
+
+@pytest.mark.skipif(
+    hasattr(os, "geteuid") and os.geteuid() == 0, reason="root ignores folder permissions"
+)
+def test_save_image_real_read_only_folder(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        with pytest.raises(SwatchError, match="not writable"):
+            save_image(torch.zeros(3, 4, 4), ro / "x.png")
+    finally:
+        ro.chmod(0o700)
+
+
+def test_save_image_failure_leaves_nothing(tmp_path, monkeypatch):
+    path = tmp_path / "x.png"
+
+    def broken(image, fh, fmt, bits=8):
+        fh.write(b"partial")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(images, "encode_image", broken)
+    with pytest.raises(SwatchError, match="No space left") as e:
+        save_image(torch.zeros(3, 4, 4), path)
+    _one_line_naming(e, path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_save_image_permissions_follow_umask(tmp_path):
+    path = save_image(torch.zeros(3, 4, 4), tmp_path / "x.png")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
