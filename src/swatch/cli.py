@@ -252,6 +252,115 @@ def preview(
         typer.echo(f"wrote {sheet_path}")
 
 
+def _progress():
+    """A rich progress display on stderr (quiet when stderr is not a terminal)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[extra]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=False,
+    )
+
+
+@app.command()
+def transfer(
+    photo: Annotated[Path, typer.Argument(help="Photo of the large surface (PNG/JPEG/TIFF/EXR, any size).")],
+    exemplar: Annotated[list[Path], typer.Option("-e", "--exemplar", help="Exemplar material folder or Deschaintre strip PNG (repeatable).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output material folder.")],
+    iterations: Annotated[int, typer.Option(help="Fine-tuning steps (default from the measured convergence curve).")] = 400,
+    seed: Annotated[int, typer.Option(help="Seed of fine-tuning (same seed, same weights).")] = 0,
+    tile: Annotated[int, typer.Option(help="Tile size in pixels (multiple of 256).")] = 512,
+    overlap: Annotated[int, typer.Option(help="Tile overlap in pixels.")] = 256,
+    tile_batch: Annotated[int, typer.Option(help="Tiles per forward pass.")] = 1,
+    device: Annotated[str, typer.Option(help="cpu or cuda.")] = "cpu",
+    no_finetune: Annotated[bool, typer.Option("--no-finetune", help="Use the network as loaded (pre-trained or --weights).")] = False,
+    no_augment: Annotated[bool, typer.Option("--no-augment", help="Ablation: plain exemplar crops, no mixing.")] = False,
+    keep_pretrained_normals: Annotated[bool, typer.Option("--keep-pretrained-normals", help="Take normals from the pre-trained net (for exemplars with flat normals).")] = False,
+    exemplar_scale: Annotated[float, typer.Option(help="Known photo/exemplar pixel-scale ratio; centres the random scale range.")] = 1.0,
+    exposure: Annotated[str, typer.Option(help="auto (match the exemplars), none, or a number of EV.")] = "auto",
+    init: Annotated[str, typer.Option(help="prior (shipped pre-trained net) or random (ablation).")] = "prior",
+    method: Annotated[str, typer.Option(help="net (guided fine-tuning) or lookup (instant nearest-colour preview).")] = "net",
+    weights: Annotated[Path | None, typer.Option(help="Network weights (.safetensors); default: the shipped ambient prior.")] = None,
+    save_finetuned: Annotated[Path | None, typer.Option(help="Also save the fine-tuned weights here, to reuse with --weights W --no-finetune.")] = None,
+    gamma: Annotated[float | None, typer.Option(help="Decode the photo with x^gamma instead of sRGB (2.2 reproduces the paper).")] = None,
+    bits: Annotated[int, typer.Option(help="Bits per channel of the written maps: 8 or 16.")] = 8,
+    force: Annotated[bool, typer.Option(help="Replace an existing output folder / weights file.")] = False,
+) -> None:
+    """Transfer exemplar reflectance onto a photo of a large surface: writes a material folder."""
+    import json
+    import shlex
+    import time
+
+    from swatch.images import check_output_path
+    from swatch.materials import save_material
+    from swatch.net.weights import save_weights
+    from swatch.outputs import check_output_folder, staged_folder
+    from swatch.pipeline import run_transfer
+    from swatch.report import write_previews
+    from swatch.train.finetune import FinetuneConfig
+
+    if bits not in (8, 16):
+        raise SwatchError(f"--bits must be 8 or 16, got {bits}")
+    cfg = FinetuneConfig(iterations=iterations, seed=seed, augment=not no_augment, exemplar_scale=exemplar_scale)
+    cfg.check()
+    check_output_folder(output, force)  # fail before minutes of work, not after
+    if save_finetuned is not None:
+        check_output_path(save_finetuned, force)
+    t0 = time.perf_counter()
+    with _progress() as bar:
+        steps = bar.add_task("fine-tune", total=0 if no_finetune or method == "lookup" else iterations, extra="")
+        tiles = bar.add_task("tiles", total=None, extra="")
+
+        def on_step(step: int, loss: float) -> None:
+            bar.update(steps, completed=step, extra=f"loss {loss:.3f}")
+
+        def on_tile(done: int, total: int) -> None:
+            bar.update(tiles, completed=done, total=total)
+
+        result = run_transfer(
+            photo, exemplar, finetune_config=cfg, do_finetune=not no_finetune, tile=tile, overlap=overlap,
+            tile_batch=tile_batch, device=device, keep_pretrained_normals=keep_pretrained_normals,
+            exposure=exposure, init=init, method=method, weights=weights, gamma=gamma,
+            on_step=on_step, on_tile=on_tile,
+        )
+    info = result.info
+    info["command"] = shlex.join(["swatch", *sys.argv[1:]]) if sys.argv and sys.argv[0].endswith("swatch") else None
+    info["photo"] = str(photo)
+    info["exemplar_paths"] = [str(e) for e in exemplar]
+    info["seed"] = seed
+    from swatch.images import load_photo
+
+    with staged_folder(output, force) as staged:
+        preview_photo = None
+        try:
+            preview_photo = load_photo(photo, gamma=gamma)
+        except SwatchError:
+            pass
+        save_material(result.svbrdf, staged, bits=bits, metadata=info)
+        info["previews"] = write_previews(staged, preview_photo, result.svbrdf)
+        info["timings"]["total_s"] = time.perf_counter() - t0
+        meta_path = staged / "material.json"
+        doc = json.loads(meta_path.read_text())
+        doc["metadata"] = info
+        meta_path.write_text(json.dumps(doc, indent=2, default=str))
+    if save_finetuned is not None and result.model is not None:
+        save_weights(result.model, save_finetuned, metadata={"finetuned_on": info["exemplar_paths"], "photo": str(photo), "finetune": info.get("finetune")})
+    if "hint" in info:
+        typer.echo(f"hint: {info['hint']}", err=True)
+    t = info["timings"]
+    typer.echo(
+        f"wrote {output} ({info['photo_size'][0]}x{info['photo_size'][1]}, exposure gain {info['exposure']['gain']:.3f}, "
+        f"fine-tune {t.get('finetune_s', 0):.0f} s, inference {t.get('inference_s', 0):.0f} s, total {t['total_s']:.0f} s)"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, mapping user errors to one line and exit code 2."""
     try:
