@@ -128,7 +128,8 @@ def synth(
             s = seed + i
             m = generate(s, size, family=family, tileable=tileable)
             fam = family or sample_family(s)
-            meta = {"provenance": {"command": "swatch synth", "family": fam, "seed": s, "size": size, "tileable": tileable}}
+            prov = {"command": "swatch synth", "family": fam, "seed": s, "size": size}
+            meta = {"provenance": {**prov, "tileable": tileable}}
             save_material(m, tmp / f"{i:04d}_{fam}_s{s}", force=False, bits=8, metadata=meta)
             thumbs.append(m.resize(128, 128) if size > 128 else m)
         with torch.no_grad():
@@ -359,6 +360,31 @@ def transfer(
         f"wrote {output} ({info['photo_size'][0]}x{info['photo_size'][1]}, exposure gain {info['exposure']['gain']:.3f}, "
         f"fine-tune {t.get('finetune_s', 0):.0f} s, inference {t.get('inference_s', 0):.0f} s, total {t['total_s']:.0f} s)"
     )
+
+
+@app.command()
+def demo(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder for the demo.")],
+    iterations: Annotated[int, typer.Option(help="Fine-tuning steps.")] = 400,
+    seed: Annotated[int, typer.Option(help="Seed of the scene and of fine-tuning.")] = 0,
+    weights: Annotated[Path | None, typer.Option(help="Network weights; default: the shipped ambient prior.")] = None,
+    force: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
+) -> None:
+    """Bundled example end to end: a procedural wall, its photo, exemplars, and the transfer."""
+    from swatch.demo import format_summary, run_demo
+    from swatch.outputs import check_output_folder
+
+    check_output_folder(output, force)
+    with _progress() as bar:
+        steps = bar.add_task("fine-tune", total=iterations, extra="")
+        tiles = bar.add_task("tiles", total=None, extra="")
+        summary = run_demo(
+            output, iterations=iterations, seed=seed, weights=weights, force=force,
+            on_step=lambda s, loss: bar.update(steps, completed=s, extra=f"loss {loss:.3f}"),
+            on_tile=lambda d, t: bar.update(tiles, completed=d, total=t),
+        )
+    typer.echo(format_summary(summary))
+    typer.echo(f"wrote {output} (photo.png, exemplars/, truth/, pretrained/, finetuned/, summary.json)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,111 @@
+"""``swatch demo``: the bundled example, built procedurally so nothing has to be downloaded.
+
+A 1024×768 "wall" of three procedural materials laid out by a low-frequency mask is rendered
+under the ambient input scene (the photo); a 256-px crop of each material's ground truth is an
+exemplar. The demo runs the pre-trained network alone and the full guided transfer with the
+shipped weights, and prints both against the known truth.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from swatch.eval.metrics import all_metrics
+from swatch.images import linear_to_srgb, save_image
+from swatch.maps import Svbrdf
+from swatch.outputs import staged_folder
+
+# (family, seed) of the three materials of the wall: rough brick, shiny painted metal, tiles.
+DEMO_MATERIALS = (("bricks", 11), ("painted_metal", 23), ("tiles", 5))
+DEMO_SIZE = (768, 1024)  # height, width
+EXEMPLAR_SIZE = 256
+
+
+@dataclass
+class DemoScene:
+    photo: torch.Tensor  # linear [1, 3, H, W]
+    truth: Svbrdf
+    exemplars: list[tuple[str, Svbrdf]]
+
+
+def build_scene(seed: int = 0) -> DemoScene:
+    """The wall, its photo and its exemplars (deterministic)."""
+    from swatch.render.scenes import render_input
+    from swatch.synth.mixing import perlin_mask
+    from swatch.synth.procedural import generate
+
+    h, w = DEMO_SIZE
+    mats = [generate(s, size=(h, w), family=f) for f, s in DEMO_MATERIALS]
+    # Three regions from two independent masks: a | (b & not a) | rest.
+    g = torch.Generator().manual_seed(seed)
+    m1 = perlin_mask(h, w, g, cells=(2, 2), coverage=0.4)
+    m2 = perlin_mask(h, w, g, cells=(2, 3), coverage=0.5) * (1 - m1)
+    m3 = 1 - m1 - m2
+    masks = [m1, m2, m3]
+    truth = Svbrdf(**{n: sum(mask * getattr(m, n) for mask, m in zip(masks, mats, strict=True)) for n in ("normal", "diffuse", "roughness", "specular")})
+    with torch.no_grad():
+        photo = render_input(truth, torch.Generator().manual_seed(seed + 1), augment=False)
+    exemplars = []
+    for (family, _), mat, mask in zip(DEMO_MATERIALS, mats, masks, strict=True):
+        # Crop the exemplar where this material covers the wall most (as a user would).
+        cover = torch.nn.functional.avg_pool2d(mask, EXEMPLAR_SIZE, stride=32)[0, 0]
+        iy, ix = divmod(int(cover.argmax()), cover.shape[1])
+        exemplars.append((family, mat.crop(iy * 32, ix * 32, EXEMPLAR_SIZE, EXEMPLAR_SIZE).clone()))
+    return DemoScene(photo, truth, exemplars)
+
+
+def run_demo(
+    output: Path,
+    iterations: int = 400,
+    seed: int = 0,
+    weights: Path | None = None,
+    force: bool = False,
+    on_step: Callable[[int, float], None] | None = None,
+    on_tile: Callable[[int, int], None] | None = None,
+) -> dict:
+    """Build the scene, run pre-trained-only and fine-tuned transfer, write everything."""
+    from swatch.materials import save_material
+    from swatch.pipeline import run_transfer
+    from swatch.report import write_previews
+    from swatch.train.finetune import FinetuneConfig
+
+    t0 = time.perf_counter()
+    scene = build_scene(seed)
+    ex = [e for _, e in scene.exemplars]
+    runs = {}
+    pre = run_transfer(scene.photo, ex, do_finetune=False, weights=weights)
+    runs["pretrained"] = pre
+    ours = run_transfer(scene.photo, ex, finetune_config=FinetuneConfig(iterations=iterations, seed=seed), weights=weights, on_step=on_step, on_tile=on_tile)
+    runs["finetuned"] = ours
+    summary = {"iterations": iterations, "seed": seed, "size": list(DEMO_SIZE[::-1]), "metrics": {}, "timings": {}}
+    for name, r in runs.items():
+        summary["metrics"][name] = all_metrics(r.svbrdf, scene.truth)
+        summary["timings"][name] = r.info.get("timings", {})
+    with staged_folder(output, force) as staged:
+        staged.mkdir(parents=True)
+        save_image(linear_to_srgb(scene.photo[0]), staged / "photo.png")
+        save_material(scene.truth, staged / "truth", metadata={"demo": "ground truth"})
+        (staged / "exemplars").mkdir()
+        for family, e in scene.exemplars:
+            save_material(e, staged / "exemplars" / family, metadata={"demo": f"exemplar {family}"})
+        for name, r in runs.items():
+            save_material(r.svbrdf, staged / name, metadata={**r.info, "demo": name})
+            write_previews(staged / name, scene.photo, r.svbrdf)
+        summary["total_s"] = time.perf_counter() - t0
+        (staged / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    return summary
+
+
+def format_summary(summary: dict) -> str:
+    keys = ("normal", "diffuse", "roughness", "specular", "render_rmse")
+    lines = ["| RMSE vs truth | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
+    for name, m in summary["metrics"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{m[k]:.4f}" for k in keys) + " |")
+    lines.append(f"total time {summary['total_s']:.0f} s")
+    return "\n".join(lines)
