@@ -1,0 +1,279 @@
+"""glTF 2.0 binary (``.glb``) export: one textured plane with a metal-rough material.
+
+Geometry: the plane [−w/L, w/L] × [−h/L, h/L] (L = the longer side, as in ``swatch.render``) at
+z = 0 facing +Z, so glTF's default view (looking down −Z, +Y up) shows it as swatch renders it.
+UVs run left→right and top→bottom (glTF's image origin is the top-left corner); explicit
+tangents (+X, w = +1) make the bitangent +Y, which is what an OpenGL normal map (glTF's
+convention) needs.
+
+Material: base colour (sRGB), ``metallicRoughnessTexture`` packed like Unreal's ORM (R = AO,
+read through ``occlusionTexture`` when present; G = roughness; B = metalness) and the normal map.
+glTF's roughness is perceptual (α = r²) like ours. Where the material does not fit metal-rough
+(see :mod:`swatch.export.prepare`), base colour is ρd, metalness 0, and
+``KHR_materials_specular`` carries F0: ``specularColorTexture`` = ρs (sRGB) with
+``specularColorFactor`` = 1/0.04, since glTF's dielectric F0 is min(0.04·color·factor, 1); its
+Fresnel term mixes the diffuse lobe by (1 − F), which matches swatch's ρd(1 − ρs) at normal
+incidence. Viewers without the extension fall back to F0 = 0.04.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from swatch.errors import SwatchError
+from swatch.export.manifest import encode_normal_for
+from swatch.export.prepare import ExportMaps
+from swatch.export.textures import encode_texture, require, write_bytes_atomic
+from swatch.images import srgb_to_linear
+from swatch.maps import DIELECTRIC_F0, decode_normal, metal_rough_to_diffuse_specular
+
+SPECULAR_EXTENSION = "KHR_materials_specular"
+_MIME = {"png": "image/png", "jpg": "image/jpeg"}
+# glTF sampler enums (WebGL constants).
+_LINEAR, _LINEAR_MIPMAP_LINEAR, _REPEAT, _CLAMP = 9729, 9987, 10497, 33071
+
+
+def _pad4(data: bytes, fill: bytes = b"\x00") -> bytes:
+    return data + fill * (-len(data) % 4)
+
+
+def plane_geometry(width: int, height: int) -> dict[str, np.ndarray]:
+    """Vertex arrays of the textured plane (4 vertices, 2 triangles, counter-clockwise from +Z)."""
+    longest = max(width, height)
+    hx, hy = width / longest, height / longest
+    pos = np.array([[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0]], np.float32)
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+    normal = np.tile(np.array([0, 0, 1], np.float32), (4, 1))
+    tangent = np.tile(np.array([1, 0, 0, 1], np.float32), (4, 1))
+    index = np.array([0, 1, 2, 0, 2, 3], np.uint16)
+    return {"POSITION": pos, "NORMAL": normal, "TANGENT": tangent, "TEXCOORD_0": uv, "index": index}
+
+
+def build_glb(
+    maps: ExportMaps, texture_format: str = "png", bits: int = 8, normal: str = "gl"
+) -> bytes:
+    """The ``.glb`` file for one material.
+
+    Args:
+        maps: from :func:`~swatch.export.prepare.prepare_maps`.
+        texture_format: ``png`` or ``jpg`` (the only image types core glTF allows).
+        bits: 8, or 16 for PNG.
+        normal: must be ``gl`` (glTF defines OpenGL normal maps).
+    """
+    g = require("pygltflib", "glTF export")
+    if texture_format not in _MIME:
+        raise SwatchError(
+            f"glTF cannot embed {texture_format} textures",
+            fix="use --texture-format png or jpg for glTF",
+        )
+    if normal != "gl":
+        raise SwatchError(
+            "glTF defines normal maps as OpenGL-style (green up)", fix="drop --normal dx for glTF"
+        )
+    fits = maps.fits_metal_rough
+    base = maps.basecolor if fits else maps.diffuse
+    metal = maps.metallic if fits else torch.zeros_like(maps.metallic)
+    ao = maps.ao if maps.ao is not None else torch.ones_like(maps.roughness)
+    images: list[tuple[str, bytes]] = [
+        ("basecolor", encode_texture(base, texture_format, bits, "srgb")),
+        (
+            "orm",
+            encode_texture(
+                torch.cat([ao, maps.roughness, metal], 1), texture_format, bits, "linear"
+            ),
+        ),
+        (
+            "normal",
+            encode_texture(encode_normal_for(maps.normal, "gl"), texture_format, bits, "linear"),
+        ),
+    ]
+    if not fits:
+        images.append(("specular", encode_texture(maps.specular, texture_format, bits, "srgb")))
+
+    geo = plane_geometry(maps.width, maps.height_px)
+    blob = b""
+    views: list[Any] = []
+    accessors: list[Any] = []
+
+    def add_view(data: bytes, target: int | None = None) -> int:
+        nonlocal blob
+        offset = len(blob)
+        blob = _pad4(blob + data)
+        views.append(g.BufferView(buffer=0, byteOffset=offset, byteLength=len(data), target=target))
+        return len(views) - 1
+
+    attributes: dict[str, int] = {}
+    for key in ("POSITION", "NORMAL", "TANGENT", "TEXCOORD_0"):
+        arr = geo[key]
+        view = add_view(arr.tobytes(), g.ARRAY_BUFFER)
+        acc = g.Accessor(
+            bufferView=view,
+            componentType=g.FLOAT,
+            count=len(arr),
+            type={2: g.VEC2, 3: g.VEC3, 4: g.VEC4}[arr.shape[1]],
+        )
+        if key == "POSITION":  # min/max are required on positions
+            acc.min, acc.max = arr.min(0).tolist(), arr.max(0).tolist()
+        accessors.append(acc)
+        attributes[key] = len(accessors) - 1
+    idx_view = add_view(geo["index"].tobytes(), g.ELEMENT_ARRAY_BUFFER)
+    accessors.append(
+        g.Accessor(bufferView=idx_view, componentType=g.UNSIGNED_SHORT, count=6, type=g.SCALAR)
+    )
+
+    gl_images, textures = [], []
+    for i, (key, data) in enumerate(images):
+        gl_images.append(
+            g.Image(name=key, mimeType=_MIME[texture_format], bufferView=add_view(data))
+        )
+        textures.append(g.Texture(sampler=0, source=i, name=key))
+    tex = {key: i for i, (key, _) in enumerate(images)}
+    wrap = _REPEAT if maps.tileable else _CLAMP
+    sampler = g.Sampler(magFilter=_LINEAR, minFilter=_LINEAR_MIPMAP_LINEAR, wrapS=wrap, wrapT=wrap)
+
+    material = g.Material(
+        name=maps.name,
+        pbrMetallicRoughness=g.PbrMetallicRoughness(
+            baseColorTexture=g.TextureInfo(index=tex["basecolor"]),
+            metallicRoughnessTexture=g.TextureInfo(index=tex["orm"]),
+            metallicFactor=1.0 if fits else 0.0,
+            roughnessFactor=1.0,
+        ),
+        normalTexture=g.NormalMaterialTexture(index=tex["normal"], scale=1.0),
+    )
+    if maps.ao is not None:
+        material.occlusionTexture = g.OcclusionTextureInfo(index=tex["orm"], strength=1.0)
+    extensions_used = []
+    if not fits:
+        material.extensions = {
+            SPECULAR_EXTENSION: {
+                "specularFactor": 1.0,
+                "specularColorFactor": [1 / DIELECTRIC_F0] * 3,
+                "specularColorTexture": {"index": tex["specular"]},
+            }
+        }
+        extensions_used.append(SPECULAR_EXTENSION)
+
+    extras: dict[str, Any] = {
+        "swatch": {
+            "metal_rough_fit_error": round(maps.fit_error, 6),
+            "tileable": maps.tileable,
+            "roughness": "perceptual r, GGX alpha = r^2",
+        }
+    }
+    from swatch import __version__
+
+    doc = g.GLTF2(
+        asset=g.Asset(version="2.0", generator=f"swatch {__version__}"),
+        scene=0,
+        scenes=[g.Scene(nodes=[0], name=maps.name)],
+        nodes=[g.Node(mesh=0, name=maps.name)],
+        meshes=[
+            g.Mesh(
+                name=f"{maps.name}_plane",
+                primitives=[
+                    g.Primitive(
+                        attributes=g.Attributes(**attributes),
+                        indices=len(accessors) - 1,
+                        material=0,
+                    )
+                ],
+            )
+        ],
+        materials=[material],
+        textures=textures,
+        images=gl_images,
+        samplers=[sampler],
+        accessors=accessors,
+        bufferViews=views,
+        buffers=[g.Buffer(byteLength=len(blob))],
+        extensionsUsed=extensions_used,
+        extras=extras,
+    )
+    doc.set_binary_blob(blob)
+    return b"".join(doc.save_to_bytes())
+
+
+def write_glb(maps: ExportMaps, path: str | Path, *, force: bool = False, **kwargs: Any) -> Path:
+    """Build (:func:`build_glb`) and write the ``.glb`` atomically."""
+    return write_bytes_atomic(path, build_glb(maps, **kwargs), force=force)
+
+
+# --------------------------------------------------------------------- reading back
+def _parse_glb(data: bytes) -> tuple[dict[str, Any], bytes]:
+    import json
+
+    magic, version, length = struct.unpack("<4sII", data[:12])
+    if magic != b"glTF" or version != 2 or length != len(data):
+        raise SwatchError("not a glTF 2.0 binary file")
+    pos, doc, blob = 12, None, b""
+    while pos < length:
+        chunk_len, chunk_type = struct.unpack("<I4s", data[pos : pos + 8])
+        body = data[pos + 8 : pos + 8 + chunk_len]
+        if chunk_type == b"JSON":
+            doc = json.loads(body)
+        elif chunk_type == b"BIN\x00":
+            blob = body
+        pos += 8 + chunk_len
+    if doc is None:
+        raise SwatchError("glb has no JSON chunk")
+    return doc, blob
+
+
+def read_glb(path: str | Path) -> dict[str, torch.Tensor]:
+    """Decode the first material of a ``.glb`` written by :func:`write_glb` back into maps.
+
+    Returns:
+        linear ``[1, C, H, W]`` maps: ``basecolor``, ``metallic``, ``roughness``, ``normal``
+        (unit), ``ao`` (if present) and the swatch model ``diffuse`` and ``specular`` derived from
+        them the way a glTF renderer would (with ``KHR_materials_specular`` where present).
+    """
+    from PIL import Image
+
+    from swatch.export.textures import _decode_png16
+
+    path = Path(path)
+    doc, blob = _parse_glb(path.read_bytes())
+    mat = doc["materials"][0]
+
+    def image(tex_info: dict[str, Any], srgb: bool) -> torch.Tensor:
+        img = doc["images"][doc["textures"][tex_info["index"]]["source"]]
+        view = doc["bufferViews"][img["bufferView"]]
+        data = blob[view.get("byteOffset", 0) : view.get("byteOffset", 0) + view["byteLength"]]
+        arr16 = _decode_png16(data)
+        if arr16 is not None:
+            x = arr16.astype(np.float32) / 65535
+        else:
+            with Image.open(io.BytesIO(data)) as im:
+                x = np.asarray(im.convert("RGB")).astype(np.float32) / 255
+        t = torch.from_numpy(np.ascontiguousarray(x[..., :3])).permute(2, 0, 1).unsqueeze(0)
+        return srgb_to_linear(t) if srgb else t
+
+    pbr = mat["pbrMetallicRoughness"]
+    base = image(pbr["baseColorTexture"], srgb=True) * torch.tensor(
+        pbr.get("baseColorFactor", [1, 1, 1, 1])[:3]
+    ).view(1, 3, 1, 1)
+    orm = image(pbr["metallicRoughnessTexture"], srgb=False)
+    metal = orm[:, 2:3] * pbr.get("metallicFactor", 1.0)
+    rough = orm[:, 1:2] * pbr.get("roughnessFactor", 1.0)
+    out = {"basecolor": base, "metallic": metal, "roughness": rough}
+    out["normal"] = decode_normal(image(mat["normalTexture"], srgb=False))
+    if "occlusionTexture" in mat:
+        out["ao"] = image(mat["occlusionTexture"], srgb=False)[:, 0:1]
+    spec = mat.get("extensions", {}).get(SPECULAR_EXTENSION)
+    diffuse, specular = metal_rough_to_diffuse_specular(base, metal)
+    if spec is not None:
+        color = torch.tensor(spec.get("specularColorFactor", [1, 1, 1])).view(1, 3, 1, 1)
+        if "specularColorTexture" in spec:
+            color = color * image(spec["specularColorTexture"], srgb=True)
+        f0 = (DIELECTRIC_F0 * color).clamp(max=1) * spec.get("specularFactor", 1.0)
+        specular = f0 * (1 - metal) + base * metal
+        out["specular_color"] = color
+    out["diffuse"], out["specular"] = diffuse, specular
+    return out

@@ -1,0 +1,152 @@
+"""Folder exports: a texture writer that records what it wrote in ``export.json``, and the
+reader that loads any such folder back into maps (the round-trip the tests check).
+
+``export.json`` states, for each texture file, its colour space, bit depth and which map each
+channel holds (``{"R": "ao", "G": "roughness", "B": "metallic"}`` for Unreal's ORM, ``"A":
+"smoothness"`` for Unity), plus the normal convention and the height's range — everything a
+person or a script needs to wire the textures up without guessing.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+
+from swatch.errors import SwatchError
+from swatch.export.textures import (
+    MANIFEST_NAME,
+    encode_texture,
+    read_texture,
+    stored_colorspace,
+    texture_suffix,
+    write_bytes_atomic,
+)
+from swatch.maps import decode_normal, encode_normal, normal_gl_to_dx
+
+MANIFEST_VERSION = 1
+NORMAL_CONVENTIONS = {"gl": "opengl", "dx": "directx"}
+
+
+def encode_normal_for(normal: torch.Tensor, convention: str) -> torch.Tensor:
+    """Unit OpenGL normals to the stored (n+1)/2 image in ``gl`` or ``dx`` convention."""
+    if convention not in NORMAL_CONVENTIONS:
+        raise SwatchError(f"unknown normal convention {convention!r}", fix="use --normal gl or dx")
+    return encode_normal(normal_gl_to_dx(normal) if convention == "dx" else normal)
+
+
+@dataclass
+class TextureWriter:
+    """Writes textures into ``folder`` and keeps their manifest entries.
+
+    Args:
+        folder: destination (normally a temporary folder from :func:`atomic_dir`).
+        fmt: ``png``, ``jpg`` or ``exr`` for ordinary textures.
+        bits: their bit depth.
+    """
+
+    folder: Path
+    fmt: str
+    bits: int
+    entries: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def write(
+        self,
+        key: str,
+        stem: str,
+        image: torch.Tensor,
+        *,
+        color: bool,
+        channels: str | dict[str, str],
+        kind: str = "map",
+    ) -> str:
+        """Encode and write one texture; returns its file name.
+
+        Args:
+            key: manifest key (e.g. ``basecolor``, ``orm``).
+            stem: file name without suffix.
+            image: ``[1, C, H, W]`` linear values in [0, 1].
+            color: an sRGB colour map (encoded with the sRGB curve in PNG/JPEG).
+            channels: the map the whole image holds, or a map name per channel letter.
+            kind: ``height`` stores 16-bit PNG whatever ``bits`` says (8 bits of height make
+                visible terraces); textures with alpha are PNG even when ``fmt`` is JPEG.
+        """
+        fmt, bits = self.fmt, self.bits
+        if image.shape[1] == 4 and fmt == "jpg":
+            fmt = "png"
+        if kind == "height" and fmt != "exr":
+            fmt, bits = "png", 16
+        if fmt == "png" and bits not in (8, 16):
+            bits = 8
+        colorspace = stored_colorspace(color, fmt)
+        name = stem + texture_suffix(fmt)
+        write_bytes_atomic(
+            self.folder / name, encode_texture(image, fmt, bits, colorspace), force=True
+        )
+        self.entries[key] = {
+            "file": name,
+            "colorspace": colorspace,
+            "bits": bits,
+            "channels": channels,
+        }
+        return name
+
+
+def write_manifest(folder: Path, data: dict[str, Any], textures: dict[str, dict[str, Any]]) -> Path:
+    """Write ``export.json`` (sorted keys, so identical exports are identical files)."""
+    body = {"swatch_export": MANIFEST_VERSION, **data, "textures": textures}
+    text = json.dumps(body, indent=2, sort_keys=True) + "\n"
+    return write_bytes_atomic(folder / MANIFEST_NAME, text.encode(), force=True)
+
+
+def read_manifest(folder: str | Path) -> dict[str, Any]:
+    path = Path(folder) / MANIFEST_NAME
+    if not path.is_file():
+        raise SwatchError(
+            "not a swatch export (no export.json)",
+            path=folder,
+            fix="export it with `swatch export`",
+        )
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise SwatchError(f"export.json is not valid JSON ({e.msg})", path=path) from None
+
+
+def read_export(folder: str | Path) -> dict[str, torch.Tensor]:
+    """Load an exported folder back into linear maps using its ``export.json``.
+
+    Channel packings are undone (ORM, smoothness in alpha → roughness = 1 − smoothness) and
+    DirectX normals are flipped back, so the result is in the swatch convention.
+
+    Returns:
+        maps ``[1, C, H, W]`` by name: ``normal`` (unit, OpenGL), ``basecolor``, ``metallic``,
+        ``roughness``, ``diffuse``/``specular`` (where written), ``height``, ``ao``.
+    """
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    convention = manifest.get("normal_convention", "opengl")
+    maps: dict[str, torch.Tensor] = {}
+    for entry in manifest["textures"].values():
+        t = read_texture(folder / entry["file"], entry["colorspace"])
+        channels = entry["channels"]
+        if isinstance(channels, str):
+            maps[channels] = t[:, :3] if t.shape[1] >= 3 else t[:, :1]
+            continue
+        for letter, what in channels.items():
+            idx = "RGBA".index(letter)
+            if idx >= t.shape[1]:
+                raise SwatchError(f"{entry['file']} has no {letter} channel", path=folder)
+            c = t[:, idx : idx + 1]
+            if what == "smoothness":
+                maps["roughness"] = 1 - c
+            else:
+                maps[what] = c
+    if "normal" in maps:
+        n = decode_normal(maps["normal"])
+        maps["normal"] = F.normalize(normal_gl_to_dx(n), dim=1) if convention == "directx" else n
+    return maps

@@ -1,0 +1,304 @@
+"""Texture files for exports: PNG (8/16-bit), JPEG (8-bit) and OpenEXR (half/float), written
+atomically, and a reader that gives the stored values back bit-exactly.
+
+Why not Pillow alone: Pillow and imageio neither write nor read 16-bit RGB(A) PNGs (they
+reduce them to 8 bits), and 16-bit normals and heights are the point of ``--bits 16``. Writing
+uses :func:`swatch.images.encode_png16`; the reader below decodes the subset of PNG that it
+writes (non-interlaced, filters 0-2), keeping alpha (Unity's smoothness), and leaves every other
+file to Pillow.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import shutil
+import struct
+import tempfile
+import zlib
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from swatch.errors import SwatchError
+from swatch.images import encode_png16, linear_to_srgb, srgb_to_linear
+
+TEXTURE_FORMATS = ("png", "jpg", "exr")
+_SUFFIX = {"png": ".png", "jpg": ".jpg", "exr": ".exr"}
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_JPEG_QUALITY = 95
+
+
+def check_texture_format(fmt: str, bits: int) -> None:
+    """Raise :class:`SwatchError` for an unknown format or a bit depth it cannot store."""
+    if fmt not in TEXTURE_FORMATS:
+        raise SwatchError(f"unknown texture format {fmt!r}", fix="use png, jpg or exr")
+    allowed = {"png": (8, 16), "jpg": (8,), "exr": (16, 32)}[fmt]
+    if bits not in allowed:
+        raise SwatchError(
+            f"{fmt} textures cannot be {bits}-bit",
+            fix=f"use --bits {' or '.join(map(str, allowed))} with {fmt}",
+        )
+
+
+def texture_suffix(fmt: str) -> str:
+    return _SUFFIX[fmt]
+
+
+def stored_colorspace(is_color: bool, fmt: str) -> str:
+    """Colour maps are sRGB-encoded in PNG/JPEG and linear in EXR (the convention of every DCC)."""
+    return "srgb" if is_color and fmt != "exr" else "linear"
+
+
+def _to_hwc(image: torch.Tensor) -> np.ndarray:
+    if image.ndim == 4:
+        if image.shape[0] != 1:
+            raise SwatchError(f"can only write one image, got a batch of {image.shape[0]}")
+        image = image[0]
+    if image.ndim != 3 or image.shape[0] not in (1, 3, 4):
+        raise SwatchError(f"texture must be [C, H, W] with C in 1, 3, 4, got {list(image.shape)}")
+    return image.detach().float().cpu().clamp(0, 1).permute(1, 2, 0).numpy()
+
+
+def encode_texture(image: torch.Tensor, fmt: str, bits: int, colorspace: str) -> bytes:
+    """Encode ``[C, H, W]`` (or ``[1, C, H, W]``) linear values in [0, 1] into file bytes.
+
+    Args:
+        image: linear values; C = 1 (gray), 3 (RGB) or 4 (RGBA).
+        fmt: ``png``, ``jpg`` or ``exr``.
+        bits: 8 or 16 for PNG, 8 for JPEG, 16 (half) or 32 (float) for EXR.
+        colorspace: ``srgb`` to apply the sRGB transfer curve before quantising, or ``linear``.
+
+    Returns:
+        The encoded file.
+    """
+    check_texture_format(fmt, bits)
+    if colorspace not in ("srgb", "linear"):
+        raise ValueError(f"colorspace must be srgb or linear, got {colorspace!r}")
+    if image.ndim == 3:
+        image = image.unsqueeze(0)
+    if colorspace == "srgb":
+        # Alpha (if any) is data, never colour-encoded.
+        rgb = linear_to_srgb(image[:, :3])
+        image = torch.cat([rgb, image[:, 3:]], dim=1)
+    hwc = _to_hwc(image)
+    if fmt == "exr":
+        return _encode_exr(hwc, bits)
+    levels = 2**bits - 1
+    q = np.round(hwc * levels).astype(np.uint16 if bits == 16 else np.uint8)
+    if fmt == "png" and bits == 16:
+        return encode_png16(q)
+    arr = q[..., 0] if q.shape[2] == 1 else q
+    from PIL import Image
+
+    buf = io.BytesIO()
+    if fmt == "jpg":
+        if q.shape[2] == 4:
+            raise SwatchError("JPEG cannot store an alpha channel", fix="write this texture as PNG")
+        Image.fromarray(arr).save(buf, format="JPEG", quality=_JPEG_QUALITY, subsampling=0)
+    else:
+        Image.fromarray(arr).save(buf, format="PNG", compress_level=6)
+    return buf.getvalue()
+
+
+def _decode_png16(data: bytes) -> np.ndarray | None:
+    """Decode a non-interlaced 16-bit PNG written with filters 0-2; ``None`` if it is not one."""
+    if data[:8] != _PNG_SIGNATURE:
+        return None
+    pos, idat, header = 8, [], None
+    while pos < len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        body = data[pos + 8 : pos + 8 + length]
+        if kind == b"IHDR":
+            header = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            idat.append(body)
+        pos += 12 + length
+    if header is None:
+        return None
+    w, h, depth, color_type, _, _, interlace = header
+    channels = {0: 1, 2: 3, 4: 2, 6: 4}.get(color_type)
+    if depth != 16 or interlace or channels is None:
+        return None
+    stride = w * channels * 2
+    rows = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8).reshape(h, stride + 1)
+    filters, body = rows[:, 0], rows[:, 1:].copy()
+    if np.any(filters > 2):
+        return None  # Avg/Paeth: leave it to the general reader
+    bpp = channels * 2
+    for i in range(h):
+        if filters[i] == 1:
+            row = body[i].reshape(w, bpp).astype(np.uint64)
+            body[i] = (np.cumsum(row, axis=0) % 256).astype(np.uint8).reshape(-1)
+        elif filters[i] == 2 and i > 0:
+            body[i] = body[i] + body[i - 1]
+    return body.view(">u2").reshape(h, w, channels).astype(np.uint16)
+
+
+def _encode_exr(hwc: np.ndarray, bits: int) -> bytes:
+    openexr = require("OpenEXR", "EXR textures")
+    dtype = np.float16 if bits == 16 else np.float32
+    c = hwc.shape[2]
+    names = {1: "Y", 3: "RGB", 4: "RGBA"}[c]
+    pixels = np.ascontiguousarray(hwc[..., 0] if c == 1 else hwc, dtype=dtype)
+    header = {"compression": openexr.ZIP_COMPRESSION, "type": openexr.scanlineimage}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "t.exr")
+        with openexr.File(header, {names: pixels}) as f:
+            f.write(path)
+        return Path(path).read_bytes()
+
+
+def read_texture(path: str | Path, colorspace: str = "linear") -> torch.Tensor:
+    """Read a texture back to linear ``[1, C, H, W]`` float32 values (alpha kept).
+
+    Args:
+        path: a PNG (8/16-bit), JPEG or EXR file.
+        colorspace: ``srgb`` to decode the sRGB curve from the colour channels (ignored for EXR,
+            which is linear by convention).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SwatchError("texture not found", path=path)
+    if path.suffix.lower() == ".exr":
+        openexr = require("OpenEXR", "EXR textures")
+        with openexr.File(str(path)) as f:
+            ch = f.channels()
+            name = next(iter(ch))
+            arr = np.asarray(ch[name].pixels, dtype=np.float32)
+        if arr.ndim == 2:
+            arr = arr[..., None]
+        return torch.from_numpy(arr.copy()).permute(2, 0, 1).unsqueeze(0)
+    data = path.read_bytes()
+    arr = _decode_png16(data)
+    if arr is not None:
+        x = arr.astype(np.float32) / 65535.0
+    else:
+        from PIL import Image
+
+        with Image.open(io.BytesIO(data)) as im:
+            if im.mode not in ("L", "RGB", "RGBA", "I;16", "I;16B", "LA"):
+                im = im.convert("RGBA" if "A" in im.getbands() else "RGB")
+            a = np.asarray(im)
+        x = a.astype(np.float32) / (65535.0 if a.dtype == np.uint16 else 255.0)
+        if x.ndim == 2:
+            x = x[..., None]
+    t = torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1).unsqueeze(0)
+    if colorspace == "srgb":
+        t = torch.cat([srgb_to_linear(t[:, :3]), t[:, 3:]], dim=1)
+    return t
+
+
+# --------------------------------------------------------------------- atomic file system
+def require(module: str, purpose: str):
+    """Import an optional dependency or raise a one-line :class:`SwatchError` naming the extra."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise SwatchError(
+            f"{purpose} need the Python package {module!r}, which is not installed",
+            fix="pip install 'swatch[export]'",
+        ) from None
+
+
+def check_writable(target: Path, force: bool) -> None:
+    """Refuse to overwrite an existing output unless ``force``."""
+    if target.exists() and not force:
+        raise SwatchError("output already exists", path=target, fix="pass --force to overwrite it")
+
+
+def write_bytes_atomic(target: str | Path, data: bytes, force: bool = False) -> Path:
+    """Write ``data`` to ``target`` via a temporary file in the same folder and ``os.replace``."""
+    target = Path(target)
+    check_writable(target, force)
+    if target.is_dir():
+        raise SwatchError(
+            "output is a folder, expected a file", path=target, fix="choose a file name"
+        )
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    except OSError as e:
+        raise _cannot_write(target, e) from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        _fix_mode(tmp, directory=False)
+        os.replace(tmp, target)
+    except BaseException as e:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise _cannot_write(target, e) from None
+        raise
+    return target
+
+
+def _cannot_write(target: Path, e: OSError) -> SwatchError:
+    return SwatchError(
+        f"cannot write here ({e.strerror or e})", path=target, fix="choose another output with -o"
+    )
+
+
+MANIFEST_NAME = "export.json"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _fix_mode(path: str | Path, directory: bool) -> None:
+    """mkstemp/mkdtemp create private (0600/0700) entries; outputs get the usual umask modes."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
+@contextlib.contextmanager
+def atomic_dir(target: str | Path, force: bool = False) -> Iterator[Path]:
+    """Yield a temporary folder next to ``target`` that becomes ``target`` on success.
+
+    On any error the temporary folder is removed and ``target`` is untouched. With ``force``
+    an existing ``target`` is replaced, but only if it is empty or an earlier export (it holds
+    ``export.json``): ``-o .`` must never wipe an unrelated folder.
+    """
+    target = Path(target)
+    if target.exists():
+        if not force:
+            check_writable(target, force)
+        if not target.is_dir():
+            raise SwatchError(
+                "output exists and is a file", path=target, fix="choose a folder name"
+            )
+        if any(target.iterdir()) and not (target / MANIFEST_NAME).is_file():
+            raise SwatchError(
+                "output folder exists and is not a swatch export, refusing to replace it",
+                path=target,
+                fix="choose a new or empty folder",
+            )
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    except OSError as e:
+        raise _cannot_write(target, e) from None
+    try:
+        _fix_mode(tmp, directory=True)
+        yield tmp
+        if target.exists():
+            old = target.with_name(f".{target.name}.old-{os.getpid()}")
+            os.replace(target, old)
+            os.replace(tmp, target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, target)
+    except BaseException as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if isinstance(e, OSError):
+            raise _cannot_write(target, e) from None
+        raise

@@ -1,0 +1,160 @@
+"""USD (``.usda``) export: a plane mesh bound to a ``UsdPreviewSurface`` material (``usd-core``).
+
+UsdPreviewSurface has a specular workflow (``useSpecularWorkflow = 1``: ``diffuseColor`` and
+``specularColor`` = F0), so swatch's diffuse/specular maps go in as they are — no metal-rough
+fit. ``roughness`` is perceptual (α = r²) as in swatch. The normal texture is remapped to
+[−1, 1] by the UsdUVTexture's ``scale``/``bias`` (with the green flip for ``--normal dx``),
+``displacement`` takes the height in UV units.
+
+Stage: Y up, one unit = 1 m as in glTF (the plane is 2 m across its longer side: the material's
+real size is unknown, scale the prim to it), plane in the XY plane facing +Z like the glTF
+export; ``st`` has USD's bottom-left origin.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from swatch.export.engines import export_metadata
+from swatch.export.manifest import TextureWriter, encode_normal_for, write_manifest
+from swatch.export.prepare import ExportMaps
+from swatch.export.textures import require
+
+
+def _pxr():
+    require("pxr", "USD export")
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
+
+    return Gf, Sdf, Usd, UsdGeom, UsdShade
+
+
+def build_stage(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: str = "gl"):
+    """An in-memory stage for textures already written (``files`` = manifest entries)."""
+    Gf, Sdf, Usd, UsdGeom, UsdShade = _pxr()
+    stage = Usd.Stage.CreateInMemory()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)  # glTF's unit: the plane is 2 m wide in both
+    root = UsdGeom.Xform.Define(stage, f"/{maps.name}")
+    stage.SetDefaultPrim(root.GetPrim())
+
+    longest = max(maps.width, maps.height_px)
+    hx, hy = maps.width / longest, maps.height_px / longest
+    mesh = UsdGeom.Mesh.Define(stage, f"/{maps.name}/Plane")
+    mesh.CreatePointsAttr([(-hx, -hy, 0), (hx, -hy, 0), (hx, hy, 0), (-hx, hy, 0)])
+    mesh.CreateFaceVertexCountsAttr([4])
+    mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    mesh.CreateExtentAttr([(-hx, -hy, 0), (hx, hy, 0)])
+    mesh.CreateNormalsAttr([(0, 0, 1)] * 4)
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+        "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex
+    )
+    st.Set([(0, 0), (1, 0), (1, 1), (0, 1)])
+
+    UsdGeom.Scope.Define(stage, f"/{maps.name}/Materials")
+    mat_path = f"/{maps.name}/Materials/{maps.name}"
+    material = UsdShade.Material.Define(stage, mat_path)
+    surface = UsdShade.Shader.Define(stage, f"{mat_path}/PreviewSurface")
+    surface.CreateIdAttr("UsdPreviewSurface")
+    surface.CreateInput("useSpecularWorkflow", Sdf.ValueTypeNames.Int).Set(1)
+    material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
+
+    reader = UsdShade.Shader.Define(stage, f"{mat_path}/stReader")
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+    st_out = reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+    wrap = "repeat" if maps.tileable else "clamp"
+
+    def texture(key: str, output: str, scale=None, bias=None):
+        entry = files[key]
+        tex = UsdShade.Shader.Define(stage, f"{mat_path}/{key}Texture")
+        tex.CreateIdAttr("UsdUVTexture")
+        tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(f"./{entry['file']}")
+        tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(st_out)
+        space = "sRGB" if entry["colorspace"] == "srgb" else "raw"
+        tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set(space)
+        tex.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set(wrap)
+        tex.CreateInput("wrapT", Sdf.ValueTypeNames.Token).Set(wrap)
+        if scale is not None:
+            tex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(*scale))
+            tex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(*bias))
+        type_ = Sdf.ValueTypeNames.Float3 if output == "rgb" else Sdf.ValueTypeNames.Float
+        return tex.CreateOutput(output, type_)
+
+    def connect(name: str, type_, source) -> None:
+        surface.CreateInput(name, type_).ConnectToSource(source)
+
+    connect("diffuseColor", Sdf.ValueTypeNames.Color3f, texture("diffuse", "rgb"))
+    connect("specularColor", Sdf.ValueTypeNames.Color3f, texture("specular", "rgb"))
+    connect("roughness", Sdf.ValueTypeNames.Float, texture("roughness", "r"))
+    y = -2 if normal == "dx" else 2
+    n_tex = texture("normal", "rgb", scale=(2, y, 2, 1), bias=(-1, -y / 2, -1, 0))
+    connect("normal", Sdf.ValueTypeNames.Normal3f, n_tex)
+    if "height" in files:
+        # displacement = scale · h01 (UV units of a texture 1 unit wide); bias keeps h = 0 at 0.
+        s = float(maps.height_scale_uv)
+        h_tex = texture("height", "r", scale=(s, s, s, 1), bias=(0, 0, 0, 0))
+        connect("displacement", Sdf.ValueTypeNames.Float, h_tex)
+    if "ao" in files:
+        connect("occlusion", Sdf.ValueTypeNames.Float, texture("ao", "r"))
+
+    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
+    return stage
+
+
+def write_usd(maps: ExportMaps, folder: Path, fmt: str, bits: int, normal: str = "gl") -> list[str]:
+    """Write textures, ``<name>.usda`` and ``export.json`` into ``folder``."""
+    w = TextureWriter(folder, fmt, bits)
+    w.write("diffuse", "diffuse", maps.diffuse, color=True, channels="diffuse")
+    w.write("specular", "specular", maps.specular, color=True, channels="specular")
+    w.write("roughness", "roughness", maps.roughness, color=False, channels="roughness")
+    w.write(
+        "normal", "normal", encode_normal_for(maps.normal, normal), color=False, channels="normal"
+    )
+    if maps.height is not None:
+        w.write("height", "height", maps.height, color=False, channels="height", kind="height")
+    if maps.ao is not None:
+        w.write("ao", "ao", maps.ao, color=False, channels="ao")
+    stage = build_stage(maps, w.entries, normal)
+    name = f"{maps.name}.usda"
+    stage.GetRootLayer().Export(str(folder / name))
+    write_manifest(folder, export_metadata(maps, "usd", normal, document=name), w.entries)
+    return sorted([name, *(e["file"] for e in w.entries.values())])
+
+
+def read_usd_textures(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Open a stage with ``pxr.Usd`` and list ``{surface_input: {file, colorspace, scale, bias}}``."""
+    from swatch.errors import SwatchError
+
+    _, _, Usd, _, UsdShade = _pxr()
+    stage = Usd.Stage.Open(str(path))
+    if stage is None:
+        raise SwatchError("USD cannot open the file", path=path)
+    out: dict[str, dict[str, Any]] = {}
+    for prim in stage.Traverse():
+        shader = UsdShade.Shader(prim)
+        if not shader or shader.GetIdAttr().Get() != "UsdPreviewSurface":
+            continue
+        for inp in shader.GetInputs():
+            if not inp.HasConnectedSource():
+                continue
+            (source, _, _) = inp.GetConnectedSource()
+            tex = UsdShade.Shader(source.GetPrim())
+            file_in = tex.GetInput("file")
+            if file_in is None:
+                continue
+
+            def val(name: str, tex=tex):
+                i = tex.GetInput(name)
+                return None if i is None else i.Get()
+
+            out[inp.GetBaseName()] = {
+                "file": file_in.Get().path,
+                "resolved": file_in.Get().resolvedPath,
+                "colorspace": val("sourceColorSpace"),
+                "scale": None if val("scale") is None else tuple(val("scale")),
+                "bias": None if val("bias") is None else tuple(val("bias")),
+            }
+    return out

@@ -1,0 +1,101 @@
+"""The export, view and preview commands on a saved material folder (the shape of a demo result)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from swatch.cli import main
+from swatch.export import read_export
+from swatch.export.gltf import read_glb
+from swatch.images import linear_to_srgb
+from swatch.materials import load_material, save_material
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+
+
+@pytest.fixture
+def result_dir(tmp_path, make_material):
+    """A material written by ``save_material``, as ``swatch transfer``/``demo`` write results."""
+    return save_material(make_material(h=40, w=56, fits=False), tmp_path / "result")
+
+
+@pytest.mark.parametrize("fmt", ["gltf", "mtlx", "usd", "unreal", "unity", "blender"])
+def test_export_every_format_loads_back(tmp_path, result_dir, fmt, capsys):
+    out = tmp_path / ("out.glb" if fmt == "gltf" else f"out_{fmt}")
+    assert (
+        main(["export", str(result_dir), "--format", fmt, "-o", str(out), "--name", "Result"]) == 0
+    )
+    assert "wrote" in capsys.readouterr().out
+    original = load_material(result_dir)
+    back = read_glb(out) if fmt == "gltf" else read_export(out)
+    assert float((back["roughness"] - original.roughness).abs().max()) <= 0.51 / 255
+    assert float((back["normal"] * original.normal).sum(1).min()) > 0.9998
+    if "diffuse" in back:
+        err = (linear_to_srgb(back["diffuse"]) - linear_to_srgb(original.diffuse)).abs().max()
+        assert float(err) <= 1.01 / 255
+    if fmt != "gltf":
+        assert json.loads((out / "export.json").read_text())["name"] == "Result"
+
+
+def test_export_errors_are_one_line(tmp_path, result_dir, capsys):
+    out = tmp_path / "u"
+    assert main(["export", str(result_dir), "-f", "unreal", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["export", str(result_dir), "-f", "unreal", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--force" in err
+    assert (
+        main(["export", str(result_dir), "-f", "unreal", "-o", str(out), "--force", "--size", "32"])
+        == 0
+    )
+    assert json.loads((out / "export.json").read_text())["size"] == [32, 23]
+    assert (
+        main(["export", str(tmp_path / "nope"), "-f", "gltf", "-o", str(tmp_path / "n.glb")]) == 2
+    )
+    assert (
+        main(
+            [
+                "export",
+                str(result_dir),
+                "-f",
+                "gltf",
+                "-o",
+                str(tmp_path / "n.glb"),
+                "--texture-format",
+                "exr",
+            ]
+        )
+        == 2
+    )
+    assert "exr" in capsys.readouterr().err
+    assert not (tmp_path / "n.glb").exists()
+
+
+def test_view_and_preview(tmp_path, result_dir, capsys):
+    page = tmp_path / "v.html"
+    assert main(["view", str(result_dir), "-o", str(page), "--no-open", "--size", "32"]) == 0
+    assert page.is_file() and "swatchViewer" in page.read_text()
+    assert main(["view", str(result_dir), "--no-open"]) == 0
+    assert (result_dir / "viewer.html").is_file()
+    assert main(["view", str(result_dir), "--no-open"]) == 2  # exists: needs --force
+    gif = tmp_path / "relight.gif"
+    assert main(["preview", str(result_dir), "-o", str(gif), "--frames", "4", "--size", "32"]) == 0
+    assert gif.is_file() and (tmp_path / "relight_sheet.png").is_file()
+    assert (
+        main(
+            [
+                "preview",
+                str(result_dir),
+                "-o",
+                str(tmp_path / "r.gif"),
+                "--no-sheet",
+                "--frames",
+                "2",
+            ]
+        )
+        == 0
+    )
+    assert not (tmp_path / "r_sheet.png").exists()
+    assert main(["preview", str(result_dir), "-o", str(tmp_path / "r.webm")]) == 2
