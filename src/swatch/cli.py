@@ -387,6 +387,38 @@ def demo(
     typer.echo(f"wrote {output} (photo.png, exemplars/, truth/, pretrained/, finetuned/, summary.json)")
 
 
+@app.command()
+def capture(
+    photo: Annotated[Path, typer.Argument(help="Close-up flash photo of the surface (flash near the centre).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Exemplar material folder to write.")],
+    refine: Annotated[bool, typer.Option("--refine", help="Optimise the maps by differentiable rendering against the photo.")] = False,
+    refine_steps: Annotated[int, typer.Option(help="Adam steps of --refine.")] = 300,
+    weights: Annotated[Path | None, typer.Option(help="Flash network weights; default: the shipped flash prior.")] = None,
+    size: Annotated[int, typer.Option(help="Working size (multiple of 256); the photo is centre-cropped to a square.")] = 256,
+    ev: Annotated[float, typer.Option(help="Exposure correction of the photo in EV.")] = 0.0,
+    gamma: Annotated[float | None, typer.Option(help="Decode with x^gamma instead of sRGB.")] = None,
+    force: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
+) -> None:
+    """On-site workflow, step 1: turn a flash photo into an exemplar folder for `swatch transfer`."""
+    from swatch.capture import capture as run_capture
+    from swatch.materials import save_material
+    from swatch.outputs import check_output_folder, staged_folder
+    from swatch.report import write_previews
+
+    check_output_folder(output, force)
+    if refine and refine_steps < 1:
+        raise SwatchError(f"--refine-steps must be ≥ 1, got {refine_steps}")
+    result = run_capture(photo, weights=weights, refine_steps=refine_steps if refine else 0, size=size, gamma=gamma, ev=ev)
+    info = {**result.info, "photo": str(photo), "workflow": "capture"}
+    with staged_folder(output, force) as staged:
+        save_material(result.svbrdf, staged, metadata=info)
+        write_previews(staged, None, result.svbrdf)
+    msg = f"wrote {output}: flash re-render RMSE {info['photo_rmse_network']:.4f}"
+    if "photo_rmse_refined" in info:
+        msg += f" → {info['photo_rmse_refined']:.4f} after {info['refine_steps']} refinement steps"
+    typer.echo(msg)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, mapping user errors to one line and exit code 2."""
     try:

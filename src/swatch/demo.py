@@ -48,7 +48,12 @@ def build_scene(seed: int = 0) -> DemoScene:
     m2 = perlin_mask(h, w, g, cells=(2, 3), coverage=0.5) * (1 - m1)
     m3 = 1 - m1 - m2
     masks = [m1, m2, m3]
-    truth = Svbrdf(**{n: sum(mask * getattr(m, n) for mask, m in zip(masks, mats, strict=True)) for n in ("normal", "diffuse", "roughness", "specular")})
+    truth = Svbrdf(
+        **{
+            n: sum(mask * getattr(m, n) for mask, m in zip(masks, mats, strict=True))
+            for n in ("normal", "diffuse", "roughness", "specular")
+        }
+    )
     with torch.no_grad():
         photo = render_input(truth, torch.Generator().manual_seed(seed + 1), augment=False)
     exemplars = []
@@ -75,15 +80,25 @@ def run_demo(
     from swatch.report import write_previews
     from swatch.train.finetune import FinetuneConfig
 
+    cfg = FinetuneConfig(iterations=iterations, seed=seed)
+    cfg.check()  # a bad --iterations fails now, not after the pre-trained run
     t0 = time.perf_counter()
     scene = build_scene(seed)
     ex = [e for _, e in scene.exemplars]
     runs = {}
     pre = run_transfer(scene.photo, ex, do_finetune=False, weights=weights)
     runs["pretrained"] = pre
-    ours = run_transfer(scene.photo, ex, finetune_config=FinetuneConfig(iterations=iterations, seed=seed), weights=weights, on_step=on_step, on_tile=on_tile)
+    ours = run_transfer(
+        scene.photo, ex, finetune_config=cfg, weights=weights, on_step=on_step, on_tile=on_tile
+    )
     runs["finetuned"] = ours
-    summary = {"iterations": iterations, "seed": seed, "size": list(DEMO_SIZE[::-1]), "metrics": {}, "timings": {}}
+    summary = {
+        "iterations": iterations,
+        "seed": seed,
+        "size": list(DEMO_SIZE[::-1]),
+        "metrics": {},
+        "timings": {},
+    }
     for name, r in runs.items():
         summary["metrics"][name] = all_metrics(r.svbrdf, scene.truth)
         summary["timings"][name] = r.info.get("timings", {})

@@ -62,6 +62,19 @@ def staged_folder(target: str | Path, force: bool = False) -> Iterator[Path]:
             staged.mkdir()
         publish(staged, target, force)
     except OSError as e:
-        raise SwatchError(f"could not write the result ({e.strerror or e})", path=target, fix="check free disk space and permissions") from None
+        raise SwatchError(
+            f"could not write the result ({e.strerror or e})",
+            path=target,
+            fix="check free disk space and permissions",
+        ) from None
+    except SwatchError as e:
+        # A writer inside failed (e.g. a full disk): name the user's output, not the hidden
+        # staging folder that is about to be deleted.
+        text = str(e)
+        if str(root) not in text:
+            raise
+        err = SwatchError(text.replace(str(staged), str(target)).replace(str(root), str(target)))
+        err.path, err.fix = target, e.fix
+        raise err from None
     finally:
         shutil.rmtree(root, ignore_errors=True)

@@ -34,6 +34,9 @@ from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
 FLAT_NORMAL_DEGREES = 1.5
 # Photos above this many pixels are refused (16k × 16k); memory is flat but time is not.
 MAX_PIXELS = 16384 * 16384
+# Below this many pixels on a side a "photo" holds no texture to transfer (a 1x1 file is a
+# placeholder or a mistake, not a surface); refuse it instead of writing a 1-pixel material.
+MIN_PHOTO_SIDE = 8
 MAX_EXPOSURE_GAIN = 16.0
 
 
@@ -131,6 +134,12 @@ def _as_photo(photo, gamma: float | None) -> torch.Tensor:
         t = t.unsqueeze(0)
     if t.ndim != 4 or t.shape[:2] != (1, 3):
         raise SwatchError(f"photo must be [1, 3, H, W], got {list(t.shape)}")
+    if min(t.shape[2], t.shape[3]) < MIN_PHOTO_SIDE:
+        raise SwatchError(
+            f"photo is {t.shape[3]}x{t.shape[2]} px, too small to hold a texture",
+            path=None if isinstance(photo, torch.Tensor) else photo,
+            fix=f"pass a photo of at least {MIN_PHOTO_SIDE} px on each side",
+        )
     if t.shape[2] * t.shape[3] > MAX_PIXELS:
         raise SwatchError(
             f"photo is {t.shape[3]}x{t.shape[2]} px, above the {MAX_PIXELS // 10**6} MP limit",
@@ -141,6 +150,7 @@ def _as_photo(photo, gamma: float | None) -> torch.Tensor:
         raise SwatchError(
             "photo contains NaN or infinite values",
             path=None if isinstance(photo, torch.Tensor) else photo,
+            fix="replace them with finite values",
         )
     return t
 
@@ -170,6 +180,13 @@ def run_transfer(
     cfg = finetune_config or FinetuneConfig()
     cfg.check()
     check_tiling(tile, overlap)
+    # Checked here, not only in predict_tiled, so a bad value fails before minutes of fine-tuning.
+    if tile_batch < 1:
+        raise SwatchError(f"--tile-batch must be >= 1, got {tile_batch}", fix="use --tile-batch 1")
+    if gamma is not None and not gamma > 0:
+        raise SwatchError(
+            f"--gamma must be a positive number, got {gamma}", fix="use --gamma 2.2 or leave it out"
+        )
     if method not in ("net", "lookup"):
         raise SwatchError(f"--method must be net or lookup, got {method!r}")
     if device.startswith("cuda") and not torch.cuda.is_available():

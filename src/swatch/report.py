@@ -24,7 +24,9 @@ PREVIEW_LIGHTS = {  # name: (polar°, azimuth°)
 
 def _light(theta: float, phi: float) -> PointLight:
     t, p = math.radians(theta), math.radians(phi)
-    pos = INPUT_LIGHT_DISTANCE * torch.tensor([math.sin(t) * math.cos(p), math.sin(t) * math.sin(p), math.cos(t)])
+    pos = INPUT_LIGHT_DISTANCE * torch.tensor(
+        [math.sin(t) * math.cos(p), math.sin(t) * math.sin(p), math.cos(t)]
+    )
     return PointLight(pos.view(1, 1, 3), torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY))
 
 
@@ -39,25 +41,39 @@ def _fit(svbrdf: Svbrdf, max_size: int) -> Svbrdf:
 def preview_renders(svbrdf: Svbrdf, max_size: int = 1024) -> dict[str, torch.Tensor]:
     """sRGB renders ``[3, h, w]`` under the preview lights."""
     s = _fit(svbrdf, max_size)
-    return {name: linear_to_srgb(render_point_light(s, _light(*tp))[0, 0].clamp(0, 1)) for name, tp in PREVIEW_LIGHTS.items()}
+    return {
+        name: linear_to_srgb(render_point_light(s, _light(*tp))[0, 0].clamp(0, 1))
+        for name, tp in PREVIEW_LIGHTS.items()
+    }
 
 
 def _panel(img: torch.Tensor, height: int) -> torch.Tensor:
     if img.shape[0] == 1:
         img = img.expand(3, -1, -1)
     w = max(1, round(img.shape[2] * height / img.shape[1]))
-    return F.interpolate(img[None], size=(height, w), mode="area" if img.shape[1] > height else "bilinear")[0]
+    return F.interpolate(
+        img[None], size=(height, w), mode="area" if img.shape[1] > height else "bilinear"
+    )[0]
 
 
 @torch.no_grad()
-def preview_sheet(photo_linear: torch.Tensor | None, svbrdf: Svbrdf, height: int = 256) -> torch.Tensor:
+def preview_sheet(
+    photo_linear: torch.Tensor | None, svbrdf: Svbrdf, height: int = 256
+) -> torch.Tensor:
     """One row: photo (if given), the four maps as stored, and a render under the top light."""
     s = _fit(svbrdf, 4 * height)
     panels = []
     if photo_linear is not None:
         panels.append(linear_to_srgb(photo_linear[0].clamp(0, 1)))
-    panels += [encode_normal(s.normal)[0], linear_to_srgb(s.diffuse)[0], s.roughness[0], linear_to_srgb(s.specular)[0]]
-    panels.append(linear_to_srgb(render_point_light(s, _light(*PREVIEW_LIGHTS["top"]))[0, 0].clamp(0, 1)))
+    panels += [
+        encode_normal(s.normal)[0],
+        linear_to_srgb(s.diffuse)[0],
+        s.roughness[0],
+        linear_to_srgb(s.specular)[0],
+    ]
+    panels.append(
+        linear_to_srgb(render_point_light(s, _light(*PREVIEW_LIGHTS["top"]))[0, 0].clamp(0, 1))
+    )
     gap = torch.ones(3, height, 4)
     row = []
     for p in panels:

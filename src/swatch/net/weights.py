@@ -63,7 +63,14 @@ def save_weights(
     state = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
     if half:
         state = {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
-    _atomic_write_bytes(path, lambda tmp: save_file(state, tmp))
+    try:
+        _atomic_write_bytes(path, lambda tmp: save_file(state, tmp))
+    except OSError as e:  # full disk, read-only folder: one line, and no partial file
+        raise SwatchError(
+            f"could not write the weights ({e.strerror or e})",
+            path=path,
+            fix="check free disk space and permissions",
+        ) from None
     info = {
         "format_version": FORMAT_VERSION,
         "net": model.config.to_dict(),
@@ -71,9 +78,17 @@ def save_weights(
         "sha256": file_sha256(path),
         **(metadata or {}),
     }
-    _atomic_write_bytes(
-        sidecar_path(path), lambda tmp: Path(tmp).write_text(json.dumps(info, indent=2))
-    )
+    try:
+        _atomic_write_bytes(
+            sidecar_path(path), lambda tmp: Path(tmp).write_text(json.dumps(info, indent=2))
+        )
+    except OSError as e:
+        path.unlink(missing_ok=True)  # tensors without their sidecar cannot be loaded
+        raise SwatchError(
+            f"could not write the weights sidecar ({e.strerror or e})",
+            path=sidecar_path(path),
+            fix="check free disk space and permissions",
+        ) from None
     return path
 
 
@@ -89,7 +104,9 @@ def read_sidecar(path: str | Path) -> dict:
         return json.loads(side.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise SwatchError(
-            f"weights sidecar is not valid JSON ({e.msg if hasattr(e, 'msg') else e})", path=side
+            f"weights sidecar is not valid JSON ({e.msg if hasattr(e, 'msg') else e})",
+            path=side,
+            fix="restore the .json saved with these weights",
         ) from None
 
 
@@ -119,7 +136,9 @@ def load_weights(
         config = NetConfig(**info["net"])
     except (KeyError, TypeError) as e:
         raise SwatchError(
-            f"weights sidecar has no valid 'net' config ({e})", path=sidecar_path(path)
+            f"weights sidecar has no valid 'net' config ({e})",
+            path=sidecar_path(path),
+            fix="restore the .json saved with these weights",
         ) from None
     if expect is not None and config != expect:
         raise SwatchError(
@@ -144,11 +163,16 @@ def load_weights(
             f"weights do not match the network: {len(missing)} missing and {len(extra)} unexpected tensors"
             + (f" (e.g. {(missing or extra)[0]})" if missing or extra else ""),
             path=path,
+            fix="use the .json sidecar saved with these weights, or weights of a swatch network",
         )
     for k, v in state.items():
         if v.shape != own[k].shape:
+            # Typically a sidecar of another preset (ngf) next to these tensors.
             raise SwatchError(
-                f"tensor {k} has shape {list(v.shape)}, expected {list(own[k].shape)}", path=path
+                f"tensor {k} has shape {list(v.shape)}, expected {list(own[k].shape)} for the "
+                f"ngf={config.ngf} network its sidecar describes",
+                path=path,
+                fix="use the .json sidecar saved with these weights (same preset)",
             )
         if not torch.isfinite(v).all():
             raise SwatchError(

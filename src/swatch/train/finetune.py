@@ -45,13 +45,19 @@ class FinetuneConfig:
 
     def check(self) -> None:
         if self.iterations < 0:
-            raise SwatchError(f"--iterations must be ≥ 0, got {self.iterations}")
+            raise SwatchError(
+                f"--iterations must be ≥ 0, got {self.iterations}",
+                fix="use --iterations 0 to skip fine-tuning, or a positive number of steps",
+            )
         if self.crop_size % 256 or self.crop_size <= 0:
             raise SwatchError(
                 f"fine-tune crop size must be a multiple of 256, got {self.crop_size}"
             )
         if self.exemplar_scale <= 0:
-            raise SwatchError(f"--exemplar-scale must be positive, got {self.exemplar_scale}")
+            raise SwatchError(
+                f"--exemplar-scale must be positive, got {self.exemplar_scale}",
+                fix="use 1 when the photo and the exemplars have the same pixel scale",
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -14,7 +14,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 
 import torch
@@ -67,26 +67,39 @@ class PretrainConfig:
     def from_yaml(cls, path: str | Path) -> PretrainConfig:
         path = Path(path)
         if not path.exists():
-            raise SwatchError("config file not found", path=path)
+            raise SwatchError("config file not found", path=path, fix="check the path (examples in configs/)")
         try:
             data = yaml.safe_load(path.read_text()) or {}
         except yaml.YAMLError as e:
             raise SwatchError(
                 f"config is not valid YAML ({str(e).splitlines()[0]})", path=path
             ) from None
+        if not isinstance(data, dict):
+            raise SwatchError(
+                f"config must be a mapping of keys to values, got a YAML {type(data).__name__}",
+                path=path,
+                fix="write one 'key: value' per line (see configs/)",
+            )
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
             raise SwatchError(
                 f"unknown config keys {unknown}", path=path, fix=f"valid keys: {sorted(known)}"
             )
+        for f in fields(cls):
+            if f.name in data and not _same_kind(data[f.name], _default(f)):
+                raise SwatchError(
+                    f"config key {f.name!r} must be a {type(_default(f)).__name__}, got {data[f.name]!r}",
+                    path=path,
+                    fix=f"e.g. {f.name}: {_default(f)!r}",
+                )
         cfg = cls(**data)
         cfg.check(path)
         return cfg
 
     def check(self, where: str | Path | None = None) -> None:
         def bad(msg: str) -> None:
-            raise SwatchError(msg, path=where)
+            raise SwatchError(msg, path=where, fix="edit that value in the config")
 
         if self.scene not in ("ambient", "flash"):
             bad(f"scene must be ambient or flash, got {self.scene!r}")
@@ -103,6 +116,19 @@ class PretrainConfig:
     @property
     def net(self) -> NetConfig:
         return PRESETS[self.preset]
+
+
+def _default(f):
+    return f.default_factory() if f.default is MISSING else f.default
+
+
+def _same_kind(value, default) -> bool:
+    """YAML types that fit a config field: bools only for bools, ints also for floats."""
+    if isinstance(default, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(default, bool)
+    if isinstance(default, float):
+        return isinstance(value, int | float)
+    return isinstance(value, type(default))
 
 
 # ---------------------------------------------------------------------- data
