@@ -32,18 +32,31 @@ def _parse_vec3(text: str, what: str) -> tuple[float, float, float]:
     except ValueError:
         parts = ()
     if len(parts) != 3:
-        raise SwatchError(f"{what} must be three comma-separated numbers like 0,0,2.2, got {text!r}")
+        raise SwatchError(
+            f"{what} must be three comma-separated numbers like 0,0,2.2, got {text!r}"
+        )
     return parts  # type: ignore[return-value]
 
 
 @app.command()
 def render(
-    material: Annotated[Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")],
+    material: Annotated[
+        Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output PNG (sRGB).")],
-    scene: Annotated[str, typer.Option(help="ambient (the transfer net's input scene) or flash.")] = "ambient",
-    light: Annotated[str | None, typer.Option(help="Point light position X,Y,Z (overrides the scene's random light).")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the scene's random light, noise and exposure.")] = 0,
-    size: Annotated[int | None, typer.Option(help="Resample the material to this many pixels on its long side.")] = None,
+    scene: Annotated[
+        str, typer.Option(help="ambient (the transfer net's input scene) or flash.")
+    ] = "ambient",
+    light: Annotated[
+        str | None,
+        typer.Option(help="Point light position X,Y,Z (overrides the scene's random light)."),
+    ] = None,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the scene's random light, noise and exposure.")
+    ] = 0,
+    size: Annotated[
+        int | None, typer.Option(help="Resample the material to this many pixels on its long side.")
+    ] = None,
     force: Annotated[bool, typer.Option(help="Overwrite an existing output.")] = False,
 ) -> None:
     """Render a material under the light the networks see."""
@@ -76,9 +89,16 @@ def render(
 @app.command()
 def pretrain(
     config: Annotated[Path, typer.Argument(help="YAML file of a PretrainConfig (see configs/).")],
-    resume: Annotated[bool, typer.Option(help="Continue from the run folder's last checkpoint.")] = False,
-    max_steps: Annotated[int | None, typer.Option(help="Stop (with a checkpoint) after this many steps in this call.")] = None,
-    no_progress: Annotated[bool, typer.Option("--no-progress", help="Log lines instead of a progress bar.")] = False,
+    resume: Annotated[
+        bool, typer.Option(help="Continue from the run folder's last checkpoint.")
+    ] = False,
+    max_steps: Annotated[
+        int | None,
+        typer.Option(help="Stop (with a checkpoint) after this many steps in this call."),
+    ] = None,
+    no_progress: Annotated[
+        bool, typer.Option("--no-progress", help="Log lines instead of a progress bar.")
+    ] = False,
 ) -> None:
     """Pre-train the ambient (transfer) or flash (capture) prior; works under torchrun."""
     from swatch.train.pretrain import PretrainConfig
@@ -91,11 +111,15 @@ def pretrain(
 
 @app.command()
 def synth(
-    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder (one sub-folder per material).")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Output folder (one sub-folder per material).")
+    ],
     count: Annotated[int, typer.Option(help="Number of materials.")] = 16,
     size: Annotated[int, typer.Option(help="Side of each material in pixels.")] = 512,
     seed: Annotated[int, typer.Option(help="Seed of the first material (then seed+1, ...).")] = 0,
-    family: Annotated[str | None, typer.Option(help="Only this family (default: a weighted draw per seed).")] = None,
+    family: Annotated[
+        str | None, typer.Option(help="Only this family (default: a weighted draw per seed).")
+    ] = None,
     tileable: Annotated[bool, typer.Option(help="Make the maps tile seamlessly.")] = False,
     force: Annotated[bool, typer.Option(help="Overwrite an existing output folder.")] = False,
 ) -> None:
@@ -171,17 +195,51 @@ def info(
 
 @app.command("export")
 def export_cmd(
-    material: Annotated[Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")],
-    fmt: Annotated[str, typer.Option("--format", "-f", help="gltf, mtlx, usd, unreal, unity or blender.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder (gltf: a .glb file or a folder).")],
-    normal: Annotated[str | None, typer.Option(help="Normal map convention gl or dx (default: the target's own; glTF is always gl).")] = None,
-    size: Annotated[int | None, typer.Option(help="Resample to this many pixels on the long side.")] = None,
-    texture_format: Annotated[str, typer.Option("--texture-format", "--image-format", help="Texture files: png, jpg or exr (glTF: png or jpg).")] = "png",
-    bits: Annotated[int | None, typer.Option(help="Bits per channel: 8 or 16 (PNG), 8 (JPEG), 16 or 32 (EXR).")] = None,
-    tileable: Annotated[bool, typer.Option("--tileable", help="Make the material seamless for use as a repeating texture.")] = False,
-    height: Annotated[bool, typer.Option("--height/--no-height", help="Derive a height map from the normals.")] = True,
-    ao: Annotated[bool, typer.Option("--ao", help="Derive ambient occlusion from the height.")] = False,
-    name: Annotated[str | None, typer.Option(help="Material name in files and nodes (default: the folder name).")] = None,
+    material: Annotated[
+        Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")
+    ],
+    fmt: Annotated[
+        str, typer.Option("--format", "-f", help="gltf, mtlx, usd, unreal, unity or blender.")
+    ],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Output folder (gltf: a .glb file or a folder).")
+    ],
+    normal: Annotated[
+        str | None,
+        typer.Option(
+            help="Normal map convention gl or dx (default: the target's own; glTF is always gl)."
+        ),
+    ] = None,
+    size: Annotated[
+        int | None, typer.Option(help="Resample to this many pixels on the long side.")
+    ] = None,
+    texture_format: Annotated[
+        str,
+        typer.Option(
+            "--texture-format",
+            "--image-format",
+            help="Texture files: png, jpg or exr (glTF: png or jpg).",
+        ),
+    ] = "png",
+    bits: Annotated[
+        int | None, typer.Option(help="Bits per channel: 8 or 16 (PNG), 8 (JPEG), 16 or 32 (EXR).")
+    ] = None,
+    tileable: Annotated[
+        bool,
+        typer.Option(
+            "--tileable", help="Make the material seamless for use as a repeating texture."
+        ),
+    ] = False,
+    height: Annotated[
+        bool, typer.Option("--height/--no-height", help="Derive a height map from the normals.")
+    ] = True,
+    ao: Annotated[
+        bool, typer.Option("--ao", help="Derive ambient occlusion from the height.")
+    ] = False,
+    name: Annotated[
+        str | None,
+        typer.Option(help="Material name in files and nodes (default: the folder name)."),
+    ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
 ) -> None:
     """Export a material as glTF (.glb), MaterialX, USD, or an Unreal/Unity/Blender texture set."""
@@ -191,23 +249,47 @@ def export_cmd(
 
     label = safe_name(name or material.resolve().name)
     check_export_options(
-        fmt, output, name=label, normal=normal, texture_format=texture_format, bits=bits, force=force
+        fmt,
+        output,
+        name=label,
+        normal=normal,
+        texture_format=texture_format,
+        bits=bits,
+        force=force,
     )  # fail on bad options before reading the material
     svbrdf = load_material(material, size=size)
     out = export_material(
-        svbrdf, output, fmt, name=label, normal=normal, texture_format=texture_format, bits=bits,
-        tileable=tileable, height=height, ao=ao, force=force,
+        svbrdf,
+        output,
+        fmt,
+        name=label,
+        normal=normal,
+        texture_format=texture_format,
+        bits=bits,
+        tileable=tileable,
+        height=height,
+        ao=ao,
+        force=force,
     )
-    typer.echo(f"wrote {out} ({fmt}, {svbrdf.width}x{svbrdf.height}{', tileable' if tileable else ''})")
+    typer.echo(
+        f"wrote {out} ({fmt}, {svbrdf.width}x{svbrdf.height}{', tileable' if tileable else ''})"
+    )
 
 
 @app.command()
 def view(
-    material: Annotated[Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")],
-    output: Annotated[Path | None, typer.Option("-o", "--output", help="Output page (default: MATERIAL/viewer.html).")] = None,
+    material: Annotated[
+        Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")
+    ],
+    output: Annotated[
+        Path | None,
+        typer.Option("-o", "--output", help="Output page (default: MATERIAL/viewer.html)."),
+    ] = None,
     size: Annotated[int, typer.Option(help="Longest side of the textures in the page.")] = 1024,
     exposure: Annotated[float, typer.Option(help="Initial exposure in EV.")] = 0.0,
-    open_browser: Annotated[bool, typer.Option("--open/--no-open", help="Open the page in the default browser.")] = True,
+    open_browser: Annotated[
+        bool, typer.Option("--open/--no-open", help="Open the page in the default browser.")
+    ] = True,
     force: Annotated[bool, typer.Option(help="Overwrite an existing page.")] = False,
 ) -> None:
     """Write a self-contained relightable WebGL viewer (viewer.html) and open it."""
@@ -216,7 +298,9 @@ def view(
 
     svbrdf = load_material(material, size=size)
     target = output if output is not None else material / "viewer.html"
-    write_viewer(svbrdf, target, force=force, name=material.resolve().name, max_size=size, exposure=exposure)
+    write_viewer(
+        svbrdf, target, force=force, name=material.resolve().name, max_size=size, exposure=exposure
+    )
     typer.echo(f"wrote {target} ({svbrdf.width}x{svbrdf.height})")
     if open_browser:
         import webbrowser
@@ -226,9 +310,13 @@ def view(
 
 @app.command()
 def preview(
-    material: Annotated[Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")],
+    material: Annotated[
+        Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Animation file: .gif or .mp4.")],
-    sheet: Annotated[Path | None, typer.Option(help="Contact sheet PNG (default: OUTPUT with _sheet.png).")] = None,
+    sheet: Annotated[
+        Path | None, typer.Option(help="Contact sheet PNG (default: OUTPUT with _sheet.png).")
+    ] = None,
     no_sheet: Annotated[bool, typer.Option("--no-sheet", help="Skip the contact sheet.")] = False,
     size: Annotated[int, typer.Option(help="Longest side of the frames in pixels.")] = 256,
     frames: Annotated[int, typer.Option(help="Frames per orbit of the light.")] = 48,
@@ -256,7 +344,14 @@ def preview(
 def _progress():
     """A rich progress display on stderr (quiet when stderr is not a terminal)."""
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     return Progress(
         TextColumn("{task.description}"),
@@ -272,27 +367,76 @@ def _progress():
 
 @app.command()
 def transfer(
-    photo: Annotated[Path, typer.Argument(help="Photo of the large surface (PNG/JPEG/TIFF/EXR, any size).")],
-    exemplar: Annotated[list[Path], typer.Option("-e", "--exemplar", help="Exemplar material folder or Deschaintre strip PNG (repeatable).")],
+    photo: Annotated[
+        Path, typer.Argument(help="Photo of the large surface (PNG/JPEG/TIFF/EXR, any size).")
+    ],
+    exemplar: Annotated[
+        list[Path],
+        typer.Option(
+            "-e",
+            "--exemplar",
+            help="Exemplar material folder or Deschaintre strip PNG (repeatable).",
+        ),
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output material folder.")],
-    iterations: Annotated[int, typer.Option(help="Fine-tuning steps (default from the measured convergence curve).")] = 400,
+    iterations: Annotated[
+        int, typer.Option(help="Fine-tuning steps (default from the measured convergence curve).")
+    ] = 400,
     seed: Annotated[int, typer.Option(help="Seed of fine-tuning (same seed, same weights).")] = 0,
     tile: Annotated[int, typer.Option(help="Tile size in pixels (multiple of 256).")] = 512,
     overlap: Annotated[int, typer.Option(help="Tile overlap in pixels.")] = 256,
     tile_batch: Annotated[int, typer.Option(help="Tiles per forward pass.")] = 1,
     device: Annotated[str, typer.Option(help="cpu or cuda.")] = "cpu",
-    no_finetune: Annotated[bool, typer.Option("--no-finetune", help="Use the network as loaded (pre-trained or --weights).")] = False,
-    no_augment: Annotated[bool, typer.Option("--no-augment", help="Ablation: plain exemplar crops, no mixing.")] = False,
-    keep_pretrained_normals: Annotated[bool, typer.Option("--keep-pretrained-normals", help="Take normals from the pre-trained net (for exemplars with flat normals).")] = False,
-    exemplar_scale: Annotated[float, typer.Option(help="Known photo/exemplar pixel-scale ratio; centres the random scale range.")] = 1.0,
-    exposure: Annotated[str, typer.Option(help="auto (match the exemplars), none, or a number of EV.")] = "auto",
-    init: Annotated[str, typer.Option(help="prior (shipped pre-trained net) or random (ablation).")] = "prior",
-    method: Annotated[str, typer.Option(help="net (guided fine-tuning) or lookup (instant nearest-colour preview).")] = "net",
-    weights: Annotated[Path | None, typer.Option(help="Network weights (.safetensors); default: the shipped ambient prior.")] = None,
-    save_finetuned: Annotated[Path | None, typer.Option(help="Also save the fine-tuned weights here, to reuse with --weights W --no-finetune.")] = None,
-    gamma: Annotated[float | None, typer.Option(help="Decode the photo with x^gamma instead of sRGB (2.2 reproduces the paper).")] = None,
+    no_finetune: Annotated[
+        bool,
+        typer.Option("--no-finetune", help="Use the network as loaded (pre-trained or --weights)."),
+    ] = False,
+    no_augment: Annotated[
+        bool, typer.Option("--no-augment", help="Ablation: plain exemplar crops, no mixing.")
+    ] = False,
+    keep_pretrained_normals: Annotated[
+        bool,
+        typer.Option(
+            "--keep-pretrained-normals",
+            help="Take normals from the pre-trained net (for exemplars with flat normals).",
+        ),
+    ] = False,
+    exemplar_scale: Annotated[
+        float,
+        typer.Option(
+            help="Known photo/exemplar pixel-scale ratio; centres the random scale range."
+        ),
+    ] = 1.0,
+    exposure: Annotated[
+        str, typer.Option(help="auto (match the exemplars), none, or a number of EV.")
+    ] = "auto",
+    init: Annotated[
+        str, typer.Option(help="prior (shipped pre-trained net) or random (ablation).")
+    ] = "prior",
+    method: Annotated[
+        str,
+        typer.Option(help="net (guided fine-tuning) or lookup (instant nearest-colour preview)."),
+    ] = "net",
+    weights: Annotated[
+        Path | None,
+        typer.Option(help="Network weights (.safetensors); default: the shipped ambient prior."),
+    ] = None,
+    save_finetuned: Annotated[
+        Path | None,
+        typer.Option(
+            help="Also save the fine-tuned weights here, to reuse with --weights W --no-finetune."
+        ),
+    ] = None,
+    gamma: Annotated[
+        float | None,
+        typer.Option(
+            help="Decode the photo with x^gamma instead of sRGB (2.2 reproduces the paper)."
+        ),
+    ] = None,
     bits: Annotated[int, typer.Option(help="Bits per channel of the written maps: 8 or 16.")] = 8,
-    force: Annotated[bool, typer.Option(help="Replace an existing output folder / weights file.")] = False,
+    force: Annotated[
+        bool, typer.Option(help="Replace an existing output folder / weights file.")
+    ] = False,
 ) -> None:
     """Transfer exemplar reflectance onto a photo of a large surface: writes a material folder."""
     import json
@@ -309,14 +453,18 @@ def transfer(
 
     if bits not in (8, 16):
         raise SwatchError(f"--bits must be 8 or 16, got {bits}")
-    cfg = FinetuneConfig(iterations=iterations, seed=seed, augment=not no_augment, exemplar_scale=exemplar_scale)
+    cfg = FinetuneConfig(
+        iterations=iterations, seed=seed, augment=not no_augment, exemplar_scale=exemplar_scale
+    )
     cfg.check()
     check_output_folder(output, force)  # fail before minutes of work, not after
     if save_finetuned is not None:
         check_output_path(save_finetuned, force)
     t0 = time.perf_counter()
     with _progress() as bar:
-        steps = bar.add_task("fine-tune", total=0 if no_finetune or method == "lookup" else iterations, extra="")
+        steps = bar.add_task(
+            "fine-tune", total=0 if no_finetune or method == "lookup" else iterations, extra=""
+        )
         tiles = bar.add_task("tiles", total=None, extra="")
 
         def on_step(step: int, loss: float) -> None:
@@ -326,33 +474,50 @@ def transfer(
             bar.update(tiles, completed=done, total=total)
 
         result = run_transfer(
-            photo, exemplar, finetune_config=cfg, do_finetune=not no_finetune, tile=tile, overlap=overlap,
-            tile_batch=tile_batch, device=device, keep_pretrained_normals=keep_pretrained_normals,
-            exposure=exposure, init=init, method=method, weights=weights, gamma=gamma,
-            on_step=on_step, on_tile=on_tile,
+            photo,
+            exemplar,
+            finetune_config=cfg,
+            do_finetune=not no_finetune,
+            tile=tile,
+            overlap=overlap,
+            tile_batch=tile_batch,
+            device=device,
+            keep_pretrained_normals=keep_pretrained_normals,
+            exposure=exposure,
+            init=init,
+            method=method,
+            weights=weights,
+            gamma=gamma,
+            on_step=on_step,
+            on_tile=on_tile,
         )
     info = result.info
-    info["command"] = shlex.join(["swatch", *sys.argv[1:]]) if sys.argv and sys.argv[0].endswith("swatch") else None
+    info["command"] = (
+        shlex.join(["swatch", *sys.argv[1:]])
+        if sys.argv and sys.argv[0].endswith("swatch")
+        else None
+    )
     info["photo"] = str(photo)
     info["exemplar_paths"] = [str(e) for e in exemplar]
     info["seed"] = seed
-    from swatch.images import load_photo
-
     with staged_folder(output, force) as staged:
-        preview_photo = None
-        try:
-            preview_photo = load_photo(photo, gamma=gamma)
-        except SwatchError:
-            pass
         save_material(result.svbrdf, staged, bits=bits, metadata=info)
-        info["previews"] = write_previews(staged, preview_photo, result.svbrdf)
+        info["previews"] = write_previews(staged, result.photo, result.svbrdf)
         info["timings"]["total_s"] = time.perf_counter() - t0
         meta_path = staged / "material.json"
         doc = json.loads(meta_path.read_text())
         doc["metadata"] = info
         meta_path.write_text(json.dumps(doc, indent=2, default=str))
     if save_finetuned is not None and result.model is not None:
-        save_weights(result.model, save_finetuned, metadata={"finetuned_on": info["exemplar_paths"], "photo": str(photo), "finetune": info.get("finetune")})
+        save_weights(
+            result.model,
+            save_finetuned,
+            metadata={
+                "finetuned_on": info["exemplar_paths"],
+                "photo": str(photo),
+                "finetune": info.get("finetune"),
+            },
+        )
     if "hint" in info:
         typer.echo(f"hint: {info['hint']}", err=True)
     t = info["timings"]
@@ -367,7 +532,9 @@ def demo(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder for the demo.")],
     iterations: Annotated[int, typer.Option(help="Fine-tuning steps.")] = 400,
     seed: Annotated[int, typer.Option(help="Seed of the scene and of fine-tuning.")] = 0,
-    weights: Annotated[Path | None, typer.Option(help="Network weights; default: the shipped ambient prior.")] = None,
+    weights: Annotated[
+        Path | None, typer.Option(help="Network weights; default: the shipped ambient prior.")
+    ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
 ) -> None:
     """Bundled example end to end: a procedural wall, its photo, exemplars, and the transfer."""
@@ -379,24 +546,48 @@ def demo(
         steps = bar.add_task("fine-tune", total=iterations, extra="")
         tiles = bar.add_task("tiles", total=None, extra="")
         summary = run_demo(
-            output, iterations=iterations, seed=seed, weights=weights, force=force,
+            output,
+            iterations=iterations,
+            seed=seed,
+            weights=weights,
+            force=force,
             on_step=lambda s, loss: bar.update(steps, completed=s, extra=f"loss {loss:.3f}"),
             on_tile=lambda d, t: bar.update(tiles, completed=d, total=t),
         )
     typer.echo(format_summary(summary))
-    typer.echo(f"wrote {output} (photo.png, exemplars/, truth/, pretrained/, finetuned/, summary.json)")
+    typer.echo(
+        f"wrote {output} (photo.png, exemplars/, truth/, pretrained/, finetuned/, summary.json)"
+    )
 
 
 @app.command()
 def capture(
-    photo: Annotated[Path, typer.Argument(help="Close-up flash photo of the surface (flash near the centre).")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Exemplar material folder to write.")],
-    refine: Annotated[bool, typer.Option("--refine", help="Optimise the maps by differentiable rendering against the photo.")] = False,
+    photo: Annotated[
+        Path, typer.Argument(help="Close-up flash photo of the surface (flash near the centre).")
+    ],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Exemplar material folder to write.")
+    ],
+    refine: Annotated[
+        bool,
+        typer.Option(
+            "--refine", help="Optimise the maps by differentiable rendering against the photo."
+        ),
+    ] = False,
     refine_steps: Annotated[int, typer.Option(help="Adam steps of --refine.")] = 300,
-    weights: Annotated[Path | None, typer.Option(help="Flash network weights; default: the shipped flash prior.")] = None,
-    size: Annotated[int, typer.Option(help="Working size (multiple of 256); the photo is centre-cropped to a square.")] = 256,
+    weights: Annotated[
+        Path | None, typer.Option(help="Flash network weights; default: the shipped flash prior.")
+    ] = None,
+    size: Annotated[
+        int,
+        typer.Option(
+            help="Working size (multiple of 256); the photo is centre-cropped to a square."
+        ),
+    ] = 256,
     ev: Annotated[float, typer.Option(help="Exposure correction of the photo in EV.")] = 0.0,
-    gamma: Annotated[float | None, typer.Option(help="Decode with x^gamma instead of sRGB.")] = None,
+    gamma: Annotated[
+        float | None, typer.Option(help="Decode with x^gamma instead of sRGB.")
+    ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
 ) -> None:
     """On-site workflow, step 1: turn a flash photo into an exemplar folder for `swatch transfer`."""
@@ -408,7 +599,14 @@ def capture(
     check_output_folder(output, force)
     if refine and refine_steps < 1:
         raise SwatchError(f"--refine-steps must be ≥ 1, got {refine_steps}")
-    result = run_capture(photo, weights=weights, refine_steps=refine_steps if refine else 0, size=size, gamma=gamma, ev=ev)
+    result = run_capture(
+        photo,
+        weights=weights,
+        refine_steps=refine_steps if refine else 0,
+        size=size,
+        gamma=gamma,
+        ev=ev,
+    )
     info = {**result.info, "photo": str(photo), "workflow": "capture"}
     with staged_folder(output, force) as staged:
         save_material(result.svbrdf, staged, metadata=info)
@@ -419,10 +617,104 @@ def capture(
     typer.echo(msg)
 
 
+@app.command()
+def evaluate(
+    materials: Annotated[
+        list[Path],
+        typer.Argument(help="Ground-truth material folders (any layout the loader reads)."),
+    ],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Report folder.")],
+    photo_size: Annotated[int, typer.Option(help="Long side of the simulated large photo.")] = 1024,
+    lighting: Annotated[
+        str,
+        typer.Option(
+            help="ambient (the training scene) or mixed (unseen: area lights, sky, gradient)."
+        ),
+    ] = "ambient",
+    exemplars: Annotated[
+        str,
+        typer.Option(
+            help="gt (ground-truth crops) or capture (flash net on a simulated flash photo)."
+        ),
+    ] = "gt",
+    k: Annotated[int, typer.Option("-k", help="Exemplars per material.")] = 1,
+    iterations: Annotated[
+        int, typer.Option(help="Fine-tune steps of the fine-tuned conditions.")
+    ] = 400,
+    seeds: Annotated[
+        str, typer.Option(help="Comma-separated seeds (crop positions, photo light, fine-tuning).")
+    ] = "0",
+    conditions: Annotated[
+        str,
+        typer.Option(
+            help="Comma-separated subset of "
+            + ",".join(("pretrained", "random_init", "no_augment", "ours", "mean", "lookup"))
+        ),
+    ] = "pretrained,random_init,no_augment,ours,mean,lookup",
+    convergence: Annotated[
+        str,
+        typer.Option(
+            help="Comma-separated fine-tune steps for the convergence curve ('' to skip)."
+        ),
+    ] = "0,50,100,250,500,1000",
+    weights: Annotated[
+        Path | None, typer.Option(help="Ambient weights (default: shipped).")
+    ] = None,
+    flash_weights: Annotated[
+        Path | None, typer.Option(help="Flash weights for --exemplars capture (default: shipped).")
+    ] = None,
+    force: Annotated[bool, typer.Option(help="Replace an existing report folder.")] = False,
+) -> None:
+    """The paper's Table 1 protocol: conditions × materials → metrics.json, table.md, plots."""
+    from swatch.eval.protocol import CONDITIONS
+    from swatch.eval.report import EvalConfig
+    from swatch.eval.report import evaluate as run_evaluate
+    from swatch.outputs import check_output_folder
+
+    def ints(text: str, what: str) -> list[int]:
+        try:
+            return [int(x) for x in text.split(",") if x.strip()]
+        except ValueError:
+            raise SwatchError(f"{what} must be comma-separated integers, got {text!r}") from None
+
+    conds = [c.strip() for c in conditions.split(",") if c.strip()]
+    bad = [c for c in conds if c not in CONDITIONS]
+    if bad:
+        raise SwatchError(f"unknown condition(s) {bad}", fix=f"choose from {','.join(CONDITIONS)}")
+    if lighting not in ("ambient", "mixed"):
+        raise SwatchError(f"--lighting must be ambient or mixed, got {lighting!r}")
+    if exemplars not in ("gt", "capture"):
+        raise SwatchError(f"--exemplars must be gt or capture, got {exemplars!r}")
+    if iterations < 0 or k < 1:
+        raise SwatchError("--iterations must be ≥ 0 and -k ≥ 1")
+    check_output_folder(output, force)
+    steps = ints(convergence, "--convergence")
+    cfg = EvalConfig(
+        photo_size=photo_size,
+        lighting=lighting,
+        exemplar_source=exemplars,
+        k=k,
+        iterations=iterations,
+        seeds=ints(seeds, "--seeds"),
+        conditions=conds,
+        convergence=bool(steps),
+        convergence_steps=steps or [0],
+        weights=None if weights is None else str(weights),
+        flash_weights=None if flash_weights is None else str(flash_weights),
+    )
+    doc = run_evaluate(materials, output, cfg, force=force, log=lambda m: typer.echo(m, err=True))
+    typer.echo((output / "table.md").read_text())
+    typer.echo(f"wrote {output} in {doc['seconds']:.0f} s")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, mapping user errors to one line and exit code 2."""
     try:
-        app(args=argv, standalone_mode=False)
+        code = app(args=argv, standalone_mode=False)
+        # Typer turns Ctrl-C into Exit(130), which standalone_mode=False *returns* instead of
+        # raising: without this check an interrupted run would exit 0.
+        if code == EXIT_INTERRUPTED:
+            raise KeyboardInterrupt
     except SwatchError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USER_ERROR
@@ -441,7 +733,8 @@ def main(argv: list[str] | None = None) -> int:
             print("interrupted: no output was written", file=sys.stderr)
             return EXIT_INTERRUPTED
         raise
-    return 0
+    # Also returned, not raised: an explicit typer.Exit(n) inside a command.
+    return code if isinstance(code, int) and not isinstance(code, bool) else 0
 
 
 if __name__ == "__main__":

@@ -46,6 +46,7 @@ class TransferResult:
     info: dict = field(default_factory=dict)
     model: SvbrdfUNet | None = None
     history: FinetuneHistory | None = None
+    photo: torch.Tensor | None = None  # the linear, exposure-corrected photo the net saw
 
 
 def exemplar_reference_luminance(
@@ -218,7 +219,7 @@ def run_transfer(
         svbrdf = nearest_colour_lookup(linear, ex)
         timings["lookup_s"] = time.perf_counter() - t
         info["timings"] = timings
-        return TransferResult(svbrdf, info)
+        return TransferResult(svbrdf, info, photo=linear)
 
     model, winfo = load_network(weights, init, cfg.seed, device)
     info["weights"] = {
@@ -249,7 +250,7 @@ def run_transfer(
         info["normals_from"] = "pretrained"
     timings["inference_s"] = time.perf_counter() - t
     info["timings"] = timings
-    return TransferResult(svbrdf, info, model, history)
+    return TransferResult(svbrdf, info, model, history, linear)
 
 
 def transfer(photo, exemplars, **kwargs) -> Svbrdf:

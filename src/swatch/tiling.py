@@ -231,4 +231,6 @@ def seam_ratio(image: torch.Tensor, tile: int = 512, overlap: int = 256) -> floa
     if not border:
         return 1.0
     interior = torch.cat([gx.flatten(), gy.flatten()]).mean()
-    return float(torch.cat(border).mean() / interior.clamp_min(1e-12))
+    if interior < 1e-10:  # a constant image has no seams
+        return 1.0
+    return float(torch.cat(border).mean() / interior)

@@ -10,8 +10,8 @@
 from __future__ import annotations
 
 import torch
-from scipy.spatial import cKDTree
 import torch.nn.functional as F
+from scipy.spatial import cKDTree
 
 from swatch.images import log_encode
 from swatch.maps import Svbrdf, normalize

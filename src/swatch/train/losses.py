@@ -94,10 +94,19 @@ def svbrdf_loss(
     return LossTerms(render + ssim + MAP_WEIGHT * maps, render, ssim, maps)
 
 
+_COMPILED: dict = {}
+
+
 def make_loss(compile_loss: bool = False):
-    """Return ``svbrdf_loss`` or a compiled copy (falls back to eager if the compiler fails)."""
+    """Return ``svbrdf_loss`` or a compiled copy (falls back to eager if the compiler fails).
+
+    The compiled function is shared by every caller in the process, so repeated fine-tunes
+    (evaluation, demo) pay the compilation once.
+    """
     if not compile_loss:
         return svbrdf_loss
+    if "loss" in _COMPILED:
+        return _COMPILED["loss"]
     compiled = torch.compile(svbrdf_loss, dynamic=False)
     state = {"ok": True}
 
@@ -117,6 +126,7 @@ def make_loss(compile_loss: bool = False):
                 state["ok"] = False
         return svbrdf_loss(pred, target, views, use_ssim, ssim_views)
 
+    _COMPILED["loss"] = loss
     return loss
 
 

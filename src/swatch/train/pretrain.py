@@ -67,7 +67,9 @@ class PretrainConfig:
     def from_yaml(cls, path: str | Path) -> PretrainConfig:
         path = Path(path)
         if not path.exists():
-            raise SwatchError("config file not found", path=path, fix="check the path (examples in configs/)")
+            raise SwatchError(
+                "config file not found", path=path, fix="check the path (examples in configs/)"
+            )
         try:
             data = yaml.safe_load(path.read_text()) or {}
         except yaml.YAMLError as e:

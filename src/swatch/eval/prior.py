@@ -1,0 +1,98 @@
+"""Is a pre-trained prior measurably useful? (issue 3 §5)
+
+On procedural validation materials (seeds ≥ :data:`VALIDATION_SEED_BASE`, never drawn by
+training), compare the network on renders of its own scene with two trivial predictors:
+
+* ``mean``: the per-image mean of the *true* material (an oracle for the average reflectance,
+  flat normals);
+* ``constant``: mid-grey diffuse, specular 0.04, roughness 0.5, flat.
+
+Usage::
+
+    python -m swatch.eval.prior --weights weights/ambient.safetensors --scene ambient --count 64
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import torch
+
+from swatch.eval.metrics import all_metrics
+from swatch.maps import Svbrdf
+from swatch.net.weights import load_weights
+from swatch.train.pretrain import VALIDATION_SEED_BASE, render_scene
+
+KEYS = ("normal", "diffuse", "roughness", "specular", "render_rmse")
+# Validation materials for this report start past the pre-training run's own validation seeds.
+REPORT_SEED_OFFSET = 10_000
+
+
+def mean_predictor(gt: Svbrdf) -> Svbrdf:
+    out = gt.map(lambda t: t.mean((2, 3), keepdim=True).expand_as(t).clone())
+    out.normal = torch.zeros_like(gt.normal)
+    out.normal[:, 2] = 1
+    return out
+
+
+def constant_predictor(gt: Svbrdf) -> Svbrdf:
+    return Svbrdf.constant(1, gt.height, gt.width, diffuse=0.5, specular=0.04, roughness=0.5)
+
+
+@torch.no_grad()
+def evaluate_prior(
+    weights: str, scene: str, count: int = 64, size: int = 256, seed: int = 0
+) -> dict:
+    from swatch.synth.procedural import generate
+
+    model, info = load_weights(weights)
+    g = torch.Generator().manual_seed(seed)
+    sums: dict[str, dict[str, float]] = {"network": {}, "mean": {}, "constant": {}}
+    for i in range(count):
+        gt = generate(VALIDATION_SEED_BASE + REPORT_SEED_OFFSET + i, size=size)
+        pred = model.predict(render_scene(scene, gt, g, jitter=False))
+        for name, p in (
+            ("network", pred),
+            ("mean", mean_predictor(gt)),
+            ("constant", constant_predictor(gt)),
+        ):
+            for k, v in all_metrics(p, gt).items():
+                sums[name][k] = sums[name].get(k, 0.0) + v / count
+    return {
+        "weights": str(weights),
+        "scene": scene,
+        "count": count,
+        "size": size,
+        "steps": info.get("steps"),
+        "metrics": sums,
+    }
+
+
+def markdown(result: dict) -> str:
+    lines = [
+        f"| {result['scene']} prior ({result['count']} materials) | " + " | ".join(KEYS) + " |",
+        "|---|" + "---|" * len(KEYS),
+    ]
+    for name, m in result["metrics"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{m[k]:.4f}" for k in KEYS) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--weights", required=True)
+    ap.add_argument("--scene", choices=("ambient", "flash"), required=True)
+    ap.add_argument("--count", type=int, default=64)
+    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--json", help="also write the result here")
+    args = ap.parse_args(argv)
+    result = evaluate_prior(args.weights, args.scene, args.count, args.size)
+    print(markdown(result))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
