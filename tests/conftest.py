@@ -276,3 +276,21 @@ def tmp_material(tmp_path: Path) -> Callable[..., SyntheticMaterial]:
         return SyntheticMaterial(folder, written, files)
 
     return make
+
+
+@pytest.fixture(scope="session")
+def tiny_weights(tmp_path_factory) -> Callable[[str], Path]:
+    """Weights files of an untrained ngf=4 net (fast), tagged with a scene like the shipped ones."""
+    from swatch.net.unet import NetConfig, SvbrdfUNet
+    from swatch.net.weights import save_weights
+
+    root = tmp_path_factory.mktemp("weights")
+
+    def make(scene: str = "ambient") -> Path:
+        path = root / f"{scene}.safetensors"
+        if not path.exists():
+            torch.manual_seed(0)
+            save_weights(SvbrdfUNet(NetConfig(ngf=4)), path, metadata={"scene": scene, "steps": 0})
+        return path
+
+    return make

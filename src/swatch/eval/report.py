@@ -74,8 +74,11 @@ def _seam(pred, tile: int, overlap: int) -> float:
     return seam_ratio(pred.diffuse, tile, overlap)
 
 
-def convergence_curve(case: Case, cfg: EvalConfig, seed: int) -> list[dict]:
-    """Our method's metrics after each of ``convergence_steps`` fine-tune steps (one run)."""
+def convergence_curve(case: Case, cfg: EvalConfig, seed: int, **finetune_overrides) -> list[dict]:
+    """Our method's metrics after each of ``convergence_steps`` fine-tune steps (one run).
+
+    ``finetune_overrides`` replace :class:`FinetuneConfig` fields (e.g. ``lr`` for sweeps).
+    """
     from swatch.images import log_encode
     from swatch.pipeline import load_network
     from swatch.tiling import predict_tiled
@@ -92,7 +95,7 @@ def convergence_curve(case: Case, cfg: EvalConfig, seed: int) -> list[dict]:
 
     score(0, model.eval())
     if max(steps) > 0:
-        ft = FinetuneConfig(iterations=max(steps), seed=seed)
+        ft = FinetuneConfig(iterations=max(steps), seed=seed, **finetune_overrides)
         finetune(
             model,
             case.exemplars,

@@ -1,0 +1,190 @@
+"""A default ``swatch transfer`` of a 1 and a 4 megapixel photo: fine-tune and inference time,
+inference megapixels and tiles per second.
+
+The photo is a procedural wall (:func:`swatch.synth.procedural.generate`) rendered under the
+ambient input scene (:func:`swatch.render.render_input`) and saved as an 8-bit sRGB PNG (4:3);
+two 512² crops of the same material are the exemplars. Each row runs the real CLI in a
+subprocess with its default options (400 iterations, tile 512, overlap 256, tile batch 1) and
+reads the timings it records in ``material.json``; the child's peak RSS comes from ``wait4``.
+Extra rows with ``--iterations 0`` time inference alone for each ``--tile-batch``.
+
+Run::
+
+    python benchmarks/bench_transfer.py                        # 1 and 4 MP, shipped weights
+    python benchmarks/bench_transfer.py --quick                # seconds: 0.08 MP, 2 iterations
+    python benchmarks/bench_transfer.py --megapixels 1 --tile-batches 1 2 4 --weights W.safetensors
+
+Without ``--weights`` the shipped ``weights/ambient.safetensors`` is used, or — when it is not
+there yet — a freshly initialised net of ``--preset`` (same architecture, same speed).
+``--quick`` also disables ``torch.compile`` (TORCHDYNAMO_DISABLE=1) to keep the smoke run short.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from bench_net import (
+    format_facts,
+    machine_facts,
+    quick_defaults,
+    run_measured,
+    separator,
+    thread_env,
+    write_json,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def photo_shape(megapixels: float) -> tuple[int, int]:
+    """(height, width) of a 4:3 photo with about ``megapixels`` million pixels."""
+    width = round(math.sqrt(megapixels * 1e6 * 4 / 3))
+    return round(width * 3 / 4), width
+
+
+def make_scene(root: Path, height: int, width: int, seed: int = 0) -> tuple[Path, list[Path]]:
+    """Write ``photo.png`` (h×w) and two exemplar folders cut from the same material."""
+    import torch
+
+    from swatch.images import linear_to_srgb, save_image
+    from swatch.materials import save_material
+    from swatch.render import render_input
+    from swatch.synth.procedural import generate
+
+    material = generate(seed, (height, width))
+    with torch.no_grad():
+        photo = render_input(material, torch.Generator().manual_seed(seed))
+    photo_path = save_image(linear_to_srgb(photo[0]), root / f"photo_{width}x{height}.png")
+    side = min(512, height, width)
+    exemplars = []
+    for i, (top, left) in enumerate([(0, 0), (height - side, width - side)]):
+        crop = material.crop(top, left, side, side).clone()
+        exemplars.append(save_material(crop, root / f"exemplar_{width}x{height}_{i}"))
+    return photo_path, exemplars
+
+
+def default_weights(root: Path, preset: str) -> tuple[Path, str]:
+    shipped = REPO / "weights" / "ambient.safetensors"
+    if shipped.exists() and preset == "compact":
+        return shipped, f"shipped {shipped.relative_to(REPO)}"
+    import torch
+
+    from swatch.net.unet import PRESETS, SvbrdfUNet
+    from swatch.net.weights import save_weights
+
+    torch.manual_seed(0)
+    path = save_weights(SvbrdfUNet(PRESETS[preset]), root / f"{preset}_untrained.safetensors")
+    return path, f"freshly initialised {preset} net (shipped weights absent or another preset)"
+
+
+def run_transfer_cli(
+    photo: Path, exemplars: list[Path], out: Path, weights: Path, extra: list[str], env, timeout
+) -> dict:
+    cmd = [sys.executable, "-m", "swatch", "transfer", str(photo), "-o", str(out)]
+    for e in exemplars:
+        cmd += ["-e", str(e)]
+    cmd += ["--weights", str(weights), "--force", *extra]
+    res = run_measured(cmd, env, timeout)
+    if res["returncode"] != 0:
+        tail = (res["stderr"].strip().splitlines() or ["?"])[-1]
+        return {"error": f"exit {res['returncode']}: {tail[:200]}", **res}
+    meta = json.loads((out / "material.json").read_text())["metadata"]
+    return {**res, "timings": meta["timings"], "preset": meta.get("preset")}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--megapixels", type=float, nargs="+", default=[1.0, 4.0])
+    p.add_argument("--iterations", type=int, default=400, help="transfer's default is 400")
+    p.add_argument("--tile-batches", type=int, nargs="+", default=[1, 4], help="inference rows")
+    p.add_argument("--weights", type=Path, help="default: shipped ambient prior (see above)")
+    p.add_argument("--preset", default="compact", help="net to initialise without --weights")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--no-compile", action="store_true", help="TORCHDYNAMO_DISABLE=1 in the CLI")
+    p.add_argument("--timeout", type=float, default=7200, help="seconds per run")
+    p.add_argument("--keep", type=Path, help="keep photos and results in this folder")
+    p.add_argument("--json", help="also write the results to this JSON file")
+    p.add_argument("--quick", action="store_true", help="smoke run: 0.08 MP, 2 iterations")
+    args = p.parse_args()
+    if args.quick:
+        quick_defaults(args, megapixels=[0.08], iterations=2, tile_batches=[1, 2], no_compile=True)
+    from swatch.tiling import plan_grid
+
+    env = thread_env(args.threads or None)
+    if args.no_compile:
+        env["TORCHDYNAMO_DISABLE"] = "1"
+    facts = machine_facts(args.threads or None)
+    root = Path(tempfile.mkdtemp(prefix="swatch-bench-transfer-")) if not args.keep else args.keep
+    root.mkdir(parents=True, exist_ok=True)
+    try:
+        if args.weights is not None:
+            weights, wnote = args.weights, str(args.weights)
+        else:
+            weights, wnote = default_weights(root, args.preset)
+        print(format_facts(facts))
+        print(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}")
+        print(
+            f"weights: {wnote}; loss compile {'disabled' if args.no_compile else 'default (on)'}; "
+            "tile 512, overlap 256; times from material.json, wall clock\n"
+        )
+        header = (
+            "| photo | MP | iterations | tile batch | tiles | fine-tune s | s/step | inference s "
+            "| MP/s | tiles/s | total s | process s | peak RSS MB |"
+        )
+        print(header)
+        print(separator(header))
+        rows = []
+        for mp in args.megapixels:
+            h, w = photo_shape(mp)
+            photo, exemplars = make_scene(root, h, w)
+            tiles = plan_grid(h, w, 512, 256).count
+            runs = [(args.iterations, 1)] + [(0, b) for b in args.tile_batches]
+            for iterations, batch in runs:
+                out = root / f"out_{w}x{h}_it{iterations}_b{batch}"
+                extra = ["--iterations", str(iterations), "--tile-batch", str(batch)]
+                r = run_transfer_cli(photo, exemplars, out, weights, extra, env, args.timeout)
+                row = {"width": w, "height": h, "mp": h * w / 1e6, "iterations": iterations}
+                row |= {"tile_batch": batch, "tiles": tiles}
+                if "error" in r:
+                    rows.append({**row, "error": r["error"]})
+                    print(
+                        f"| {w}×{h} | {h * w / 1e6:.2f} | {iterations} | {batch} | {tiles} "
+                        f"| failed: {r['error']} |"
+                    )
+                    continue
+                t = r["timings"]
+                ft = t.get("finetune_s", 0.0)
+                inf = t["inference_s"]
+                row |= {
+                    "finetune_s": ft,
+                    "step_s": ft / iterations if iterations else None,
+                    "inference_s": inf,
+                    "inference_mp_per_s": h * w / 1e6 / inf,
+                    "tiles_per_s": tiles / inf,
+                    "total_s": t["total_s"],
+                    "process_s": r["wall_s"],
+                    "peak_rss_mb": r["peak_rss_mb"],
+                    "preset": r.get("preset"),
+                }
+                rows.append(row)
+                step = f"{row['step_s']:.3f}" if iterations else "—"
+                print(
+                    f"| {w}×{h} | {row['mp']:.2f} | {iterations} | {batch} | {tiles} | {ft:.1f} "
+                    f"| {step} | {inf:.1f} | {row['inference_mp_per_s']:.3f} "
+                    f"| {row['tiles_per_s']:.2f} | {row['total_s']:.1f} | {row['process_s']:.1f} "
+                    f"| {row['peak_rss_mb']:.0f} |"
+                )
+        write_json(args.json, {"facts": facts, "argv": sys.argv, "weights": wnote, "rows": rows})
+    finally:
+        if not args.keep:
+            shutil.rmtree(root, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

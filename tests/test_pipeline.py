@@ -1,0 +1,121 @@
+import json
+
+import pytest
+import torch
+
+from swatch.cli import main
+from swatch.maps import Svbrdf
+from swatch.pipeline import exposure_gain, run_transfer, transfer
+from swatch.render.scenes import render_input
+from swatch.synth.procedural import generate
+from swatch.train.finetune import FinetuneConfig
+
+
+@pytest.fixture
+def scene():
+    gt = generate(7, size=(96, 160))
+    photo = render_input(gt, torch.Generator().manual_seed(0), augment=False)
+    return gt, photo, [gt.crop(0, 0, 64, 64).clone()]
+
+
+def test_transfer_api_returns_full_size_svbrdf(scene, tiny_weights, single_thread):
+    gt, photo, ex = scene
+    out = transfer(
+        photo, ex, iterations=2, weights=tiny_weights(), tile=256, overlap=128, compile_loss=False
+    )
+    assert isinstance(out, Svbrdf) and (out.height, out.width) == (96, 160)
+    out.validate()
+
+
+def test_lookup_and_pretrained_normals(scene, tiny_weights, single_thread):
+    gt, photo, ex = scene
+    look = run_transfer(photo, ex, method="lookup")
+    assert (look.svbrdf.height, look.svbrdf.width) == (96, 160)
+    cfg = FinetuneConfig(iterations=1, compile_loss=False)
+    r = run_transfer(
+        photo,
+        ex,
+        finetune_config=cfg,
+        weights=tiny_weights(),
+        tile=256,
+        overlap=128,
+        keep_pretrained_normals=True,
+    )
+    assert r.info["normals_from"] == "pretrained"
+    base = run_transfer(photo, ex, do_finetune=False, weights=tiny_weights(), tile=256, overlap=128)
+    assert torch.allclose(r.svbrdf.normal, base.svbrdf.normal, atol=1e-6)
+
+
+def test_exposure_modes(scene):
+    gt, photo, ex = scene
+    assert exposure_gain("none", photo, ex) == 1.0
+    assert exposure_gain("1", photo, ex) == pytest.approx(2.0)
+    # auto undoes a global gain applied to the photo (to within the estimator's accuracy)
+    g1 = exposure_gain("auto", photo, ex)
+    g2 = exposure_gain("auto", photo * 0.5, ex)
+    assert g2 / g1 == pytest.approx(2.0, rel=0.05)
+
+
+def test_cli_transfer_writes_complete_folder(scene, tiny_weights, tmp_path, single_thread):
+    from swatch.images import linear_to_srgb, save_image
+    from swatch.materials import save_material
+
+    gt, photo, ex = scene
+    save_image(linear_to_srgb(photo[0]), tmp_path / "photo.png")
+    save_material(ex[0], tmp_path / "ex")
+    out = tmp_path / "out"
+    args = [
+        "transfer",
+        str(tmp_path / "photo.png"),
+        "-e",
+        str(tmp_path / "ex"),
+        "-o",
+        str(out),
+        "--iterations",
+        "1",
+        "--weights",
+        str(tiny_weights()),
+        "--tile",
+        "256",
+        "--overlap",
+        "128",
+        "--save-finetuned",
+        str(tmp_path / "ft.safetensors"),
+    ]
+    assert main(args) == 0
+    for name in (
+        "normal.png",
+        "diffuse.png",
+        "specular.png",
+        "roughness.png",
+        "basecolor.png",
+        "metallic.png",
+        "preview.png",
+        "render_top.png",
+        "material.json",
+    ):
+        assert (out / name).exists(), name
+    meta = json.loads((out / "material.json").read_text())["metadata"]
+    assert meta["seed"] == 0 and meta["weights"]["sha256"] and "gain" in meta["exposure"]
+    assert (tmp_path / "ft.safetensors").exists()
+    # an existing result is never overwritten without --force, and stays intact
+    before = (out / "diffuse.png").read_bytes()
+    assert main(args) == 2
+    assert (out / "diffuse.png").read_bytes() == before
+    # reuse of the fine-tuned weights without fine-tuning
+    args2 = [
+        "transfer",
+        str(tmp_path / "photo.png"),
+        "-e",
+        str(tmp_path / "ex"),
+        "-o",
+        str(tmp_path / "out2"),
+        "--weights",
+        str(tmp_path / "ft.safetensors"),
+        "--no-finetune",
+        "--tile",
+        "256",
+        "--overlap",
+        "128",
+    ]
+    assert main(args2) == 0
