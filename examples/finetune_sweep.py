@@ -33,7 +33,13 @@ for path in args.materials:
         rows = convergence_curve(case, cfg, 0, lr=lr)
         out[f"{path}|{lr}"] = rows
         for r in rows:
-            print(path.rstrip("/").split("/")[-1], lr, r["step"], " ".join(f"{k} {r[k]:.4f}" for k in KEYS), flush=True)
+            print(
+                path.rstrip("/").split("/")[-1],
+                lr,
+                r["step"],
+                " ".join(f"{k} {r[k]:.4f}" for k in KEYS),
+                flush=True,
+            )
 if args.json:
     with open(args.json, "w") as f:
         json.dump(out, f, indent=2)

@@ -1,0 +1,40 @@
+"""Effect of ``--exposure auto`` on a photo exposed at −1, 0 and +1 EV.
+
+    python examples/exposure_check.py ../shared/data/ambientcg_via_renderer_rs/Bricks102_1K-JPG [--iterations 0]
+
+The photo is the material rendered under the ambient scene; it is then scaled by 2^EV (and
+clipped, as a camera would). For each EV: the gain ``auto`` applies, and the diffuse RMSE of the
+transfer with ``--exposure auto`` and ``--exposure none`` (pre-trained net unless --iterations).
+"""
+
+import argparse
+
+from swatch.eval.metrics import map_rmse
+from swatch.eval.protocol import make_case
+from swatch.materials import load_material
+from swatch.pipeline import exposure_gain, run_transfer
+from swatch.train.finetune import FinetuneConfig
+
+ap = argparse.ArgumentParser()
+ap.add_argument("material")
+ap.add_argument("--iterations", type=int, default=0)
+ap.add_argument("--photo-size", type=int, default=1024)
+args = ap.parse_args()
+case = make_case("m", load_material(args.material), args.photo_size, 256, 1, 0)
+print("| EV | auto gain (ideal 2^-EV) | diffuse RMSE auto | diffuse RMSE none |")
+print("|---|---|---|---|")
+for ev in (-1, 0, 1):
+    photo = (case.photo * 2.0**ev).clamp(0, 1)
+    gain = exposure_gain("auto", photo, case.exemplars)
+    row = [f"{ev:+d}", f"{gain:.3f} ({2.0**-ev:.3f})"]
+    for mode in ("auto", "none"):
+        cfg = FinetuneConfig(iterations=args.iterations)
+        r = run_transfer(
+            photo,
+            case.exemplars,
+            finetune_config=cfg,
+            do_finetune=args.iterations > 0,
+            exposure=mode,
+        )
+        row.append(f"{map_rmse(r.svbrdf, case.gt)['diffuse']:.4f}")
+    print("| " + " | ".join(row) + " |", flush=True)
