@@ -74,10 +74,13 @@ def _seam(pred, tile: int, overlap: int) -> float:
     return seam_ratio(pred.diffuse, tile, overlap)
 
 
-def convergence_curve(case: Case, cfg: EvalConfig, seed: int, **finetune_overrides) -> list[dict]:
+def convergence_curve(
+    case: Case, cfg: EvalConfig, seed: int, init: str = "prior", **finetune_overrides
+) -> list[dict]:
     """Our method's metrics after each of ``convergence_steps`` fine-tune steps (one run).
 
-    ``finetune_overrides`` replace :class:`FinetuneConfig` fields (e.g. ``lr`` for sweeps).
+    ``init`` is ``prior`` (the shipped net) or ``random``; ``finetune_overrides`` replace
+    :class:`FinetuneConfig` fields (e.g. ``lr`` for sweeps).
     """
     from swatch.images import log_encode
     from swatch.pipeline import load_network
@@ -85,7 +88,7 @@ def convergence_curve(case: Case, cfg: EvalConfig, seed: int, **finetune_overrid
     from swatch.train.finetune import FinetuneConfig, finetune
 
     steps = sorted(s for s in cfg.convergence_steps if s <= max(cfg.convergence_steps))
-    model, _ = load_network(cfg.weights, "prior", seed, "cpu")
+    model, _ = load_network(cfg.weights, init, seed, "cpu")
     encoded = log_encode(case.photo)
     rows = []
 
