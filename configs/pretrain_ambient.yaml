@@ -14,4 +14,4 @@ val_every: 500
 checkpoint_every: 250
 compile_loss: true
 ssim_views: 3
-threads: 1
+threads: 2

@@ -433,10 +433,12 @@ def pretrain(
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, 0.999))
     start = 0
     ema = None
+    best_val = float("inf")
     if resume:
         info = load_checkpoint(run, model, opt)
         start = info["step"]
         ema = info.get("loss_ema")
+        best_val = info.get("best_val", float("inf"))
         if rank == 0:
             _truncate_csv(run / "train.csv", start)
             _truncate_csv(run / "val.csv", start)
@@ -510,10 +512,31 @@ def pretrain(
                     if bar is None:
                         print(f"step {done} loss_ema {ema:.4f} {rate:.2f} step/s", flush=True)
                 if val is not None and (done % cfg.val_every == 0 or done == cfg.steps):
-                    _append_csv(run / "val.csv", {"step": done, **evaluate_prior(model, *val)})
+                    scores = evaluate_prior(model, *val)
+                    _append_csv(run / "val.csv", {"step": done, **scores})
                     plot_curves(run)
+                    # Training spikes happen (loss_curve.png); keep the best validated weights.
+                    if scores["total"] < best_val:
+                        best_val = scores["total"]
+                        save_weights(
+                            model,
+                            run / "best.safetensors",
+                            metadata={
+                                "scene": cfg.scene,
+                                "preset": cfg.preset,
+                                "steps": done,
+                                "val_total": best_val,
+                                "pretrain_config": asdict(cfg),
+                            },
+                        )
                 if done % cfg.checkpoint_every == 0 or done == end:
-                    save_checkpoint(run, model, opt, done, {"loss_ema": ema, "world_size": world})
+                    save_checkpoint(
+                        run,
+                        model,
+                        opt,
+                        done,
+                        {"loss_ema": ema, "world_size": world, "best_val": best_val},
+                    )
             if world > 1 and done % cfg.checkpoint_every == 0:
                 dist.barrier()
     except KeyboardInterrupt:
