@@ -21,4 +21,4 @@ val_every: 500
 checkpoint_every: 250
 log_every: 25
 compile_loss: true
-threads: 1
+threads: 2
