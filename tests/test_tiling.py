@@ -80,3 +80,35 @@ def test_seam_ratio_detects_seams():
     edge = 128 + 256 - g.pad_left  # a tile edge column inside the image
     seamy[..., :, edge:] += 0.5
     assert seam_ratio(seamy, 256, 128) > 2
+
+
+def test_shifted_grid_moves_tile_edges_by_the_shift():
+    base, moved = plan_grid(1000, 700, 256, 128), plan_grid(1000, 700, 256, 128, shift=64)
+    edges = lambda g, pad, n: {i * g.stride - pad for i in range(n)}  # noqa: E731
+    ex_base = edges(base, base.pad_left, base.nx)
+    ex_moved = edges(moved, moved.pad_left, moved.nx)
+    assert {e % base.stride for e in ex_moved} == {(e + 64) % base.stride for e in ex_base}
+    for g in (base, moved):  # every image pixel is covered with margin on both sides
+        assert g.pad_left >= 64 and g.padded_width - g.pad_left - 700 >= 64
+        assert g.pad_top >= 64 and g.padded_height - g.pad_top - 1000 >= 64
+
+
+def test_shifted_grid_predicts_the_same_for_a_pointwise_net():
+    photo = torch.rand(1, 3, 300, 410)
+    a = predict_tiled(_pointwise, photo, 256, 128)
+    b = predict_tiled(_pointwise, photo, 256, 128, shift=64)
+    assert torch.allclose(a.diffuse, b.diffuse, atol=1e-5)
+
+
+def test_seam_ratio_with_shifted_reference_ignores_grid_aligned_content():
+    # Content whose edges fall exactly on the tile borders (a facade repeating every stride).
+    pad = plan_grid(512, 512, 256, 128).pad_left
+    x = torch.arange(512).float()
+    stripes = (((x + pad) // 128) % 2)[None, None, None, :].expand(1, 3, 512, 512).contiguous()
+    assert seam_ratio(stripes, 256, 128) > 5  # the raw ratio calls the content a seam
+    assert seam_ratio(stripes, 256, 128, reference=stripes) == pytest.approx(1.0)
+    seamy = stripes.clone()
+    grid = plan_grid(512, 512, 256, 128)
+    edge = grid.stride - grid.pad_left + 256
+    seamy[..., :, edge:] += 0.3
+    assert seam_ratio(seamy, 256, 128, reference=stripes) > 1.1  # the goal of issue 4

@@ -74,10 +74,19 @@ def check_tiling(tile: int, overlap: int) -> None:
         )
 
 
-def plan_grid(height: int, width: int, tile: int = 512, overlap: int = 256) -> TileGrid:
+def plan_grid(
+    height: int, width: int, tile: int = 512, overlap: int = 256, shift: int = 0
+) -> TileGrid:
     """Pad by half an overlap on every side (so image borders are not tile borders), then up to
-    the grid."""
+    the grid.
+
+    Args:
+        shift: move every tile edge by this many pixels (down and right), e.g. half a stride to
+            put the tile borders of the unshifted grid in tile interiors (see :func:`seam_ratio`).
+    """
     check_tiling(tile, overlap)
+    if shift < 0:
+        raise ValueError(f"grid shift must be >= 0, got {shift}")
     stride = tile - overlap
     margin = overlap // 2
 
@@ -85,7 +94,10 @@ def plan_grid(height: int, width: int, tile: int = 512, overlap: int = 256) -> T
         need = max(n + 2 * margin, tile)
         k = math.ceil((need - tile) / stride)
         total = tile + k * stride
-        return (total - n) // 2, total
+        pad = (total - n) // 2
+        if shift % stride:  # one more tile row/column before the image absorbs the shift
+            return pad + stride - shift % stride, total + stride
+        return pad, total
 
     pt, ph = axis(height)
     pl, pw = axis(width)
@@ -141,6 +153,7 @@ def predict_tiled(
     on_tile: Callable[[int, int], None] | None = None,
     memmap_pixels: int = MEMMAP_PIXELS,
     tmpdir: Path | None = None,
+    shift: int = 0,
 ) -> Svbrdf:
     """Run ``predict`` tile by tile over a network-encoded photo and blend the maps.
 
@@ -150,6 +163,7 @@ def predict_tiled(
         encoded: ``[1, 3, H, W]`` photo, already log-encoded to [−1, 1].
         batch_size: tiles per forward pass (results do not depend on it).
         on_tile: progress callback ``(done, total)``.
+        shift: move the tile grid by this many pixels (see :func:`plan_grid`).
 
     Returns:
         The blended ``[1, C, H, W]`` SVBRDF (normals unit length).
@@ -159,7 +173,7 @@ def predict_tiled(
     if batch_size < 1:
         raise SwatchError(f"tile batch size must be ≥ 1, got {batch_size}")
     height, width = encoded.shape[-2:]
-    grid = plan_grid(height, width, tile, overlap)
+    grid = plan_grid(height, width, tile, overlap, shift)
     padded = pad_image(encoded, grid)
     window = gaussian_window(tile, sigma).numpy()
     acc, handle = _accumulators(height, width, memmap_pixels, tmpdir)
@@ -208,29 +222,56 @@ def predict_tiled(
     return out
 
 
-def seam_ratio(image: torch.Tensor, tile: int = 512, overlap: int = 256) -> float:
+def _border_lines(length: int, grid_origins: Iterator[int], tile: int) -> list[int]:
+    """Gradient indices (between pixel i and i+1) that straddle a tile edge."""
+    edges = {o + off for o in grid_origins for off in (0, tile)}
+    return sorted(e - 1 for e in edges if 1 <= e < length)
+
+
+def _gradients(image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    if image.ndim == 3:
+        image = image.unsqueeze(0)
+    gx = (image[..., :, 1:] - image[..., :, :-1]).pow(2).sum(1)[0]  # [H, W-1]
+    gy = (image[..., 1:, :] - image[..., :-1, :]).pow(2).sum(1)[0]  # [H-1, W]
+    return gx, gy
+
+
+def seam_ratio(
+    image: torch.Tensor,
+    tile: int = 512,
+    overlap: int = 256,
+    reference: torch.Tensor | None = None,
+) -> float:
     """Gradient energy on tile borders over that of the interior (goal ≤ 1.1; issue 4).
 
     Borders are the columns/rows where the stride grid puts a tile edge, in image coordinates.
+
+    Without ``reference`` the interior is the whole image, so content that happens to line up
+    with the grid (a facade whose windows repeat every 256 px) reads as a seam. With
+    ``reference`` — the same photo predicted on a grid shifted by half a stride
+    (``predict_tiled(..., shift=stride // 2)``), where those lines are tile interiors — the ratio
+    compares the *same pixels* once on a border and once inside a tile, so content cancels and
+    only the tiling's own discontinuities remain.
     """
-    if image.ndim == 3:
-        image = image.unsqueeze(0)
     height, width = image.shape[-2:]
     grid = plan_grid(height, width, tile, overlap)
-    gx = (image[..., :, 1:] - image[..., :, :-1]).pow(2).sum(1)[0]  # [H, W-1]
-    gy = (image[..., 1:, :] - image[..., :-1, :]).pow(2).sum(1)[0]  # [H-1, W]
-    cols = {i * grid.stride + off - grid.pad_left for i in range(grid.nx) for off in (0, tile)}
-    rows = {i * grid.stride + off - grid.pad_top for i in range(grid.ny) for off in (0, tile)}
-    cols = sorted(c - 1 for c in cols if 1 <= c < width)
-    rows = sorted(r - 1 for r in rows if 1 <= r < height)
-    border = []
-    if cols:
-        border.append(gx[:, cols].flatten())
-    if rows:
-        border.append(gy[rows, :].flatten())
-    if not border:
+    gx, gy = _gradients(image)
+    cols = _border_lines(width, (i * grid.stride - grid.pad_left for i in range(grid.nx)), tile)
+    rows = _border_lines(height, (i * grid.stride - grid.pad_top for i in range(grid.ny)), tile)
+    if not cols and not rows:
         return 1.0
-    interior = torch.cat([gx.flatten(), gy.flatten()]).mean()
+
+    def border_mean(gx: torch.Tensor, gy: torch.Tensor) -> torch.Tensor:
+        parts = [gx[:, cols].flatten()] if cols else []
+        parts += [gy[rows, :].flatten()] if rows else []
+        return torch.cat(parts).mean()
+
+    if reference is not None:
+        if reference.shape[-2:] != image.shape[-2:]:
+            raise ValueError("seam_ratio: reference must have the image's size")
+        interior = border_mean(*_gradients(reference))
+    else:
+        interior = torch.cat([gx.flatten(), gy.flatten()]).mean()
     if interior < 1e-10:  # a constant image has no seams
         return 1.0
-    return float(torch.cat(border).mean() / interior)
+    return float(border_mean(gx, gy) / interior)

@@ -40,6 +40,10 @@ class FinetuneConfig:
     n_diffuse: int = 3
     n_specular: int = 6
     ssim_views: int = 3
+    # Direct L1 weight on the exemplar maps. The paper keeps pre-training's 0.1; the exemplars'
+    # maps are ground truth for this surface, and a stronger map term fixes roughness and albedo
+    # that ambient renders barely constrain (measured in docs/decisions.md).
+    map_weight: float = 0.1
     compile_loss: bool = True
     seed: int = 0
 
@@ -126,7 +130,7 @@ def finetune(
             inputs = log_encode(render_input(target, g))
             pred = Svbrdf.from_network(model(inputs))
             views = sample_loss_views(1, g, cfg.n_diffuse, cfg.n_specular)
-            terms = loss_fn(pred, target, views, True, cfg.ssim_views)
+            terms = loss_fn(pred, target, views, True, cfg.ssim_views, cfg.map_weight)
             opt.zero_grad(set_to_none=True)
             terms.total.backward()
             opt.step()

@@ -70,12 +70,18 @@ def ssim_view_indices(n_views: int, ssim_views: int, n_diffuse: int = 3) -> list
 
 
 def svbrdf_loss(
-    pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True, ssim_views: int = 9
+    pred: Svbrdf,
+    target: Svbrdf,
+    views: LossViews,
+    use_ssim: bool = True,
+    ssim_views: int = 9,
+    map_weight: float = MAP_WEIGHT,
 ) -> LossTerms:
     """The full loss for one batch; ``views`` must be drawn once and shared by both renders.
 
     Args:
         ssim_views: number of the K views that also enter MS-SSIM (see :func:`ssim_view_indices`).
+        map_weight: weight of the direct L1 map term (0.1 in the paper; see docs/decisions.md).
     """
     lp = log_renders(pred, views)
     with torch.no_grad():
@@ -91,7 +97,7 @@ def svbrdf_loss(
     else:
         ssim = torch.zeros((), dtype=lp.dtype)
     maps = map_loss(pred, target)
-    return LossTerms(render + ssim + MAP_WEIGHT * maps, render, ssim, maps)
+    return LossTerms(render + ssim + map_weight * maps, render, ssim, maps)
 
 
 _COMPILED: dict = {}
@@ -111,11 +117,16 @@ def make_loss(compile_loss: bool = False):
     state = {"ok": True}
 
     def loss(
-        pred: Svbrdf, target: Svbrdf, views: LossViews, use_ssim: bool = True, ssim_views: int = 9
+        pred: Svbrdf,
+        target: Svbrdf,
+        views: LossViews,
+        use_ssim: bool = True,
+        ssim_views: int = 9,
+        map_weight: float = MAP_WEIGHT,
     ) -> LossTerms:
         if state["ok"]:
             try:
-                return compiled(pred, target, views, use_ssim, ssim_views)
+                return compiled(pred, target, views, use_ssim, ssim_views, map_weight)
             except Exception as e:  # inductor needs a working C++ toolchain; never fail a run on it
                 import warnings
 
@@ -124,7 +135,7 @@ def make_loss(compile_loss: bool = False):
                     stacklevel=2,
                 )
                 state["ok"] = False
-        return svbrdf_loss(pred, target, views, use_ssim, ssim_views)
+        return svbrdf_loss(pred, target, views, use_ssim, ssim_views, map_weight)
 
     _COMPILED["loss"] = loss
     return loss

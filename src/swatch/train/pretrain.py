@@ -62,6 +62,8 @@ class PretrainConfig:
     log_every: int = 25
     compile_loss: bool = True
     threads: int = 0  # 0: leave torch's default
+    map_weight: float = 0.1  # direct L1 map term of the loss (notes §4: 0.1)
+    init_weights: str = ""  # start a new run from these weights (staged training), not random
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> PretrainConfig:
@@ -426,6 +428,11 @@ def pretrain(
         (run / "config.yaml").write_text(cfg.to_yaml())
     torch.manual_seed(cfg.seed * 7919 + rank)
     model = SvbrdfUNet(cfg.net)
+    if cfg.init_weights and not resume:
+        from swatch.net.weights import load_weights
+
+        start_from, _ = load_weights(cfg.init_weights, expect=cfg.net)
+        model.load_state_dict(start_from.state_dict())
     if world > 1:
         # Same initial weights on every replica (DDP also broadcasts from rank 0).
         for p in model.parameters():
@@ -486,7 +493,7 @@ def pretrain(
             inputs = render_scene(cfg.scene, target, g, jitter=True)
             pred = Svbrdf.from_network(train_model(inputs))
             views = sample_loss_views(cfg.batch_size, g, cfg.n_diffuse, cfg.n_specular)
-            terms = loss_fn(pred, target, views, True, cfg.ssim_views)
+            terms = loss_fn(pred, target, views, True, cfg.ssim_views, cfg.map_weight)
             opt.zero_grad(set_to_none=True)
             terms.total.backward()
             opt.step()
