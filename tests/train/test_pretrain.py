@@ -109,3 +109,24 @@ def test_two_gloo_replicas_agree(tmp_path):
     assert any(not torch.equal(a[k], init[k]) for k in a), "replicas did not train"
     for k in a:
         assert torch.allclose(a[k], b[k], atol=1e-6), k
+
+
+def test_stage_two_starts_from_init_weights_and_uses_the_map_weight(tmp_path):
+    from swatch.net.unet import PRESETS, SvbrdfUNet
+    from swatch.net.weights import load_weights, save_weights
+
+    torch.manual_seed(5)
+    init = save_weights(SvbrdfUNet(PRESETS["tiny"]), tmp_path / "init.safetensors")
+    # lr 0: a run that starts from init_weights must end with exactly those weights.
+    frozen = _config(
+        tmp_path, "two", init_weights=str(init), lr=0.0, lr_final=0.0, steps=2, val_count=0
+    )
+    second = pretrain(frozen, progress=False).model.state_dict()
+    start, _ = load_weights(init)
+    for k, v in start.state_dict().items():
+        assert torch.equal(second[k], v), k
+    # A different map weight changes the training signal, hence the weights.
+    kw = dict(init_weights=str(init), steps=2, val_count=0)
+    a = pretrain(_config(tmp_path, "mw_a", **kw), progress=False)
+    b = pretrain(_config(tmp_path, "mw_b", map_weight=5.0, **kw), progress=False)
+    assert any(not torch.equal(a.model.state_dict()[k], v) for k, v in b.model.state_dict().items())
