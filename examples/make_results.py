@@ -1,26 +1,46 @@
-"""Regenerate docs/results.md end to end (issue 4): every table in it comes from this script.
+"""Regenerate docs/results.md end to end: every table, figure and number in it comes from here.
 
-    python examples/make_results.py [--quick] [--only quality,convergence,prior]
+    python examples/make_results.py                   # run every missing section, then the page
+    python examples/make_results.py --only quality    # one section (several: quality,long)
+    python examples/make_results.py --rerun quality   # run it again although its output exists
+    python examples/make_results.py --only markdown   # just rebuild docs/results.md
+    python examples/make_results.py --dry-run         # list sections, commands, cached or not
+    python examples/make_results.py --quick --out /tmp/r --threads 1   # minutes-long smoke run
 
-Runs, with the shipped weights:
-1. ``swatch evaluate`` on six ``../shared/data`` materials (1024-px photos under the ambient
-   scene, one 256-px ground-truth exemplar each): pretrained / ours / mean / lookup;
-2. the convergence curve and the prior-vs-random-initialisation comparison on two of them;
-3. the prior usefulness report on 64 procedural validation materials for both networks;
-then writes docs/results.md from the produced files (docs/results/*).
+Sections (each writes under ``--out``, default docs/results, and is *cached*: a section whose
+output exists is not run again unless named in ``--rerun``, so they can be run one by one across
+sessions; the page is rebuilt from whatever exists after every call):
+
+* ``quality``: ``swatch evaluate`` on six real materials, 1024-px photos, pretrained / ours /
+  random_init / mean / lookup, convergence curves of both inits (also the prior-vs-random table);
+* ``long``: ours on two materials up to 1000 fine-tune steps (the paper's setting);
+* ``ablation``: no_augment vs ours with K = 2 ground-truth exemplars;
+* ``mixed``: the unseen ``mixed`` lighting (area lights, sky, illumination gradient);
+* ``capture``: exemplars from the flash network on simulated flash photos (paper's "Ours w/
+  D18 exemplar");
+* ``procedural``: four procedural materials from a seed range that neither pre-training nor its
+  validation draws (``swatch synth``), evaluated like ``quality`` at 512 px;
+* ``prior``: both priors against trivial predictors (``python -m swatch.eval.prior``);
+* ``exposure``: ``examples/exposure_check.py`` (``--exposure auto`` at −1, 0, +1 EV);
+* ``markdown``: only the page (no computation).
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
 import json
+import math
+import os
+import shlex
 import subprocess
 import sys
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
-OUT = ROOT / "docs" / "results"
 QUALITY = [
     "ambientcg_via_renderer_rs/Bricks102_1K-JPG",
     "ambientcg_via_renderer_rs/Ground054_1K-JPG",
@@ -29,182 +49,867 @@ QUALITY = [
     "polyhaven_via_wirehouse/metal_plate_02",
     "polyhaven_via_wirehouse/rusty_metal_05",
 ]
-CONVERGENCE = QUALITY[:2]
+LONG = QUALITY[:2]  # issue 7: RMSE after 0 … 1000 steps on Bricks102 and Ground054
+ABLATION = [QUALITY[0], QUALITY[3], QUALITY[5]]  # surfaces with several materials in them
+CAPTURE = [QUALITY[0], QUALITY[2], QUALITY[5]]
+EXPOSURE = QUALITY[0]
+# Procedural test materials: past pre-training's validation seeds (VALIDATION_SEED_BASE + i) and
+# the prior report's (+ REPORT_SEED_OFFSET + i); training seeds stay below VALIDATION_SEED_BASE.
+PROCEDURAL_SEED_OFFSET = 20_000
+SECTIONS = (
+    "quality",
+    "long",
+    "ablation",
+    "mixed",
+    "capture",
+    "procedural",
+    "prior",
+    "exposure",
+    "markdown",
+)
+KEYS = ("normal", "diffuse", "roughness", "specular", "render_rmse")
+KEY_NAMES = {
+    "normal": "Normals",
+    "diffuse": "Diffuse",
+    "roughness": "Roughness",
+    "specular": "Specular",
+    "render_rmse": "Renderings",
+}
+# reference/paper.tex, Table 1 (RMSE on synthetic SVBRDFs, one exemplar; smaller is better).
+PAPER_TABLE1 = {
+    "D18 no flash": {
+        "normal": 0.045,
+        "diffuse": 0.092,
+        "roughness": 0.215,
+        "specular": 0.016,
+        "render_rmse": 0.122,
+    },
+    "Li17": {"render_rmse": 0.256},
+    "Few-shot style transfer": {
+        "normal": 0.043,
+        "diffuse": 0.095,
+        "roughness": 0.195,
+        "specular": 0.015,
+        "render_rmse": 0.124,
+    },
+    "Ours, D18 exemplar": {
+        "normal": 0.04,
+        "diffuse": 0.059,
+        "roughness": 0.142,
+        "specular": 0.021,
+        "render_rmse": 0.086,
+    },
+    "Ours, GT exemplar": {
+        "normal": 0.039,
+        "diffuse": 0.028,
+        "roughness": 0.056,
+        "specular": 0.005,
+        "render_rmse": 0.071,
+    },
+}
+# Issue 7's quality bar.
+BAR_CUT = 2.0  # diffuse and roughness RMSE: pretrained / ours
+BAR_RENDER = 1.2  # render RMSE: best of mean/lookup / ours
+BAR_SEAM = 1.1  # seam ratio of ours
 
 
-def run(cmd: list[str]) -> None:
-    print("$", " ".join(cmd), flush=True)
-    subprocess.run(cmd, check=True)
+# ----------------------------------------------------------------------------- sections
+@dataclass
+class Settings:
+    out: Path
+    quick: bool
+
+    @property
+    def photo(self) -> str:
+        return "256" if self.quick else "1024"
+
+    def materials(self, names: list[str]) -> list[str]:
+        return [rel(DATA / m) for m in (names[:1] if self.quick else names)]
 
 
-def quality(quick: bool) -> list[str]:
-    cmd = [
-        "swatch",
-        "evaluate",
-        *[str(DATA / m) for m in QUALITY],
-        "-o",
-        str(OUT / "quality"),
-        "--photo-size",
-        "512" if quick else "1024",
-        "--iterations",
-        "20" if quick else "400",
-        "--conditions",
-        "pretrained,ours,mean,lookup",
-        "--convergence",
-        "",
-        "--force",
+@dataclass
+class Section:
+    name: str
+    title: str
+    commands: list[list[str]]  # first word "swatch" or "python"; paths relative to the repo
+    outputs: list[Path]
+
+    def done(self) -> bool:
+        return all(p.exists() for p in self.outputs)
+
+
+def rel(path: Path) -> str:
+    """``path`` as typed from the repository root (``../shared/data/…``, ``docs/results/…``)."""
+    path = Path(path).resolve()
+    for base, prefix in ((ROOT, ""), (ROOT.parent, "../")):
+        try:
+            return prefix + str(path.relative_to(base.resolve()))
+        except ValueError:
+            continue
+    return str(path)
+
+
+def _evaluate(st: Settings, name: str, materials: list[str], *options: str) -> list[str]:
+    return ["swatch", "evaluate", *materials, "-o", rel(st.out / name), *options, "--force"]
+
+
+def _steps(full: str, quick: str, st: Settings) -> str:
+    return quick if st.quick else full
+
+
+def materials_dir(st: Settings) -> Path:
+    """Where ``procedural`` writes its ``swatch synth`` materials (gitignored ``runs/``)."""
+    return st.out / "_materials" if st.quick else ROOT / "runs" / "results_materials"
+
+
+def build_sections(st: Settings) -> dict[str, Section]:
+    from swatch.train.pretrain import VALIDATION_SEED_BASE
+
+    q = st.quick
+    it = "2" if q else "400"
+    sec: dict[str, Section] = {}
+    sec["quality"] = Section(
+        "quality",
+        "Guided transfer against baselines (Table 1 protocol)",
+        [
+            _evaluate(
+                st,
+                "quality",
+                st.materials(QUALITY),
+                *("--photo-size", st.photo, "--iterations", it),
+                *("--conditions", "pretrained,ours,random_init,mean,lookup"),
+                *("--convergence", _steps("0,50,100,250,400", "0,1,2", st)),
+            )
+        ],
+        [st.out / "quality" / "metrics.json"],
+    )
+    sec["long"] = Section(
+        "long",
+        "Convergence of the fine-tune up to 1000 steps",
+        [
+            _evaluate(
+                st,
+                "long",
+                st.materials(LONG),
+                *("--photo-size", st.photo, "--iterations", "3" if q else "1000"),
+                *("--conditions", "ours"),
+                *("--convergence", _steps("0,50,100,250,500,1000", "0,1,3", st)),
+            )
+        ],
+        [st.out / "long" / "metrics.json"],
+    )
+    sec["ablation"] = Section(
+        "ablation",
+        "Ablation: exemplar augmentation with two exemplars",
+        [
+            _evaluate(
+                st,
+                "ablation",
+                st.materials(ABLATION),
+                *("--photo-size", st.photo, "--iterations", it, "-k", "2"),
+                *("--conditions", "no_augment,ours", "--convergence", ""),
+            )
+        ],
+        [st.out / "ablation" / "metrics.json"],
+    )
+    sec["mixed"] = Section(
+        "mixed",
+        "Unseen lighting: area lights, sky and an illumination gradient",
+        [
+            _evaluate(
+                st,
+                "mixed",
+                st.materials(QUALITY),
+                *("--photo-size", st.photo, "--iterations", it, "--lighting", "mixed"),
+                *("--conditions", "pretrained,ours,mean,lookup", "--convergence", ""),
+            )
+        ],
+        [st.out / "mixed" / "metrics.json"],
+    )
+    sec["capture"] = Section(
+        "capture",
+        "Exemplars from flash capture instead of ground truth",
+        [
+            _evaluate(
+                st,
+                "capture",
+                st.materials(CAPTURE),
+                *("--photo-size", st.photo, "--iterations", it),
+                *("--exemplar-source", "capture"),
+                *("--conditions", "ours,mean,lookup", "--convergence", ""),
+            )
+        ],
+        [st.out / "capture" / "metrics.json"],
+    )
+    count, size = (1, 256) if q else (4, 512)
+    seed = VALIDATION_SEED_BASE + PROCEDURAL_SEED_OFFSET
+    mats = materials_dir(st) / "procedural"
+    sec["procedural"] = Section(
+        "procedural",
+        "Procedural materials (the pre-training distribution, unseen seeds)",
+        [
+            ["swatch", "synth", "-o", rel(mats), "--count", str(count), "--size", str(size)]
+            + ["--seed", str(seed), "--force"],
+            _evaluate(
+                st,
+                "procedural",
+                [f"{rel(mats)}/*_s*"],  # expanded by run() (the names carry the family)
+                *("--photo-size", str(size), "--iterations", it),
+                *("--conditions", "pretrained,ours,random_init,mean,lookup"),
+                *("--convergence", _steps("0,50,100,250,400", "0,1,2", st)),
+            ),
+        ],
+        [st.out / "procedural" / "metrics.json"],
+    )
+    sec["prior"] = Section(
+        "prior",
+        "The priors against trivial predictors",
+        [
+            ["python", "-m", "swatch.eval.prior"]
+            + ["--weights", rel(ROOT / "weights" / f"{scene}.safetensors"), "--scene", scene]
+            + ["--count", "2" if q else "64", "--json", rel(st.out / f"prior_{scene}.json")]
+            for scene in ("ambient", "flash")
+        ],
+        [st.out / f"prior_{scene}.json" for scene in ("ambient", "flash")],
+    )
+    sec["exposure"] = Section(
+        "exposure",
+        "Exposure correction (`--exposure auto`)",
+        [
+            ["python", "examples/exposure_check.py", rel(DATA / EXPOSURE)]
+            + ["--photo-size", st.photo, "--json", rel(st.out / "exposure.json")]
+        ],
+        [st.out / "exposure.json"],
+    )
+    return sec
+
+
+def show(cmd: list[str]) -> str:
+    return " ".join(shlex.quote(c) if "*" not in c else c for c in cmd)
+
+
+def run(cmd: list[str], threads: int | None) -> None:
+    argv = list(cmd)
+    if argv[0] == "swatch":
+        argv = [sys.executable, "-m", "swatch.cli", *argv[1:]]
+    elif argv[0] == "python":
+        argv = [sys.executable, *argv[1:]]
+    expanded = []
+    for a in argv:
+        if "*" in a:  # material folders written by an earlier command of the section
+            expanded += sorted(p for p in glob.glob(os.path.join(ROOT, a)) if os.path.isdir(p))
+        else:
+            expanded.append(a)
+    env = dict(os.environ)
+    if threads:
+        for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "TORCHINDUCTOR_COMPILE_THREADS"):
+            env[var] = str(threads)
+    print("$", show(cmd), flush=True)
+    subprocess.run(expanded, check=True, cwd=ROOT, env=env)
+
+
+def record_path(st: Settings, name: str) -> Path:
+    return st.out / "commands" / f"{name}.json"
+
+
+def run_section(st: Settings, section: Section, threads: int | None) -> None:
+    t = time.perf_counter()
+    for cmd in section.commands:
+        run(cmd, threads)
+    path = record_path(st, section.name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.partial")
+    record = {"commands": section.commands, "seconds": time.perf_counter() - t, "quick": st.quick}
+    tmp.write_text(json.dumps(record, indent=2))
+    os.replace(tmp, path)
+
+
+def recorded_commands(st: Settings, name: str) -> list[list[str]] | None:
+    """The commands that produced a section's files (None when not recorded)."""
+    path = record_path(st, name)
+    if path.exists():
+        return json.loads(path.read_text())["commands"]
+    legacy = st.out / "commands.json"  # written by earlier versions of this script
+    if legacy.exists():
+        old = json.loads(legacy.read_text())
+        keys = ["prior_ambient", "prior_flash"] if name == "prior" else [name]
+        if all(k in old for k in keys):
+            return [old[k] for k in keys]
+    return None
+
+
+# ----------------------------------------------------------------------------- markdown
+def load(path: Path) -> dict | None:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def mean_over(doc: dict, cond: str, key: str, names: list[str] | None = None) -> float | None:
+    vals = [
+        r[cond][key]
+        for n, r in doc["per_material"].items()
+        if (names is None or n in names) and cond in r and key in r[cond]
     ]
-    run(cmd)
-    return cmd
+    return sum(vals) / len(vals) if vals else None
 
 
-def convergence(quick: bool) -> list[str]:
-    steps = "0,10,20" if quick else "0,50,100,250,500"
-    cmd = [
-        "swatch",
-        "evaluate",
-        *[str(DATA / m) for m in CONVERGENCE],
-        "-o",
-        str(OUT / "convergence"),
-        "--photo-size",
-        "512" if quick else "1024",
-        "--iterations",
-        "20" if quick else "100",
-        "--conditions",
-        "random_init,ours",
-        "--convergence",
-        steps,
-        "--force",
-    ]
-    run(cmd)
-    return cmd
+def duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
 
 
-def prior(quick: bool) -> list[list[str]]:
-    cmds = []
-    for scene in ("ambient", "flash"):
-        cmd = [
-            sys.executable,
-            "-m",
-            "swatch.eval.prior",
-            "--weights",
-            str(ROOT / "weights" / f"{scene}.safetensors"),
-            "--scene",
-            scene,
-            "--count",
-            "8" if quick else "64",
-            "--json",
-            str(OUT / f"prior_{scene}.json"),
+def f4(v: float | None) -> str:
+    return "–" if v is None else f"{v:.4f}"
+
+
+def ratio(a: float | None, b: float | None) -> float | None:
+    return None if a is None or b is None or b <= 0 else a / b
+
+
+def fx(r: float | None) -> str:
+    return "–" if r is None else f"{r:.2f}×"
+
+
+def material_names(doc: dict) -> str:
+    return ", ".join(Path(m).name for m in doc["materials"])
+
+
+def link(md_dir: Path, path: Path) -> str:
+    return os.path.relpath(path, md_dir)
+
+
+def command_block(st: Settings, section: Section) -> list[str]:
+    used = recorded_commands(st, section.name)
+    lines = ["```", *(show(c) for c in (used or section.commands)), "```", ""]
+    if used is None:
+        lines += [
+            "_These files predate command records; the command above is what this version of "
+            f"the script runs (`--rerun {section.name}` to refresh them)._",
+            "",
         ]
-        run(cmd)
-        cmds.append(cmd)
-    return cmds
+    elif used != section.commands:
+        lines += [
+            "_Produced by the command above; this version of the script would run:_",
+            "",
+            "```",
+            *(show(c) for c in section.commands),
+            "```",
+            "",
+            f"_(`python examples/make_results.py --rerun {section.name}` to refresh.)_",
+            "",
+        ]
+    return lines
 
 
-def _table(path: Path) -> str:
-    return (path / "table.md").read_text().strip() if (path / "table.md").exists() else "_not run_"
+def not_run(section: Section) -> list[str]:
+    return [
+        f"_Not run in this version._ Run it with "
+        f"`python examples/make_results.py --only {section.name}`, which runs:",
+        "",
+        "```",
+        *(show(c) for c in section.commands),
+        "```",
+        "",
+    ]
 
 
-def write_markdown(cmds: dict) -> None:
-    from swatch.eval.prior import markdown
+def evaluate_block(st: Settings, section: Section, md_dir: Path, doc: dict) -> list[str]:
+    from swatch.eval.report import curve_table, markdown_table, prior_vs_random_markdown
 
+    folder = st.out / section.name
+    cfg = doc["config"]
+    lines = command_block(st, section)
+    lines += [
+        f"Materials: {material_names(doc)}; {cfg['photo_size']}-px photos under the "
+        f"{cfg['lighting']} lighting, {cfg['k']} {cfg['exemplar_source']} exemplar(s) of "
+        f"{cfg['exemplar_size']} px, {cfg['iterations']} fine-tune steps, seeds {cfg['seeds']}. "
+        f"Total wall time {duration(doc['seconds'])}.",
+        "",
+        markdown_table(doc["summary"], cfg["conditions"]),
+        "",
+    ]
+    grids = sorted(folder.glob("grid_*.png"))
+    if grids:
+        lines += [
+            "Error grids (GT | each condition under a novel light, |error| below): "
+            + ", ".join(f"[{g.stem[5:]}]({link(md_dir, g)})" for g in grids)
+            + ".",
+            "",
+        ]
+    if doc.get("convergence"):
+        lines += [
+            f"RMSE after N fine-tune steps (one fine-tune per condition, scored at each step; "
+            f"mean over {len(doc['convergence'])} material(s)):",
+            "",
+            curve_table(doc["convergence"]),
+            "",
+            f"![convergence]({link(md_dir, folder / 'convergence.png')})",
+            "",
+        ]
+    if "ours" in cfg["conditions"] and "random_init" in cfg["conditions"]:
+        # The curve table above already holds both inits: only the per-material part.
+        pvr = prior_vs_random_markdown(doc, with_curves=False).split("\n", 2)[2]
+        lines += ["**Prior vs random initialisation.** " + pvr.strip(), ""]
+    return lines
+
+
+def ambient_vs_block(a: dict, b: dict, label_a: str, label_b: str, conds: list[str]) -> list[str]:
+    """Render and diffuse RMSE of the same conditions in two sections, on their common materials."""
+    common = sorted(set(a["per_material"]) & set(b["per_material"]))
+    if not common:
+        return []
+    lines = [
+        f"Same materials ({', '.join(common)}) in both settings:",
+        "",
+        f"| condition | render RMSE {label_a} | render RMSE {label_b} | ratio "
+        f"| diffuse {label_a} | diffuse {label_b} |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in conds:
+        ra, rb = mean_over(a, c, "render_rmse", common), mean_over(b, c, "render_rmse", common)
+        da, db = mean_over(a, c, "diffuse", common), mean_over(b, c, "diffuse", common)
+        if ra is None or rb is None:
+            continue
+        lines.append(f"| {c} | {f4(ra)} | {f4(rb)} | {fx(ratio(rb, ra))} | {f4(da)} | {f4(db)} |")
+    return [*lines, ""]
+
+
+def exposure_table(doc: dict) -> list[str]:
+    lines = [
+        f"{doc['photo_size']}-px ambient render of {Path(doc['material']).name} scaled by 2^EV; "
+        + (
+            "pre-trained net, no fine-tuning:"
+            if not doc["iterations"]
+            else f"{doc['iterations']} fine-tune steps:"
+        ),
+        "",
+        "| EV | auto gain (ideal 2^-EV) | diffuse RMSE auto | diffuse RMSE none |",
+        "|---|---|---|---|",
+    ]
+    for r in doc["rows"]:
+        lines.append(
+            f"| {r['ev']:+d} | {r['gain']:.3f} ({r['ideal_gain']:.3f}) | "
+            f"{r['diffuse_rmse_auto']:.4f} | {r['diffuse_rmse_none']:.4f} |"
+        )
+    return [*lines, ""]
+
+
+def verdict(ok: bool) -> str:
+    return "**PASS**" if ok else "**FAIL**"
+
+
+def quality_bar(q: dict | None) -> list[str]:
+    """Issue 7's checks, computed from the quality section."""
+    if q is None or "ours" not in q["summary"]:
+        return ["- the quality section has not been run: the quality bar cannot be checked."]
+    s, lines = q["summary"], []
+    p1 = PAPER_TABLE1["D18 no flash"]
+    p2 = PAPER_TABLE1["Ours, GT exemplar"]
+    if "pretrained" in s:
+        for k in ("diffuse", "roughness"):
+            r = ratio(s["pretrained"][k], s["ours"][k])
+            paper = p1[k] / p2[k]
+            lines.append(
+                f"- {verdict(r is not None and r >= BAR_CUT)} {k} RMSE cut by fine-tuning: "
+                f"pretrained {f4(s['pretrained'][k])} → ours {f4(s['ours'][k])} = {fx(r)} "
+                f"(bar ≥ {BAR_CUT:g}×; paper Table 1: D18 no flash {p1[k]} → ours with a GT "
+                f"exemplar {p2[k]} = {paper:.1f}×)"
+            )
+    base = {c: s[c]["render_rmse"] for c in ("mean", "lookup") if c in s}
+    if base:
+        best = min(base, key=base.get)
+        r = ratio(base[best], s["ours"]["render_rmse"])
+        lines.append(
+            f"- {verdict(r is not None and r >= BAR_RENDER)} re-rendering RMSE: ours "
+            f"{f4(s['ours']['render_rmse'])} vs the best non-neural baseline ({best}) "
+            f"{f4(base[best])} = {fx(r)} better (bar ≥ {BAR_RENDER:g}×)"
+        )
+    seam = s["ours"].get("seam_ratio")
+    if seam is not None:
+        per = {n: r["ours"]["seam_ratio"] for n, r in q["per_material"].items() if "ours" in r}
+        worst = max(per, key=per.get)
+        lines.append(
+            f"- {verdict(seam <= BAR_SEAM)} seam ratio of ours: {seam:.2f} mean over "
+            f"materials (bar ≤ {BAR_SEAM:g}); worst {worst} {per[worst]:.2f}"
+        )
+    return lines
+
+
+def paper_comparison(q: dict | None, cap: dict | None) -> list[str]:
+    cols = list(PAPER_TABLE1)
+    ours_cols = []
+    if q is not None:
+        for c, label in (("pretrained", "this: pretrained"), ("ours", "this: ours, GT exemplar")):
+            if c in q["summary"]:
+                ours_cols.append((label, q["summary"][c]))
+    if cap is not None and "ours" in cap["summary"]:
+        ours_cols.append(("this: ours, capture exemplar", cap["summary"]["ours"]))
+    head = [*cols, *(label for label, _ in ours_cols)]
+    lines = ["| RMSE | " + " | ".join(head) + " |", "|---|" + "---|" * len(head)]
+    for k in KEYS:
+        cells = [str(PAPER_TABLE1[c].get(k, "")) for c in cols]
+        cells += [f"{row[k]:.3f}" if k in row else "" for _, row in ours_cols]
+        lines.append(f"| {KEY_NAMES[k]} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def worse_than_mean(q: dict) -> list[str]:
+    out = []
+    for k in ("diffuse", "roughness", "render_rmse"):
+        bad = [
+            f"{n} ({r['ours'][k]:.4f} vs {r['mean'][k]:.4f})"
+            for n, r in q["per_material"].items()
+            if "ours" in r and "mean" in r and r["ours"][k] > r["mean"][k]
+        ]
+        if bad:
+            out.append(
+                f"- ours is worse than the constant mean material on {KEY_NAMES[k].lower()} "
+                f"for {len(bad)}/{len(q['per_material'])} materials: {', '.join(bad)}."
+            )
+    return out
+
+
+def convergence_lines(doc: dict) -> list[str]:
+    from swatch.eval.report import curves_by_init, mean_curve
+
+    curves = curves_by_init(doc.get("convergence", {}))
+    m = mean_curve(curves, "prior", "render_rmse")
+    if len(m) < 2:
+        return []
+    steps = sorted(m)
+    first, last = steps[0], steps[-1]
+    drop = m[first] - m[last]
+    parts = []
+    for st in steps[1:-1]:
+        share = (m[first] - m[st]) / drop if abs(drop) > 1e-12 else float("nan")
+        parts.append(f"{share:.0%} of the change by step {st}")
+    secs = mean_curve(curves, "prior", "seconds")
+    return [
+        f"- mean re-rendering RMSE goes {m[first]:.4f} (step {first}) → {m[last]:.4f} "
+        f"(step {last}), {'a drop' if drop > 0 else 'a rise'} of {abs(drop):.4f}"
+        + (f"; {', '.join(parts)}" if parts and not math.isnan(drop) else "")
+        + (f"; {last} steps take {duration(secs[last])} here" if last in secs else "")
+        + '. The paper: "most of the improvement occurs within a few hundred iterations"; '
+        '"the error quickly drops in less than 100 training iterations" (1000 iterations, about '
+        "2 minutes on a 1080 Ti)."
+    ]
+
+
+def prior_vs_random_lines(doc: dict) -> list[str]:
+    from swatch.eval.report import curves_by_init, mean_curve
+
+    curves = curves_by_init(doc.get("convergence", {}))
+    curves = {n: c for n, c in curves.items() if "prior" in c and "random" in c}
+    if not curves:
+        return []
+    out = []
+    for st in sorted({100, doc["config"]["iterations"]}):
+        cells = []
+        for k in ("diffuse", "roughness", "render_rmse"):
+            p = mean_curve(curves, "prior", k).get(st)
+            r = mean_curve(curves, "random", k).get(st)
+            if p is None or r is None:
+                continue
+            cells.append(f"{KEY_NAMES[k].lower()} {p:.4f} vs {r:.4f} ({fx(ratio(r, p))})")
+        if cells:
+            out.append(f"- after {st} steps, prior vs random init: " + "; ".join(cells) + ".")
+    return out
+
+
+def ablation_lines(a: dict) -> list[str]:
+    s = a["summary"]
+    if "ours" not in s or "no_augment" not in s:
+        return []
+    better = [KEY_NAMES[k].lower() for k in KEYS if s["ours"][k] < s["no_augment"][k]]
+    worse = [KEY_NAMES[k].lower() for k in KEYS if s["ours"][k] > s["no_augment"][k]]
+    return [
+        f"- with two exemplars, augmentation (ours) vs none: lower RMSE on "
+        f"{', '.join(better) or 'no metric'}, higher on {', '.join(worse) or 'no metric'} "
+        f"(render {f4(s['ours']['render_rmse'])} vs {f4(s['no_augment']['render_rmse'])}). The "
+        "paper's ablation (its Fig. of the golden door) shows that without augmentation the "
+        "exemplar's appearance spreads uniformly over the surface."
+    ]
+
+
+def failure_case_lines(q: dict | None, mixed: dict | None, cap: dict | None) -> list[str]:
+    out = []
+    if mixed is not None and q is not None:
+        common = sorted(set(q["per_material"]) & set(mixed["per_material"]))
+        a = mean_over(q, "ours", "render_rmse", common)
+        b = mean_over(mixed, "ours", "render_rmse", common)
+        da = mean_over(q, "ours", "diffuse", common)
+        db = mean_over(mixed, "ours", "diffuse", common)
+        base = [
+            c
+            for c in ("mean", "lookup")
+            if c in mixed["summary"]
+            and mixed["summary"][c]["render_rmse"]
+            < mixed["summary"].get("ours", {}).get("render_rmse", 0)
+        ]
+        out.append(
+            '- **Illumination gradients** (paper: the method "assumes that the large-scale input '
+            "is captured under largely uniform lighting … large illumination gradients pollute "
+            'the SVBRDF maps"): the mixed section adds a ±25 % horizontal gradient, three area '
+            f"lights and a sky term. Ours goes from render RMSE {f4(a)} to {f4(b)} "
+            f"({fx(ratio(b, a))}) and diffuse RMSE {f4(da)} to {f4(db)} ({fx(ratio(db, da))}); "
+            + (
+                f"under mixed lighting it is beaten by {', '.join(base)}."
+                if base
+                else "it still beats mean and lookup there."
+            )
+        )
+    if q is not None and "lookup" in q["summary"]:
+        wins = [
+            n
+            for n, r in q["per_material"].items()
+            if "ours" in r and "lookup" in r and r["ours"]["roughness"] < r["lookup"]["roughness"]
+        ]
+        out.append(
+            "- **Similar colours and textures** (paper: shininess of a metal disk transferred to "
+            "stones of similar appearance): no section builds that case, but the nearest-colour "
+            "lookup maps equal appearance to equal maps by construction; ours beats it on "
+            f"roughness on {len(wins)}/{len(q['per_material'])} materials"
+            + (f" ({', '.join(wins)})" if wins else "")
+            + "."
+        )
+    out.append(
+        '- **Cast shadows** (paper: "we cannot handle cast shadows, or any other phenomenon that '
+        'requires more than a normal/bump map"): neither the ambient nor the mixed renderer here '
+        "casts shadows, so no section measures this limitation."
+    )
+    if cap is not None and q is not None and "ours" in cap["summary"]:
+        common = sorted(set(q["per_material"]) & set(cap["per_material"]))
+        a = mean_over(q, "ours", "render_rmse", common)
+        b = mean_over(cap, "ours", "render_rmse", common)
+        p = PAPER_TABLE1["Ours, D18 exemplar"]["render_rmse"]
+        g = PAPER_TABLE1["Ours, GT exemplar"]["render_rmse"]
+        out.append(
+            f"- **Captured exemplars**: on {', '.join(common) or 'no common material'}, ours "
+            f"with flash-captured exemplars has render RMSE {f4(b)} vs {f4(a)} with GT crops "
+            f"({fx(ratio(b, a))}); the paper: {p} vs {g} ({p / g:.2f}×)."
+        )
+    return out
+
+
+def prior_lines(priors: dict[str, dict]) -> list[str]:
+    out = []
+    for scene, d in priors.items():
+        m = d["metrics"]
+        net = m["network"]
+        beats = [
+            KEY_NAMES[k].lower()
+            for k in KEYS
+            if net[k] < m["mean"][k] and net[k] < m["constant"][k]
+        ]
+        not_ = [KEY_NAMES[k].lower() for k in KEYS if KEY_NAMES[k].lower() not in beats]
+        out.append(
+            f"- {scene} prior ({d.get('steps')} pre-training steps, {d['count']} unseen "
+            f"procedural materials): beats both the constant and the per-image oracle mean on "
+            f"{', '.join(beats) or 'no metric'}"
+            + (f"; not on {', '.join(not_)}" if not_ else "")
+            + f" (render {net['render_rmse']:.4f} vs mean {m['mean']['render_rmse']:.4f}, "
+            f"constant {m['constant']['render_rmse']:.4f})."
+        )
+    return out
+
+
+def procedural_lines(proc: dict, q: dict | None) -> list[str]:
+    s = proc["summary"]
+    if "ours" not in s or "pretrained" not in s:
+        return []
+    line = (
+        f"- on procedural materials (the pre-training distribution) fine-tuning cuts diffuse "
+        f"RMSE {fx(ratio(s['pretrained']['diffuse'], s['ours']['diffuse']))} and roughness "
+        f"{fx(ratio(s['pretrained']['roughness'], s['ours']['roughness']))}"
+    )
+    if q is not None and "ours" in q["summary"] and "pretrained" in q["summary"]:
+        qs = q["summary"]
+        line += (
+            f", vs {fx(ratio(qs['pretrained']['diffuse'], qs['ours']['diffuse']))} and "
+            f"{fx(ratio(qs['pretrained']['roughness'], qs['ours']['roughness']))} on the real "
+            "materials of the quality section"
+        )
+    return [line + "."]
+
+
+def exposure_lines(e: dict) -> list[str]:
+    err = max(abs(r["gain"] / r["ideal_gain"] - 1) for r in e["rows"])
+    auto = [r["diffuse_rmse_auto"] for r in e["rows"]]
+    none = [r["diffuse_rmse_none"] for r in e["rows"]]
+    return [
+        f"- `--exposure auto` recovers the exposure within {err:.0%} of the ideal gain at "
+        f"−1…+1 EV; diffuse RMSE with it spans {min(auto):.4f}–{max(auto):.4f}, without it "
+        f"{min(none):.4f}–{max(none):.4f}."
+    ]
+
+
+def network_facts() -> str:
+    try:
+        from swatch.net.unet import count_parameters
+        from swatch.net.weights import load_weights
+
+        model, info = load_weights(ROOT / "weights" / "ambient.safetensors")
+        steps = info.get("steps")
+        n = count_parameters(model) / 1e6
+        return (
+            f"the shipped ambient net has {n:.1f} M parameters (ngf = {model.config.ngf}) and was "
+            f"pre-trained for {steps} steps on procedural materials on a CPU"
+        )
+    except Exception as e:  # the page must still build without weights
+        return f"the shipped weights could not be read ({type(e).__name__})"
+
+
+def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> None:
+    from swatch.eval.prior import markdown as prior_markdown
+
+    md_dir = path.parent
+    docs = {
+        n: load(st.out / n / "metrics.json")
+        for n in ("quality", "long", "ablation", "mixed", "capture", "procedural")
+    }
+    priors = {
+        s: d for s in ("ambient", "flash") if (d := load(st.out / f"prior_{s}.json")) is not None
+    }
+    exposure = load(st.out / "exposure.json")
     parts = [
         "# Results",
         "",
-        "Produced by `python examples/make_results.py` (shipped weights, this 2-core CPU).",
-    ]
-    parts += [
-        "Every figure below is a mean over the listed materials; lower is better except SSIM.",
+        "Generated by `python examples/make_results.py` from the files under "
+        f"`{rel(st.out)}/`; nothing on this page is written by hand. Each section shows the "
+        "exact command that produced it. Figures are means over the listed materials; lower is "
+        "better except SSIM. Rebuild the page with `python examples/make_results.py --only "
+        "markdown`; rerun a section with `--rerun SECTION`.",
         "",
     ]
-    if (OUT / "quality").exists():
-        doc = json.loads((OUT / "quality" / "metrics.json").read_text())
-        parts += [
-            "## Guided transfer against baselines (Table 1 protocol)",
-            "",
-            f"`{' '.join(cmds.get('quality', []))}`",
-            "",
-        ]
-        parts += [
-            f"Materials: {', '.join(Path(m).name for m in doc['materials'])}.",
-            "",
-            _table(OUT / "quality"),
-            "",
-        ]
-        s = doc["summary"]
-        if "ours" in s and "pretrained" in s:
-            ratio = {
-                k: s["pretrained"][k] / max(s["ours"][k], 1e-9) for k in ("diffuse", "roughness")
-            }
-            best = min(
-                s.get("mean", {}).get("render_rmse", 9), s.get("lookup", {}).get("render_rmse", 9)
-            )
-            parts += [
-                f"- fine-tuning cuts the pretrained net's diffuse RMSE {ratio['diffuse']:.2f}× and roughness RMSE "
-                f"{ratio['roughness']:.2f}× (paper: 3.3× and 3.8×; quality bar: 2×);",
-                f"- re-rendering RMSE: ours {s['ours']['render_rmse']:.4f} vs best non-neural baseline {best:.4f} "
-                f"(ratio {best / max(s['ours']['render_rmse'], 1e-9):.2f}×; quality bar: 1.2×).",
-                "",
-            ]
-    if (OUT / "convergence").exists():
-        doc = json.loads((OUT / "convergence" / "metrics.json").read_text())
-        parts += [
-            "## Convergence and the value of the prior",
-            "",
-            f"`{' '.join(cmds.get('convergence', []))}`",
-            "",
-        ]
-        parts += ["RMSE after N fine-tune steps (mean over materials):", ""]
-        keys = ("normal", "diffuse", "roughness", "specular", "render_rmse")
-        parts += ["| steps | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
-        curves = doc["convergence"]
-        steps = sorted({r["step"] for rows in curves.values() for r in rows})
-        for st in steps:
-            vals = [
-                [r[k] for rows in curves.values() for r in rows if r["step"] == st] for k in keys
-            ]
-            parts.append(f"| {st} | " + " | ".join(f"{sum(v) / len(v):.4f}" for v in vals) + " |")
-        parts += [
-            "",
-            "![convergence](results/convergence/convergence.png)",
-            "",
-            "Prior vs random initialisation at the same step count:",
-            "",
-            _table(OUT / "convergence"),
-            "",
-        ]
-    for scene in ("ambient", "flash"):
-        p = OUT / f"prior_{scene}.json"
-        if p.exists():
-            parts += [
-                f"## The {scene} prior against trivial predictors",
-                "",
-                f"`{' '.join(c for c in cmds.get('prior_' + scene, []))}`",
-                "",
-            ]
-            parts += [markdown(json.loads(p.read_text())), ""]
-    (ROOT / "docs" / "results.md").write_text("\n".join(parts) + "\n")
+    if st.quick:
+        parts += ["**Quick smoke run (`--quick`): tiny sizes and step counts, not results.**", ""]
+    for i, name in enumerate(SECTIONS[:-1], 1):
+        sec = sections[name]
+        parts += [f"## {i}. {sec.title}", ""]
+        if not sec.done():
+            parts += not_run(sec)
+            continue
+        if name in docs:
+            parts += evaluate_block(st, sec, md_dir, docs[name])
+            if name == "mixed" and docs["quality"] is not None:
+                parts += ambient_vs_block(
+                    docs["quality"],
+                    docs[name],
+                    "ambient",
+                    "mixed",
+                    ["pretrained", "ours", "mean", "lookup"],
+                )
+            if name == "capture" and docs["quality"] is not None:
+                parts += ambient_vs_block(
+                    docs["quality"],
+                    docs[name],
+                    "GT exemplar",
+                    "capture",
+                    ["ours", "mean", "lookup"],
+                )
+        elif name == "prior":
+            parts += command_block(st, sec)
+            for d in priors.values():
+                parts += [prior_markdown(d), ""]
+        elif name == "exposure":
+            parts += command_block(st, sec)
+            parts += exposure_table(exposure)
+    q = docs["quality"]
+    parts += ["## Discussion", "", "Computed from the sections above.", ""]
+    parts += ["**Quality bar of issue 7** (quality section):", "", *quality_bar(q), ""]
+    parts += [
+        "**Against the paper's Table 1** (paper: synthetic SVBRDFs, one exemplar; D18 = the "
+        "single-image network of Deschaintre et al. 2018 retrained without flash, Li17 = Li et "
+        "al. 2017, render error only; this version: the real materials of the quality and "
+        "capture sections):",
+        "",
+        *paper_comparison(q, docs["capture"]),
+        "",
+    ]
+    notes: list[str] = []
+    if q is not None and "mean" in q["summary"]:
+        notes += worse_than_mean(q)
+    if q is not None:
+        notes += prior_vs_random_lines(q)
+    if docs["long"] is not None:
+        notes += convergence_lines(docs["long"])
+    if docs["ablation"] is not None:
+        notes += ablation_lines(docs["ablation"])
+    if docs["procedural"] is not None:
+        notes += procedural_lines(docs["procedural"], q)
+    notes += prior_lines(priors)
+    if exposure is not None:
+        notes += exposure_lines(exposure)
+    if notes:
+        parts += ["**Findings:**", "", *notes, ""]
+    parts += [
+        "**The paper's failure cases** (paper §Limitations) against the mixed and capture "
+        "sections:",
+        "",
+        *failure_case_lines(q, docs["mixed"], docs["capture"]),
+        "",
+        "**Scale of the comparison.** The paper's network is \"pre-trained for 800.000 "
+        'iterations, which took around 8 days on a 1080TI graphics card" on artist-designed '
+        f"materials; {network_facts()}.",
+        "",
+    ]
+    text = "\n".join(parts).rstrip() + "\n"
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", default="quality,convergence,prior")
-    args = ap.parse_args()
-    OUT.mkdir(parents=True, exist_ok=True)
-    cmds_path = OUT / "commands.json"
-    cmds = json.loads(cmds_path.read_text()) if cmds_path.exists() else {}
-    parts = args.only.split(",")
-    if "quality" in parts:
-        cmds["quality"] = quality(args.quick)
-    if "convergence" in parts:
-        cmds["convergence"] = convergence(args.quick)
-    if "prior" in parts:
-        for scene, cmd in zip(("ambient", "flash"), prior(args.quick), strict=True):
-            cmds[f"prior_{scene}"] = cmd
-    cmds_path.write_text(json.dumps(cmds, indent=2))
-    write_markdown(cmds)
-    print("wrote", ROOT / "docs" / "results.md")
+# ----------------------------------------------------------------------------- main
+def _names(text: str, what: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in SECTIONS]
+    if bad:
+        raise SystemExit(
+            f"error: unknown {what} section(s) {bad}; choose from {','.join(SECTIONS)}"
+        )
+    return names
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="tiny sizes and steps (smoke test)")
+    ap.add_argument("--only", default=",".join(SECTIONS), help="comma-separated sections")
+    ap.add_argument("--rerun", default="", help="sections to run although their output exists")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "results", help="result files")
+    ap.add_argument(
+        "--markdown", type=Path, help="page to write (default docs/results.md, or OUT/results.md)"
+    )
+    ap.add_argument("--threads", type=int, help="torch threads of every command")
+    ap.add_argument("--dry-run", action="store_true", help="list what would run and stop")
+    args = ap.parse_args(argv)
+    only, rerun = _names(args.only, "--only"), _names(args.rerun, "--rerun")
+    st = Settings(args.out.resolve(), args.quick)
+    default_out = st.out == (ROOT / "docs" / "results").resolve()
+    page = args.markdown or (ROOT / "docs" / "results.md" if default_out else st.out / "results.md")
+    sections = build_sections(st)
+    todo = [n for n in SECTIONS if n != "markdown" and (n in only or n in rerun)]
+    for name in todo:
+        sec = sections[name]
+        cached = sec.done() and name not in rerun
+        if args.dry_run:
+            print(f"{name}: {'cached' if cached else 'would run'}")
+            for c in sec.commands:
+                print("   ", show(c))
+            continue
+        if cached:
+            print(f"{name}: cached ({rel(sec.outputs[0])} exists; --rerun {name} to redo it)")
+            continue
+        st.out.mkdir(parents=True, exist_ok=True)
+        try:
+            run_section(st, sec, args.threads)
+        except subprocess.CalledProcessError as e:
+            # Every command writes its output atomically: earlier results are still intact.
+            raise SystemExit(
+                f"error: section {name} failed (exit {e.returncode}); nothing of it was recorded"
+            ) from None
+    if args.dry_run:
+        return
+    st.out.mkdir(parents=True, exist_ok=True)
+    write_markdown(st, sections, page)
+    print("wrote", page)
 
 
 if __name__ == "__main__":

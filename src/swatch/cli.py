@@ -634,7 +634,9 @@ def evaluate(
     exemplars: Annotated[
         str,
         typer.Option(
-            help="gt (ground-truth crops) or capture (flash net on a simulated flash photo)."
+            "--exemplar-source",
+            "--exemplars",
+            help="gt (ground-truth crops) or capture (flash net on a simulated flash photo).",
         ),
     ] = "gt",
     k: Annotated[int, typer.Option("-k", help="Exemplars per material.")] = 1,
@@ -654,7 +656,8 @@ def evaluate(
     convergence: Annotated[
         str,
         typer.Option(
-            help="Comma-separated fine-tune steps for the convergence curve ('' to skip)."
+            help="Comma-separated fine-tune steps for the convergence curves of ours and "
+            "random_init, recorded in the same fine-tune as their table row ('' to skip)."
         ),
     ] = "0,50,100,250,500,1000",
     weights: Annotated[
@@ -684,7 +687,7 @@ def evaluate(
     if lighting not in ("ambient", "mixed"):
         raise SwatchError(f"--lighting must be ambient or mixed, got {lighting!r}")
     if exemplars not in ("gt", "capture"):
-        raise SwatchError(f"--exemplars must be gt or capture, got {exemplars!r}")
+        raise SwatchError(f"--exemplar-source must be gt or capture, got {exemplars!r}")
     if iterations < 0 or k < 1:
         raise SwatchError("--iterations must be ≥ 0 and -k ≥ 1")
     check_output_folder(output, force)

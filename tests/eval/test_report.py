@@ -1,9 +1,33 @@
 import json
 
+import pytest
+
 from swatch.cli import main
+from swatch.eval.report import curve_table, curves_by_init, prior_vs_random_markdown
 
 
-def test_evaluate_tiny_material_writes_report(tmp_path, tiny_weights, single_thread):
+@pytest.fixture
+def count_finetunes(monkeypatch):
+    """Wrap both entry points of fine-tuning (pipeline's and the snapshot runner's) and record
+    the number of steps of every call."""
+    import swatch.pipeline
+    import swatch.train.finetune as ft
+
+    calls: list[int] = []
+    real = ft.finetune
+
+    def counted(model, exemplars, cfg, *a, **kw):
+        calls.append(cfg.iterations)
+        return real(model, exemplars, cfg, *a, **kw)
+
+    monkeypatch.setattr(ft, "finetune", counted)
+    monkeypatch.setattr(swatch.pipeline, "finetune", counted)
+    return calls
+
+
+def test_evaluate_tiny_material_writes_report(
+    tmp_path, tiny_weights, single_thread, count_finetunes
+):
     from swatch.materials import save_material
     from swatch.synth.procedural import generate
 
@@ -17,7 +41,7 @@ def test_evaluate_tiny_material_writes_report(tmp_path, tiny_weights, single_thr
         "--photo-size",
         "160",
         "--iterations",
-        "1",
+        "2",
         "--conditions",
         "pretrained,ours,mean,lookup",
         "--convergence",
@@ -26,9 +50,83 @@ def test_evaluate_tiny_material_writes_report(tmp_path, tiny_weights, single_thr
         str(tiny_weights()),
     ]
     assert main(args) == 0
+    assert count_finetunes == [2]  # 'ours' fine-tuned once, for both the row and the curve
     doc = json.loads((out / "metrics.json").read_text())
     assert set(doc["summary"]) == {"pretrained", "ours", "mean", "lookup"}
     assert doc["summary"]["mean"]["render_rmse"] > 0
+    assert doc["convergence_steps"] == [0, 1, 2]  # `iterations` is recorded too
+    curve = doc["convergence"]["gt_s0"]["prior"]
+    assert [r["step"] for r in curve] == [0, 1, 2] and "random" not in doc["convergence"]["gt_s0"]
+    row = doc["per_material"]["gt_s0"]["ours"]
+    assert row == {k: v for k, v in curve[2].items() if k != "step"}  # the row is step 2
+    # step 0 is the untouched prior: the same maps as the pretrained condition
+    pre = doc["per_material"]["gt_s0"]["pretrained"]
+    assert curve[0]["diffuse"] == pre["diffuse"] and curve[0]["seam_ratio"] == pre["seam_ratio"]
+    assert curve[1]["diffuse"] != curve[2]["diffuse"]
     assert (out / "table.md").read_text().startswith("| | pretrained | ours | mean | lookup |")
     assert (out / "convergence.png").exists() and list(out.glob("grid_*.png"))
+    assert (out / "convergence.md").read_text().startswith("| steps | Normals (prior) |")
+    assert not (out / "prior_vs_random.md").exists()
     assert main(args) == 2  # no overwrite without --force
+
+
+def test_evaluate_prior_vs_random(tmp_path, tiny_weights, single_thread, count_finetunes):
+    from swatch.eval.report import EvalConfig, evaluate
+    from swatch.materials import save_material
+    from swatch.synth.procedural import generate
+
+    save_material(generate(4, size=128), tmp_path / "gt")
+    cfg = EvalConfig(
+        photo_size=160,
+        iterations=1,
+        conditions=["ours", "random_init"],
+        convergence_steps=[0, 2],
+        tile=256,
+        overlap=128,
+        weights=str(tiny_weights()),
+    )
+    doc = evaluate([tmp_path / "gt"], tmp_path / "r", cfg, log=lambda m: None)
+    assert sorted(count_finetunes) == [2, 2]  # one run per init, up to max(iterations, steps)
+    by_init = doc["convergence"]["gt_s0"]
+    assert set(by_init) == {"prior", "random"}
+    assert [r["step"] for r in by_init["random"]] == [0, 1, 2]
+    for cond, init in (("ours", "prior"), ("random_init", "random")):
+        at = next(r for r in by_init[init] if r["step"] == 1)
+        assert doc["per_material"]["gt_s0"][cond]["roughness"] == at["roughness"]
+    text = (tmp_path / "r" / "prior_vs_random.md").read_text()
+    assert "| steps | Normals (prior) | Normals (random) |" in text
+    assert "| gt_s0 |" in text and text.count("\n| 2 |") == 1
+
+
+def _row(step, v):
+    return {
+        "step": step,
+        "normal": v,
+        "diffuse": v,
+        "roughness": v,
+        "specular": v,
+        "render_rmse": v,
+    }
+
+
+def test_curve_tables_average_and_mark_the_better_init():
+    curves = {
+        "a": {"prior": [_row(0, 0.4), _row(10, 0.2)], "random": [_row(0, 0.9), _row(10, 0.1)]},
+        "b": {"prior": [_row(0, 0.2), _row(10, 0.4)], "random": [_row(0, 0.7), _row(10, 0.5)]},
+    }
+    lines = curve_table(curves).splitlines()
+    assert lines[2].startswith("| 0 | **0.3000** | 0.8000 |")
+    assert lines[3].startswith("| 10 | **0.3000** | **0.3000** |")  # a tie marks both
+    # the older layout (one list per material, prior init) still reads
+    assert curves_by_init({"a": [_row(0, 0.1)]}) == {"a": {"prior": [_row(0, 0.1)]}}
+    assert "(random)" not in curve_table({"a": [_row(0, 0.1)]})
+    doc = {
+        "config": {"iterations": 10},
+        "convergence": curves,
+        "per_material": {
+            "a": {"ours": _row(10, 0.2), "random_init": _row(10, 0.1)},
+            "b": {"ours": _row(10, 0.4), "random_init": _row(10, 0.5)},
+        },
+    }
+    md = prior_vs_random_markdown(doc)
+    assert "| a | 0.2000 / **0.1000** |" in md and "| b | **0.4000** / 0.5000 |" in md

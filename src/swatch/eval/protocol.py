@@ -81,6 +81,21 @@ def make_case(
     return Case(name, gt, photo, exemplars)
 
 
+FINETUNED = ("random_init", "no_augment", "ours")
+
+
+def finetune_setup(condition: str) -> tuple[str, dict]:
+    """``(init, FinetuneConfig overrides)`` of a fine-tuned condition (one place, so a fused
+    snapshot run and a plain run cannot drift apart)."""
+    if condition == "ours":
+        return "prior", {}
+    if condition == "random_init":
+        return "random", {}
+    if condition == "no_augment":
+        return "prior", {"augment": False}
+    raise ValueError(f"{condition!r} is not a fine-tuned condition; choose from {FINETUNED}")
+
+
 def run_condition(
     case: Case,
     condition: str,
@@ -90,8 +105,9 @@ def run_condition(
     tile: int = 512,
     overlap: int = 256,
     on_step: Callable[[int, float], None] | None = None,
-) -> tuple[Svbrdf, float]:
-    """Run one condition; returns the prediction and its wall time in seconds."""
+) -> tuple[Svbrdf, float, object]:
+    """Run one condition; returns the prediction, its wall time in seconds and the
+    :class:`~swatch.pipeline.TransferResult` (``None`` for the mean material)."""
     from swatch.eval.baselines import mean_material
     from swatch.pipeline import run_transfer
     from swatch.train.finetune import FinetuneConfig
@@ -99,7 +115,7 @@ def run_condition(
     t = time.perf_counter()
     if condition == "mean":
         pred = mean_material(case.exemplars, case.gt.height, case.gt.width)
-        return pred, time.perf_counter() - t
+        return pred, time.perf_counter() - t, None
     kw: dict = {
         "exposure": "none",
         "tile": tile,
@@ -107,16 +123,108 @@ def run_condition(
         "weights": weights,
         "on_step": on_step,
     }
-    cfg = FinetuneConfig(iterations=iterations, seed=seed)
+    overrides: dict = {}
     if condition == "lookup":
         kw["method"] = "lookup"
     elif condition == "pretrained":
         kw["do_finetune"] = False
-    elif condition == "random_init":
-        kw["init"] = "random"
-    elif condition == "no_augment":
-        cfg.augment = False
-    elif condition != "ours":
+    elif condition in FINETUNED:
+        kw["init"], overrides = finetune_setup(condition)
+    else:
         raise ValueError(f"unknown condition {condition!r}; choose from {CONDITIONS}")
+    cfg = FinetuneConfig(iterations=iterations, seed=seed, **overrides)
     result = run_transfer(case.photo, case.exemplars, finetune_config=cfg, **kw)
-    return result.svbrdf, time.perf_counter() - t
+    return result.svbrdf, time.perf_counter() - t, result
+
+
+@dataclass
+class Snapshot:
+    """A fine-tuned condition's whole-photo prediction after ``step`` fine-tune steps."""
+
+    step: int
+    pred: Svbrdf
+    shifted: Svbrdf | None  # the same net on the half-stride-shifted grid (seam reference)
+    seconds: float  # wall time of a run that stopped here: setup + ``step`` steps + inference
+
+
+def run_snapshots(
+    case: Case,
+    condition: str,
+    steps: list[int] | tuple[int, ...],
+    on_snapshot: Callable[[Snapshot], None],
+    seed: int = 0,
+    weights=None,
+    tile: int = 512,
+    overlap: int = 256,
+    on_step: Callable[[int, float], None] | None = None,
+    **finetune_overrides,
+) -> None:
+    """Fine-tune ONCE up to ``max(steps)`` and predict the whole photo after each of ``steps``.
+
+    The learning rate is constant and every random draw comes from the fine-tune's own seeded
+    streams (eval-mode inference draws none), so the snapshot at step N is bit-identical to
+    :func:`run_condition` with ``iterations=N`` — one run gives both the table row and the
+    convergence curve. ``Snapshot.seconds`` excludes the time spent on earlier snapshots and on
+    the shifted (seam-reference) inference, so it is what the N-step run alone would have cost.
+
+    Args:
+        steps: fine-tune step counts (0 = the initial network).
+        on_snapshot: called with each :class:`Snapshot` in step order (score it there; the
+            model keeps training afterwards).
+        finetune_overrides: :class:`~swatch.train.finetune.FinetuneConfig` fields (e.g. ``lr``).
+    """
+    from swatch.images import log_encode
+    from swatch.pipeline import load_network
+    from swatch.tiling import check_tiling, predict_tiled
+    from swatch.train.finetune import FinetuneConfig, finetune
+
+    steps = sorted({int(s) for s in steps})
+    if not steps or steps[0] < 0:
+        raise ValueError(f"snapshot steps must be ≥ 0 and not empty, got {steps}")
+    t0 = time.perf_counter()
+    init, overrides = finetune_setup(condition)
+    cfg = FinetuneConfig(iterations=steps[-1], seed=seed, **{**overrides, **finetune_overrides})
+    cfg.check()
+    check_tiling(tile, overlap)
+    # As run_transfer with exposure "none": a gain of 1, then the same clamp.
+    encoded = log_encode((case.photo * 1.0).clamp(0, 1))
+    exemplars = [e.index(i) for e in case.exemplars for i in range(e.batch)]
+    model, _ = load_network(weights, init, cfg.seed, "cpu")
+    excluded = 0.0  # seconds spent on snapshots, not part of any single run
+
+    def snapshot(step: int, net) -> None:
+        nonlocal excluded
+        t = time.perf_counter()
+        pred = predict_tiled(net.predict, encoded, tile, overlap)
+        t_pred = time.perf_counter()
+        seconds = t_pred - t0 - excluded
+        shifted = predict_tiled(net.predict, encoded, tile, overlap, shift=(tile - overlap) // 2)
+        on_snapshot(Snapshot(step, pred, shifted, seconds))
+        # The prediction itself counts for this snapshot only, not for later ones.
+        excluded += time.perf_counter() - t
+
+    if steps[0] == 0:
+        snapshot(0, model.eval())
+    if steps[-1] > 0:
+        finetune(
+            model,
+            exemplars,
+            cfg,
+            on_step=on_step,
+            checkpoints=tuple(s for s in steps if s > 0),
+            on_checkpoint=snapshot,
+        )
+
+
+def shifted_prediction(result, tile: int = 512, overlap: int = 256) -> Svbrdf | None:
+    """The same network and photo on a tile grid shifted by half a stride (the seam metric's
+    reference, see :func:`swatch.tiling.seam_ratio`); ``None`` for untiled methods."""
+    from swatch.images import log_encode
+    from swatch.tiling import predict_tiled
+
+    if result is None or result.model is None or result.photo is None:
+        return None
+    encoded = log_encode(result.photo)
+    return predict_tiled(
+        result.model.eval().predict, encoded, tile, overlap, shift=(tile - overlap) // 2
+    )

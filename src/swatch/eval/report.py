@@ -1,10 +1,27 @@
 """``swatch evaluate``: the Table 1 protocol as one command, with a report folder.
 
 For every ground-truth material: build a :class:`~swatch.eval.protocol.Case`, run each
-condition, score it (:mod:`swatch.eval.metrics`, plus the tile-seam ratio of the re-render),
-and record a convergence curve of our method (RMSE after 0, 50, 100, … fine-tune steps).
-Outputs ``metrics.json``, ``table.md`` (laid out like the paper's Table 1), ``convergence.png``
-and one image grid per material (GT | conditions, with error heat-maps).
+condition, score it (:mod:`swatch.eval.metrics`, plus the tile-seam ratio of the re-render).
+With convergence steps, each fine-tuned condition that has a curve (``ours``: prior init,
+``random_init``: random init) is fine-tuned ONCE up to ``max(iterations, steps)`` and scored at
+every step; its table row is the snapshot at ``iterations`` (bit-identical to a separate run,
+see :func:`~swatch.eval.protocol.run_snapshots`).
+
+Outputs ``metrics.json``, ``table.md`` (laid out like the paper's Table 1), ``convergence.md``
+and ``convergence.png`` (with curves), ``prior_vs_random.md`` (when both ``ours`` and
+``random_init`` ran) and one image grid per material (GT | conditions, with error heat-maps).
+
+``metrics.json``::
+
+    {"config": {...}, "materials": [...], "seconds": total,
+     "summary": {condition: {metric: mean over materials}},
+     "per_material": {material: {condition: {metric: value}}},
+     "convergence_steps": [0, 50, ...],            # steps recorded (incl. iterations)
+     "convergence": {material: {"prior": [{"step": 0, metric: value, ...}, ...],
+                                "random": [...]}}}
+
+Metrics are ``normal``, ``diffuse``, ``roughness``, ``specular`` (map RMSE), ``render_rmse``,
+``render_ssim``, ``seam_ratio`` and ``seconds`` (wall time of a run stopped at that step).
 """
 
 from __future__ import annotations
@@ -17,10 +34,21 @@ from pathlib import Path
 
 import torch
 
-from swatch.eval.metrics import MAP_KEYS, all_metrics, map_rmse, rerender_metrics
-from swatch.eval.protocol import CONDITIONS, Case, make_case, run_condition
+from swatch.eval.metrics import MAP_KEYS, all_metrics
+from swatch.eval.protocol import (
+    CONDITIONS,
+    Case,
+    Snapshot,
+    make_case,
+    run_condition,
+    run_snapshots,
+    shifted_prediction,
+)
 
 CONVERGENCE_STEPS = (0, 50, 100, 250, 500, 1000)
+# Fine-tuned conditions that get a convergence curve, and the init each one starts from.
+CURVE_INITS = {"ours": "prior", "random_init": "random"}
+CURVE_KEYS = (*MAP_KEYS, "render_rmse")
 ROW_KEYS = (*MAP_KEYS, "render_rmse", "render_ssim", "seam_ratio", "seconds")
 ROW_NAMES = {
     "normal": "Normals",
@@ -67,46 +95,100 @@ def _capture_exemplars(case: Case, cfg: EvalConfig, seed: int) -> list:
     return out
 
 
-def _seam(pred, tile: int, overlap: int) -> float:
-    """Seam ratio of the predicted diffuse map (the most visible one); 1 for a constant map."""
+def _seam(pred, tile: int, overlap: int, shifted=None) -> float:
+    """Seam ratio of the predicted diffuse map (the most visible one) against the same
+    prediction on a half-stride-shifted grid; 1 for untiled methods (no grid, no seams)."""
     from swatch.tiling import seam_ratio
 
-    return seam_ratio(pred.diffuse, tile, overlap)
+    if shifted is None:
+        return 1.0
+    return seam_ratio(pred.diffuse, tile, overlap, reference=shifted.diffuse)
+
+
+def _score(case: Case, snap: Snapshot, cfg: EvalConfig) -> dict:
+    return {
+        "step": snap.step,
+        **all_metrics(snap.pred, case.gt),
+        "seam_ratio": _seam(snap.pred, cfg.tile, cfg.overlap, snap.shifted),
+        "seconds": snap.seconds,
+    }
+
+
+def curve_steps(cfg: EvalConfig) -> list[int]:
+    """The steps a curve records: the convergence steps plus ``iterations`` (the table row)."""
+    return sorted({*cfg.convergence_steps, cfg.iterations})
+
+
+def run_with_curve(
+    case: Case, condition: str, cfg: EvalConfig, seed: int, log=None
+) -> tuple[dict, object, list[dict]]:
+    """One fine-tune of ``condition`` scored at every :func:`curve_steps` step.
+
+    Returns the table row (the snapshot at ``cfg.iterations``, without ``step``), its
+    prediction and the curve (one row per step).
+    """
+    curve: list[dict] = []
+    kept: dict = {}
+
+    def on_snapshot(snap: Snapshot) -> None:
+        row = _score(case, snap, cfg)
+        curve.append(row)
+        if snap.step == cfg.iterations:
+            kept["pred"] = snap.pred
+        if log is not None:
+            log(f"{case.name} {condition} step {snap.step}: " + _fmt(row))
+
+    run_snapshots(
+        case, condition, curve_steps(cfg), on_snapshot, seed, cfg.weights, cfg.tile, cfg.overlap
+    )
+    at = next(r for r in curve if r["step"] == cfg.iterations)
+    return {k: v for k, v in at.items() if k != "step"}, kept["pred"], curve
 
 
 def convergence_curve(
     case: Case, cfg: EvalConfig, seed: int, init: str = "prior", **finetune_overrides
 ) -> list[dict]:
-    """Our method's metrics after each of ``convergence_steps`` fine-tune steps (one run).
+    """Metrics after each of ``cfg.convergence_steps`` fine-tune steps (one run).
 
-    ``init`` is ``prior`` (the shipped net) or ``random``; ``finetune_overrides`` replace
-    :class:`FinetuneConfig` fields (e.g. ``lr`` for sweeps).
+    ``init`` is ``prior`` (the shipped net, condition ``ours``) or ``random``;
+    ``finetune_overrides`` replace :class:`FinetuneConfig` fields (e.g. ``lr`` for sweeps).
     """
-    from swatch.images import log_encode
-    from swatch.pipeline import load_network
-    from swatch.tiling import predict_tiled
-    from swatch.train.finetune import FinetuneConfig, finetune
-
-    steps = sorted(s for s in cfg.convergence_steps if s <= max(cfg.convergence_steps))
-    model, _ = load_network(cfg.weights, init, seed, "cpu")
-    encoded = log_encode(case.photo)
-    rows = []
-
-    def score(step: int, net) -> None:
-        pred = predict_tiled(net.predict, encoded, cfg.tile, cfg.overlap)
-        rows.append({"step": step, **map_rmse(pred, case.gt), **rerender_metrics(pred, case.gt)})
-
-    score(0, model.eval())
-    if max(steps) > 0:
-        ft = FinetuneConfig(iterations=max(steps), seed=seed, **finetune_overrides)
-        finetune(
-            model,
-            case.exemplars,
-            ft,
-            checkpoints=tuple(s for s in steps if s > 0),
-            on_checkpoint=score,
-        )
+    condition = {v: k for k, v in CURVE_INITS.items()}[init]
+    rows: list[dict] = []
+    run_snapshots(
+        case,
+        condition,
+        cfg.convergence_steps,
+        lambda snap: rows.append(_score(case, snap, cfg)),
+        seed,
+        cfg.weights,
+        cfg.tile,
+        cfg.overlap,
+        **finetune_overrides,
+    )
     return rows
+
+
+def curves_by_init(convergence: dict) -> dict[str, dict[str, list[dict]]]:
+    """``metrics.json``'s ``convergence`` as ``{material: {init: rows}}``; also reads the older
+    layout (``{material: rows}`` of the prior init)."""
+    return {
+        name: ({"prior": v} if isinstance(v, list) else dict(v)) for name, v in convergence.items()
+    }
+
+
+def mean_curve(curves: dict[str, dict[str, list[dict]]], init: str, key: str) -> dict[int, float]:
+    """``{step: mean of key over the materials that recorded that step}`` for one init."""
+    acc: dict[int, list[float]] = {}
+    for by_init in curves.values():
+        for r in by_init.get(init, []):
+            if key in r:
+                acc.setdefault(r["step"], []).append(r[key])
+    return {st: sum(v) / len(v) for st, v in sorted(acc.items())}
+
+
+def _fmt(row: dict) -> str:
+    return ", ".join(f"{k} {v:.4f}" for k, v in row.items() if k != "step")
 
 
 def _error_grid(case: Case, preds: dict, path: Path) -> None:
@@ -124,31 +206,103 @@ def _error_grid(case: Case, preds: dict, path: Path) -> None:
     save_image(torch.cat(tiles, 2), path, force=True)
 
 
-def plot_convergence(curves: dict[str, list[dict]], path: Path) -> None:
+def plot_convergence(curves: dict[str, dict[str, list[dict]]], path: Path) -> None:
+    """RMSE vs fine-tune steps (log x), mean over materials: one line per map (left) and the
+    re-render (right); solid for the prior init, dashed for the random init."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    curves = curves_by_init(curves)
+    inits = [i for i in ("prior", "random") if any(i in c for c in curves.values())]
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    keys = (*MAP_KEYS, "render_rmse")
-    for k in keys:
-        steps = sorted({r["step"] for rows in curves.values() for r in rows})
-        means = [
-            sum(r[k] for rows in curves.values() for r in rows if r["step"] == s) / len(curves)
-            for s in steps
-        ]
-        x = [max(s, 1) for s in steps]  # log axis: step 0 is drawn at 1
-        (ax[0] if k != "render_rmse" else ax[1]).plot(x, means, marker="o", label=k)
+    colours = dict(zip(CURVE_KEYS, plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False))
+    steps: set[int] = set()
+    for init in inits:
+        for k in CURVE_KEYS:
+            means = mean_curve(curves, init, k)
+            if not means:
+                continue
+            steps |= set(means)
+            (ax[0] if k != "render_rmse" else ax[1]).plot(
+                list(means),
+                list(means.values()),
+                marker="o",
+                linestyle="-" if init == "prior" else "--",
+                color=colours.get(k),
+                label=f"{k} ({init} init)",
+            )
+    positive = [s for s in steps if s > 0]
     for a, title in zip(ax, ("map RMSE", "re-rendering RMSE"), strict=True):
-        a.set_xscale("log")
-        a.set_xlabel("fine-tune steps (0 drawn at 1)")
-        a.set_title(title)
+        # Log x beyond the first positive step, linear below it, so step 0 is drawn at 0.
+        a.set_xscale("symlog", linthresh=min(positive) if positive else 1)
+        a.set_xticks(sorted(steps), [str(s) for s in sorted(steps)])
+        a.set_xlabel("fine-tune steps (log scale; 0 at the origin)")
+        a.set_title(f"{title}, mean over {len(curves)} material(s)")
         a.grid(alpha=0.3)
-        a.legend()
+        a.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def curve_table(
+    curves: dict[str, dict[str, list[dict]]],
+    inits: tuple[str, ...] = ("prior", "random"),
+    keys: tuple[str, ...] = CURVE_KEYS,
+) -> str:
+    """Markdown: one row per recorded step, one column per metric × init (mean over materials);
+    the better init of each pair in bold."""
+    curves = curves_by_init(curves)
+    inits = tuple(i for i in inits if any(i in c for c in curves.values()))
+    if not inits:
+        return "_no convergence curves_"
+    means = {(k, i): mean_curve(curves, i, k) for k in keys for i in inits}
+    steps = sorted({st for m in means.values() for st in m})
+    cols = [(k, i) for k in keys for i in inits]
+    lines = [
+        "| steps | " + " | ".join(f"{ROW_NAMES.get(k, k)} ({i})" for k, i in cols) + " |",
+        "|---|" + "---|" * len(cols),
+    ]
+    for st in steps:
+        cells = []
+        for k, i in cols:
+            v = means[(k, i)].get(st)
+            others = [means[(k, j)].get(st) for j in inits]
+            # Compared as printed, so a tie on screen is bold on both sides.
+            best = len(inits) > 1 and None not in others and round(v, 4) == round(min(others), 4)
+            cells.append("" if v is None else (f"**{v:.4f}**" if best else f"{v:.4f}"))
+        lines.append(f"| {st} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def prior_vs_random_markdown(doc: dict, with_curves: bool = True) -> str:
+    """The value of the prior: RMSE of ``ours`` (prior init) and ``random_init`` at every
+    recorded step (mean over materials; left out without ``with_curves``) and per material at
+    ``iterations``."""
+    iterations = doc["config"]["iterations"]
+    curves = curves_by_init(doc.get("convergence", {}))
+    both = {n: c for n, c in curves.items() if "prior" in c and "random" in c}
+    parts = ["# Prior vs random initialisation", ""]
+    if both and with_curves:
+        parts += [
+            f"RMSE after N fine-tune steps, mean over {len(both)} material(s):",
+            "",
+            curve_table(both),
+            "",
+        ]
+    rows = {n: r for n, r in doc["per_material"].items() if "ours" in r and "random_init" in r}
+    parts += [f"Per material after {iterations} steps (prior / random):", ""]
+    head = " | ".join(f"{ROW_NAMES.get(k, k)}" for k in CURVE_KEYS)
+    parts += [f"| material | {head} |", "|---|" + "---|" * len(CURVE_KEYS)]
+    for name, r in rows.items():
+        cells = []
+        for k in CURVE_KEYS:
+            a, b = r["ours"][k], r["random_init"][k]
+            cells.append(f"**{a:.4f}** / {b:.4f}" if a <= b else f"{a:.4f} / **{b:.4f}**")
+        parts.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(parts) + "\n"
 
 
 def markdown_table(summary: dict[str, dict[str, float]], conditions: list[str]) -> str:
@@ -183,7 +337,7 @@ def evaluate(
     from swatch.outputs import staged_folder
 
     per_material: dict[str, dict] = {}
-    curves: dict[str, list[dict]] = {}
+    curves: dict[str, dict[str, list[dict]]] = {}
     grids: dict[str, tuple[Case, dict]] = {}
     t0 = time.perf_counter()
     for path in materials:
@@ -195,20 +349,24 @@ def evaluate(
                 case = Case(case.name, case.gt, case.photo, _capture_exemplars(case, cfg, seed))
             rows, preds = {}, {}
             for cond in cfg.conditions:
-                pred, seconds = run_condition(
-                    case, cond, cfg.iterations, seed, cfg.weights, cfg.tile, cfg.overlap
-                )
-                rows[cond] = {
-                    **all_metrics(pred, case.gt),
-                    "seam_ratio": _seam(pred, cfg.tile, cfg.overlap),
-                    "seconds": seconds,
-                }
+                if cfg.convergence and cond in CURVE_INITS:
+                    # One fine-tune gives the row (at `iterations`) and the whole curve.
+                    rows[cond], pred, curve = run_with_curve(case, cond, cfg, seed, log)
+                    curves.setdefault(name, {})[CURVE_INITS[cond]] = curve
+                else:
+                    pred, seconds, result = run_condition(
+                        case, cond, cfg.iterations, seed, cfg.weights, cfg.tile, cfg.overlap
+                    )
+                    shifted = shifted_prediction(result, cfg.tile, cfg.overlap)
+                    rows[cond] = {
+                        **all_metrics(pred, case.gt),
+                        "seam_ratio": _seam(pred, cfg.tile, cfg.overlap, shifted),
+                        "seconds": seconds,
+                    }
                 preds[cond] = pred
-                log(f"{name} {cond}: " + ", ".join(f"{k} {v:.4f}" for k, v in rows[cond].items()))
+                log(f"{name} {cond}: " + _fmt(rows[cond]))
             per_material[name] = rows
             grids[name] = (case, preds)
-            if cfg.convergence and "ours" in cfg.conditions:
-                curves[name] = convergence_curve(case, cfg, seed)
     summary = {}
     for cond in cfg.conditions:
         vals = [r[cond] for r in per_material.values() if cond in r]
@@ -218,6 +376,7 @@ def evaluate(
         "materials": [str(p) for p in materials],
         "summary": summary,
         "per_material": per_material,
+        "convergence_steps": curve_steps(cfg) if curves else [],
         "convergence": curves,
         "seconds": time.perf_counter() - t0,
     }
@@ -227,6 +386,9 @@ def evaluate(
         (staged / "table.md").write_text(markdown_table(summary, cfg.conditions) + "\n")
         if curves:
             plot_convergence(curves, staged / "convergence.png")
+            (staged / "convergence.md").write_text(curve_table(curves) + "\n")
+        if "ours" in cfg.conditions and "random_init" in cfg.conditions:
+            (staged / "prior_vs_random.md").write_text(prior_vs_random_markdown(doc))
         for name, (case, preds) in grids.items():
             _error_grid(case, copy.copy(preds), staged / f"grid_{name}.png")
     return doc
