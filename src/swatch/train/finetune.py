@@ -41,9 +41,9 @@ class FinetuneConfig:
     n_specular: int = 6
     ssim_views: int = 3
     # Direct L1 weight on the exemplar maps. The paper keeps pre-training's 0.1; the exemplars'
-    # maps are ground truth for this surface, and a stronger map term fixes roughness and albedo
-    # that ambient renders barely constrain (measured in docs/decisions.md).
-    map_weight: float = 0.1
+    # maps are ground truth for this surface, and a stronger term pins roughness and specular
+    # that ambient renders barely constrain (facade roughness RMSE 0.87 -> 0.07; docs/decisions.md).
+    map_weight: float = 1.0
     compile_loss: bool = True
     seed: int = 0
 
