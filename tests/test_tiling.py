@@ -19,7 +19,15 @@ def _pointwise(batch: torch.Tensor) -> Svbrdf:
 def test_window_values():
     w = gaussian_window(512)
     assert w.max() == pytest.approx(1.0, abs=1e-4)
-    assert w[0, 256] == pytest.approx(0.044, abs=2e-3)  # notes §6
+    # The plain Gaussian is 0.044 at the edge (notes §6); ours is lowered to reach 0 there so a
+    # tile's share of the blend grows continuously from its border.
+    assert float(w[0, 256]) == pytest.approx(1e-4, rel=1e-3) and float(w[256, 0]) == pytest.approx(
+        1e-4, rel=1e-3
+    )
+    g = torch.exp(-0.5 * ((torch.linspace(0, 1, 512, dtype=torch.float64) - 0.5) / 0.2) ** 2)
+    expected = ((g - g[0]) / (1 - g[0])).clamp_min(1e-4)
+    assert torch.allclose(w[256].double(), expected * expected[256], atol=1e-6)
+    assert float(w[1, 256]) > 0
 
 
 @settings(max_examples=25, deadline=None)
@@ -112,3 +120,9 @@ def test_seam_ratio_with_shifted_reference_ignores_grid_aligned_content():
     edge = grid.stride - grid.pad_left + 256
     seamy[..., :, edge:] += 0.3
     assert seam_ratio(seamy, 256, 128, reference=stripes) > 1.1  # the goal of issue 4
+
+
+def test_no_overlap_still_weights_every_pixel():
+    photo = torch.rand(1, 3, 300, 520)
+    out = predict_tiled(_pointwise, photo, 256, 0)
+    assert torch.allclose(out.diffuse, _pointwise(photo).diffuse, atol=1e-5)

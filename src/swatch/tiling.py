@@ -2,7 +2,8 @@
 
 The photo is reflect-padded so every pixel lies well inside some tile, cut into ``tile``-pixel
 tiles at stride ``tile − overlap``, each tile goes through the network, and the predictions are
-blended with Gaussian weights w(u, v) = g(u)·g(v) (σ = 0.2·tile) in **linear** space. Normals are
+blended with Gaussian weights w(u, v) = g(u)·g(v) (σ = 0.2·tile, lowered to reach 0 at the tile
+edge) in **linear** space. Normals are
 renormalised after blending. Only the accumulators of the output size are kept (memory-mapped
 above ``memmap_pixels``), so memory does not grow with the photo beyond the output arrays.
 """
@@ -27,6 +28,8 @@ _CHANNELS = 10
 # Above this many output pixels the accumulators live in a memory-mapped temp file (≈ 176 MB).
 MEMMAP_PIXELS = 4096 * 4096
 NETWORK_MULTIPLE = 256
+# Weight of a tile's outermost pixels (1-D profile): 0 would leave them unweighted at overlap 0.
+EDGE_WEIGHT = 1e-4
 
 
 @dataclass(frozen=True)
@@ -123,9 +126,19 @@ def pad_image(image: torch.Tensor, grid: TileGrid) -> torch.Tensor:
 
 
 def gaussian_window(tile: int, sigma: float = 0.2, dtype=torch.float32) -> torch.Tensor:
-    """``[tile, tile]`` weights, 1 at the centre, ≈ 0.044 at an edge for σ = 0.2 (notes §6)."""
+    """``[tile, tile]`` Gaussian weights (σ = ``sigma``·tile), 1 at the centre and lowered so they
+    reach exactly 0 at the tile edge.
+
+    The plain Gaussian is ≈ 0.044 at an edge (notes §6), so a tile's share of the blend *jumps*
+    from 0 to 4 % where it begins, and any disagreement between neighbouring tiles shows as a
+    one-pixel line. Subtracting the edge value makes the blend continuous: the content-controlled
+    seam ratio of the pre-trained net's diffuse map fell from 1.04–1.18 to 0.97–1.05 on four
+    shared materials (docs/decisions.md).
+    """
     u = torch.linspace(0, 1, tile, dtype=torch.float64)
     g = torch.exp(-0.5 * ((u - 0.5) / sigma) ** 2)
+    # A tiny floor keeps every pixel weighted when tiles do not overlap (--overlap 0).
+    g = ((g - g[0]) / (1 - g[0])).clamp_min(EDGE_WEIGHT)
     return (g[:, None] * g[None, :]).to(dtype)
 
 
