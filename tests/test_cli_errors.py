@@ -27,6 +27,10 @@ Refused on purpose: a photo under 8 px on a side (1×1 is a placeholder, not a s
 preset (ngf) than the tensors, and a ``--tile`` that is not a multiple of 256 (the network
 halves the size eight times), including multiples of 32 such as 288.
 
+Every other command has rows too (``OTHER_ROWS``; ``capture`` its own matrix, full disk and
+Ctrl-C), and so has typer's own parsing (missing or mistyped options, unknown commands), which
+must end the same way: exit 2, the option named, no traceback, nothing written.
+
 Networks here are tiny (``ngf=4``) weights written by the test, photos 64×64 (tiles reflect-pad)
 and one fine-tuning step at most, so every row takes about a second.
 """
@@ -53,6 +57,7 @@ import tifffile
 import torch
 from PIL import Image
 
+import swatch.capture
 import swatch.images
 import swatch.materials
 import swatch.net.weights
@@ -599,6 +604,20 @@ BAD_OPTIONS = {
     "exemplar-scale": (["--exemplar-scale", "0"], "--exemplar-scale", "— use 1 when"),
     "init": (["--init", "pretrained"], "--init", "prior or random"),
     "method": (["--method", "magic"], "--method", "net or lookup"),
+    "device-unknown": (
+        ["--device", "gpu"],
+        "--device",
+        "cpu or cuda, got 'gpu' — use --device cpu",
+    ),
+    "exposure-nan": (["--exposure", "nan"], "--exposure", "— use --exposure auto"),
+    "exposure-inf": (["--exposure", "inf"], "--exposure", "within ±16"),
+    "exposure-overflow": (["--exposure", "2000"], "--exposure", "— use --exposure auto"),
+    "exemplar-scale-nan": (
+        ["--exemplar-scale", "nan"],
+        "--exemplar-scale",
+        ("finite number", "— use 1 when"),
+    ),
+    "exemplar-scale-inf": (["--exemplar-scale", "inf"], "--exemplar-scale", "positive finite"),
 }
 
 
@@ -952,6 +971,140 @@ def test_other_commands_refuse_bad_input_in_one_line(capsys, tmp_material, tmp_p
     rc, _, err = _cli(capsys, *args)
     _refused(rc, err, name=name, says=says)
     assert set(tmp_path.iterdir()) - before == made, "the failing command wrote something"
+
+
+# ---------------------------------------------------------------------- capture
+def _flash_photo(d: Path) -> Path:
+    Image.fromarray(_noise(PHOTO_SIZE, PHOTO_SIZE)).save(d / "flash.png")
+    return d / "flash.png"
+
+
+def _ambient_weights(d: Path, assets: Assets) -> Path:
+    torch.manual_seed(0)
+    return save_weights(SvbrdfUNet(NetConfig(ngf=4)), d / "amb.safetensors", {"scene": "ambient"})
+
+
+def _corrupt_weights(d: Path, assets: Assets) -> Path:
+    w = _weights_copy(assets, d)
+    _cut(w)
+    return w
+
+
+# row: (photo maker, weights maker or None (the tiny test net), extra options, name, says)
+CAPTURE_ROWS = {
+    "zero-byte-photo": (_zero_byte, None, [], "photo.png", "empty file) — re-export"),
+    "truncated-photo": (_truncated_jpeg, None, [], "photo.jpg", "truncated or not an image"),
+    "1x1-photo": (_one_pixel, None, [], "photo.png", "too small to hold a texture — pass a"),
+    "nan-photo": (_inf_tiff, None, [], "photo.tif", ("NaN or infinite values", "— fix or re-")),
+    "size-zero": (_flash_photo, None, ["--size", "0"], "--size", "— use --size 256"),
+    "size-negative": (_flash_photo, None, ["--size", "-256"], "--size", "positive multiple"),
+    "size-not-multiple": (
+        _flash_photo,
+        None,
+        ["--size", "300"],
+        "--size",
+        ("multiple of 256, got 300", "— use --size"),
+    ),
+    "ev-nan": (_flash_photo, None, ["--ev", "nan"], "--ev", "— use --ev 0"),
+    "ev-overflow": (_flash_photo, None, ["--ev", "5000"], "--ev", "within ±16"),
+    "refine-steps-zero": (
+        _flash_photo,
+        None,
+        ["--refine", "--refine-steps", "0"],
+        "--refine-steps",
+        "— use --refine-steps 300",
+    ),
+    "ambient-weights": (
+        _flash_photo,
+        _ambient_weights,
+        [],
+        "amb.safetensors",
+        "'ambient' scene, not flash — use weights/flash",
+    ),
+    "corrupt-weights": (
+        _flash_photo,
+        _corrupt_weights,
+        [],
+        "w.safetensors",
+        "corrupt or truncated",
+    ),
+}
+
+
+@pytest.mark.parametrize("row", sorted(CAPTURE_ROWS))
+def test_capture_refuses_bad_input_in_one_line(capsys, assets, tmp_path, row):
+    make_photo, make_weights, extra, name, says = CAPTURE_ROWS[row]
+    photo = make_photo(tmp_path)
+    weights = assets.weights if make_weights is None else make_weights(tmp_path, assets)
+    out = tmp_path / "exemplar"
+    rc, _, err = _cli(capsys, "capture", photo, "-o", out, "--weights", weights, *extra)
+    _refused(rc, err, name=name, says=says, out=out)
+
+
+def test_full_disk_while_capturing_keeps_the_earlier_exemplar(
+    capsys, assets, tmp_path, monkeypatch
+):
+    out = tmp_path / "exemplar"
+    sentinel = _earlier_result(out)
+    monkeypatch.setattr(
+        swatch.materials, "encode_image", _full_disk_after(2, swatch.materials.encode_image)
+    )
+    photo = _flash_photo(tmp_path)
+    rc, _, err = _cli(capsys, "capture", photo, "-o", out, "--weights", assets.weights, "--force")
+    _refused(rc, err, name=out, says="No space left on device — check free")
+    _assert_untouched(out, sentinel)
+
+
+def test_ctrl_c_while_capturing_leaves_no_folder(capsys, assets, tmp_path, monkeypatch):
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(swatch.capture, "refine", interrupted)
+    out = tmp_path / "exemplar"
+    photo = _flash_photo(tmp_path)
+    rc, _, err = _cli(capsys, "capture", photo, "-o", out, "--weights", assets.weights, "--refine")
+    assert rc == EXIT_INTERRUPTED and "Traceback" not in err
+    assert "interrupted: no output was written" in err
+    assert not out.exists() and _leftovers(out) == []
+
+
+# ---------------------------------------------------------------------- command-line usage
+# Typer's own parsing errors (missing or mistyped options) must end the same way: exit 2, the
+# option named, no traceback. They once crashed in main() itself (typer >= 0.2x vendors click,
+# so `import click` failed there and every usage error became a ModuleNotFoundError traceback).
+USAGE_ROWS = {
+    "transfer-no-output": (["transfer", "photo.png", "-e", "ex"], "'-o' / '--output'"),
+    "transfer-no-exemplar": (["transfer", "photo.png", "-o", "out"], "'-e' / '--exemplar'"),
+    "transfer-no-photo": (["transfer"], "Missing argument"),
+    "iterations-not-a-number": (
+        ["transfer", "p.png", "-e", "ex", "-o", "out", "--iterations", "many"],
+        "Invalid value for '--iterations'",
+    ),
+    "unknown-option": (["transfer", "p.png", "-e", "ex", "-o", "out", "--colour"], "--colour"),
+    "unknown-command": (["transfr", "p.png"], "No such command 'transfr'"),
+    "capture-no-photo": (["capture", "-o", "ex"], "Missing argument"),
+    "demo-no-output": (["demo"], "'-o' / '--output'"),
+}
+
+
+@pytest.mark.parametrize("row", sorted(USAGE_ROWS))
+def test_usage_errors_exit_2_without_a_traceback(capsys, tmp_path, monkeypatch, row):
+    monkeypatch.chdir(tmp_path)  # relative outputs land here, where nothing may appear
+    args, says = USAGE_ROWS[row]
+    rc, out, err = _cli(capsys, *args)
+    assert rc == EXIT_USER_ERROR, err
+    assert "Traceback" not in err + out
+    assert says in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_real_process_reports_a_usage_error_without_a_traceback(tmp_path):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "swatch", "transfer", str(tmp_path / "p.png"), "-e", "ex"]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == EXIT_USER_ERROR, res.stderr
+    assert "Traceback" not in res.stderr and "'-o' / '--output'" in res.stderr, res.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_real_process_prints_one_line_and_no_traceback(tmp_path):

@@ -3,8 +3,7 @@ lowered to 0 at the tile edge, seam ratio against the shifted-grid reference.
 
     python examples/experiments/seam_window.py MATERIAL_DIR [...]
 
-Note: since the change, swatch.tiling.gaussian_window *is* the lowered window, so "gauss" here
-means the current default and the comparison needs the plain Gaussian restored by hand.
+"gauss" is the plain Gaussian of notes §6 (0.044 at the edge), "zero_edge" the shipped window.
 """
 
 import sys
@@ -16,7 +15,12 @@ from swatch.eval.protocol import make_case, run_condition, shifted_prediction
 from swatch.materials import load_material
 
 torch.set_num_threads(1)
-orig = T.gaussian_window
+
+
+def orig(tile, sigma=0.2, dtype=torch.float32):
+    u = torch.linspace(0, 1, tile, dtype=torch.float64)
+    g = torch.exp(-0.5 * ((u - 0.5) / sigma) ** 2)
+    return (g[:, None] * g[None, :]).to(dtype)
 
 
 def zero_edge(tile, sigma=0.2, dtype=torch.float32):

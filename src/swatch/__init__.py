@@ -6,5 +6,15 @@ Conventions (tensor layout, colour spaces, normal frame) live in :mod:`swatch.ma
 from swatch.errors import SwatchError
 from swatch.maps import Svbrdf
 
-__all__ = ["Svbrdf", "SwatchError", "__version__"]
+__all__ = ["Svbrdf", "SwatchError", "__version__", "transfer"]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # ``swatch.transfer(photo, exemplars, ...) -> Svbrdf`` (DESIGN §7), imported on first use so
+    # that ``import swatch`` (and every CLI start) does not load the network and training code.
+    if name == "transfer":
+        from swatch.pipeline import transfer
+
+        return transfer
+    raise AttributeError(f"module 'swatch' has no attribute {name!r}")

@@ -32,8 +32,11 @@ class CaptureResult:
 
 def prepare_flash_photo(photo: torch.Tensor, size: int = CAPTURE_SIZE) -> torch.Tensor:
     """Centre-crop to a square (the flash highlight stays centred) and resample to ``size``."""
-    if size % 256:
-        raise SwatchError(f"capture size must be a multiple of 256, got {size}")
+    if size <= 0 or size % 256:  # 0 and negatives pass the modulo and crash in resampling
+        raise SwatchError(
+            f"--size must be a positive multiple of 256, got {size}",
+            fix="use --size 256 (the flash network's training size) or 512",
+        )
     h, w = photo.shape[-2:]
     s = min(h, w)
     top, left = (h - s) // 2, (w - s) // 2
@@ -125,9 +128,20 @@ def capture(
 ) -> CaptureResult:
     """Flash photo (path or linear ``[1,3,H,W]``) → exemplar SVBRDF, optionally refined."""
     from swatch.images import load_photo
+    from swatch.pipeline import MAX_EXPOSURE_EV, MIN_PHOTO_SIDE
 
     t0 = time.perf_counter()
+    if not abs(ev) <= MAX_EXPOSURE_EV:  # NaN or a typo: 2**ev overflows or blanks the photo
+        raise SwatchError(
+            f"--ev must be a number within ±{MAX_EXPOSURE_EV:g}, got {ev}", fix="use --ev 0"
+        )
     linear = photo if isinstance(photo, torch.Tensor) else load_photo(photo, gamma=gamma)
+    if min(linear.shape[-2:]) < MIN_PHOTO_SIDE:  # upsampling a few pixels invents a material
+        raise SwatchError(
+            f"flash photo is {linear.shape[-1]}x{linear.shape[-2]} px, too small to hold a texture",
+            path=None if isinstance(photo, torch.Tensor) else photo,
+            fix=f"pass a close-up of at least {MIN_PHOTO_SIDE} px on each side",
+        )
     linear = prepare_flash_photo((linear * 2.0**ev).clamp(0, 1), size)
     path = weights if weights is not None else shipped_weights("flash")
     model, winfo = load_weights(path)

@@ -24,6 +24,8 @@ app = typer.Typer(
 
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
+# The arguments of the running main() call, for the provenance in material.json.
+_INVOCATION: list[str] = []
 
 
 def _parse_vec3(text: str, what: str) -> tuple[float, float, float]:
@@ -492,11 +494,9 @@ def transfer(
             on_tile=on_tile,
         )
     info = result.info
-    info["command"] = (
-        shlex.join(["swatch", *sys.argv[1:]])
-        if sys.argv and sys.argv[0].endswith("swatch")
-        else None
-    )
+    # The arguments main() received, so `python -m swatch` and in-process calls record the
+    # command too (sys.argv[0] is not `swatch` there, and under pytest sys.argv is pytest's).
+    info["command"] = shlex.join(["swatch", *_INVOCATION]) if _INVOCATION else None
     info["photo"] = str(photo)
     info["exemplar_paths"] = [str(e) for e in exemplar]
     info["seed"] = seed
@@ -598,7 +598,9 @@ def capture(
 
     check_output_folder(output, force)
     if refine and refine_steps < 1:
-        raise SwatchError(f"--refine-steps must be ≥ 1, got {refine_steps}")
+        raise SwatchError(
+            f"--refine-steps must be ≥ 1, got {refine_steps}", fix="use --refine-steps 300"
+        )
     result = run_capture(
         photo,
         weights=weights,
@@ -712,6 +714,7 @@ def evaluate(
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, mapping user errors to one line and exit code 2."""
+    _INVOCATION[:] = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
     try:
         code = app(args=argv, standalone_mode=False)
         # Typer turns Ctrl-C into Exit(130), which standalone_mode=False *returns* instead of
@@ -727,12 +730,15 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Exit as e:
         return e.exit_code
     except Exception as e:  # click usage errors arrive here with standalone_mode=False
-        import click
+        try:
+            from click.exceptions import ClickException
+        except ImportError:  # typer >= 0.2x vendors click as typer._click (no click package)
+            from typer._click.exceptions import ClickException
 
-        if isinstance(e, click.exceptions.ClickException):
+        if isinstance(e, ClickException):
             e.show()
             return e.exit_code
-        if isinstance(e, click.exceptions.Abort):
+        if isinstance(e, typer.Abort):  # click's Abort in older typers, typer's own in newer
             print("interrupted: no output was written", file=sys.stderr)
             return EXIT_INTERRUPTED
         raise

@@ -38,6 +38,7 @@ MAX_PIXELS = 16384 * 16384
 # placeholder or a mistake, not a surface); refuse it instead of writing a 1-pixel material.
 MIN_PHOTO_SIDE = 8
 MAX_EXPOSURE_GAIN = 16.0
+MAX_EXPOSURE_EV = 16.0  # an explicit --exposure EV beyond this is a typo, not a photo
 
 
 @dataclass
@@ -83,6 +84,14 @@ def exposure_gain(mode: str | float, photo: torch.Tensor, exemplars: list[Svbrdf
             raise SwatchError(
                 f"--exposure must be auto, none or a number of EV, got {mode!r}"
             ) from None
+        # NaN would reach the network and surface as a confusing "NaN in the normal map" error;
+        # beyond ±16 EV 2**ev overflows or turns the photo black or white.
+        if not abs(ev) <= MAX_EXPOSURE_EV:
+            raise SwatchError(
+                f"--exposure must be auto, none or a number of EV within ±{MAX_EXPOSURE_EV:g}, "
+                f"got {mode!r}",
+                fix="use --exposure auto, or e.g. --exposure -1",
+            )
         return 2.0**ev
     if mode == "none":
         return 1.0
@@ -180,6 +189,11 @@ def run_transfer(
 
     cfg = finetune_config or FinetuneConfig()
     cfg.check()
+    if not math.isfinite(cfg.exemplar_scale):  # NaN/inf pass cfg.check() and crash in cropping
+        raise SwatchError(
+            f"--exemplar-scale must be a positive finite number, got {cfg.exemplar_scale}",
+            fix="use 1 when the photo and the exemplars have the same pixel scale",
+        )
     check_tiling(tile, overlap)
     # Checked here, not only in predict_tiled, so a bad value fails before minutes of fine-tuning.
     if tile_batch < 1:
@@ -190,6 +204,9 @@ def run_transfer(
         )
     if method not in ("net", "lookup"):
         raise SwatchError(f"--method must be net or lookup, got {method!r}")
+    if device != "cpu" and not (device == "cuda" or device.startswith("cuda:")):
+        # torch would accept "meta" or "mps" here and fail later with a traceback.
+        raise SwatchError(f"--device must be cpu or cuda, got {device!r}", fix="use --device cpu")
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise SwatchError(
             "--device cuda was asked for but no CUDA GPU is available", fix="use --device cpu"
