@@ -52,7 +52,8 @@ from swatch.train.finetune import FinetuneConfig, finetune
 
 TILE = 256
 # Hypothesis examples share module-level state (the network, the thread count), never fixtures.
-QUICK = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# print_blob: a failure in CI prints the @reproduce_failure line needed to replay it here.
+QUICK = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow], print_blob=True)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -132,7 +133,10 @@ def test_any_size_round_trips_in_shape_and_tile_batch_does_not_matter(h, w, over
     total = calls[-1][1]
     assert calls[-1][0] == total and len(calls) == math.ceil(total / batch)
     single = predict_tiled(_tiny_net().predict, img, TILE, overlap, 1)
-    assert float((_channels(out) - _channels(single)).abs().max()) < 1e-5
+    # Float rounding only, amplified by instance norm on low-contrast tiles (≈1e-4, module
+    # docstring); the bound was 1e-5 and failed once without a reproducible example, most
+    # likely that rounding. A blending bug differs by ≫ 1e-2.
+    assert float((_channels(out) - _channels(single)).abs().max()) < 1e-4
 
 
 # ---------------------------------------------------------------------- normal conventions

@@ -1,0 +1,218 @@
+"""The user workflows of issue 7 through the CLI, with tiny networks (about a second each).
+
+``tests/test_pipeline.py`` checks one transfer's folder; here: the on-site workflow
+(``capture`` → ``transfer``), ``demo`` end to end, the flat-normal hint, ``--no-augment``,
+determinism of a whole run, the provenance in ``material.json``, the preview files, and the
+``swatch.transfer`` Python API.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+from pathlib import Path
+
+import pytest
+import torch
+from PIL import Image
+
+import swatch
+import swatch.demo
+import swatch.pipeline
+import swatch.train.finetune
+from swatch.cli import main
+from swatch.images import linear_to_srgb, save_image
+from swatch.maps import Svbrdf
+from swatch.materials import load_material, save_material
+from swatch.render import render_flash_input, render_input
+from swatch.synth.procedural import generate
+from swatch.train.losses import make_loss
+
+pytestmark = pytest.mark.usefixtures("single_thread", "eager_loss")
+
+SIZE = 64
+
+
+@pytest.fixture
+def eager_loss(monkeypatch):
+    """Fine-tune with the eager loss: compiling it costs far more than these runs."""
+    monkeypatch.setattr(swatch.train.finetune, "make_loss", lambda compile_loss=False: make_loss())
+
+
+@pytest.fixture
+def scene(tmp_path) -> tuple[Path, Path, Svbrdf]:
+    """A photo of a procedural material and an exemplar folder of the same material."""
+    material = generate(3, SIZE)
+    photo = render_input(material, torch.Generator().manual_seed(0))
+    photo_path = save_image(linear_to_srgb(photo[0]), tmp_path / "photo.png")
+    return photo_path, save_material(material, tmp_path / "exemplar"), material
+
+
+def _run(capsys, *args) -> tuple[int, str, str]:
+    rc = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err
+    return rc, out, err
+
+
+def _transfer_args(photo, exemplar, out, weights, *extra) -> list:
+    return ["transfer", photo, "-e", exemplar, "-o", out, "--weights", weights, *extra]
+
+
+def _meta(folder: Path) -> dict:
+    return json.loads((folder / "material.json").read_text())["metadata"]
+
+
+# ---------------------------------------------------------------------- on-site workflow
+def test_capture_then_transfer(capsys, tiny_weights, tmp_path, scene):
+    photo, _, material = scene
+    flash = render_flash_input(material, torch.Generator().manual_seed(1))
+    flash_path = save_image(linear_to_srgb(flash[0]), tmp_path / "closeup.png")
+    exemplar = tmp_path / "captured"
+    rc, out, err = _run(
+        capsys,
+        "capture",
+        flash_path,
+        "-o",
+        exemplar,
+        "--refine",
+        "--refine-steps",
+        "2",
+        "--weights",
+        tiny_weights("flash"),
+    )
+    assert rc == 0, err
+    meta = _meta(exemplar)
+    assert meta["workflow"] == "capture" and meta["refine_steps"] == 2
+    before, after = meta["photo_rmse_network"], meta["photo_rmse_refined"]
+    assert (
+        f"{before:.4f} → {after:.4f} after 2 refinement steps" in out
+    )  # reported, not only stored
+    captured = load_material(exemplar)
+    assert (captured.height, captured.width) == (256, 256)
+    assert (exemplar / "preview.png").is_file()
+    result = tmp_path / "result"
+    args = _transfer_args(photo, exemplar, result, tiny_weights(), "--iterations", "1")
+    rc, _, err = _run(capsys, *args)
+    assert rc == 0, err
+    assert load_material(result).height == SIZE
+
+
+# ---------------------------------------------------------------------- demo
+def test_demo_end_to_end(capsys, tiny_weights, tmp_path, monkeypatch):
+    # The real wall is 1024×768; a smaller one exercises the same code (exemplars stay 256 px).
+    monkeypatch.setattr(swatch.demo, "DEMO_SIZE", (256, 320))
+    out = tmp_path / "demo"
+    rc, text, err = _run(
+        capsys, "demo", "-o", out, "--iterations", "1", "--weights", tiny_weights()
+    )
+    assert rc == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["size"] == [320, 256] and summary["iterations"] == 1
+    assert set(summary["metrics"]) == {"pretrained", "finetuned"}
+    for name, metrics in summary["metrics"].items():
+        assert f"| {name} | {metrics['normal']:.4f} |" in text  # the printed RMSE table
+        assert (out / name / "preview.png").is_file()
+        assert load_material(out / name).width == 320
+    assert len(list((out / "exemplars").iterdir())) == len(swatch.demo.DEMO_MATERIALS)
+    assert load_material(out / "truth").height == 256
+    with Image.open(out / "photo.png") as im:
+        assert im.size == (320, 256)
+
+
+# ---------------------------------------------------------------------- transfer options
+def test_flat_exemplar_normals_suggest_keep_pretrained_normals(
+    capsys, tiny_weights, tmp_path, scene
+):
+    photo, exemplar, material = scene
+    flat = material.clone()
+    flat.normal = torch.zeros_like(flat.normal)
+    flat.normal[:, 2] = 1
+    flat_dir = save_material(flat, tmp_path / "flat")
+    common = ("--iterations", "0")
+    rc, _, err = _run(
+        capsys, *_transfer_args(photo, flat_dir, tmp_path / "a", tiny_weights(), *common)
+    )
+    assert rc == 0, err
+    assert "hint: exemplar(s) [1] have flat normals: consider --keep-pretrained-normals" in err
+    rc, _, err = _run(
+        capsys, *_transfer_args(photo, exemplar, tmp_path / "b", tiny_weights(), *common)
+    )
+    assert rc == 0 and "hint:" not in err  # bumpy normals: no hint
+    args = _transfer_args(photo, flat_dir, tmp_path / "c", tiny_weights(), *common)
+    rc, _, err = _run(capsys, *args, "--keep-pretrained-normals")
+    assert rc == 0 and "hint:" not in err  # the flag taken: no hint
+    assert _meta(tmp_path / "c")["normals_from"] == "pretrained"
+
+
+def test_no_augment_fine_tunes_on_plain_crops(capsys, tiny_weights, tmp_path, scene, monkeypatch):
+    photo, exemplar, _ = scene
+    seen = []
+    real = swatch.pipeline.finetune
+
+    def spy(model, exemplars, cfg, **kw):
+        seen.append(cfg.augment)
+        return real(model, exemplars, cfg, **kw)
+
+    monkeypatch.setattr(swatch.pipeline, "finetune", spy)
+    for flag, out in (([], "aug"), (["--no-augment"], "plain")):
+        args = _transfer_args(photo, exemplar, tmp_path / out, tiny_weights(), "--iterations", "1")
+        rc, _, err = _run(capsys, *args, *flag)
+        assert rc == 0, err
+    assert seen == [True, False]
+    assert _meta(tmp_path / "plain")["finetune"]["augment"] is False
+
+
+def test_same_seed_same_result_files(capsys, tiny_weights, tmp_path, scene):
+    """Fine-tuning and tiled inference together are deterministic (dropout off at inference)."""
+    photo, exemplar, _ = scene
+    for out in ("one", "two"):
+        args = _transfer_args(photo, exemplar, tmp_path / out, tiny_weights(), "--iterations", "2")
+        rc, _, err = _run(capsys, *args, "--seed", "5", "--bits", "16")
+        assert rc == 0, err
+    for name in ("normal.png", "diffuse.png", "roughness.png", "specular.png"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+
+
+def test_material_json_records_provenance(capsys, tiny_weights, tmp_path, scene):
+    photo, exemplar, _ = scene
+    args = [str(a) for a in _transfer_args(photo, exemplar, tmp_path / "o", tiny_weights())]
+    args += ["--iterations", "1", "--seed", "3"]
+    rc, _, err = _run(capsys, *args)
+    assert rc == 0, err
+    meta = _meta(tmp_path / "o")
+    # The command line as given to main(), also when not started as the `swatch` console script
+    # (here: inside pytest, where sys.argv is pytest's).
+    assert meta["command"] == shlex.join(["swatch", *args])
+    assert meta["seed"] == 3 and meta["finetune"]["seed"] == 3
+    assert len(meta["weights"]["sha256"]) == 64
+    timings = meta["timings"]
+    assert {"load_s", "finetune_s", "inference_s", "total_s"} <= set(timings)
+    assert timings["total_s"] >= timings["finetune_s"] + timings["inference_s"]
+    assert meta["exposure"]["mode"] == "auto" and meta["exposure"]["gain"] > 0
+
+
+def test_previews_three_lights_and_the_sheet(capsys, tiny_weights, tmp_path, scene):
+    photo, exemplar, _ = scene
+    out = tmp_path / "o"
+    rc, _, err = _run(
+        capsys, *_transfer_args(photo, exemplar, out, tiny_weights(), "--iterations", "0")
+    )
+    assert rc == 0, err
+    renders = sorted(p.name for p in out.glob("render_*.png"))
+    assert renders == ["render_left.png", "render_top.png", "render_top_right.png"]
+    assert sorted(_meta(out)["previews"]) == sorted([*renders, "preview.png"])
+    with Image.open(out / "preview.png") as im:
+        # photo | normal | diffuse | roughness | specular | re-render: six square panels of 256
+        # px (the photo is square) with 4-px gaps.
+        assert im.size == (6 * 256 + 5 * 4, 256)
+
+
+# ---------------------------------------------------------------------- Python API
+def test_swatch_transfer_is_the_python_api(tiny_weights, scene):
+    _, exemplar, material = scene
+    photo = render_input(material, torch.Generator().manual_seed(0))
+    assert swatch.transfer is swatch.pipeline.transfer and "transfer" in swatch.__all__
+    out = swatch.transfer(photo, [exemplar], iterations=0, weights=tiny_weights())
+    assert isinstance(out, Svbrdf) and (out.height, out.width) == (SIZE, SIZE)
+    out.validate()
