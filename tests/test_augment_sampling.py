@@ -2,7 +2,8 @@
 
 ``tests/test_augment.py`` checks the single transforms; here, what a fine-tuning step draws:
 pieces of two *different* exemplars switched by a binary low-frequency mask of varying
-coverage, each piece rotated and mirrored with its normal vectors; one exemplar never mixed;
+coverage, each piece rotated and mirrored with its normal vectors; one exemplar only scaled and
+cropped;
 ``augment=False`` (``--no-augment``) a plain crop of one exemplar.
 
 Two constant exemplars make every pixel's origin readable: A has diffuse 0.2 and a normal tilted
@@ -69,9 +70,13 @@ def test_normals_turn_with_their_piece(pair):
     assert len(directions) >= 3  # rotations and flips act on the vectors, not only the pixels
 
 
-def test_one_exemplar_is_never_mixed(pair):
+def test_one_exemplar_is_only_scaled_and_cropped(pair):
+    # Paper §3.4: "when only one exemplar is provided, we only augment it with scaling and
+    # cropping" — never mixed, never rotated or mirrored (A's tilt keeps pointing to +x).
     for s in _draws(pair[:1], n=15):
         assert bool(_from_a(s).all())
+        xy = s.normal[0, :2].mean((1, 2))
+        assert torch.allclose(xy, torch.tensor(TILT[:2]), atol=1e-5)
 
 
 def test_no_augment_is_a_plain_crop_of_one_exemplar(pair):

@@ -99,7 +99,9 @@ def exemplar_sample(
     """One fine-tuning target (paper §3.4): a random pair of exemplars, each randomly scaled,
     cropped, rotated and flipped, composed through a thresholded low-frequency Perlin mask.
 
-    With one exemplar (or with probability ``single_probability``) no mask is used. With
+    With one exemplar only scale and crop are applied (paper §3.4: "when only one exemplar is
+    provided, we only augment it with scaling and cropping"; issue 7); with probability
+    ``single_probability`` of K ≥ 2 one transformed exemplar is used without a mask. With
     ``augment=False`` (the paper's ablation) it is a plain random crop of one exemplar.
     """
     from swatch.synth.mixing import perlin_mask
@@ -108,9 +110,11 @@ def exemplar_sample(
     if not augment:
         src = exemplars[int(torch.randint(k, (), generator=generator))]
         return random_transform(src, size, generator, scale_range=(1.0, 1.0), rotate=False)
+    if k == 1:
+        return random_transform(exemplars[0], size, generator, scale_range, rotate=False)
     i = int(torch.randint(k, (), generator=generator))
     a = random_transform(exemplars[i], size, generator, scale_range, rotate)
-    if k == 1 or float(torch.rand((), generator=generator)) < single_probability:
+    if float(torch.rand((), generator=generator)) < single_probability:
         return a
     j = int(torch.randint(k - 1, (), generator=generator))
     j = j + 1 if j >= i else j
