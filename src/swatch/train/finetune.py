@@ -9,6 +9,7 @@ the same seed gives bit-identical weights.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -57,9 +58,9 @@ class FinetuneConfig:
             raise SwatchError(
                 f"fine-tune crop size must be a multiple of 256, got {self.crop_size}"
             )
-        if self.exemplar_scale <= 0:
+        if not math.isfinite(self.exemplar_scale) or self.exemplar_scale <= 0:
             raise SwatchError(
-                f"--exemplar-scale must be positive, got {self.exemplar_scale}",
+                f"--exemplar-scale must be a positive finite number, got {self.exemplar_scale}",
                 fix="use 1 when the photo and the exemplars have the same pixel scale",
             )
 
