@@ -274,8 +274,8 @@ def _inf_tiff(d: Path) -> Path:
 
 
 def _bomb(d: Path) -> Path:
-    # 15000² px claimed by a 100-byte file: over Pillow's bomb limit, refused before decoding.
-    return _png_header_only(d / "photo.png", 15000, 15000)
+    # 30000² px claimed by a 100-byte file: over Pillow's bomb limit, refused before decoding.
+    return _png_header_only(d / "photo.png", 30000, 30000)
 
 
 def _missing(d: Path) -> Path:

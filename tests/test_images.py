@@ -302,8 +302,8 @@ def test_decompression_bomb_guard_side(tmp_path):
 
 
 def test_decompression_bomb_guard_pillow(tmp_path):
-    # 15000² = 225 MP: under our side limit but over Pillow's own bomb limit, which is caught.
-    path = _png_header_only(tmp_path / "big.png", 15000, 15000)
+    # 30000² = 900 MP: over Pillow's bomb limit (raised to 2 × our 400 MP), which is caught.
+    path = _png_header_only(tmp_path / "big.png", 30000, 30000)
     with pytest.raises(SwatchError, match="too large") as e:
         read_image(path)
     _one_line_naming(e, path)
@@ -458,3 +458,30 @@ def test_save_image_permissions_follow_umask(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_a_16k_photo_header_passes_the_size_guards(tmp_path):
+    # Issue 7: tiling handles up to 16k px; Pillow's default bomb limit (≈ 179 MP) would refuse
+    # a 16384² PNG at open time. Only the header is read here (no 800 MB decode).
+    import struct
+    import zlib
+
+    from PIL import Image
+
+    from swatch.images import _check_size
+
+    def chunk(tag: bytes, payload: bytes) -> bytes:
+        crc = struct.pack(">I", zlib.crc32(tag + payload))
+        return struct.pack(">I", len(payload)) + tag + payload + crc
+
+    p = tmp_path / "big.png"
+    ihdr = struct.pack(">IIBBBBB", 16384, 16384, 8, 2, 0, 0, 0)
+    p.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
+    import swatch.images as images
+
+    # Opening through our reader raises the Pillow limit before Image.open.
+    with pytest.raises(Exception) as info:
+        images.read_image(p)
+    assert "too large" not in str(info.value) and "bomb" not in str(info.value)
+    _check_size(p, 16384, 16384)  # our own guard accepts it
+    assert Image.MAX_IMAGE_PIXELS >= 16384 * 16384

@@ -355,6 +355,9 @@ def _read_pillow(path: Path) -> tuple[np.ndarray, ImageInfo]:
     with warnings.catch_warnings():
         # We apply our own size guard; Pillow's warning would only repeat it.
         warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+        # Pillow's default (≈ 179 MP) would refuse photos the tiler handles (16k² = 268 MP);
+        # our own guard (_check_size) applies, and Pillow's error stays for > 2·MAX_PIXELS.
+        Image.MAX_IMAGE_PIXELS = max(Image.MAX_IMAGE_PIXELS or 0, MAX_PIXELS)
         try:
             im = Image.open(path)
         except Image.DecompressionBombError as e:
