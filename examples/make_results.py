@@ -6,6 +6,7 @@
     python examples/make_results.py --only markdown   # just rebuild docs/results.md
     python examples/make_results.py --dry-run         # list sections, commands, cached or not
     python examples/make_results.py --quick --out /tmp/r --threads 1   # minutes-long smoke run
+    python examples/make_results.py --jobs 4          # 4 worker processes per swatch evaluate
 
 Sections (each writes under ``--out``, default docs/results, and is *cached*: a section whose
 output exists is not run again unless named in ``--rerun``, so they can be run one by one across
@@ -23,6 +24,10 @@ sessions; the page is rebuilt from whatever exists after every call):
 * ``prior``: both priors against trivial predictors (``python -m swatch.eval.prior``);
 * ``exposure``: ``examples/exposure_check.py`` (``--exposure auto`` at −1, 0, +1 EV);
 * ``markdown``: only the page (no computation).
+
+Every ``swatch evaluate`` runs its materials in ``--jobs`` worker processes (default 2, one
+thread each). The job count changes wall times only, so a section recorded with another one is
+not reported as made by another command.
 """
 
 from __future__ import annotations
@@ -118,6 +123,7 @@ BAR_SEAM = 1.1  # seam ratio of ours
 class Settings:
     out: Path
     quick: bool
+    jobs: int = 2  # worker processes of every `swatch evaluate`
 
     @property
     def photo(self) -> str:
@@ -150,7 +156,23 @@ def rel(path: Path) -> str:
 
 
 def _evaluate(st: Settings, name: str, materials: list[str], *options: str) -> list[str]:
-    return ["swatch", "evaluate", *materials, "-o", rel(st.out / name), *options, "--force"]
+    out = ["swatch", "evaluate", *materials, "-o", rel(st.out / name), *options]
+    return [*out, "--jobs", str(st.jobs), "--force"]
+
+
+def without_jobs(commands: list[list[str]]) -> list[list[str]]:
+    """``commands`` less the ``--jobs N`` of ``swatch evaluate``: the number of worker processes
+    changes wall times, not results, so it must not make a recorded section look outdated."""
+    out = []
+    for cmd in commands:
+        cmd = list(cmd)
+        if cmd[:2] == ["swatch", "evaluate"]:
+            for flag in ("--jobs", "-j"):
+                while flag in cmd:
+                    i = cmd.index(flag)
+                    del cmd[i : i + 2]
+        out.append(cmd)
+    return out
 
 
 def _steps(full: str, quick: str, st: Settings) -> str:
@@ -385,7 +407,7 @@ def command_block(st: Settings, section: Section) -> list[str]:
             f"the script runs (`--rerun {section.name}` to refresh them)._",
             "",
         ]
-    elif used != section.commands:
+    elif without_jobs(used) != without_jobs(section.commands):
         lines += [
             "_Produced by the command above; this version of the script would run:_",
             "",
@@ -878,10 +900,18 @@ def main(argv: list[str] | None = None) -> None:
         "--markdown", type=Path, help="page to write (default docs/results.md, or OUT/results.md)"
     )
     ap.add_argument("--threads", type=int, help="torch threads of every command")
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        help="worker processes (one thread each) of every swatch evaluate (default 2)",
+    )
     ap.add_argument("--dry-run", action="store_true", help="list what would run and stop")
     args = ap.parse_args(argv)
     only, rerun = _names(args.only, "--only"), _names(args.rerun, "--rerun")
-    st = Settings(args.out.resolve(), args.quick)
+    if args.jobs < 1:
+        raise SystemExit(f"error: --jobs must be ≥ 1, got {args.jobs}")
+    st = Settings(args.out.resolve(), args.quick, args.jobs)
     default_out = st.out == (ROOT / "docs" / "results").resolve()
     page = args.markdown or (ROOT / "docs" / "results.md" if default_out else st.out / "results.md")
     sections = build_sections(st)

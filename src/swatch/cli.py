@@ -668,6 +668,15 @@ def evaluate(
     flash_weights: Annotated[
         Path | None, typer.Option(help="Flash weights for --exemplars capture (default: shipped).")
     ] = None,
+    jobs: Annotated[
+        int,
+        typer.Option(
+            "-j",
+            "--jobs",
+            help="Worker processes (one thread each) for the materials × seeds; the report is "
+            "the same, only wall times change.",
+        ),
+    ] = 1,
     force: Annotated[bool, typer.Option(help="Replace an existing report folder.")] = False,
 ) -> None:
     """The paper's Table 1 protocol: conditions × materials → metrics.json, table.md, plots."""
@@ -692,6 +701,8 @@ def evaluate(
         raise SwatchError(f"--exemplar-source must be gt or capture, got {exemplars!r}")
     if iterations < 0 or k < 1:
         raise SwatchError("--iterations must be ≥ 0 and -k ≥ 1")
+    if jobs < 1:
+        raise SwatchError(f"--jobs must be ≥ 1, got {jobs}", fix="pass --jobs 1 to run in-process")
     check_output_folder(output, force)
     steps = ints(convergence, "--convergence")
     cfg = EvalConfig(
@@ -706,6 +717,7 @@ def evaluate(
         convergence_steps=steps or [0],
         weights=None if weights is None else str(weights),
         flash_weights=None if flash_weights is None else str(flash_weights),
+        jobs=jobs,
     )
     doc = run_evaluate(materials, output, cfg, force=force, log=lambda m: typer.echo(m, err=True))
     typer.echo((output / "table.md").read_text())

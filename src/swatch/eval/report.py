@@ -11,6 +11,10 @@ Outputs ``metrics.json``, ``table.md`` (laid out like the paper's Table 1), ``co
 and ``convergence.png`` (with curves), ``prior_vs_random.md`` (when both ``ours`` and
 ``random_init`` ran) and one image grid per material (GT | conditions, with error heat-maps).
 
+With ``jobs`` > 1 the materials × seeds run in that many spawned worker processes (one torch
+thread each); the parent merges their rows and curves in the sequential order, so the report is
+the one a sequential run writes (up to the wall times).
+
 ``metrics.json``::
 
     {"config": {...}, "materials": [...], "seconds": total,
@@ -26,9 +30,17 @@ Metrics are ``normal``, ``diffuse``, ``roughness``, ``specular`` (map RMSE), ``r
 
 from __future__ import annotations
 
-import copy
+import contextlib
 import json
+import multiprocessing
+import os
+import shutil
+import tempfile
+import threading
 import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -78,6 +90,8 @@ class EvalConfig:
     overlap: int = 256
     weights: str | None = None
     flash_weights: str | None = None
+    # Worker processes (1: in this process). Only the wall times depend on it.
+    jobs: int = 1
 
 
 def _capture_exemplars(case: Case, cfg: EvalConfig, seed: int) -> list:
@@ -329,66 +343,245 @@ def markdown_table(summary: dict[str, dict[str, float]], conditions: list[str]) 
     return "\n".join(lines)
 
 
+def case_name(material: str | Path, seed: int) -> str:
+    """The report's key of one material × seed (``per_material``, ``convergence``, grid names)."""
+    return f"{Path(material).name}_s{seed}"
+
+
+def evaluate_case(
+    material: str | Path,
+    seed: int,
+    cfg: EvalConfig,
+    grid_path: Path,
+    log: Callable[[str], None] | None = None,
+    gt=None,
+) -> tuple[dict[str, dict], dict[str, list[dict]]]:
+    """Every condition of one material × seed; writes its error grid to ``grid_path``.
+
+    Args:
+        material: ground-truth material folder.
+        seed: crop positions, photo light and fine-tuning seed.
+        cfg: the protocol (``cfg.seeds`` and ``cfg.jobs`` are not used here).
+        grid_path: PNG to write the GT | conditions grid to (replaced if present).
+        log: called with one progress line per condition (and per curve step).
+        gt: the material already loaded from ``material`` (read once for all its seeds).
+
+    Returns:
+        ``({condition: metrics}, {init: curve rows})``; curves only for the conditions of
+        :data:`CURVE_INITS`, and only with ``cfg.convergence``.
+    """
+    from swatch.materials import load_material
+
+    gt = load_material(material) if gt is None else gt
+    name = case_name(material, seed)
+    case = make_case(name, gt, cfg.photo_size, cfg.exemplar_size, cfg.k, seed, cfg.lighting)
+    if cfg.exemplar_source == "capture":
+        case = Case(case.name, case.gt, case.photo, _capture_exemplars(case, cfg, seed))
+    rows: dict[str, dict] = {}
+    preds: dict = {}
+    curves: dict[str, list[dict]] = {}
+    for cond in cfg.conditions:
+        if cfg.convergence and cond in CURVE_INITS:
+            # One fine-tune gives the row (at `iterations`) and the whole curve.
+            rows[cond], pred, curves[CURVE_INITS[cond]] = run_with_curve(case, cond, cfg, seed, log)
+        else:
+            pred, seconds, result = run_condition(
+                case, cond, cfg.iterations, seed, cfg.weights, cfg.tile, cfg.overlap
+            )
+            shifted = shifted_prediction(result, cfg.tile, cfg.overlap)
+            rows[cond] = {
+                **all_metrics(pred, case.gt),
+                "seam_ratio": _seam(pred, cfg.tile, cfg.overlap, shifted),
+                "seconds": seconds,
+            }
+        preds[cond] = pred
+        if log is not None:
+            log(f"{name} {cond}: " + _fmt(rows[cond]))
+    # Written now rather than with the report: no full-size prediction outlives its material,
+    # and a worker process hands back only numbers.
+    _error_grid(case, preds, grid_path)
+    return rows, curves
+
+
+# Every worker runs one thread: N workers × 1 thread, not N × all cores.
+_WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+_worker_log = None  # in a worker process: the parent's log queue (set by _init_worker)
+
+
+def _init_worker(log_queue) -> None:
+    global _worker_log
+    os.environ.update(_WORKER_ENV)
+    torch.set_num_threads(1)
+    _worker_log = log_queue
+
+
+def _worker_case(material: str, seed: int, cfg: EvalConfig, grid_path: Path):
+    """:func:`evaluate_case` in a worker; its log lines go to the parent, led by the name."""
+    name = case_name(material, seed)
+
+    def log(msg: str) -> None:
+        if _worker_log is not None:
+            _worker_log.put(msg if msg.startswith(f"{name} ") else f"{name}: {msg}")
+
+    return evaluate_case(material, seed, cfg, grid_path, log)
+
+
+@contextlib.contextmanager
+def _environ(values: dict[str, str]) -> Iterator[None]:
+    """Set environment variables while worker processes are spawned (restored afterwards):
+    OpenMP and BLAS read them when a worker loads them, before any initializer could run."""
+    before = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _drain(log_queue, log: Callable[[str], None]) -> None:
+    """Pass the workers' lines to ``log`` until ``None``. Keeps reading even if ``log`` fails:
+    workers blocked on a full queue would never exit."""
+    for msg in iter(log_queue.get, None):
+        with contextlib.suppress(Exception):
+            log(msg)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Cancel the tasks not started and end the running workers (their results are not needed,
+    and a real run would otherwise keep going for minutes after the error)."""
+    # Python 3.11 has no public way to end running workers (3.14 adds terminate_workers()).
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        p.terminate()
+    for p in processes:
+        p.join(5)
+
+
+def _raise_worker_error(exc: BaseException) -> None:
+    from swatch.errors import SwatchError
+
+    if isinstance(exc, SwatchError):
+        raise exc from None  # the line a sequential run prints, without the remote traceback
+    if isinstance(exc, BrokenProcessPool):
+        # Killed (out of memory?), or a script without the `__main__` guard that spawn needs.
+        raise SwatchError(
+            "an evaluation worker process died (out of memory, or killed)",
+            fix="run with fewer --jobs (or --jobs 1)",
+        ) from None
+    raise exc
+
+
+def _run_parallel(
+    tasks: list[tuple[str, int]], cfg: EvalConfig, grids: list[Path], log: Callable[[str], None]
+) -> list[tuple[dict, dict]]:
+    """:func:`evaluate_case` of every ``(material, seed)`` in ``cfg.jobs`` spawned workers;
+    the results in task order."""
+    ctx = multiprocessing.get_context("spawn")  # fresh interpreters: no forked torch state
+    log_queue = ctx.Queue()
+    drainer = threading.Thread(target=_drain, args=(log_queue, log), daemon=True)
+    drainer.start()
+    ok = False
+    try:
+        with _environ(_WORKER_ENV):
+            pool = ProcessPoolExecutor(
+                min(cfg.jobs, len(tasks)), ctx, initializer=_init_worker, initargs=(log_queue,)
+            )
+            try:
+                futures = [
+                    pool.submit(_worker_case, m, s, cfg, g)
+                    for (m, s), g in zip(tasks, grids, strict=True)
+                ]
+                wait(futures, return_when=FIRST_EXCEPTION)
+                for f in futures:  # the first failure in task order, as a sequential run
+                    if f.done() and f.exception() is not None:
+                        _raise_worker_error(f.exception())
+                results = [f.result() for f in futures]
+                ok = True
+            finally:
+                if ok:
+                    pool.shutdown(wait=True)
+                else:
+                    _stop(pool)
+    finally:
+        log_queue.put(None)
+        # After a clean shutdown the workers have flushed every line; after _stop, don't wait.
+        drainer.join(None if ok else 1)
+        log_queue.close()
+    return results
+
+
 def evaluate(
     materials: list[Path], output: Path, cfg: EvalConfig, force: bool = False, log=print
 ) -> dict:
-    """Run the protocol and write the report folder (atomically); returns the metrics document."""
-    from swatch.materials import load_material
-    from swatch.outputs import staged_folder
+    """Run the protocol and write the report folder (atomically); returns the metrics document.
 
-    per_material: dict[str, dict] = {}
-    curves: dict[str, dict[str, list[dict]]] = {}
-    grids: dict[str, tuple[Case, dict]] = {}
+    With ``cfg.jobs`` > 1 the materials × seeds run in up to that many worker processes (one
+    thread each), merged in the sequential order into the same report; ``seconds`` is the wall
+    time of this call, each condition's ``seconds`` that of its own run in its worker. The
+    workers are spawned, so a script calling this needs the ``if __name__ == "__main__":`` guard.
+    """
+    from swatch.materials import load_material
+    from swatch.outputs import check_output_folder, staged_folder
+
+    if cfg.jobs < 1:
+        raise ValueError(f"jobs must be ≥ 1, got {cfg.jobs}")
+    output = check_output_folder(output, force)  # before the long run, not after it
     t0 = time.perf_counter()
-    for path in materials:
-        gt = load_material(path)
-        for seed in cfg.seeds:
-            name = f"{Path(path).name}_s{seed}"
-            case = make_case(name, gt, cfg.photo_size, cfg.exemplar_size, cfg.k, seed, cfg.lighting)
-            if cfg.exemplar_source == "capture":
-                case = Case(case.name, case.gt, case.photo, _capture_exemplars(case, cfg, seed))
-            rows, preds = {}, {}
-            for cond in cfg.conditions:
-                if cfg.convergence and cond in CURVE_INITS:
-                    # One fine-tune gives the row (at `iterations`) and the whole curve.
-                    rows[cond], pred, curve = run_with_curve(case, cond, cfg, seed, log)
-                    curves.setdefault(name, {})[CURVE_INITS[cond]] = curve
-                else:
-                    pred, seconds, result = run_condition(
-                        case, cond, cfg.iterations, seed, cfg.weights, cfg.tile, cfg.overlap
-                    )
-                    shifted = shifted_prediction(result, cfg.tile, cfg.overlap)
-                    rows[cond] = {
-                        **all_metrics(pred, case.gt),
-                        "seam_ratio": _seam(pred, cfg.tile, cfg.overlap, shifted),
-                        "seconds": seconds,
-                    }
-                preds[cond] = pred
-                log(f"{name} {cond}: " + _fmt(rows[cond]))
+    tasks = [(str(m), seed) for m in materials for seed in cfg.seeds]
+    # Grids are written as each material finishes, beside the output (the same file system, so
+    # moving one into the staged report is a rename), named by task so that a repeated material
+    # name resolves as it always has: the later one wins.
+    scratch = Path(tempfile.mkdtemp(dir=output.parent, prefix=f".{output.name}.grids-"))
+    try:
+        grid_files = [scratch / f"{i:04d}.png" for i in range(len(tasks))]
+        if cfg.jobs > 1 and len(tasks) > 1:
+            results = _run_parallel(tasks, cfg, grid_files, log)
+        else:
+            results, loaded = [], {}
+            for (m, seed), grid in zip(tasks, grid_files, strict=True):
+                if m not in loaded:  # read once for all its seeds
+                    loaded = {m: load_material(m)}
+                results.append(evaluate_case(m, seed, cfg, grid, log, gt=loaded[m]))
+        per_material: dict[str, dict] = {}
+        curves: dict[str, dict[str, list[dict]]] = {}
+        grid_of: dict[str, Path] = {}
+        for (m, seed), grid, (rows, by_init) in zip(tasks, grid_files, results, strict=True):
+            name = case_name(m, seed)
             per_material[name] = rows
-            grids[name] = (case, preds)
-    summary = {}
-    for cond in cfg.conditions:
-        vals = [r[cond] for r in per_material.values() if cond in r]
-        summary[cond] = {k: sum(v[k] for v in vals) / len(vals) for k in vals[0]} if vals else {}
-    doc = {
-        "config": asdict(cfg),
-        "materials": [str(p) for p in materials],
-        "summary": summary,
-        "per_material": per_material,
-        "convergence_steps": curve_steps(cfg) if curves else [],
-        "convergence": curves,
-        "seconds": time.perf_counter() - t0,
-    }
-    with staged_folder(output, force) as staged:
-        staged.mkdir(parents=True)
-        (staged / "metrics.json").write_text(json.dumps(doc, indent=2))
-        (staged / "table.md").write_text(markdown_table(summary, cfg.conditions) + "\n")
-        if curves:
-            plot_convergence(curves, staged / "convergence.png")
-            (staged / "convergence.md").write_text(curve_table(curves) + "\n")
-        if "ours" in cfg.conditions and "random_init" in cfg.conditions:
-            (staged / "prior_vs_random.md").write_text(prior_vs_random_markdown(doc))
-        for name, (case, preds) in grids.items():
-            _error_grid(case, copy.copy(preds), staged / f"grid_{name}.png")
+            if by_init:
+                curves.setdefault(name, {}).update(by_init)
+            grid_of[name] = grid
+        summary = {}
+        for cond in cfg.conditions:
+            vals = [r[cond] for r in per_material.values() if cond in r]
+            summary[cond] = (
+                {k: sum(v[k] for v in vals) / len(vals) for k in vals[0]} if vals else {}
+            )
+        doc = {
+            "config": asdict(cfg),
+            "materials": [str(p) for p in materials],
+            "summary": summary,
+            "per_material": per_material,
+            "convergence_steps": curve_steps(cfg) if curves else [],
+            "convergence": curves,
+            "seconds": time.perf_counter() - t0,
+        }
+        with staged_folder(output, force) as staged:
+            staged.mkdir(parents=True)
+            (staged / "metrics.json").write_text(json.dumps(doc, indent=2))
+            (staged / "table.md").write_text(markdown_table(summary, cfg.conditions) + "\n")
+            if curves:
+                plot_convergence(curves, staged / "convergence.png")
+                (staged / "convergence.md").write_text(curve_table(curves) + "\n")
+            if "ours" in cfg.conditions and "random_init" in cfg.conditions:
+                (staged / "prior_vs_random.md").write_text(prior_vs_random_markdown(doc))
+            for name, grid in grid_of.items():
+                os.replace(grid, staged / f"grid_{name}.png")
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
     return doc
