@@ -1,0 +1,102 @@
+"""Micro-benchmarks of the speed-ups kept in the fine-tune loop (issue 6 §4), before vs after in
+one run, with the largest difference of the results (the "evaluation unchanged" check).
+
+    python benchmarks/bench_ops.py [--size 256] [--reps 20] [--threads 0]
+
+Rows:
+* normalising normal maps: ``torch.nn.functional.normalize`` vs ``swatch.maps.normalize``
+  (rsqrt of the squared norm);
+* the full fine-tuning loss (9 renders of both SVBRDFs, MS-SSIM on 3 views, map L1) and its
+  backward: eager vs ``torch.compile`` (``swatch.train.losses.make_loss``);
+* MS-SSIM on all 9 loss views vs on 3 (a cost/quality trade-off, not a pure speed-up: its
+  quality cost is measured by examples/design_choices.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_net import format_facts, machine_facts  # noqa: E402
+
+from swatch.maps import Svbrdf, normalize  # noqa: E402
+from swatch.render.scenes import sample_loss_views  # noqa: E402
+from swatch.synth.procedural import generate  # noqa: E402
+from swatch.train.losses import make_loss, svbrdf_loss  # noqa: E402
+
+
+def timed(fn, reps: int, warmup: int = 2) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--size", type=int, default=256)
+    p.add_argument("--reps", type=int, default=20)
+    p.add_argument("--threads", type=int, default=0)
+    args = p.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    print(format_facts(machine_facts(args.threads or None)))
+    print(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}")
+    print(f"medians of {args.reps} reps after 2 warm-ups, {args.size}² maps\n")
+    rows = []
+
+    v = torch.randn(1, 3, args.size, args.size)
+    before = timed(lambda: F.normalize(v, dim=1), args.reps * 5)
+    after = timed(lambda: normalize(v), args.reps * 5)
+    diff = float((F.normalize(v, dim=1) - normalize(v)).abs().max())
+    rows.append(("normalise a normal map (forward)", before, after, diff))
+
+    def fwd_bwd(fn):
+        x = v.clone().requires_grad_(True)
+        fn(x).sum().backward()
+
+    before = timed(lambda: fwd_bwd(lambda x: F.normalize(x, dim=1)), args.reps * 5)
+    after = timed(lambda: fwd_bwd(normalize), args.reps * 5)
+    rows.append(("normalise a normal map (forward + backward)", before, after, diff))
+
+    target = generate(7, size=args.size)
+    pred0 = generate(8, size=args.size)
+    g = torch.Generator().manual_seed(0)
+    views = sample_loss_views(1, g)
+    raw = torch.cat([pred0.normal, pred0.diffuse, pred0.roughness, pred0.specular], 1)
+
+    def step(loss_fn, ssim_views: int = 3):
+        x = raw.clone().requires_grad_(True)
+        pred = Svbrdf(x[:, 0:3], x[:, 3:6], x[:, 6:7], x[:, 7:10])
+        terms = loss_fn(pred, target, views, True, ssim_views, 1.0)
+        terms.total.backward()
+        return float(terms.total.detach())
+
+    compiled = make_loss(True)
+    before = timed(lambda: step(svbrdf_loss), args.reps)
+    after = timed(lambda: step(compiled), args.reps)
+    diff = abs(step(svbrdf_loss) - step(compiled))
+    rows.append(("fine-tune loss + backward: eager → compiled", before, after, diff))
+    before = timed(lambda: step(compiled, 9), args.reps)
+    rows.append(("compiled loss + backward: MS-SSIM on 9 → 3 views", before, after, float("nan")))
+
+    print("| operation | before s | after s | speed-up | max abs difference |")
+    print("|---|---|---|---|---|")
+    for name, b, a, d in rows:
+        dd = "— (different loss)" if d != d else f"{d:.1e}"
+        print(f"| {name} | {b:.4f} | {a:.4f} | {b / a:.1f}× | {dd} |")
+
+
+if __name__ == "__main__":
+    main()
