@@ -185,8 +185,12 @@ def separator(header: str) -> str:
 
 
 def write_json(path: str | None, doc: dict) -> None:
+    """Write ``doc`` to ``path`` atomically (a temp file next to it, then a rename)."""
     if path:
-        Path(path).write_text(json.dumps(doc, indent=2) + "\n")
+        target = Path(path)
+        tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(doc, indent=2) + "\n")
+        os.replace(tmp, target)
         print(f"\nwrote {path}")
 
 

@@ -1,7 +1,8 @@
 """Micro-benchmarks of the speed-ups kept in the fine-tune loop (issue 6 §4), before vs after in
 one run, with the largest difference of the results (the "evaluation unchanged" check).
 
-    python benchmarks/bench_ops.py [--size 256] [--reps 20] [--threads 0]
+    python benchmarks/bench_ops.py [--size 256] [--reps 20] [--threads 0] [--json FILE]
+    python benchmarks/bench_ops.py --quick    # seconds: 64², 2 reps, loss not compiled
 
 Rows:
 * normalising normal maps: ``torch.nn.functional.normalize`` vs ``swatch.maps.normalize``
@@ -24,7 +25,7 @@ import torch
 import torch.nn.functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_net import format_facts, machine_facts  # noqa: E402
+from bench_net import format_facts, machine_facts, quick_defaults, write_json  # noqa: E402
 
 from swatch.maps import Svbrdf, normalize  # noqa: E402
 from swatch.render.scenes import sample_loss_views  # noqa: E402
@@ -48,12 +49,19 @@ def main() -> None:
     p.add_argument("--size", type=int, default=256)
     p.add_argument("--reps", type=int, default=20)
     p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--no-compile", action="store_true", help="the 'compiled' loss runs eager")
+    p.add_argument("--json", help="also write the results to this JSON file")
+    p.add_argument("--quick", action="store_true", help="smoke run: 64², 2 reps, no compile")
     args = p.parse_args()
+    if args.quick:
+        quick_defaults(args, size=64, reps=2, no_compile=True)
     if args.threads:
         torch.set_num_threads(args.threads)
-    print(format_facts(machine_facts(args.threads or None)))
+    facts = machine_facts(args.threads or None)
+    print(format_facts(facts))
     print(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}")
-    print(f"medians of {args.reps} reps after 2 warm-ups, {args.size}² maps\n")
+    note = "; --no-compile: the 'compiled' loss runs eager" if args.no_compile else ""
+    print(f"medians of {args.reps} reps after 2 warm-ups, {args.size}² maps{note}\n")
     rows = []
 
     v = torch.randn(1, 3, args.size, args.size)
@@ -83,7 +91,7 @@ def main() -> None:
         terms.total.backward()
         return float(terms.total.detach())
 
-    compiled = make_loss(True)
+    compiled = make_loss(not args.no_compile)
     before = timed(lambda: step(svbrdf_loss), args.reps)
     after = timed(lambda: step(compiled), args.reps)
     diff = abs(step(svbrdf_loss) - step(compiled))
@@ -96,6 +104,19 @@ def main() -> None:
     for name, b, a, d in rows:
         dd = "— (different loss)" if d != d else f"{d:.1e}"
         print(f"| {name} | {b:.4f} | {a:.4f} | {b / a:.1f}× | {dd} |")
+    doc = {"facts": facts, "argv": sys.argv, "size": args.size, "reps": args.reps}
+    doc["compiled"] = not args.no_compile
+    doc["rows"] = [
+        {
+            "operation": name,
+            "before_s": b,
+            "after_s": a,
+            "speedup": b / a,
+            "max_abs_diff": None if d != d else d,  # NaN: a different loss, nothing to compare
+        }
+        for name, b, a, d in rows
+    ]
+    write_json(args.json, doc)
 
 
 if __name__ == "__main__":
