@@ -3,7 +3,7 @@
 set -u
 cd "$(dirname "$0")/.."  # repository root
 . .venv/bin/activate
-mkdir -p docs/results/bench
+mkdir -p docs/results/bench runs
 python benchmarks/bench_transfer.py --megapixels 1 4 --tile-batches 1 4 --json docs/results/bench/transfer.json > runs/bench_transfer.out 2>&1
 python benchmarks/bench_memory.py --sizes 1024 2048 4096 8192 --presets compact --json docs/results/bench/memory.json > runs/bench_memory.out 2>&1
 python benchmarks/bench_net.py --presets compact paper --sizes 256 512 --compile both --reps 2 --json docs/results/bench/net.json > runs/bench_net.out 2>&1
