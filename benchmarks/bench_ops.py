@@ -99,6 +99,52 @@ def main() -> None:
     before = timed(lambda: step(compiled, 9), args.reps)
     rows.append(("compiled loss + backward: MS-SSIM on 9 → 3 views", before, after, float("nan")))
 
+    # Candidates from issue 6 §4 not adopted in the code (measured so the choice can be revisited).
+    from swatch.net.unet import PRESETS, SvbrdfUNet
+
+    torch.manual_seed(0)
+    net = SvbrdfUNet(PRESETS["tiny" if args.quick else "compact"]).train()
+    side = max(256, args.size)  # the U-Net needs multiples of 256
+    x = torch.rand(1, 3, side, side) * 2 - 1
+
+    def net_step(model, inp):
+        model.zero_grad(set_to_none=True)
+        model(inp).square().mean().backward()
+
+    before = timed(lambda: net_step(net, x), args.reps)
+    net_cl = SvbrdfUNet(net.config).train()
+    net_cl.load_state_dict(net.state_dict())
+    net_cl = net_cl.to(memory_format=torch.channels_last)
+    x_cl = x.contiguous(memory_format=torch.channels_last)
+    after = timed(lambda: net_step(net_cl, x_cl), args.reps)
+    with torch.no_grad():
+        torch.manual_seed(1)
+        ya = net.eval()(x)
+        torch.manual_seed(1)
+        yb = net_cl.eval()(x_cl)
+    rows.append(
+        (
+            "net forward + backward: contiguous → channels-last (candidate, not adopted)",
+            before,
+            after,
+            float((ya - yb).abs().max()),
+        )
+    )
+    net.eval()
+    with torch.no_grad():
+        before = timed(lambda: net(x), args.reps)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            after = timed(lambda: net(x), max(1, args.reps // 4), warmup=1)
+            yb = net(x).float()
+    rows.append(
+        (
+            "net forward: fp32 → bf16 autocast (candidate, not adopted)",
+            before,
+            after,
+            float((net(x) - yb).abs().max()),
+        )
+    )
+
     print("| operation | before s | after s | speed-up | max abs difference |")
     print("|---|---|---|---|---|")
     for name, b, a, d in rows:
