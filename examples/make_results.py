@@ -769,7 +769,7 @@ def network_facts() -> str:
         from swatch.net.weights import load_weights
 
         model, info = load_weights(ROOT / "weights" / "ambient.safetensors")
-        steps = info.get("steps")
+        steps = info.get("total_steps", info.get("steps"))  # staged runs record the total
         n = count_parameters(model) / 1e6
         return (
             f"the shipped ambient net has {n:.1f} M parameters (ngf = {model.config.ngf}) and was "

@@ -64,7 +64,7 @@ def evaluate_prior(
         "scene": scene,
         "count": count,
         "size": size,
-        "steps": info.get("steps"),
+        "steps": info.get("total_steps", info.get("steps")),
         "metrics": sums,
     }
 
