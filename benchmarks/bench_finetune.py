@@ -62,7 +62,11 @@ def worker(spec: dict) -> dict:
         "step_s": statistics.median(rest),
         "step_min_s": min(rest),
         "step_max_s": max(rest),
-        "compile_fell_back": any("torch.compile" in str(w.message) for w in caught),
+        # Our own fallback warning (losses.make_loss), not e.g. torch.jit deprecation notices
+        # that also mention torch.compile.
+        "compile_fell_back": any(
+            "torch.compile of the loss failed" in str(w.message) for w in caught
+        ),
     }
 
 
