@@ -1,4 +1,4 @@
-"""Fine-tuning cost per preset: seconds per step and the extrapolated 1000 (and default 400) steps.
+"""Fine-tuning cost per preset: seconds per step and the extrapolated 1000 (and default 500) steps.
 
 Each preset runs :func:`swatch.train.finetune.finetune` — exemplar sampling with augmentation,
 the ambient render, forward, loss, backward, Adam: the real step ``swatch transfer`` takes — on
@@ -34,7 +34,7 @@ from bench_net import (
     write_json,
 )
 
-DEFAULT_ITERATIONS = 400  # swatch transfer's default --iterations
+from swatch.defaults import DEFAULT_ITERATIONS
 
 
 def worker(spec: dict) -> dict:
@@ -78,7 +78,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--presets", nargs="+", default=["compact", "medium", "paper"])
     p.add_argument("--steps", type=int, default=20, help="fine-tuning steps measured per preset")
-    p.add_argument("--compile", choices=["both", "off", "on"], default="on", help="of the loss")
+    p.add_argument("--compile", choices=["both", "off", "on"], default="both", help="of the loss")
     p.add_argument("--exemplar-size", type=int, default=512)
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--timeout", type=float, default=7200, help="seconds per preset")

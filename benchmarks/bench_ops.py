@@ -96,8 +96,10 @@ def main() -> None:
     after = timed(lambda: step(compiled), args.reps)
     diff = abs(step(svbrdf_loss) - step(compiled))
     rows.append(("fine-tune loss + backward: eager → compiled", before, after, diff))
-    before = timed(lambda: step(compiled, 9), args.reps)
-    rows.append(("compiled loss + backward: MS-SSIM on 9 → 3 views", before, after, float("nan")))
+    # The default (eager) loss, both settings timed here: MS-SSIM dominates it.
+    before = timed(lambda: step(svbrdf_loss, 9), args.reps)
+    after = timed(lambda: step(svbrdf_loss, 3), args.reps)
+    rows.append(("eager loss + backward: MS-SSIM on 9 → 3 views", before, after, float("nan")))
 
     # Candidates from issue 6 §4 not adopted in the code (measured so the choice can be revisited).
     from swatch.net.unet import PRESETS, SvbrdfUNet

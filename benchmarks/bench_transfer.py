@@ -4,7 +4,7 @@ inference megapixels and tiles per second.
 The photo is a procedural wall (:func:`swatch.synth.procedural.generate`) rendered under the
 ambient input scene (:func:`swatch.render.render_input`) and saved as an 8-bit sRGB PNG (4:3);
 two 512² crops of the same material are the exemplars. Each row runs the real CLI in a
-subprocess with its default options (400 iterations, tile 512, overlap 256, tile batch 1) and
+subprocess with its default options (500 iterations, tile 512, overlap 256, tile batch 1) and
 reads the timings it records in ``material.json``; the child's peak RSS comes from ``wait4``.
 Extra rows with ``--iterations 0`` time inference alone for each ``--tile-batch``.
 
@@ -16,7 +16,8 @@ Run::
 
 Without ``--weights`` the shipped ``weights/ambient.safetensors`` is used, or — when it is not
 there yet — a freshly initialised net of ``--preset`` (same architecture, same speed).
-``--quick`` also disables ``torch.compile`` (TORCHDYNAMO_DISABLE=1) to keep the smoke run short.
+The loss runs eager, as ``swatch transfer`` does by default; ``--compile-loss`` passes the CLI's
+``--compile-loss`` to time the compiled loss instead.
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ from bench_net import (
     thread_env,
     write_json,
 )
+
+from swatch.defaults import DEFAULT_ITERATIONS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -101,24 +104,29 @@ def run_transfer_cli(
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--megapixels", type=float, nargs="+", default=[1.0, 4.0])
-    p.add_argument("--iterations", type=int, default=400, help="transfer's default is 400")
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=DEFAULT_ITERATIONS,
+        help=f"transfer's default is {DEFAULT_ITERATIONS}",
+    )
     p.add_argument("--tile-batches", type=int, nargs="+", default=[1, 4], help="inference rows")
     p.add_argument("--weights", type=Path, help="default: shipped ambient prior (see above)")
     p.add_argument("--preset", default="compact", help="net to initialise without --weights")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    p.add_argument("--no-compile", action="store_true", help="TORCHDYNAMO_DISABLE=1 in the CLI")
+    p.add_argument(
+        "--compile-loss", action="store_true", help="pass --compile-loss (default: eager)"
+    )
     p.add_argument("--timeout", type=float, default=7200, help="seconds per run")
     p.add_argument("--keep", type=Path, help="keep photos and results in this folder")
     p.add_argument("--json", help="also write the results to this JSON file")
     p.add_argument("--quick", action="store_true", help="smoke run: 0.08 MP, 2 iterations")
     args = p.parse_args()
     if args.quick:
-        quick_defaults(args, megapixels=[0.08], iterations=2, tile_batches=[1, 2], no_compile=True)
+        quick_defaults(args, megapixels=[0.08], iterations=2, tile_batches=[1, 2])
     from swatch.tiling import plan_grid
 
     env = thread_env(args.threads or None)
-    if args.no_compile:
-        env["TORCHDYNAMO_DISABLE"] = "1"
     facts = machine_facts(args.threads or None)
     root = Path(tempfile.mkdtemp(prefix="swatch-bench-transfer-")) if not args.keep else args.keep
     root.mkdir(parents=True, exist_ok=True)
@@ -130,7 +138,7 @@ def main() -> None:
         print(format_facts(facts))
         print(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}")
         print(
-            f"weights: {wnote}; loss compile {'disabled' if args.no_compile else 'default (on)'}; "
+            f"weights: {wnote}; loss {'compiled' if args.compile_loss else 'eager (the default)'}; "
             "tile 512, overlap 256; times from material.json, wall clock\n"
         )
         header = (
@@ -148,6 +156,7 @@ def main() -> None:
             for iterations, batch in runs:
                 out = root / f"out_{w}x{h}_it{iterations}_b{batch}"
                 extra = ["--iterations", str(iterations), "--tile-batch", str(batch)]
+                extra += ["--compile-loss"] if args.compile_loss else []
                 r = run_transfer_cli(photo, exemplars, out, weights, extra, env, args.timeout)
                 row = {"width": w, "height": h, "mp": h * w / 1e6, "iterations": iterations}
                 row |= {"tile_batch": batch, "tiles": tiles}
@@ -180,7 +189,16 @@ def main() -> None:
                     f"| {row['tiles_per_s']:.2f} | {row['total_s']:.1f} | {row['process_s']:.1f} "
                     f"| {row['peak_rss_mb']:.0f} |"
                 )
-        write_json(args.json, {"facts": facts, "argv": sys.argv, "weights": wnote, "rows": rows})
+        write_json(
+            args.json,
+            {
+                "facts": facts,
+                "argv": sys.argv,
+                "weights": wnote,
+                "compile_loss": args.compile_loss,
+                "rows": rows,
+            },
+        )
     finally:
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)

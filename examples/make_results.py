@@ -44,6 +44,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from swatch.defaults import DEFAULT_ITERATIONS
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 QUALITY = [
@@ -188,7 +190,7 @@ def build_sections(st: Settings) -> dict[str, Section]:
     from swatch.train.pretrain import VALIDATION_SEED_BASE
 
     q = st.quick
-    it = "2" if q else "400"
+    it = "2" if q else str(DEFAULT_ITERATIONS)
     sec: dict[str, Section] = {}
     sec["quality"] = Section(
         "quality",
@@ -200,7 +202,7 @@ def build_sections(st: Settings) -> dict[str, Section]:
                 st.materials(QUALITY),
                 *("--photo-size", st.photo, "--iterations", it),
                 *("--conditions", "pretrained,ours,random_init,mean,lookup"),
-                *("--convergence", _steps("0,50,100,250,400", "0,1,2", st)),
+                *("--convergence", _steps(f"0,50,100,250,{DEFAULT_ITERATIONS}", "0,1,2", st)),
             )
         ],
         [st.out / "quality" / "metrics.json"],
@@ -278,7 +280,7 @@ def build_sections(st: Settings) -> dict[str, Section]:
                 [f"{rel(mats)}/*_s*"],  # expanded by run() (the names carry the family)
                 *("--photo-size", str(size), "--iterations", it),
                 *("--conditions", "pretrained,ours,random_init,mean,lookup"),
-                *("--convergence", _steps("0,50,100,250,400", "0,1,2", st)),
+                *("--convergence", _steps(f"0,50,100,250,{DEFAULT_ITERATIONS}", "0,1,2", st)),
             ),
         ],
         [st.out / "procedural" / "metrics.json"],

@@ -163,6 +163,24 @@ def test_no_augment_fine_tunes_on_plain_crops(capsys, tiny_weights, tmp_path, sc
     assert _meta(tmp_path / "plain")["finetune"]["augment"] is False
 
 
+def test_compile_loss_is_opt_in(capsys, monkeypatch, tiny_weights, tmp_path, scene):
+    """Eager loss by default (faster on the CI machine); --compile-loss asks for torch.compile."""
+    photo, exemplar, _ = scene
+    asked = []
+    monkeypatch.setattr(
+        swatch.train.finetune,
+        "make_loss",
+        lambda compile_loss=False: asked.append(compile_loss) or make_loss(),
+    )
+    for flag, out in (([], "eager"), (["--compile-loss"], "compiled")):
+        args = _transfer_args(photo, exemplar, tmp_path / out, tiny_weights(), "--iterations", "1")
+        rc, _, err = _run(capsys, *args, *flag)
+        assert rc == 0, err
+    assert asked == [False, True]
+    assert _meta(tmp_path / "eager")["finetune"]["compile_loss"] is False
+    assert _meta(tmp_path / "compiled")["finetune"]["compile_loss"] is True
+
+
 def test_same_seed_same_result_files(capsys, tiny_weights, tmp_path, scene):
     """Fine-tuning and tiled inference together are deterministic (dropout off at inference)."""
     photo, exemplar, _ = scene

@@ -12,6 +12,7 @@ from typing import Annotated
 
 import typer
 
+from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.errors import SwatchError
 
 app = typer.Typer(
@@ -383,7 +384,7 @@ def transfer(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output material folder.")],
     iterations: Annotated[
         int, typer.Option(help="Fine-tuning steps (default from the measured convergence curve).")
-    ] = 400,
+    ] = DEFAULT_ITERATIONS,
     seed: Annotated[int, typer.Option(help="Seed of fine-tuning (same seed, same weights).")] = 0,
     tile: Annotated[int, typer.Option(help="Tile size in pixels (multiple of 256).")] = 512,
     overlap: Annotated[int, typer.Option(help="Tile overlap in pixels.")] = 256,
@@ -436,6 +437,14 @@ def transfer(
         ),
     ] = None,
     bits: Annotated[int, typer.Option(help="Bits per channel of the written maps: 8 or 16.")] = 8,
+    compile_loss: Annotated[
+        bool,
+        typer.Option(
+            "--compile-loss",
+            help="torch.compile the render loss: faster on some CPUs, slower on others "
+            "(measure with benchmarks/bench_finetune.py --compile both).",
+        ),
+    ] = False,
     force: Annotated[
         bool, typer.Option(help="Replace an existing output folder / weights file.")
     ] = False,
@@ -456,7 +465,11 @@ def transfer(
     if bits not in (8, 16):
         raise SwatchError(f"--bits must be 8 or 16, got {bits}")
     cfg = FinetuneConfig(
-        iterations=iterations, seed=seed, augment=not no_augment, exemplar_scale=exemplar_scale
+        iterations=iterations,
+        seed=seed,
+        augment=not no_augment,
+        exemplar_scale=exemplar_scale,
+        compile_loss=compile_loss,
     )
     cfg.check()
     check_output_folder(output, force)  # fail before minutes of work, not after
@@ -530,7 +543,7 @@ def transfer(
 @app.command()
 def demo(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder for the demo.")],
-    iterations: Annotated[int, typer.Option(help="Fine-tuning steps.")] = 400,
+    iterations: Annotated[int, typer.Option(help="Fine-tuning steps.")] = DEFAULT_ITERATIONS,
     seed: Annotated[int, typer.Option(help="Seed of the scene and of fine-tuning.")] = 0,
     weights: Annotated[
         Path | None, typer.Option(help="Network weights; default: the shipped ambient prior.")
@@ -644,7 +657,7 @@ def evaluate(
     k: Annotated[int, typer.Option("-k", help="Exemplars per material.")] = 1,
     iterations: Annotated[
         int, typer.Option(help="Fine-tune steps of the fine-tuned conditions.")
-    ] = 400,
+    ] = DEFAULT_ITERATIONS,
     seeds: Annotated[
         str, typer.Option(help="Comma-separated seeds (crop positions, photo light, fine-tuning).")
     ] = "0",

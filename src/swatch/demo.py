@@ -16,6 +16,7 @@ from pathlib import Path
 
 import torch
 
+from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.eval.metrics import all_metrics
 from swatch.images import linear_to_srgb, save_image
 from swatch.maps import Svbrdf
@@ -67,7 +68,7 @@ def build_scene(seed: int = 0) -> DemoScene:
 
 def run_demo(
     output: Path,
-    iterations: int = 400,
+    iterations: int = DEFAULT_ITERATIONS,
     seed: int = 0,
     weights: Path | None = None,
     force: bool = False,

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from swatch.defaults import DEFAULT_ITERATIONS as DEFAULT
+
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "write_doc.py"
 
 
@@ -132,10 +134,10 @@ def base_results() -> dict[str, dict]:
             "argv": ["benchmarks/bench_transfer.py", "--megapixels", "1", "4"],
             "weights": "shipped weights/ambient.safetensors",
             "rows": [
-                transfer_row(1155, 866, 400, 1, 250.0, 6.0, finetune=240.0),
+                transfer_row(1155, 866, DEFAULT, 1, 250.0, 6.0, finetune=240.0),
                 transfer_row(1155, 866, 0, 1, 12.0, 10.0),
                 transfer_row(1155, 866, 0, 4, 6.0, 4.0, rss=1100.0),
-                transfer_row(2309, 1732, 400, 1, 500.0, 25.0, finetune=470.0),
+                transfer_row(2309, 1732, DEFAULT, 1, 500.0, 25.0, finetune=470.0),
             ],
         },
         "memory": {
@@ -170,7 +172,7 @@ def base_results() -> dict[str, dict]:
                     "max_abs_diff": 6e-8,
                 },
                 {
-                    "operation": "compiled loss + backward: MS-SSIM on 9 → 3 views",
+                    "operation": "eager loss + backward: MS-SSIM on 9 → 3 views",
                     "before_s": 0.9,
                     "after_s": 0.3,
                     "speedup": 3.0,
@@ -215,8 +217,9 @@ def test_ratios_are_other_over_compact_and_measured_in_the_same_run(wd, tmp_path
     ft = section(doc, "Fine-tuning")
     assert "- s/step, compiled: paper/compact = 8.00×" in ft
     assert "0.12×" not in ft
-    # first + (N − 1) × median: 2 + 399 × 0.4 = 161.6 and 2 + 999 × 0.4 = 401.6.
-    assert "| compact | 3.59 M | on | 2.00 | 0.400 | 0.360–0.440 | 162 | 402 |" in ft
+    # first + (N − 1) × median: 2 + 499 × 0.4 = 201.6 (default 500) and 2 + 999 × 0.4 = 401.6.
+    assert DEFAULT == 500
+    assert "| compact | 3.59 M | on | 2.00 | 0.400 | 0.360–0.440 | 202 | 402 |" in ft
 
 
 def test_tables_and_exact_commands(wd, tmp_path):
@@ -261,6 +264,20 @@ def test_targets_need_a_default_row(wd, tmp_path):
     targets = section(build(wd, tmp_path, results), "Targets")
     assert targets.count("**NOT MEASURED**") == 2
     assert "PASS" not in targets and "FAIL" not in targets
+
+
+def test_transfer_says_how_the_loss_ran(wd, tmp_path):
+    results = base_results()
+    results["transfer"]["compile_loss"] = False
+    tr = " ".join(section(build(wd, tmp_path / "eager", results), "A default transfer").split())
+    assert "loss eager (the default)" in tr
+    results["transfer"]["compile_loss"] = True
+    doc = build(wd, tmp_path / "compiled", results)
+    assert "loss compiled (not the default)" in " ".join(section(doc, "A default").split())
+    assert "loss compile setting not the default" in section(doc, "Targets")
+    del results["transfer"]["compile_loss"]  # a file from before eager became the default
+    tr = section(build(wd, tmp_path / "old", results), "A default transfer")
+    assert "loss compiled (the default)" in " ".join(tr.split())
 
 
 def test_memory_fit_and_flatness(wd, tmp_path):

@@ -46,6 +46,7 @@ from pathlib import Path
 
 import torch
 
+from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.eval.metrics import MAP_KEYS, all_metrics
 from swatch.eval.protocol import (
     CONDITIONS,
@@ -81,7 +82,7 @@ class EvalConfig:
     lighting: str = "ambient"  # ambient | mixed
     exemplar_source: str = "gt"  # gt | capture
     k: int = 1
-    iterations: int = 400
+    iterations: int = DEFAULT_ITERATIONS
     seeds: list[int] = field(default_factory=lambda: [0])
     conditions: list[str] = field(default_factory=lambda: list(CONDITIONS))
     convergence: bool = True

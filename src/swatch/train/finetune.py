@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, field
 import torch
 
 from swatch.augment import exemplar_sample
+from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.errors import SwatchError
 from swatch.images import log_encode
 from swatch.maps import Svbrdf
@@ -29,9 +30,11 @@ from swatch.train.losses import make_loss
 class FinetuneConfig:
     """Fine-tuning hyper-parameters (saved in material.json with every result)."""
 
-    iterations: int = 400
+    iterations: int = DEFAULT_ITERATIONS
     crop_size: int = 256
-    lr: float = 1e-4
+    # 3e-4 beat 1e-4 (and matched 1e-3 with steadier normals) on diffuse and roughness at 100,
+    # 250 and 400 steps (examples/experiments/learning_rate.py; docs/decisions.md).
+    lr: float = 3e-4
     beta1: float = 0.5
     augment: bool = True
     scale_range: tuple[float, float] = (0.5, 2.0)
@@ -45,7 +48,9 @@ class FinetuneConfig:
     # maps are ground truth for this surface, and a stronger term pins roughness and specular
     # that ambient renders barely constrain (facade roughness RMSE 0.87 -> 0.07; docs/decisions.md).
     map_weight: float = 1.0
-    compile_loss: bool = True
+    # Eager by default: on the Intel Xeon CI machine the compiled loss is slower (0.494 vs
+    # 0.380 s/step, plus ~90 s of first-run compilation); it won 2.6x on an AMD EPYC.
+    compile_loss: bool = False
     seed: int = 0
 
     def check(self) -> None:

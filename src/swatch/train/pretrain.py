@@ -60,7 +60,7 @@ class PretrainConfig:
     val_every: int = 500
     checkpoint_every: int = 250
     log_every: int = 25
-    compile_loss: bool = True
+    compile_loss: bool = False  # eager is faster on the Intel Xeon CI machine (benchmarks.md)
     threads: int = 0  # 0: leave torch's default
     map_weight: float = 0.1  # direct L1 map term of the loss (notes §4: 0.1)
     init_weights: str = ""  # start a new run from these weights (staged training), not random
