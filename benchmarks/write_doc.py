@@ -817,10 +817,26 @@ def speedup_rows(results: dict[str, dict | None]) -> list[list[str]]:
     return body
 
 
+# Whether each measured candidate is in the defaults (matched on its row label, first hit wins).
+ADOPTED = (
+    ("normalise a normal map", "yes"),
+    ("MS-SSIM on 9 → 3", "yes (`ssim_views: 3`)"),
+    ("compiled", "no: eager is the default (`--compile-loss` opts in)"),
+    ("torch.compile", "no: eager is the default (`--compile-loss` opts in)"),
+    ("channels-last", "no"),
+    ("bf16", "no"),
+    ("tile batch", "no: tile batch 1 is the default"),
+)
+
+
+def adopted(label: str) -> str:
+    return next((verdict for key, verdict in ADOPTED if key in label), "?")
+
+
 def speedups_section(results: dict[str, dict | None]) -> list[str]:
     sources = ("ops", "net", "transfer")
     lines = [
-        "## Speed-ups kept",
+        "## Speed-ups kept (and candidates measured)",
         "",
         para(
             "Each optimisation with its figures before and after from the same run (so the same "
@@ -833,10 +849,18 @@ def speedups_section(results: dict[str, dict | None]) -> list[str]:
         "```",
         "",
     ]
-    body = speedup_rows(results)
+    body = [[*row, adopted(row[0])] for row in speedup_rows(results)]
     absent = [n for n in sources if results.get(n) is None]
     if body:
-        header = ["optimisation", "benchmark", "before", "after", "gain", "evaluation unchanged"]
+        header = [
+            "optimisation",
+            "benchmark",
+            "before",
+            "after",
+            "gain",
+            "evaluation unchanged",
+            "kept",
+        ]
         lines += [*table(header, body), ""]
     if absent:
         lines += [

@@ -304,10 +304,12 @@ def test_memory_fit_and_flatness(wd, tmp_path):
 
 def test_speedups_kept(wd, tmp_path):
     doc = build(wd, tmp_path, base_results())
-    kept = section(doc, "Speed-ups kept")
+    kept = section(doc, "Speed-ups kept (and candidates measured)")
     assert "| normalise a normal map (forward) | ops (256²) | 200 ms | 50 ms | 4.00× |" in kept
     assert "max abs difference 6.0e-08" in kept
     assert "a different loss" in kept  # the MS-SSIM row has no difference to show
+    assert re.search(r"^\| normalise a normal map \(forward\) \|.*\| yes \|$", kept, re.M)
+    assert re.search(r"^\| `torch.compile` of the loss: .*\| no: eager is the default", kept, re.M)
     # eager / compiled train step: compact 0.5 / 0.25, paper 4 / 3.
     assert re.search(
         r"loss: train step, compact 256² \| net \| 500 ms \| 250 ms .*\| 2\.00× \|", kept
@@ -346,7 +348,7 @@ def test_missing_sections_say_so_with_the_command(wd, tmp_path):
     mem = section(doc, "Memory")
     assert "Not measured in this version" in mem
     assert wd.COMMANDS["memory"] in mem
-    assert "`ops.json`" in section(doc, "Speed-ups kept")
+    assert "`ops.json`" in section(doc, "Speed-ups kept (and candidates measured)")
     assert "TBD" not in doc
 
 
