@@ -648,7 +648,10 @@ _INTERRUPT_WRAPPER = textwrap.dedent(
     """
     # Runs `swatch` with a hook that signals (by creating a marker file) when the phase under
     # test has started, then waits there for the test's SIGINT.
-    import os, sys, time
+    import os, signal, sys, time
+    # A shell that starts a job in the background (`cmd &`, CI runners) hands it SIGINT ignored,
+    # and Python then installs no KeyboardInterrupt handler; a terminal user's Ctrl-C is this:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     import torch
     torch.set_num_threads(1)
     import swatch.pipeline as pipeline
