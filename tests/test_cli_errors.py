@@ -597,6 +597,7 @@ BAD_OPTIONS = {
     "overlap-too-large": (["--overlap", "512"], "--overlap", "— use --overlap 256 with --tile 512"),
     "overlap-negative": (["--overlap", "-1"], "--overlap", "in [0, tile)"),
     "tile-batch-zero": (["--tile-batch", "0"], "--tile-batch", "— use --tile-batch 1"),
+    "tta-three": (["--tta", "3"], "--tta", "— use 1 (off), 2 (mirror)"),
     "bits": (["--bits", "12"], "--bits", "8 or 16"),
     "exposure": (["--exposure", "bright"], "--exposure", "auto, none or a number of EV"),
     "gamma-zero": (["--gamma", "0"], "--gamma", "— use --gamma 2.2"),

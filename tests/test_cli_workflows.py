@@ -181,6 +181,20 @@ def test_compile_loss_is_opt_in(capsys, monkeypatch, tiny_weights, tmp_path, sce
     assert _meta(tmp_path / "compiled")["finetune"]["compile_loss"] is True
 
 
+def test_tta_is_recorded_and_changes_the_maps(capsys, tiny_weights, tmp_path, scene):
+    """--tta 8 averages rotated copies: recorded in material.json, and the maps differ from
+    the single pass (a random net is far from equivariant)."""
+    photo, exemplar, _ = scene
+    weights = tiny_weights()
+    for flag, out in ((["--tta", "1"], "one"), (["--tta", "8"], "eight")):
+        args = _transfer_args(photo, exemplar, tmp_path / out, weights, "--iterations", "0")
+        rc, _, err = _run(capsys, *args, *flag, "--bits", "16")
+        assert rc == 0, err
+        assert _meta(tmp_path / out)["tta"] == int(flag[1])
+    one = (tmp_path / "one" / "diffuse.png").read_bytes()
+    assert one != (tmp_path / "eight" / "diffuse.png").read_bytes()
+
+
 def test_same_seed_same_result_files(capsys, tiny_weights, tmp_path, scene):
     """Fine-tuning and tiled inference together are deterministic (dropout off at inference)."""
     photo, exemplar, _ = scene

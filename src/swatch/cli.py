@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from swatch.defaults import DEFAULT_ITERATIONS
+from swatch.defaults import DEFAULT_ITERATIONS, DEFAULT_TTA
 from swatch.errors import SwatchError
 
 app = typer.Typer(
@@ -389,6 +389,13 @@ def transfer(
     tile: Annotated[int, typer.Option(help="Tile size in pixels (multiple of 256).")] = 512,
     overlap: Annotated[int, typer.Option(help="Tile overlap in pixels.")] = 256,
     tile_batch: Annotated[int, typer.Option(help="Tiles per forward pass.")] = 1,
+    tta: Annotated[
+        int,
+        typer.Option(
+            help="Test-time augmentation: average 1 (off), 2, 4 or 8 rotated/mirrored copies "
+            "of every tile (inference cost × N)."
+        ),
+    ] = DEFAULT_TTA,
     device: Annotated[str, typer.Option(help="cpu or cuda.")] = "cpu",
     no_finetune: Annotated[
         bool,
@@ -496,6 +503,7 @@ def transfer(
             tile=tile,
             overlap=overlap,
             tile_batch=tile_batch,
+            tta=tta,
             device=device,
             keep_pretrained_normals=keep_pretrained_normals,
             exposure=exposure,

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import torch
 
+from swatch.defaults import DEFAULT_TTA
 from swatch.errors import SwatchError
 from swatch.images import log_encode
 from swatch.maps import Svbrdf, luminance
@@ -28,6 +29,7 @@ from swatch.net.weights import file_sha256, load_weights, shipped_weights
 from swatch.render.scenes import render_input
 from swatch.tiling import predict_tiled
 from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
+from swatch.tta import dihedral_predict, dihedral_transforms
 
 # A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
 # the fine-tuned net output flat normals; use the pre-trained net's normals instead).
@@ -174,6 +176,7 @@ def run_transfer(
     tile: int = 512,
     overlap: int = 256,
     tile_batch: int = 1,
+    tta: int = DEFAULT_TTA,
     device: str = "cpu",
     keep_pretrained_normals: bool = False,
     exposure: str | float = "auto",
@@ -198,6 +201,7 @@ def run_transfer(
     # Checked here, not only in predict_tiled, so a bad value fails before minutes of fine-tuning.
     if tile_batch < 1:
         raise SwatchError(f"--tile-batch must be >= 1, got {tile_batch}", fix="use --tile-batch 1")
+    dihedral_transforms(tta)  # fails early on a bad --tta
     if gamma is not None and not gamma > 0:
         raise SwatchError(
             f"--gamma must be a positive number, got {gamma}", fix="use --gamma 2.2 or leave it out"
@@ -260,9 +264,12 @@ def run_transfer(
     model.eval()
     encoded = log_encode(linear).to(device)
     t = time.perf_counter()
-    svbrdf = predict_tiled(model.predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
+    predict = dihedral_predict(model.predict, tta)
+    svbrdf = predict_tiled(predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
+    info["tta"] = tta
     if pretrained is not None:
-        base = predict_tiled(pretrained.eval().predict, encoded, tile, overlap, tile_batch)
+        base_predict = dihedral_predict(pretrained.eval().predict, tta)
+        base = predict_tiled(base_predict, encoded, tile, overlap, tile_batch)
         svbrdf.normal = base.normal
         info["normals_from"] = "pretrained"
     timings["inference_s"] = time.perf_counter() - t

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
+from swatch.defaults import DEFAULT_TTA
 from swatch.maps import Svbrdf
 from swatch.render.lights import PointLight
 from swatch.render.scenes import render_input, render_point_light, sensor
@@ -105,6 +106,7 @@ def run_condition(
     tile: int = 512,
     overlap: int = 256,
     on_step: Callable[[int, float], None] | None = None,
+    tta: int = DEFAULT_TTA,
 ) -> tuple[Svbrdf, float, object]:
     """Run one condition; returns the prediction, its wall time in seconds and the
     :class:`~swatch.pipeline.TransferResult` (``None`` for the mean material)."""
@@ -120,6 +122,7 @@ def run_condition(
         "exposure": "none",
         "tile": tile,
         "overlap": overlap,
+        "tta": tta,
         "weights": weights,
         "on_step": on_step,
     }
@@ -157,14 +160,15 @@ def run_snapshots(
     tile: int = 512,
     overlap: int = 256,
     on_step: Callable[[int, float], None] | None = None,
+    tta: int = DEFAULT_TTA,
     **finetune_overrides,
 ) -> None:
     """Fine-tune ONCE up to ``max(steps)`` and predict the whole photo after each of ``steps``.
 
-    The learning rate is constant and every random draw comes from the fine-tune's own seeded
-    streams (eval-mode inference draws none), so the snapshot at step N is bit-identical to
-    :func:`run_condition` with ``iterations=N`` — one run gives both the table row and the
-    convergence curve. ``Snapshot.seconds`` excludes the time spent on earlier snapshots and on
+    With the default constant learning rate (``lr_final_ratio`` 1) and every random draw taken
+    from the fine-tune's own seeded streams (eval-mode inference draws none), the snapshot at
+    step N is bit-identical to :func:`run_condition` with ``iterations=N`` — one run gives both
+    the table row and the convergence curve (a decaying rate would break that). ``Snapshot.seconds`` excludes the time spent on earlier snapshots and on
     the shifted (seam-reference) inference, so it is what the N-step run alone would have cost.
 
     Args:
@@ -177,6 +181,7 @@ def run_snapshots(
     from swatch.pipeline import load_network
     from swatch.tiling import check_tiling, predict_tiled
     from swatch.train.finetune import FinetuneConfig, finetune
+    from swatch.tta import dihedral_predict
 
     steps = sorted({int(s) for s in steps})
     if not steps or steps[0] < 0:
@@ -195,10 +200,11 @@ def run_snapshots(
     def snapshot(step: int, net) -> None:
         nonlocal excluded
         t = time.perf_counter()
-        pred = predict_tiled(net.predict, encoded, tile, overlap)
+        predict = dihedral_predict(net.predict, tta)
+        pred = predict_tiled(predict, encoded, tile, overlap)
         t_pred = time.perf_counter()
         seconds = t_pred - t0 - excluded
-        shifted = predict_tiled(net.predict, encoded, tile, overlap, shift=(tile - overlap) // 2)
+        shifted = predict_tiled(predict, encoded, tile, overlap, shift=(tile - overlap) // 2)
         on_snapshot(Snapshot(step, pred, shifted, seconds))
         # The prediction itself counts for this snapshot only, not for later ones.
         excluded += time.perf_counter() - t
@@ -216,15 +222,17 @@ def run_snapshots(
         )
 
 
-def shifted_prediction(result, tile: int = 512, overlap: int = 256) -> Svbrdf | None:
+def shifted_prediction(
+    result, tile: int = 512, overlap: int = 256, tta: int = DEFAULT_TTA
+) -> Svbrdf | None:
     """The same network and photo on a tile grid shifted by half a stride (the seam metric's
     reference, see :func:`swatch.tiling.seam_ratio`); ``None`` for untiled methods."""
     from swatch.images import log_encode
     from swatch.tiling import predict_tiled
+    from swatch.tta import dihedral_predict
 
     if result is None or result.model is None or result.photo is None:
         return None
     encoded = log_encode(result.photo)
-    return predict_tiled(
-        result.model.eval().predict, encoded, tile, overlap, shift=(tile - overlap) // 2
-    )
+    predict = dihedral_predict(result.model.eval().predict, result.info.get("tta", tta))
+    return predict_tiled(predict, encoded, tile, overlap, shift=(tile - overlap) // 2)

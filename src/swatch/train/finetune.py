@@ -35,6 +35,8 @@ class FinetuneConfig:
     # 3e-4 beat 1e-4 (and matched 1e-3 with steadier normals) on diffuse and roughness at 100,
     # 250 and 400 steps (examples/experiments/learning_rate.py; docs/decisions.md).
     lr: float = 3e-4
+    # Cosine decay of the learning rate to lr·lr_final_ratio over the run (1.0: constant).
+    lr_final_ratio: float = 1.0
     beta1: float = 0.5
     augment: bool = True
     scale_range: tuple[float, float] = (0.5, 2.0)
@@ -62,6 +64,11 @@ class FinetuneConfig:
         if self.crop_size % 256 or self.crop_size <= 0:
             raise SwatchError(
                 f"fine-tune crop size must be a multiple of 256, got {self.crop_size}"
+            )
+        if not 0 < self.lr_final_ratio <= 1:
+            raise SwatchError(
+                f"lr_final_ratio must lie in (0, 1], got {self.lr_final_ratio}",
+                fix="use 1 for a constant learning rate",
             )
         if not math.isfinite(self.exemplar_scale) or self.exemplar_scale <= 0:
             raise SwatchError(
@@ -94,6 +101,15 @@ def prepare_exemplars(exemplars: list[Svbrdf], crop_size: int) -> list[Svbrdf]:
     return out
 
 
+def finetune_learning_rate(cfg: FinetuneConfig, step: int) -> float:
+    """Learning rate of 1-based ``step``: cosine from ``lr`` to ``lr·lr_final_ratio``."""
+    if cfg.lr_final_ratio == 1.0 or cfg.iterations <= 1:
+        return cfg.lr
+    t = (step - 1) / (cfg.iterations - 1)
+    low = cfg.lr * cfg.lr_final_ratio
+    return low + 0.5 * (cfg.lr - low) * (1 + math.cos(math.pi * t))
+
+
 def finetune(
     model: SvbrdfUNet,
     exemplars: list[Svbrdf],
@@ -124,6 +140,8 @@ def finetune(
         torch.manual_seed(cfg.seed)
         model.train()
         for step in range(1, cfg.iterations + 1):
+            for group in opt.param_groups:
+                group["lr"] = finetune_learning_rate(cfg, step)
             target = exemplar_sample(
                 exemplars,
                 cfg.crop_size,

@@ -41,11 +41,16 @@ class LossTerms:
         return {k: float(getattr(self, k).detach()) for k in ("total", "render", "ssim", "maps")}
 
 
-def map_loss(pred: Svbrdf, target: Svbrdf) -> torch.Tensor:
-    """Sum of four mean L1 terms (normals, log diffuse, roughness ×2 for [−1,1] space, log specular)."""
+def map_loss(pred: Svbrdf, target: Svbrdf, normal_weight: float = 1.0) -> torch.Tensor:
+    """Sum of four mean L1 terms (normals, log diffuse, roughness ×2 for [−1,1] space, log specular).
+
+    Args:
+        normal_weight: extra factor on the normal term (1 in the paper; stage-3 priors raise it
+            because ambient renders constrain relief weakly, see weights/MODEL_CARD.md).
+    """
     ln = torch.log
     return (
-        (pred.normal - target.normal).abs().mean()
+        normal_weight * (pred.normal - target.normal).abs().mean()
         + (ln(pred.diffuse + MAP_LOG_EPS) - ln(target.diffuse + MAP_LOG_EPS)).abs().mean()
         + 2 * (pred.roughness - target.roughness).abs().mean()
         + (ln(pred.specular + MAP_LOG_EPS) - ln(target.specular + MAP_LOG_EPS)).abs().mean()
@@ -76,12 +81,14 @@ def svbrdf_loss(
     use_ssim: bool = True,
     ssim_views: int = 9,
     map_weight: float = MAP_WEIGHT,
+    normal_weight: float = 1.0,
 ) -> LossTerms:
     """The full loss for one batch; ``views`` must be drawn once and shared by both renders.
 
     Args:
         ssim_views: number of the K views that also enter MS-SSIM (see :func:`ssim_view_indices`).
         map_weight: weight of the direct L1 map term (0.1 in the paper; see docs/decisions.md).
+        normal_weight: extra factor on the normal part of the map term (see :func:`map_loss`).
     """
     lp = log_renders(pred, views)
     with torch.no_grad():
@@ -96,7 +103,7 @@ def svbrdf_loss(
         ssim = 1 - ms_ssim(flat_p, flat_t, data_range=1.0, size_average=True)
     else:
         ssim = torch.zeros((), dtype=lp.dtype)
-    maps = map_loss(pred, target)
+    maps = map_loss(pred, target, normal_weight)
     return LossTerms(render + ssim + map_weight * maps, render, ssim, maps)
 
 
@@ -123,10 +130,13 @@ def make_loss(compile_loss: bool = False):
         use_ssim: bool = True,
         ssim_views: int = 9,
         map_weight: float = MAP_WEIGHT,
+        normal_weight: float = 1.0,
     ) -> LossTerms:
         if state["ok"]:
             try:
-                return compiled(pred, target, views, use_ssim, ssim_views, map_weight)
+                return compiled(
+                    pred, target, views, use_ssim, ssim_views, map_weight, normal_weight
+                )
             except Exception as e:  # inductor needs a working C++ toolchain; never fail a run on it
                 import warnings
 
@@ -135,7 +145,7 @@ def make_loss(compile_loss: bool = False):
                     stacklevel=2,
                 )
                 state["ok"] = False
-        return svbrdf_loss(pred, target, views, use_ssim, ssim_views, map_weight)
+        return svbrdf_loss(pred, target, views, use_ssim, ssim_views, map_weight, normal_weight)
 
     _COMPILED["loss"] = loss
     return loss

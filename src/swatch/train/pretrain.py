@@ -63,6 +63,7 @@ class PretrainConfig:
     compile_loss: bool = False  # eager is faster on the Intel Xeon CI machine (benchmarks.md)
     threads: int = 0  # 0: leave torch's default
     map_weight: float = 0.1  # direct L1 map term of the loss (notes §4: 0.1)
+    normal_weight: float = 1.0  # extra factor on the normal part of the map term
     init_weights: str = ""  # start a new run from these weights (staged training), not random
 
     @classmethod
@@ -113,6 +114,17 @@ class PretrainConfig:
             bad("steps and batch_size must be ≥ 1")
         if self.crop_size % 256:
             bad(f"crop_size must be a multiple of 256, got {self.crop_size}")
+        if not (self.map_weight >= 0 and self.normal_weight >= 0):
+            bad("map_weight and normal_weight must be ≥ 0")
+        if not 0 <= self.real_fraction <= 1:
+            bad(f"real_fraction must lie in [0, 1], got {self.real_fraction}")
+        for d in self.material_dirs if self.real_fraction > 0 else []:
+            if not Path(d).is_dir():
+                raise SwatchError(
+                    "material_dirs entry is not a folder",
+                    path=d,
+                    fix="fix the path in the config",
+                )
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(asdict(self), sort_keys=False)
@@ -160,7 +172,8 @@ class MaterialStream:
             from swatch.materials import load_material
 
             for d in cfg.material_dirs:
-                for p in sorted(Path(d).rglob("*")):
+                # A folder is a material itself or a collection of material folders.
+                for p in [Path(d), *sorted(Path(d).rglob("*"))]:
                     if p.is_dir() and any(q.is_file() for q in p.iterdir()):
                         try:
                             self.real.append(load_material(p, size=2 * cfg.crop_size))
@@ -493,7 +506,9 @@ def pretrain(
             inputs = render_scene(cfg.scene, target, g, jitter=True)
             pred = Svbrdf.from_network(train_model(inputs))
             views = sample_loss_views(cfg.batch_size, g, cfg.n_diffuse, cfg.n_specular)
-            terms = loss_fn(pred, target, views, True, cfg.ssim_views, cfg.map_weight)
+            terms = loss_fn(
+                pred, target, views, True, cfg.ssim_views, cfg.map_weight, cfg.normal_weight
+            )
             opt.zero_grad(set_to_none=True)
             terms.total.backward()
             opt.step()
