@@ -130,3 +130,45 @@ def test_stage_two_starts_from_init_weights_and_uses_the_map_weight(tmp_path):
     a = pretrain(_config(tmp_path, "mw_a", **kw), progress=False)
     b = pretrain(_config(tmp_path, "mw_b", map_weight=5.0, **kw), progress=False)
     assert any(not torch.equal(a.model.state_dict()[k], v) for k, v in b.model.state_dict().items())
+
+
+def test_real_material_folders_are_streamed(tmp_path):
+    """A material_dirs entry may be one material folder or a folder of them; with
+    real_fraction 1 every training sample is a crop of those materials."""
+    from swatch.materials import save_material
+    from swatch.synth.procedural import generate
+    from swatch.train.pretrain import MaterialStream
+
+    save_material(generate(5, size=256), tmp_path / "one")
+    (tmp_path / "many").mkdir()
+    save_material(generate(6, size=256), tmp_path / "many" / "a")
+    save_material(generate(7, size=256), tmp_path / "many" / "b")
+    dirs = [str(tmp_path / "one"), str(tmp_path / "many")]
+    cfg = _config(tmp_path, "real", material_dirs=dirs, real_fraction=1.0, roughness_remap=False)
+    stream = MaterialStream(cfg)
+    assert len(stream.real) == 3
+    sample = stream.batch(0)
+    assert sample.height == sample.width == cfg.crop_size
+    # A crop of a real material, not a procedural draw for this step.
+    assert not torch.allclose(
+        sample.diffuse, MaterialStream(_config(tmp_path, "p")).batch(0).diffuse
+    )
+    with pytest.raises(SwatchError, match="not a folder"):
+        _config(tmp_path, "bad", material_dirs=[str(tmp_path / "nope")], real_fraction=0.5).check()
+
+
+def test_normal_weight_scales_only_the_normal_term():
+    from swatch.maps import Svbrdf
+    from swatch.train.losses import map_loss
+
+    g = torch.Generator().manual_seed(0)
+
+    def material() -> Svbrdf:
+        n = torch.nn.functional.normalize(torch.rand(1, 3, 8, 8, generator=g) + 0.5, dim=1)
+        return Svbrdf(n, *(torch.rand(1, c, 8, 8, generator=g) for c in (3, 1, 3)))
+
+    a, b = material(), material()
+    normal_term = (a.normal - b.normal).abs().mean()
+    assert map_loss(a, b, 3.0) - map_loss(a, b) == pytest.approx(float(2 * normal_term), rel=1e-5)
+    with pytest.raises(SwatchError, match="normal_weight"):
+        _config(Path("."), "x", normal_weight=-1.0).check()
