@@ -9,7 +9,8 @@ one fine-tune per variant of the defaults and records the metrics at a few step 
 seconds per step, then prints a markdown table (mean over materials) with the default first.
 Variants change one thing each: the fine-tune crop (512 instead of 256), MS-SSIM on all 9 loss
 views instead of 3, the paper's map-term weight 0.1 instead of 1.0, and fewer render views
-(1 diffuse + 2 mirror instead of 3 + 6).
+(1 diffuse + 2 mirror instead of 3 + 6), and a narrow exemplar scale range (0.8–1.25 instead of
+0.5–2) for photos whose pixel scale matches the exemplars'.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ VARIANTS: dict[str, dict] = {
     "MS-SSIM on all 9 views": {"ssim_views": 9},
     "map weight 0.1 (paper)": {"map_weight": 0.1},
     "3 render views (1 + 2)": {"n_diffuse": 1, "n_specular": 2, "ssim_views": 3},
+    "scale range 0.8-1.25": {"scale_range": (0.8, 1.25)},
 }
 
 
