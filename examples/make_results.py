@@ -435,6 +435,24 @@ def not_run(section: Section) -> list[str]:
     ]
 
 
+def weights_note(doc: dict) -> str:
+    """Which networks a section used, and whether they are still the shipped ones."""
+    used = doc.get("weights_sha256")
+    if not used:
+        return "Networks: not recorded (run before results stored the weights' hashes)."
+    from swatch.net.weights import file_sha256
+
+    parts = []
+    for kind, sha in used.items():
+        if sha is None:
+            continue
+        shipped = ROOT / "weights" / f"{kind}.safetensors"
+        now = file_sha256(shipped) if shipped.exists() else None
+        state = "the shipped file" if sha == now else "**not** the shipped file (stale)"
+        parts.append(f"{kind} `{sha[:12]}` ({state})")
+    return "Networks: " + ", ".join(parts) + "." if parts else ""
+
+
 def evaluate_block(st: Settings, section: Section, md_dir: Path, doc: dict) -> list[str]:
     from swatch.eval.report import curve_table, markdown_table, prior_vs_random_markdown
 
@@ -445,7 +463,7 @@ def evaluate_block(st: Settings, section: Section, md_dir: Path, doc: dict) -> l
         f"Materials: {material_names(doc)}; {cfg['photo_size']}-px photos under the "
         f"{cfg['lighting']} lighting, {cfg['k']} {cfg['exemplar_source']} exemplar(s) of "
         f"{cfg['exemplar_size']} px, {cfg['iterations']} fine-tune steps, seeds {cfg['seeds']}. "
-        f"Total wall time {duration(doc['seconds'])}.",
+        f"Total wall time {duration(doc['seconds'])}. {weights_note(doc)}",
         "",
         markdown_table(doc["summary"], cfg["conditions"]),
         "",

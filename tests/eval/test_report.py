@@ -67,6 +67,10 @@ def test_evaluate_tiny_material_writes_report(
     assert (out / "convergence.png").exists() and list(out.glob("grid_*.png"))
     assert (out / "convergence.md").read_text().startswith("| steps | Normals (prior) |")
     assert not (out / "prior_vs_random.md").exists()
+    from swatch.net.weights import file_sha256
+
+    # The networks used are identified, so a page can tell stale results from fresh ones.
+    assert doc["weights_sha256"]["ambient"] == file_sha256(tiny_weights())
     assert main(args) == 2  # no overwrite without --force
 
 

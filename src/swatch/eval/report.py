@@ -129,6 +129,20 @@ def _score(case: Case, snap: Snapshot, cfg: EvalConfig) -> dict:
     }
 
 
+def _weights_hashes(cfg) -> dict[str, str | None]:
+    """SHA-256 of the networks a run used, so stale results can be told from fresh ones."""
+    from swatch.errors import SwatchError
+    from swatch.net.weights import file_sha256, shipped_weights
+
+    out: dict[str, str | None] = {}
+    for kind, given in (("ambient", cfg.weights), ("flash", cfg.flash_weights)):
+        try:
+            out[kind] = file_sha256(given or shipped_weights(kind))
+        except (OSError, SwatchError):
+            out[kind] = None
+    return out
+
+
 def curve_steps(cfg: EvalConfig) -> list[int]:
     """The steps a curve records: the convergence steps plus ``iterations`` (the table row)."""
     return sorted({*cfg.convergence_steps, cfg.iterations})
@@ -571,6 +585,7 @@ def evaluate(
             "convergence_steps": curve_steps(cfg) if curves else [],
             "convergence": curves,
             "seconds": time.perf_counter() - t0,
+            "weights_sha256": _weights_hashes(cfg),
         }
         with staged_folder(output, force) as staged:
             staged.mkdir(parents=True)
