@@ -1,4 +1,4 @@
-# Stage 3 of the shipped flash prior: continues from stage 2's weights with a 3x heavier normal
+# Stage 3 of the flash prior (measured, not shipped: weights/MODEL_CARD.md): continues from stage 2 with a 3x heavier normal
 # term and 30 % crops of seven real CC0 materials from ../shared/data. Only materials that no
 # evaluation uses are listed: the six of the transfer quality bar (Bricks102, Ground054, bark,
 # facade, metal_plate_02, rusty_metal_05) stay held out (weights/MODEL_CARD.md).
