@@ -448,7 +448,7 @@ def weights_note(doc: dict) -> str:
             continue
         shipped = ROOT / "weights" / f"{kind}.safetensors"
         now = file_sha256(shipped) if shipped.exists() else None
-        state = "the shipped file" if sha == now else "**not** the shipped file (stale)"
+        state = "the shipped file" if sha == now else "**stale**: not the shipped file"
         parts.append(f"{kind} `{sha[:12]}` ({state})")
     return "Networks: " + ", ".join(parts) + "." if parts else ""
 
