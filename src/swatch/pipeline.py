@@ -253,7 +253,13 @@ def run_transfer(
     history = None
     if do_finetune and cfg.iterations > 0:
         t = time.perf_counter()
-        history = finetune(model, [e.to(device) for e in ex], cfg, on_step=on_step)
+        history = finetune(
+            model,
+            [e.to(device) for e in ex],
+            cfg,
+            on_step=on_step,
+            photo_shape=(int(linear.shape[2]), int(linear.shape[3])),
+        )
         timings["finetune_s"] = time.perf_counter() - t
         info["finetune"] = {
             **cfg.to_dict(),

@@ -12,9 +12,11 @@ from swatch.maps import Svbrdf
 from swatch.render.geometry import (
     CAMERA_DISTANCE,
     FIELD_OF_VIEW_DEG,
+    PlaneWindow,
     camera_position,
     directions_to,
     plane_grid,
+    sample_plane_window,
 )
 from swatch.render.lights import PointLight
 from swatch.render.scenes import render_point_light
@@ -56,6 +58,41 @@ def test_plane_grid_degenerate_and_dtype():
     assert plane_grid(2, 3, dtype=torch.float64).dtype == torch.float64
     with pytest.raises(ValueError, match="positive size"):
         plane_grid(0, 4)
+
+
+@pytest.mark.parametrize(
+    ("photo", "top", "left", "size"),
+    [((64, 64), 0, 0, 16), ((48, 80), 20, 50, 24), ((80, 48), 7, 3, 33)],
+)
+def test_window_grid_is_the_block_of_the_photo_grid(photo, top, left, size):
+    full = plane_grid(*photo, dtype=torch.float64)
+    block = full[:, :, top : top + size, left : left + size]
+    window = PlaneWindow(float(block[0, 0].mean()), float(block[0, 1].mean()), max(photo))
+    torch.testing.assert_close(plane_grid(size, size, dtype=torch.float64, window=window), block)
+
+
+def test_sampled_windows_stay_inside_the_photo_and_cover_it():
+    photo = plane_grid(96, 160)
+    lo, hi = photo.amin(dim=(2, 3))[0], photo.amax(dim=(2, 3))[0]
+    g = torch.Generator().manual_seed(0)
+    centres = []
+    for _ in range(200):
+        w = sample_plane_window(32, 32, 96, 160, g)
+        grid = plane_grid(32, 32, window=w)
+        assert bool((grid.amin(dim=(2, 3))[0, :2] >= lo[:2] - 1e-6).all())
+        assert bool((grid.amax(dim=(2, 3))[0, :2] <= hi[:2] + 1e-6).all())
+        centres.append((w.center_x, w.center_y))
+    xs, ys = zip(*centres, strict=True)
+    # Uniform over the slack: the centres reach close to both ends in x and y.
+    assert max(xs) - min(xs) > 0.9 * 2 * (160 - 32) / 159
+    assert max(ys) - min(ys) > 0.9 * 2 * (96 - 32) / 159
+
+
+def test_a_crop_larger_than_the_photo_is_centred():
+    w = sample_plane_window(64, 64, 32, 48, torch.Generator().manual_seed(1))
+    assert (w.center_x, w.center_y) == (0.0, 0.0)
+    with pytest.raises(ValueError, match="long side"):
+        PlaneWindow(0.0, 0.0, 1)
 
 
 def test_camera_and_field_of_view():

@@ -15,7 +15,7 @@ import torch
 
 from swatch.images import linear_to_srgb, log_decode, log_encode, quantize, srgb_to_linear
 from swatch.maps import Svbrdf
-from swatch.render.geometry import CAMERA_DISTANCE, plane_grid
+from swatch.render.geometry import CAMERA_DISTANCE, PlaneWindow, plane_grid
 from swatch.render.lights import PointLight
 from swatch.render.scenes import (
     FLASH_INTENSITY,
@@ -238,6 +238,30 @@ def test_golden_input_scene_without_sensor():
     img = render_input(to_svbrdf(n, rd, rs, r), light=light, noise=False, bits=None)[0].numpy()
     np.testing.assert_allclose(img, expected, rtol=0, atol=1e-5)
     assert SKY_DOME_FACTOR == 0.15
+
+
+def test_windowed_input_render_is_the_crop_of_the_photo_render():
+    """A crop rendered through its window of the photo plane sees the photo's light and camera:
+    it equals the same pixels of the whole photo's render (what fine-tuning relies on)."""
+    g = torch.Generator().manual_seed(3)
+    photo = Svbrdf(
+        torch.nn.functional.normalize(torch.randn(1, 3, 40, 72, generator=g).abs() + 0.5, dim=1),
+        torch.rand(1, 3, 40, 72, generator=g),
+        torch.rand(1, 1, 40, 72, generator=g),
+        torch.rand(1, 3, 40, 72, generator=g) * 0.2,
+    )
+    light = PointLight(torch.tensor([[[0.6, -0.4, 2.0]]]), torch.full((1, 1, 1), 5.0))
+    whole = render_input(photo, light=light, noise=False, bits=None)
+    top, left, size = 9, 30, 24
+    crop = photo.crop(top, left, size, size)
+    block = plane_grid(40, 72)[:, :, top : top + size, left : left + size]
+    window = PlaneWindow(float(block[0, 0].mean()), float(block[0, 1].mean()), 72)
+    windowed = render_input(crop, light=light, noise=False, bits=None, window=window)
+    expected = whole[:, :, top : top + size, left : left + size]
+    torch.testing.assert_close(windowed, expected, rtol=0, atol=1e-5)
+    # Without the window the crop is a whole plane of its own: different light falloff.
+    alone = render_input(crop, light=light, noise=False, bits=None)
+    assert float((alone - expected).abs().max()) > 0.05
 
 
 def test_golden_flash_scene_white_lambertian():

@@ -3,9 +3,13 @@
 import math
 
 import pytest
+import torch
 
+import swatch.train.finetune as finetune_module
 from swatch.errors import SwatchError
-from swatch.train.finetune import FinetuneConfig, finetune_learning_rate
+from swatch.net.unet import NetConfig, SvbrdfUNet
+from swatch.synth import generate
+from swatch.train.finetune import FinetuneConfig, finetune, finetune_learning_rate
 
 
 def test_default_rate_is_constant():
@@ -26,3 +30,64 @@ def test_cosine_decay_runs_from_lr_to_the_final_ratio():
 def test_bad_final_ratio_is_refused(ratio):
     with pytest.raises(SwatchError, match="lr_final_ratio"):
         FinetuneConfig(lr_final_ratio=ratio).check()
+
+
+def _windows_drawn(monkeypatch, cfg: FinetuneConfig, photo_shape) -> list:
+    windows = []
+    real = finetune_module.render_input
+
+    def spy(svbrdf, generator=None, **kw):
+        windows.append(kw.get("window"))
+        return real(svbrdf, generator, **kw)
+
+    monkeypatch.setattr(finetune_module, "render_input", spy)
+    torch.manual_seed(0)
+    finetune(SvbrdfUNet(NetConfig(ngf=4)), [generate(1, 64)], cfg, photo_shape=photo_shape)
+    return windows
+
+
+def test_crops_are_rendered_as_windows_of_the_photo(monkeypatch):
+    cfg = FinetuneConfig(iterations=3, seed=0, match_photo_footprint=True)
+    windows = _windows_drawn(monkeypatch, cfg, (768, 1024))
+    assert len(windows) == 3 and all(w is not None for w in windows)
+    assert {w.photo_long_side for w in windows} == {1024}
+    assert len({(w.center_x, w.center_y) for w in windows}) == 3  # a new place every step
+    # The crop (256 px at a 1024-px photo's pitch) stays inside the photo's plane.
+    assert all(abs(w.center_x) <= 1 - 255 / 1023 + 1e-6 for w in windows)
+    assert all(abs(w.center_y) <= 767 / 1023 - 255 / 1023 + 1e-6 for w in windows)
+
+
+@pytest.mark.parametrize(
+    ("match", "photo_shape"),
+    [(None, (768, 1024)), (False, (768, 1024)), (True, None), (True, (200, 256))],
+)
+def test_whole_plane_crops_without_a_larger_photo_or_when_disabled(monkeypatch, match, photo_shape):
+    cfg = FinetuneConfig(iterations=2, seed=0)
+    if match is not None:  # None: the default (off)
+        cfg.match_photo_footprint = match
+    assert _windows_drawn(monkeypatch, cfg, photo_shape) == [None, None]
+
+
+@pytest.mark.parametrize("jitter", [-0.1, 1.5, math.nan])
+def test_bad_albedo_jitter_is_refused(jitter):
+    with pytest.raises(SwatchError, match="albedo_jitter"):
+        FinetuneConfig(albedo_jitter=jitter).check()
+
+
+def test_albedo_jitter_changes_the_targets_only_when_on(monkeypatch):
+    seen = []
+    real = finetune_module.render_input
+
+    def spy(svbrdf, generator=None, **kw):
+        seen.append(svbrdf.diffuse.mean().item())
+        return real(svbrdf, generator, **kw)
+
+    monkeypatch.setattr(finetune_module, "render_input", spy)
+    runs = {}
+    for jitter in (0.0, 0.3):
+        seen.clear()
+        torch.manual_seed(0)
+        cfg = FinetuneConfig(iterations=2, seed=0, albedo_jitter=jitter)
+        finetune(SvbrdfUNet(NetConfig(ngf=4)), [generate(1, 64)], cfg)
+        runs[jitter] = list(seen)
+    assert runs[0.0] != runs[0.3]

@@ -219,6 +219,7 @@ def run_snapshots(
             on_step=on_step,
             checkpoints=tuple(s for s in steps if s > 0),
             on_checkpoint=snapshot,
+            photo_shape=(int(encoded.shape[2]), int(encoded.shape[3])),
         )
 
 

@@ -5,7 +5,7 @@ Split like PyTorch3D: :mod:`geometry` (plane and camera), :mod:`lights`, :mod:`b
 """
 
 from swatch.render.brdf import cook_torrance, shade
-from swatch.render.geometry import CAMERA_DISTANCE, plane_grid
+from swatch.render.geometry import CAMERA_DISTANCE, PlaneWindow, plane_grid, sample_plane_window
 from swatch.render.lights import DirectionalLight, PointLight
 from swatch.render.scenes import (
     LossViews,
@@ -21,6 +21,7 @@ __all__ = [
     "CAMERA_DISTANCE",
     "DirectionalLight",
     "LossViews",
+    "PlaneWindow",
     "PointLight",
     "cook_torrance",
     "novel_light_views",
@@ -30,5 +31,6 @@ __all__ = [
     "render_loss_views",
     "render_point_light",
     "sample_loss_views",
+    "sample_plane_window",
     "shade",
 ]

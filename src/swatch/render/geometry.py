@@ -8,6 +8,7 @@ square pixels: the longer side spans [−1, 1].
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 
@@ -16,13 +17,64 @@ CAMERA_DISTANCE = 2.75
 FIELD_OF_VIEW_DEG = math.degrees(2 * math.atan(1 / CAMERA_DISTANCE))
 
 
+@dataclass(frozen=True)
+class PlaneWindow:
+    """Where a crop sits on the plane of a larger photo.
+
+    The photo's long side spans [−1, 1] as in :func:`plane_grid`, so its pixel pitch is
+    ``2 / (photo_long_side − 1)``; a crop rendered through a window keeps that pitch and is centred
+    at ``(center_x, center_y)``. Fine-tuning renders its crops this way so that they see the
+    photo's light falloff and view angles at the photo's scale, not a whole plane per crop.
+    """
+
+    center_x: float
+    center_y: float
+    photo_long_side: int
+
+    def __post_init__(self) -> None:
+        if self.photo_long_side < 2:
+            raise ValueError(f"a photo window needs a long side ≥ 2, got {self.photo_long_side}")
+
+
+def sample_plane_window(
+    crop_height: int,
+    crop_width: int,
+    photo_height: int,
+    photo_width: int,
+    generator: torch.Generator | None = None,
+) -> PlaneWindow:
+    """A uniformly placed window of a ``crop`` inside a ``photo_height × photo_width`` photo.
+
+    Example:
+        >>> w = sample_plane_window(256, 256, 1024, 1024, torch.Generator().manual_seed(0))
+        >>> abs(w.center_x) <= 1 - 255 / 1023 and w.photo_long_side
+        1024
+    """
+    if min(crop_height, crop_width, photo_height, photo_width) < 1:
+        raise ValueError("sample_plane_window needs positive sizes")
+    pitch = 2 / max(max(photo_height, photo_width) - 1, 1)
+
+    def centre(crop: int, photo: int) -> float:
+        slack = max(photo - crop, 0) * pitch / 2  # how far the crop centre may move
+        return float(torch.rand((), generator=generator)) * 2 * slack - slack
+
+    cx = centre(crop_width, photo_width)
+    cy = centre(crop_height, photo_height)
+    return PlaneWindow(cx, cy, max(photo_height, photo_width, 2))
+
+
 def plane_grid(
     height: int,
     width: int,
     device: torch.device | str | None = None,
     dtype: torch.dtype = torch.float32,
+    window: PlaneWindow | None = None,
 ) -> torch.Tensor:
     """World positions of the pixel centres, ``[1, 3, H, W]`` (z = 0).
+
+    Args:
+        window: place the image as a crop of a larger photo (see :class:`PlaneWindow`);
+            ``None``: the image is the whole photo.
 
     Example:
         >>> plane_grid(2, 2)[0, :, 0, 0].tolist()
@@ -30,6 +82,16 @@ def plane_grid(
     """
     if height < 1 or width < 1:
         raise ValueError(f"plane_grid needs a positive size, got {height}x{width}")
+    if window is not None:
+        pitch = 2 / (window.photo_long_side - 1)
+
+        def offsets(n: int) -> torch.Tensor:
+            return (torch.arange(n, device=device, dtype=dtype) - (n - 1) / 2) * pitch
+
+        y, x = torch.meshgrid(
+            window.center_y - offsets(height), window.center_x + offsets(width), indexing="ij"
+        )
+        return torch.stack([x, y, torch.zeros_like(x)], dim=0).unsqueeze(0)
     longest = max(height, width)
 
     def axis(n: int) -> torch.Tensor:

@@ -19,7 +19,13 @@ import torch
 from swatch.images import linear_to_srgb, quantize, srgb_to_linear
 from swatch.maps import Svbrdf
 from swatch.render.brdf import shade
-from swatch.render.geometry import CAMERA_DISTANCE, camera_position, directions_to, plane_grid
+from swatch.render.geometry import (
+    CAMERA_DISTANCE,
+    PlaneWindow,
+    camera_position,
+    directions_to,
+    plane_grid,
+)
 from swatch.render.lights import PointLight, sample_hemisphere
 
 INPUT_LIGHT_DISTANCE = 2.197
@@ -39,6 +45,7 @@ def render_point_light(
     light: PointLight,
     camera: torch.Tensor | None = None,
     diffuse_boost: float = 0.0,
+    window: PlaneWindow | None = None,
 ) -> torch.Tensor:
     """Linear radiance of a plane lit by point lights and seen by a perspective camera.
 
@@ -49,12 +56,13 @@ def render_point_light(
         svbrdf: ``[B, C, H, W]`` maps.
         light: K lights per batch element.
         camera: ``[B, K, 3]`` camera positions (default: the standard camera for every light).
+        window: render the maps as a crop of a larger photo's plane (default: the whole plane).
 
     Returns:
         ``[B, K, 3, H, W]`` linear, unclipped radiance.
     """
     b, k = light.position.shape[:2]
-    grid = plane_grid(svbrdf.height, svbrdf.width, svbrdf.device, svbrdf.dtype)
+    grid = plane_grid(svbrdf.height, svbrdf.width, svbrdf.device, svbrdf.dtype, window)
     if camera is None:
         camera = camera_position(b, svbrdf.device, svbrdf.dtype).unsqueeze(1).expand(b, k, 3)
     wi, dist2 = directions_to(light.position.to(svbrdf.device, svbrdf.dtype), grid)
@@ -114,12 +122,19 @@ def render_input(
     bits: int | None = 8,
     gamma: float | None = None,
     light: PointLight | None = None,
+    window: PlaneWindow | None = None,
 ) -> torch.Tensor:
-    """The ambient input scene: a synthetic "photo" of the material, linear ``[B, 3, H, W]``."""
+    """The ambient input scene: a synthetic "photo" of the material, linear ``[B, 3, H, W]``.
+
+    ``window`` renders the maps as a crop of a larger photo lit by the same scene (the light
+    falloff and view angles that crop has in that photo) instead of as a whole plane.
+    """
     camera = None
     if light is None:
         light, camera = sample_input_light(svbrdf.batch, generator, jitter=jitter, augment=augment)
-    radiance = render_point_light(svbrdf, light, camera, diffuse_boost=SKY_DOME_FACTOR)[:, 0]
+    radiance = render_point_light(
+        svbrdf, light, camera, diffuse_boost=SKY_DOME_FACTOR, window=window
+    )[:, 0]
     return sensor(radiance, generator, noise=noise, bits=bits, gamma=gamma)
 
 

@@ -16,12 +16,13 @@ from dataclasses import asdict, dataclass, field
 
 import torch
 
-from swatch.augment import exemplar_sample
+from swatch.augment import exemplar_sample, jitter_albedo
 from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.errors import SwatchError
 from swatch.images import log_encode
 from swatch.maps import Svbrdf
 from swatch.net.unet import SvbrdfUNet
+from swatch.render.geometry import sample_plane_window
 from swatch.render.scenes import render_input, sample_loss_views
 from swatch.train.losses import make_loss
 
@@ -43,6 +44,13 @@ class FinetuneConfig:
     exemplar_scale: float = 1.0  # known photo/exemplar pixel-scale ratio; centres scale_range
     rotate: bool = True
     single_probability: float = 0.1
+    # Render each training crop as a window of the photo's plane (its light falloff and view
+    # angles at the photo's pixel pitch) instead of as a whole plane of its own. Off: measured
+    # worse on diffuse at 500 steps (docs/decisions.md). Needs ``finetune(photo_shape=)``.
+    match_photo_footprint: bool = False
+    # Half-width of the log-uniform per-channel gain on the exemplar's diffuse albedo
+    # (swatch.augment.jitter_albedo); 0 = off. Applies with augment only.
+    albedo_jitter: float = 0.0
     n_diffuse: int = 3
     n_specular: int = 6
     ssim_views: int = 3
@@ -69,6 +77,11 @@ class FinetuneConfig:
             raise SwatchError(
                 f"lr_final_ratio must lie in (0, 1], got {self.lr_final_ratio}",
                 fix="use 1 for a constant learning rate",
+            )
+        if not (math.isfinite(self.albedo_jitter) and 0 <= self.albedo_jitter <= 1):
+            raise SwatchError(
+                f"albedo_jitter must lie in [0, 1], got {self.albedo_jitter}",
+                fix="use 0 to turn the albedo gain off",
             )
         if not math.isfinite(self.exemplar_scale) or self.exemplar_scale <= 0:
             raise SwatchError(
@@ -117,10 +130,13 @@ def finetune(
     on_step: Callable[[int, float], None] | None = None,
     checkpoints: tuple[int, ...] = (),
     on_checkpoint: Callable[[int, SvbrdfUNet], None] | None = None,
+    photo_shape: tuple[int, int] | None = None,
 ) -> FinetuneHistory:
     """Fine-tune ``model`` in place; returns the loss of every step.
 
     Args:
+        photo_shape: ``(height, width)`` of the photo the net will be run on; with
+            ``cfg.match_photo_footprint`` each crop is rendered as a random window of it.
         on_step: progress callback ``(step, loss)``.
         checkpoints: steps after which ``on_checkpoint(step, model)`` is called (convergence
             curves; the model is in eval mode during the call).
@@ -130,6 +146,13 @@ def finetune(
     lo, hi = cfg.scale_range
     scale_range = (lo * cfg.exemplar_scale, hi * cfg.exemplar_scale)
     history = FinetuneHistory()
+    footprint = (
+        photo_shape
+        if cfg.match_photo_footprint
+        and photo_shape is not None
+        and max(photo_shape) > cfg.crop_size
+        else None
+    )
     if cfg.iterations == 0:
         return history
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, 0.999))
@@ -151,7 +174,12 @@ def finetune(
                 cfg.rotate,
                 cfg.single_probability,
             )
-            inputs = log_encode(render_input(target, g))
+            if cfg.augment and cfg.albedo_jitter > 0:
+                target = jitter_albedo(target, g, cfg.albedo_jitter)
+            window = None
+            if footprint is not None:
+                window = sample_plane_window(cfg.crop_size, cfg.crop_size, *footprint, g)
+            inputs = log_encode(render_input(target, g, window=window))
             pred = Svbrdf.from_network(model(inputs))
             views = sample_loss_views(1, g, cfg.n_diffuse, cfg.n_specular)
             terms = loss_fn(pred, target, views, True, cfg.ssim_views, cfg.map_weight)
