@@ -42,6 +42,12 @@ def main() -> None:
     ap.add_argument("materials", nargs="+")
     ap.add_argument("--steps", type=int, nargs="+", default=[100, 250], help="at least two")
     ap.add_argument("--photo-size", type=int, default=512)
+    ap.add_argument(
+        "--exemplar-size",
+        type=int,
+        default=256,
+        help="GT exemplar crop (512 for the crop-512 variant, which would upsample a 256 one)",
+    )
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--variants", nargs="*", help="subset of variant names (default: all)")
     ap.add_argument("--json", type=Path)
@@ -50,7 +56,9 @@ def main() -> None:
     chosen = {k: v for k, v in VARIANTS.items() if not args.variants or k in args.variants}
     results: dict[str, dict] = {}
     for path in args.materials:
-        case = make_case(Path(path).name, load_material(path), args.photo_size, 256, 1, 0)
+        case = make_case(
+            Path(path).name, load_material(path), args.photo_size, args.exemplar_size, 1, 0
+        )
         for name, overrides in chosen.items():
             cfg = EvalConfig(convergence_steps=sorted(set(args.steps)))
             t = time.perf_counter()
@@ -94,7 +102,9 @@ def main() -> None:
         doc = {
             "command": "python examples/design_choices.py "
             + " ".join(args.materials)
-            + f" --steps {' '.join(map(str, args.steps))} --photo-size {args.photo_size}",
+            + f" --steps {' '.join(map(str, args.steps))} --photo-size {args.photo_size}"
+            + f" --exemplar-size {args.exemplar_size} --threads {args.threads}"
+            + (" --variants " + " ".join(f'"{v}"' for v in args.variants) if args.variants else ""),
             "results": results,
             "table": table,
         }

@@ -259,12 +259,16 @@ def run_transfer(
             cfg,
             on_step=on_step,
             photo_shape=(int(linear.shape[2]), int(linear.shape[3])),
+            photo=linear.to(device),
         )
         timings["finetune_s"] = time.perf_counter() - t
         info["finetune"] = {
             **cfg.to_dict(),
             "final_loss": history.losses[-1] if history.losses else None,
         }
+        if history.photo_light is not None:
+            info["finetune"]["photo_light_position"] = history.photo_light
+            info["finetune"]["final_photo_loss"] = history.photo_losses[-1]
     else:
         info["finetune"] = None
     model.eval()

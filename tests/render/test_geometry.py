@@ -14,6 +14,7 @@ from swatch.render.geometry import (
     FIELD_OF_VIEW_DEG,
     PlaneWindow,
     camera_position,
+    crop_window,
     directions_to,
     plane_grid,
     sample_plane_window,
@@ -69,6 +70,10 @@ def test_window_grid_is_the_block_of_the_photo_grid(photo, top, left, size):
     block = full[:, :, top : top + size, left : left + size]
     window = PlaneWindow(float(block[0, 0].mean()), float(block[0, 1].mean()), max(photo))
     torch.testing.assert_close(plane_grid(size, size, dtype=torch.float64, window=window), block)
+    exact = crop_window(top, left, size, size, *photo)
+    assert exact.photo_long_side == window.photo_long_side
+    assert exact.center_x == pytest.approx(window.center_x, abs=1e-9)
+    assert exact.center_y == pytest.approx(window.center_y, abs=1e-9)
 
 
 def test_sampled_windows_stay_inside_the_photo_and_cover_it():

@@ -15,7 +15,7 @@ import torch
 
 from swatch.images import linear_to_srgb, log_decode, log_encode, quantize, srgb_to_linear
 from swatch.maps import Svbrdf
-from swatch.render.geometry import CAMERA_DISTANCE, PlaneWindow, plane_grid
+from swatch.render.geometry import CAMERA_DISTANCE, crop_window, plane_grid
 from swatch.render.lights import PointLight
 from swatch.render.scenes import (
     FLASH_INTENSITY,
@@ -254,8 +254,7 @@ def test_windowed_input_render_is_the_crop_of_the_photo_render():
     whole = render_input(photo, light=light, noise=False, bits=None)
     top, left, size = 9, 30, 24
     crop = photo.crop(top, left, size, size)
-    block = plane_grid(40, 72)[:, :, top : top + size, left : left + size]
-    window = PlaneWindow(float(block[0, 0].mean()), float(block[0, 1].mean()), 72)
+    window = crop_window(top, left, size, size, 40, 72)
     windowed = render_input(crop, light=light, noise=False, bits=None, window=window)
     expected = whole[:, :, top : top + size, left : left + size]
     torch.testing.assert_close(windowed, expected, rtol=0, atol=1e-5)

@@ -1,4 +1,4 @@
-"""Fine-tuning schedule (swatch.train.finetune): constant by default, optional cosine decay."""
+"""Fine-tuning (swatch.train.finetune): rate schedule, optional crop windows, albedo gain, photo term."""
 
 import math
 
@@ -7,7 +7,10 @@ import torch
 
 import swatch.train.finetune as finetune_module
 from swatch.errors import SwatchError
+from swatch.maps import Svbrdf
 from swatch.net.unet import NetConfig, SvbrdfUNet
+from swatch.render.lights import PointLight
+from swatch.render.scenes import render_input
 from swatch.synth import generate
 from swatch.train.finetune import FinetuneConfig, finetune, finetune_learning_rate
 
@@ -91,3 +94,52 @@ def test_albedo_jitter_changes_the_targets_only_when_on(monkeypatch):
         finetune(SvbrdfUNet(NetConfig(ngf=4)), [generate(1, 64)], cfg)
         runs[jitter] = list(seen)
     assert runs[0.0] != runs[0.3]
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("photo_weight", -1.0), ("photo_weight", math.inf), ("photo_light_lr", 0.0)],
+)
+def test_bad_photo_term_settings_are_refused(field, value):
+    with pytest.raises(SwatchError, match=field):
+        FinetuneConfig(**{field: value}).check()
+
+
+class _Constant(torch.nn.Module):
+    """A "network" that predicts one known material everywhere (a zero-weight parameter keeps
+    the optimiser and backward pass as with a real net)."""
+
+    def __init__(self, material: Svbrdf):
+        super().__init__()
+        self.out = material.to_network()
+        self.zero = torch.nn.Parameter(torch.zeros(()))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        c = self.out[:, :, : x.shape[2], : x.shape[3]]
+        return c.expand(x.shape[0], -1, -1, -1) + 0 * self.zero
+
+
+def test_photo_term_fits_the_photo_light_when_the_material_is_right():
+    material = Svbrdf.constant(1, 320, 384, diffuse=0.45, specular=0.04, roughness=0.6)
+    truth = torch.tensor([[[0.7, -0.4, 1.9]]])
+    photo = render_input(
+        material, light=PointLight(truth, torch.full((1, 1, 1), 5.0)), noise=False, bits=None
+    )
+    # The exemplar loss is constant here; its cheapest settings keep the test fast.
+    cfg = FinetuneConfig(iterations=40, seed=0, photo_weight=1.0, photo_light_lr=0.05)
+    cfg.n_diffuse, cfg.n_specular, cfg.ssim_views = 1, 1, 0
+    history = finetune(_Constant(material), [material.crop(0, 0, 256, 256)], cfg, photo=photo)
+    assert len(history.photo_losses) == 40
+    assert history.photo_losses[-1] < 0.1 * history.photo_losses[0]
+    fitted = torch.tensor(history.photo_light)
+    start = torch.tensor([0.0, 0.0, 2.197])
+    assert float((fitted - truth.flatten()).norm()) < 0.1 * float((start - truth.flatten()).norm())
+
+
+@pytest.mark.parametrize(("weight", "size"), [(0.0, 300), (1.0, 200), (1.0, None)])
+def test_photo_term_is_off_without_weight_or_a_large_enough_photo(weight, size):
+    photo = None if size is None else torch.rand(1, 3, size, size)
+    cfg = FinetuneConfig(iterations=2, seed=0, photo_weight=weight)
+    torch.manual_seed(0)
+    history = finetune(SvbrdfUNet(NetConfig(ngf=4)), [generate(1, 64)], cfg, photo=photo)
+    assert history.photo_losses == [] and history.photo_light is None

@@ -220,6 +220,7 @@ def run_snapshots(
             checkpoints=tuple(s for s in steps if s > 0),
             on_checkpoint=snapshot,
             photo_shape=(int(encoded.shape[2]), int(encoded.shape[3])),
+            photo=(case.photo * 1.0).clamp(0, 1),
         )
 
 

@@ -5,7 +5,13 @@ Split like PyTorch3D: :mod:`geometry` (plane and camera), :mod:`lights`, :mod:`b
 """
 
 from swatch.render.brdf import cook_torrance, shade
-from swatch.render.geometry import CAMERA_DISTANCE, PlaneWindow, plane_grid, sample_plane_window
+from swatch.render.geometry import (
+    CAMERA_DISTANCE,
+    PlaneWindow,
+    crop_window,
+    plane_grid,
+    sample_plane_window,
+)
 from swatch.render.lights import DirectionalLight, PointLight
 from swatch.render.scenes import (
     LossViews,
@@ -24,6 +30,7 @@ __all__ = [
     "PlaneWindow",
     "PointLight",
     "cook_torrance",
+    "crop_window",
     "novel_light_views",
     "plane_grid",
     "render_flash_input",

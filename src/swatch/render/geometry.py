@@ -36,6 +36,23 @@ class PlaneWindow:
             raise ValueError(f"a photo window needs a long side ≥ 2, got {self.photo_long_side}")
 
 
+def crop_window(
+    top: int, left: int, height: int, width: int, photo_height: int, photo_width: int
+) -> PlaneWindow:
+    """The window of the pixel block ``[top:top+height, left:left+width]`` of a photo.
+
+    Example:
+        >>> w = crop_window(0, 0, 2, 2, 3, 3)
+        >>> (w.center_x, w.center_y, w.photo_long_side)
+        (-0.5, 0.5, 3)
+    """
+    longest = max(photo_height, photo_width, 2)
+    pitch = 2 / (longest - 1)
+    cx = (left + (width - 1) / 2 - (photo_width - 1) / 2) * pitch
+    cy = -(top + (height - 1) / 2 - (photo_height - 1) / 2) * pitch
+    return PlaneWindow(cx, cy, longest)
+
+
 def sample_plane_window(
     crop_height: int,
     crop_width: int,

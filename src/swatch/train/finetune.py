@@ -22,9 +22,15 @@ from swatch.errors import SwatchError
 from swatch.images import log_encode
 from swatch.maps import Svbrdf
 from swatch.net.unet import SvbrdfUNet
-from swatch.render.geometry import sample_plane_window
-from swatch.render.scenes import render_input, sample_loss_views
-from swatch.train.losses import make_loss
+from swatch.render.geometry import crop_window, sample_plane_window
+from swatch.render.lights import PointLight
+from swatch.render.scenes import (
+    INPUT_LIGHT_DISTANCE,
+    INPUT_LIGHT_INTENSITY,
+    render_input,
+    sample_loss_views,
+)
+from swatch.train.losses import RENDER_EPS, make_loss
 
 
 @dataclass
@@ -51,6 +57,12 @@ class FinetuneConfig:
     # Half-width of the log-uniform per-channel gain on the exemplar's diffuse albedo
     # (swatch.augment.jitter_albedo); 0 = off. Applies with augment only.
     albedo_jitter: float = 0.0
+    # Weight of a photo self-consistency term (0 = off, the paper's method): each step also
+    # predicts a random crop of the photo itself and asks that prediction, rendered under the
+    # ambient scene's point light (position fitted jointly, intensity fixed by the exposure) at
+    # that crop's place on the photo's plane, to reproduce the crop. Needs ``finetune(photo=)``.
+    photo_weight: float = 0.0
+    photo_light_lr: float = 1e-2
     n_diffuse: int = 3
     n_specular: int = 6
     ssim_views: int = 3
@@ -83,6 +95,13 @@ class FinetuneConfig:
                 f"albedo_jitter must lie in [0, 1], got {self.albedo_jitter}",
                 fix="use 0 to turn the albedo gain off",
             )
+        if not (math.isfinite(self.photo_weight) and self.photo_weight >= 0):
+            raise SwatchError(
+                f"photo_weight must be a finite number ≥ 0, got {self.photo_weight}",
+                fix="use 0 to fine-tune on the exemplars alone",
+            )
+        if not self.photo_light_lr > 0:
+            raise SwatchError(f"photo_light_lr must be positive, got {self.photo_light_lr}")
         if not math.isfinite(self.exemplar_scale) or self.exemplar_scale <= 0:
             raise SwatchError(
                 f"--exemplar-scale must be a positive finite number, got {self.exemplar_scale}",
@@ -97,6 +116,8 @@ class FinetuneConfig:
 class FinetuneHistory:
     losses: list[float] = field(default_factory=list)
     seconds: float = 0.0
+    photo_losses: list[float] = field(default_factory=list)
+    photo_light: list[float] | None = None  # fitted light position (photo term only)
 
 
 def prepare_exemplars(exemplars: list[Svbrdf], crop_size: int) -> list[Svbrdf]:
@@ -131,12 +152,15 @@ def finetune(
     checkpoints: tuple[int, ...] = (),
     on_checkpoint: Callable[[int, SvbrdfUNet], None] | None = None,
     photo_shape: tuple[int, int] | None = None,
+    photo: torch.Tensor | None = None,
 ) -> FinetuneHistory:
     """Fine-tune ``model`` in place; returns the loss of every step.
 
     Args:
         photo_shape: ``(height, width)`` of the photo the net will be run on; with
             ``cfg.match_photo_footprint`` each crop is rendered as a random window of it.
+        photo: the linear, exposure-corrected ``[1, 3, H, W]`` photo, for ``cfg.photo_weight``
+            (ignored when the weight is 0 or the photo is smaller than the crop).
         on_step: progress callback ``(step, loss)``.
         checkpoints: steps after which ``on_checkpoint(step, model)`` is called (convergence
             curves; the model is in eval mode during the call).
@@ -156,6 +180,19 @@ def finetune(
     if cfg.iterations == 0:
         return history
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, 0.999))
+    use_photo = (
+        cfg.photo_weight > 0
+        and photo is not None
+        and min(photo.shape[2], photo.shape[3]) >= cfg.crop_size
+    )
+    if use_photo:
+        if photo.ndim != 4 or photo.shape[:2] != (1, 3):
+            raise ValueError(f"photo must be [1, 3, H, W], got {list(photo.shape)}")
+        # Start overhead at the scene's light distance; only the position is fitted, so the
+        # exposure keeps fixing the albedo scale.
+        light_position = torch.nn.Parameter(torch.tensor([[[0.0, 0.0, INPUT_LIGHT_DISTANCE]]]))
+        light_intensity = torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY)
+        opt.add_param_group({"params": [light_position], "lr": cfg.photo_light_lr})
     loss_fn = make_loss(cfg.compile_loss)
     g = torch.Generator().manual_seed(cfg.seed)
     t0 = time.perf_counter()
@@ -163,8 +200,7 @@ def finetune(
         torch.manual_seed(cfg.seed)
         model.train()
         for step in range(1, cfg.iterations + 1):
-            for group in opt.param_groups:
-                group["lr"] = finetune_learning_rate(cfg, step)
+            opt.param_groups[0]["lr"] = finetune_learning_rate(cfg, step)
             target = exemplar_sample(
                 exemplars,
                 cfg.crop_size,
@@ -180,11 +216,31 @@ def finetune(
             if footprint is not None:
                 window = sample_plane_window(cfg.crop_size, cfg.crop_size, *footprint, g)
             inputs = log_encode(render_input(target, g, window=window))
-            pred = Svbrdf.from_network(model(inputs))
+            if use_photo:
+                c = cfg.crop_size
+                top = int(torch.randint(photo.shape[2] - c + 1, (), generator=g))
+                left = int(torch.randint(photo.shape[3] - c + 1, (), generator=g))
+                crop = photo[:, :, top : top + c, left : left + c]
+                both = Svbrdf.from_network(model(torch.cat([inputs, log_encode(crop)])))
+                pred, pred_photo = both.index(0), both.index(1)
+            else:
+                pred = Svbrdf.from_network(model(inputs))
             views = sample_loss_views(1, g, cfg.n_diffuse, cfg.n_specular)
             terms = loss_fn(pred, target, views, True, cfg.ssim_views, cfg.map_weight)
+            total = terms.total
+            if use_photo:
+                light = PointLight(light_position, light_intensity)
+                window = crop_window(top, left, c, c, photo.shape[2], photo.shape[3])
+                rerender = render_input(
+                    pred_photo, light=light, noise=False, bits=None, window=window
+                )
+                photo_term = (
+                    (torch.log(rerender + RENDER_EPS) - torch.log(crop + RENDER_EPS)).abs().mean()
+                )
+                total = total + cfg.photo_weight * photo_term
+                history.photo_losses.append(float(photo_term.detach()))
             opt.zero_grad(set_to_none=True)
-            terms.total.backward()
+            total.backward()
             opt.step()
             value = float(terms.total.detach())
             history.losses.append(value)
@@ -196,4 +252,6 @@ def finetune(
                 model.train()
     model.eval()
     history.seconds = time.perf_counter() - t0
+    if use_photo:
+        history.photo_light = [round(float(v), 4) for v in light_position.detach().flatten()]
     return history
