@@ -180,14 +180,12 @@ def finetune(
     if cfg.iterations == 0:
         return history
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, 0.999))
-    use_photo = (
-        cfg.photo_weight > 0
-        and photo is not None
-        and min(photo.shape[2], photo.shape[3]) >= cfg.crop_size
-    )
+    use_photo = cfg.photo_weight > 0 and photo is not None
     if use_photo:
         if photo.ndim != 4 or photo.shape[:2] != (1, 3):
             raise ValueError(f"photo must be [1, 3, H, W], got {list(photo.shape)}")
+        use_photo = min(photo.shape[2], photo.shape[3]) >= cfg.crop_size
+    if use_photo:
         # Start overhead at the scene's light distance; only the position is fitted, so the
         # exposure keeps fixing the albedo scale.
         light_position = torch.nn.Parameter(torch.tensor([[[0.0, 0.0, INPUT_LIGHT_DISTANCE]]]))
