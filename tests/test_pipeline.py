@@ -46,6 +46,20 @@ def test_lookup_and_pretrained_normals(scene, tiny_weights, single_thread):
     assert torch.allclose(r.svbrdf.normal, base.svbrdf.normal, atol=1e-6)
 
 
+def test_a_collapsed_fine_tune_is_reported(scene, tiny_weights, single_thread, monkeypatch):
+    import swatch.pipeline as pipeline
+    from swatch.train.finetune import FinetuneHistory
+
+    def collapsed(model, exemplars, cfg, **kw):
+        return FinetuneHistory(losses=[0.5, 9.0], rollbacks=[420])
+
+    monkeypatch.setattr(pipeline, "finetune", collapsed)
+    gt, photo, ex = scene
+    r = run_transfer(photo, ex, weights=tiny_weights(), tile=256, overlap=128)
+    assert r.info["finetune"]["rollbacks"] == [420]
+    assert any("collapsed at step(s) [420]" in n for n in r.info["notices"])
+
+
 def test_exposure_modes(scene):
     gt, photo, ex = scene
     assert exposure_gain("none", photo, ex) == 1.0

@@ -541,6 +541,8 @@ def transfer(
         )
     if "hint" in info:
         typer.echo(f"hint: {info['hint']}", err=True)
+    for notice in info.get("notices", []):
+        typer.echo(f"note: {notice}", err=True)
     t = info["timings"]
     typer.echo(
         f"wrote {output} ({info['photo_size'][0]}x{info['photo_size'][1]}, exposure gain {info['exposure']['gain']:.3f}, "

@@ -265,7 +265,15 @@ def run_transfer(
         info["finetune"] = {
             **cfg.to_dict(),
             "final_loss": history.losses[-1] if history.losses else None,
+            "clipped_steps": history.clipped_steps,
+            "skipped_steps": history.skipped_steps,
+            "rollbacks": history.rollbacks,
         }
+        if history.rollbacks:
+            info.setdefault("notices", []).append(
+                f"fine-tuning collapsed at step(s) {history.rollbacks}; resumed from the last "
+                "healthy snapshot at half the learning rate"
+            )
         if history.photo_light is not None:
             info["finetune"]["photo_light_position"] = history.photo_light
             info["finetune"]["final_photo_loss"] = history.photo_losses[-1]

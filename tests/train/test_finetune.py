@@ -12,7 +12,14 @@ from swatch.net.unet import NetConfig, SvbrdfUNet
 from swatch.render.lights import PointLight
 from swatch.render.scenes import render_input
 from swatch.synth import generate
-from swatch.train.finetune import FinetuneConfig, finetune, finetune_learning_rate
+from swatch.train.finetune import (
+    FinetuneConfig,
+    FinetuneHistory,
+    _DivergenceGuard,
+    _guard_gradients,
+    finetune,
+    finetune_learning_rate,
+)
 
 
 def test_default_rate_is_constant():
@@ -143,3 +150,73 @@ def test_photo_term_is_off_without_weight_or_a_large_enough_photo(weight, size):
     torch.manual_seed(0)
     history = finetune(SvbrdfUNet(NetConfig(ngf=4)), [generate(1, 64)], cfg, photo=photo)
     assert history.photo_losses == [] and history.photo_light is None
+
+
+def _optimiser_with_grads(*grads: list[float]) -> torch.optim.Optimizer:
+    params = [torch.nn.Parameter(torch.zeros(len(g))) for g in grads]
+    for p, g in zip(params, grads, strict=True):
+        p.grad = torch.tensor(g)
+    return torch.optim.Adam(params)
+
+
+def test_gradient_guard_leaves_ordinary_steps_alone_clips_spikes_and_skips_non_finite():
+    history = FinetuneHistory()
+    opt = _optimiser_with_grads([3.0, 4.0], [0.0])
+    assert _guard_gradients(opt, 10.0, history)
+    assert opt.param_groups[0]["params"][0].grad.tolist() == [3.0, 4.0]  # bit for bit
+    opt = _optimiser_with_grads([300.0, 400.0], [0.0])
+    assert _guard_gradients(opt, 10.0, history)
+    assert float(opt.param_groups[0]["params"][0].grad.norm()) == pytest.approx(10.0, rel=1e-4)
+    assert (history.clipped_steps, history.skipped_steps) == (1, 0)
+    for ceiling in (10.0, 0.0):
+        opt = _optimiser_with_grads([1.0, math.inf], [0.0])
+        assert not _guard_gradients(opt, ceiling, history)
+        assert all(p.grad is None for p in opt.param_groups[0]["params"])
+    assert (history.clipped_steps, history.skipped_steps) == (1, 2)
+
+
+def _tiny_run(**overrides) -> tuple[dict, FinetuneHistory]:
+    torch.manual_seed(0)
+    model = SvbrdfUNet(NetConfig(ngf=4))
+    cfg = FinetuneConfig(iterations=3, seed=0, **overrides)
+    history = finetune(model, [generate(1, 64)], cfg)
+    return {k: v.clone() for k, v in model.state_dict().items()}, history
+
+
+def test_a_ceiling_no_step_reaches_changes_nothing_and_a_low_one_clips_every_step():
+    free, _ = _tiny_run()  # the default: no ceiling
+    high, h_high = _tiny_run(max_grad_norm=1e12)
+    low, h_low = _tiny_run(max_grad_norm=1e-3)
+    assert all(torch.equal(free[k], high[k]) for k in free) and h_high.clipped_steps == 0
+    assert h_low.clipped_steps == 3 and any(not torch.equal(free[k], low[k]) for k in free)
+    with pytest.raises(SwatchError, match="max_grad_norm"):
+        FinetuneConfig(max_grad_norm=-1.0).check()
+
+
+def test_divergence_guard_restores_the_last_healthy_snapshot_after_a_collapse():
+    model = torch.nn.Linear(2, 2)
+    opt = torch.optim.Adam(model.parameters())
+    guard = _DivergenceGuard(FinetuneConfig(), model, opt)
+    for step in range(1, 61):
+        with torch.no_grad():
+            model.weight.add_(1.0)  # the weights move every step
+        assert not guard.after_step(step, 0.5 + 0.01 * (step % 3))
+        if step == 50:
+            at_snapshot = model.weight.detach().clone()
+    # One spike is not a collapse.
+    assert not guard.after_step(61, 7.0) and not guard.after_step(62, 0.5)
+    with torch.no_grad():
+        model.weight.mul_(100.0)  # the net blows up ...
+    assert not guard.after_step(63, 9.0) and not guard.after_step(64, 9.0)
+    assert guard.after_step(65, 9.0)  # ... and stays dead for collapse_patience steps
+    torch.testing.assert_close(model.weight, at_snapshot)
+    assert guard.lr_scale == 0.5
+
+
+def test_divergence_guard_can_be_turned_off():
+    model = torch.nn.Linear(2, 2)
+    guard = _DivergenceGuard(
+        FinetuneConfig(collapse_factor=0.0), model, torch.optim.Adam(model.parameters())
+    )
+    assert guard.snapshot is None
+    assert not any(guard.after_step(s, 0.5 if s < 30 else 50.0) for s in range(1, 60))

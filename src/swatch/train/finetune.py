@@ -9,7 +9,9 @@ the same seed gives bit-identical weights.
 
 from __future__ import annotations
 
+import copy
 import math
+import statistics
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -63,6 +65,17 @@ class FinetuneConfig:
     # that crop's place on the photo's plane, to reproduce the crop. Needs ``finetune(photo=)``.
     photo_weight: float = 0.0
     photo_light_lr: float = 1e-2
+    # Gradient-norm ceiling (0 = none, the default, so results match earlier runs bit for bit).
+    # Steps whose gradient is not finite are always skipped.
+    max_grad_norm: float = 0.0
+    # Divergence guard: if the loss stays above ``collapse_factor`` × the median of the last
+    # healthy losses for ``collapse_patience`` steps, restore the last healthy snapshot (taken
+    # every ``snapshot_every`` steps) and halve the learning rate; 0 turns it off. A fine-tune on
+    # metal_plate_02 died at step ≈ 420 (loss 0.42 → 9, tanh outputs saturated, zero gradient
+    # ever after; docs/decisions.md), and a user would get grey maps without a word.
+    collapse_factor: float = 5.0
+    collapse_patience: int = 3
+    snapshot_every: int = 50
     n_diffuse: int = 3
     n_specular: int = 6
     ssim_views: int = 3
@@ -100,6 +113,15 @@ class FinetuneConfig:
                 f"photo_weight must be a finite number ≥ 0, got {self.photo_weight}",
                 fix="use 0 to fine-tune on the exemplars alone",
             )
+        if not (math.isfinite(self.max_grad_norm) and self.max_grad_norm >= 0):
+            raise SwatchError(
+                f"max_grad_norm must be a finite number ≥ 0, got {self.max_grad_norm}",
+                fix="use 0 for no ceiling",
+            )
+        if not (math.isfinite(self.collapse_factor) and self.collapse_factor >= 0):
+            raise SwatchError(f"collapse_factor must be ≥ 0, got {self.collapse_factor}")
+        if self.collapse_patience < 1 or self.snapshot_every < 1:
+            raise SwatchError("collapse_patience and snapshot_every must be ≥ 1")
         if not self.photo_light_lr > 0:
             raise SwatchError(f"photo_light_lr must be positive, got {self.photo_light_lr}")
         if not math.isfinite(self.exemplar_scale) or self.exemplar_scale <= 0:
@@ -118,6 +140,9 @@ class FinetuneHistory:
     seconds: float = 0.0
     photo_losses: list[float] = field(default_factory=list)
     photo_light: list[float] | None = None  # fitted light position (photo term only)
+    clipped_steps: int = 0  # steps whose gradient norm exceeded max_grad_norm
+    skipped_steps: int = 0  # steps with a non-finite gradient, not applied
+    rollbacks: list[int] = field(default_factory=list)  # steps at which a collapse was undone
 
 
 def prepare_exemplars(exemplars: list[Svbrdf], crop_size: int) -> list[Svbrdf]:
@@ -142,6 +167,64 @@ def finetune_learning_rate(cfg: FinetuneConfig, step: int) -> float:
     t = (step - 1) / (cfg.iterations - 1)
     low = cfg.lr * cfg.lr_final_ratio
     return low + 0.5 * (cfg.lr - low) * (1 + math.cos(math.pi * t))
+
+
+class _DivergenceGuard:
+    """Snapshots of a healthy run and the test that it has collapsed (see FinetuneConfig)."""
+
+    WINDOW = 50  # losses the healthy median is taken over
+
+    def __init__(self, cfg: FinetuneConfig, model: torch.nn.Module, opt: torch.optim.Optimizer):
+        self.cfg, self.model, self.opt = cfg, model, opt
+        self.healthy: list[float] = []
+        self.bad = 0
+        self.snapshot = None
+        self.lr_scale = 1.0
+        if cfg.collapse_factor > 0:
+            self._take_snapshot()  # the starting point is healthy by definition
+
+    def _take_snapshot(self) -> None:
+        self.snapshot = (
+            copy.deepcopy(self.model.state_dict()),
+            copy.deepcopy(self.opt.state_dict()),
+        )
+
+    def after_step(self, step: int, loss: float) -> bool:
+        """Record ``loss``; True if the run was rolled back to its last snapshot."""
+        if self.cfg.collapse_factor == 0:
+            return False
+        reference = statistics.median(self.healthy) if len(self.healthy) >= 10 else None
+        if reference is not None and not loss <= self.cfg.collapse_factor * reference:
+            self.bad += 1
+            if self.bad >= self.cfg.collapse_patience:
+                model_state, opt_state = self.snapshot
+                self.model.load_state_dict(model_state)
+                self.opt.load_state_dict(opt_state)
+                self.lr_scale *= 0.5
+                self.bad = 0
+                return True
+            return False
+        self.bad = 0
+        self.healthy = (self.healthy + [loss])[-self.WINDOW :]
+        if step % self.cfg.snapshot_every == 0:
+            self._take_snapshot()
+        return False
+
+
+def _guard_gradients(opt: torch.optim.Optimizer, max_norm: float, history) -> bool:
+    """Clip the gradient norm to ``max_norm`` (0: no ceiling); False if it is not finite."""
+    params = [p for group in opt.param_groups for p in group["params"] if p.grad is not None]
+    if max_norm > 0:
+        norm = torch.nn.utils.clip_grad_norm_(params, max_norm)
+    else:
+        norm = torch.linalg.vector_norm(torch.stack([p.grad.norm() for p in params]))
+    if not torch.isfinite(norm):
+        history.skipped_steps += 1
+        opt.zero_grad(set_to_none=True)
+        return False
+    if max_norm > 0 and float(norm) > max_norm:
+        history.clipped_steps += 1
+    return True
 
 
 def finetune(
@@ -193,12 +276,13 @@ def finetune(
         opt.add_param_group({"params": [light_position], "lr": cfg.photo_light_lr})
     loss_fn = make_loss(cfg.compile_loss)
     g = torch.Generator().manual_seed(cfg.seed)
+    guard = _DivergenceGuard(cfg, model, opt)
     t0 = time.perf_counter()
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         model.train()
         for step in range(1, cfg.iterations + 1):
-            opt.param_groups[0]["lr"] = finetune_learning_rate(cfg, step)
+            opt.param_groups[0]["lr"] = finetune_learning_rate(cfg, step) * guard.lr_scale
             target = exemplar_sample(
                 exemplars,
                 cfg.crop_size,
@@ -239,9 +323,12 @@ def finetune(
                 history.photo_losses.append(float(photo_term.detach()))
             opt.zero_grad(set_to_none=True)
             total.backward()
-            opt.step()
+            if _guard_gradients(opt, cfg.max_grad_norm, history):
+                opt.step()
             value = float(terms.total.detach())
             history.losses.append(value)
+            if guard.after_step(step, value):
+                history.rollbacks.append(step)
             if on_step is not None:
                 on_step(step, value)
             if step in checkpoints and on_checkpoint is not None:
