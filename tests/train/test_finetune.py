@@ -220,3 +220,20 @@ def test_divergence_guard_can_be_turned_off():
     )
     assert guard.snapshot is None
     assert not any(guard.after_step(s, 0.5 if s < 30 else 50.0) for s in range(1, 60))
+
+
+def test_fine_tune_dropout_overrides_the_rate_during_training_and_restores_it():
+    default, _ = _tiny_run()
+    explicit, _ = _tiny_run(dropout=0.5)  # the pre-trained net's own rate
+    off, _ = _tiny_run(dropout=0.0)
+    assert all(torch.equal(default[k], explicit[k]) for k in default)
+    assert any(not torch.equal(default[k], off[k]) for k in default)
+    model = SvbrdfUNet(NetConfig(ngf=4))
+    finetune(model, [generate(1, 64)], FinetuneConfig(iterations=1, dropout=0.0))
+    assert model.dropout.p == 0.5
+
+
+@pytest.mark.parametrize("rate", [-0.1, 1.0, math.nan])
+def test_bad_fine_tune_dropout_is_refused(rate):
+    with pytest.raises(SwatchError, match="dropout"):
+        FinetuneConfig(dropout=rate).check()

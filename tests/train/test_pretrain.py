@@ -170,5 +170,26 @@ def test_normal_weight_scales_only_the_normal_term():
     a, b = material(), material()
     normal_term = (a.normal - b.normal).abs().mean()
     assert map_loss(a, b, 3.0) - map_loss(a, b) == pytest.approx(float(2 * normal_term), rel=1e-5)
+    squared = (a.normal - b.normal).square().mean()
+    assert map_loss(a, b, 1.0, 5.0) - map_loss(a, b) == pytest.approx(float(5 * squared), rel=1e-5)
     with pytest.raises(SwatchError, match="normal_weight"):
         _config(Path("."), "x", normal_weight=-1.0).check()
+    with pytest.raises(SwatchError, match="normal_l2_weight"):
+        _config(Path("."), "x", normal_l2_weight=-1.0).check()
+
+
+def test_squared_normal_term_pulls_an_ambiguous_relief_to_its_mean():
+    """Two equally likely readings ±0.4 of a tilt: L1 prefers committing to one, L2 their mean."""
+    from swatch.maps import Svbrdf
+    from swatch.train.losses import map_loss
+
+    def tilted(x: float) -> Svbrdf:
+        n = torch.nn.functional.normalize(torch.tensor([x, 0.0, 1.0]).view(1, 3, 1, 1), dim=1)
+        rest = (torch.full((1, c, 1, 1), 0.5) for c in (3, 1, 3))
+        return Svbrdf(n.expand(1, 3, 4, 4), *(r.expand(1, r.shape[1], 4, 4) for r in rest))
+
+    def expected(x: float, l2: float) -> float:
+        return sum(float(map_loss(tilted(x), tilted(t), 1.0, l2)) for t in (-0.4, 0.4)) / 2
+
+    assert expected(0.4, 0.0) < expected(0.2, 0.0) < expected(0.0, 0.0)
+    assert expected(0.0, 10.0) < expected(0.2, 10.0) < expected(0.4, 10.0)

@@ -68,6 +68,9 @@ class FinetuneConfig:
     # Gradient-norm ceiling (0 = none, the default, so results match earlier runs bit for bit).
     # Steps whose gradient is not finite are always skipped.
     max_grad_norm: float = 0.0
+    # Dropout rate on the net's innermost decoder layers while fine-tuning (None: the rate the
+    # net was pre-trained with, 0.5). Inference never drops.
+    dropout: float | None = None
     # Divergence guard: if the loss stays above ``collapse_factor`` × the median of the last
     # healthy losses for ``collapse_patience`` steps, restore the last healthy snapshot (taken
     # every ``snapshot_every`` steps) and halve the learning rate; 0 turns it off. A fine-tune on
@@ -112,6 +115,11 @@ class FinetuneConfig:
             raise SwatchError(
                 f"photo_weight must be a finite number ≥ 0, got {self.photo_weight}",
                 fix="use 0 to fine-tune on the exemplars alone",
+            )
+        if self.dropout is not None and not (math.isfinite(self.dropout) and 0 <= self.dropout < 1):
+            raise SwatchError(
+                f"fine-tune dropout must lie in [0, 1), got {self.dropout}",
+                fix="leave it unset to keep the pre-trained rate",
             )
         if not (math.isfinite(self.max_grad_norm) and self.max_grad_norm >= 0):
             raise SwatchError(
@@ -277,6 +285,10 @@ def finetune(
     loss_fn = make_loss(cfg.compile_loss)
     g = torch.Generator().manual_seed(cfg.seed)
     guard = _DivergenceGuard(cfg, model, opt)
+    dropout = getattr(model, "dropout", None)  # SvbrdfUNet's shared nn.Dropout
+    pretrained_dropout = dropout.p if dropout is not None else None
+    if cfg.dropout is not None and dropout is not None:
+        dropout.p = cfg.dropout
     t0 = time.perf_counter()
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
@@ -336,6 +348,8 @@ def finetune(
                 on_checkpoint(step, model)
                 model.train()
     model.eval()
+    if dropout is not None:
+        dropout.p = pretrained_dropout
     history.seconds = time.perf_counter() - t0
     if use_photo:
         history.photo_light = [round(float(v), 4) for v in light_position.detach().flatten()]

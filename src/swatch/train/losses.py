@@ -5,7 +5,7 @@
 * L_render: mean |ln(R_gt + 0.01) − ln(R_pred + 0.01)| over K random light/view configurations
   (3 directional + 6 mirror by default) rendered from both SVBRDFs with the *same* configuration;
 * MS-SSIM on the same log renders (pytorch-msssim: 5 scales, 11×11 Gaussian σ = 1.5, data range 1
-  as in the reference's nominal ``max_val``);
+  as in the reference's nominal ``max_val``; its blur run as matrix products, swatch.train.ssim);
 * L_maps: L1 on normals and roughness in [−1, 1] space, L1 on log albedos.
 
 The render path is memory-bound elementwise work and dominates small networks' step time, so
@@ -18,10 +18,10 @@ import math
 from dataclasses import dataclass
 
 import torch
-from pytorch_msssim import ms_ssim
 
 from swatch.maps import Svbrdf
 from swatch.render.scenes import LossViews, render_loss_views
+from swatch.train.ssim import ms_ssim
 
 RENDER_EPS = 0.01
 MAP_LOG_EPS = 0.01
@@ -41,16 +41,25 @@ class LossTerms:
         return {k: float(getattr(self, k).detach()) for k in ("total", "render", "ssim", "maps")}
 
 
-def map_loss(pred: Svbrdf, target: Svbrdf, normal_weight: float = 1.0) -> torch.Tensor:
+def map_loss(
+    pred: Svbrdf, target: Svbrdf, normal_weight: float = 1.0, normal_l2_weight: float = 0.0
+) -> torch.Tensor:
     """Sum of four mean L1 terms (normals, log diffuse, roughness ×2 for [−1,1] space, log specular).
 
     Args:
         normal_weight: extra factor on the normal term (1 in the paper; stage-3 priors raise it
             because ambient renders constrain relief weakly, see weights/MODEL_CARD.md).
+        normal_l2_weight: weight of an extra mean *squared* normal error (0 in the paper). L1
+            pulls each normal towards the median of what the photo allows, which for relief a
+            single light leaves inside-out ambiguous is one of the two readings; L2 pulls it
+            towards their mean, the estimate with the lowest RMSE.
     """
     ln = torch.log
+    d_normal = pred.normal - target.normal
+    l2 = normal_l2_weight * d_normal.square().mean() if normal_l2_weight else 0.0
     return (
-        normal_weight * (pred.normal - target.normal).abs().mean()
+        l2
+        + normal_weight * d_normal.abs().mean()
         + (ln(pred.diffuse + MAP_LOG_EPS) - ln(target.diffuse + MAP_LOG_EPS)).abs().mean()
         + 2 * (pred.roughness - target.roughness).abs().mean()
         + (ln(pred.specular + MAP_LOG_EPS) - ln(target.specular + MAP_LOG_EPS)).abs().mean()
@@ -82,6 +91,7 @@ def svbrdf_loss(
     ssim_views: int = 9,
     map_weight: float = MAP_WEIGHT,
     normal_weight: float = 1.0,
+    normal_l2_weight: float = 0.0,
 ) -> LossTerms:
     """The full loss for one batch; ``views`` must be drawn once and shared by both renders.
 
@@ -89,6 +99,7 @@ def svbrdf_loss(
         ssim_views: number of the K views that also enter MS-SSIM (see :func:`ssim_view_indices`).
         map_weight: weight of the direct L1 map term (0.1 in the paper; see docs/decisions.md).
         normal_weight: extra factor on the normal part of the map term (see :func:`map_loss`).
+        normal_l2_weight: weight of the squared normal error in the map term (see :func:`map_loss`).
     """
     lp = log_renders(pred, views)
     with torch.no_grad():
@@ -100,10 +111,10 @@ def svbrdf_loss(
         b, k = sp.shape[:2]
         flat_p = sp.reshape(b * k, 3, pred.height, pred.width)
         flat_t = st.reshape(b * k, 3, pred.height, pred.width)
-        ssim = 1 - ms_ssim(flat_p, flat_t, data_range=1.0, size_average=True)
+        ssim = 1 - ms_ssim(flat_p, flat_t, data_range=1.0)
     else:
         ssim = torch.zeros((), dtype=lp.dtype)
-    maps = map_loss(pred, target, normal_weight)
+    maps = map_loss(pred, target, normal_weight, normal_l2_weight)
     return LossTerms(render + ssim + map_weight * maps, render, ssim, maps)
 
 
@@ -131,12 +142,12 @@ def make_loss(compile_loss: bool = False):
         ssim_views: int = 9,
         map_weight: float = MAP_WEIGHT,
         normal_weight: float = 1.0,
+        normal_l2_weight: float = 0.0,
     ) -> LossTerms:
+        args = (use_ssim, ssim_views, map_weight, normal_weight, normal_l2_weight)
         if state["ok"]:
             try:
-                return compiled(
-                    pred, target, views, use_ssim, ssim_views, map_weight, normal_weight
-                )
+                return compiled(pred, target, views, *args)
             except Exception as e:  # inductor needs a working C++ toolchain; never fail a run on it
                 import warnings
 
@@ -145,7 +156,7 @@ def make_loss(compile_loss: bool = False):
                     stacklevel=2,
                 )
                 state["ok"] = False
-        return svbrdf_loss(pred, target, views, use_ssim, ssim_views, map_weight, normal_weight)
+        return svbrdf_loss(pred, target, views, *args)
 
     _COMPILED["loss"] = loss
     return loss

@@ -64,6 +64,7 @@ class PretrainConfig:
     threads: int = 0  # 0: leave torch's default
     map_weight: float = 0.1  # direct L1 map term of the loss (notes §4: 0.1)
     normal_weight: float = 1.0  # extra factor on the normal part of the map term
+    normal_l2_weight: float = 0.0  # weight of a squared normal error in the map term (losses.py)
     init_weights: str = ""  # start a new run from these weights (staged training), not random
 
     @classmethod
@@ -114,8 +115,8 @@ class PretrainConfig:
             bad("steps and batch_size must be ≥ 1")
         if self.crop_size % 256:
             bad(f"crop_size must be a multiple of 256, got {self.crop_size}")
-        if not (self.map_weight >= 0 and self.normal_weight >= 0):
-            bad("map_weight and normal_weight must be ≥ 0")
+        if not (self.map_weight >= 0 and self.normal_weight >= 0 and self.normal_l2_weight >= 0):
+            bad("map_weight, normal_weight and normal_l2_weight must be ≥ 0")
         if not 0 <= self.real_fraction <= 1:
             bad(f"real_fraction must lie in [0, 1], got {self.real_fraction}")
         for d in self.material_dirs if self.real_fraction > 0 else []:
@@ -507,7 +508,14 @@ def pretrain(
             pred = Svbrdf.from_network(train_model(inputs))
             views = sample_loss_views(cfg.batch_size, g, cfg.n_diffuse, cfg.n_specular)
             terms = loss_fn(
-                pred, target, views, True, cfg.ssim_views, cfg.map_weight, cfg.normal_weight
+                pred,
+                target,
+                views,
+                True,
+                cfg.ssim_views,
+                cfg.map_weight,
+                cfg.normal_weight,
+                cfg.normal_l2_weight,
             )
             opt.zero_grad(set_to_none=True)
             terms.total.backward()
