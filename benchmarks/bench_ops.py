@@ -100,6 +100,26 @@ def main() -> None:
     before = timed(lambda: step(svbrdf_loss, 9), args.reps)
     after = timed(lambda: step(svbrdf_loss, 3), args.reps)
     rows.append(("eager loss + backward: MS-SSIM on 9 → 3 views", before, after, float("nan")))
+    # The library's depthwise-convolution blur against the banded matrix products that
+    # swatch.train.ssim swaps in (the shipped loss); same loss values up to rounding.
+    import pytorch_msssim
+
+    import swatch.train.losses as losses_module
+
+    banded = losses_module.ms_ssim
+
+    def library_ms_ssim(x, y, data_range=1.0):
+        return pytorch_msssim.ms_ssim(x, y, data_range=data_range, size_average=True)
+
+    for n_views in (3, 9):
+        losses_module.ms_ssim = library_ms_ssim
+        before = timed(lambda n=n_views: step(svbrdf_loss, n), args.reps)
+        value_library = step(svbrdf_loss, n_views)
+        losses_module.ms_ssim = banded
+        after = timed(lambda n=n_views: step(svbrdf_loss, n), args.reps)
+        diff = abs(step(svbrdf_loss, n_views) - value_library)
+        label = f"eager loss + backward, MS-SSIM on {n_views}: depthwise blur → banded matmuls"
+        rows.append((label, before, after, diff))
 
     # Candidates from issue 6 §4 not adopted in the code (measured so the choice can be revisited).
     from swatch.net.unet import PRESETS, SvbrdfUNet

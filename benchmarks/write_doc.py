@@ -820,6 +820,7 @@ def speedup_rows(results: dict[str, dict | None]) -> list[list[str]]:
 # Whether each measured candidate is in the defaults (matched on its row label, first hit wins).
 ADOPTED = (
     ("normalise a normal map", "yes"),
+    ("banded matmuls", "yes (`swatch.train.ssim`)"),
     ("MS-SSIM on 9 → 3", "yes (`ssim_views: 3`)"),
     ("compiled", "no: eager is the default (`--compile-loss` opts in)"),
     ("torch.compile", "no: eager is the default (`--compile-loss` opts in)"),
