@@ -453,6 +453,26 @@ def weights_note(doc: dict) -> str:
     return "Networks: " + ", ".join(parts) + "." if parts else ""
 
 
+# How the fine-tune defaults of runs made before results recorded them (sessions 1–5) differ
+# from today's: not at all so far (session 6 added ``dropout``, whose default None keeps the old
+# behaviour). Add a field here when a default changes, so those sections are flagged.
+LEGACY_FINETUNE_DEFAULTS: dict = {}
+
+
+def finetune_note(doc: dict) -> str:
+    """Whether the run used today's fine-tune defaults; names the fields that differ."""
+    from swatch.eval.report import finetune_defaults
+
+    now = finetune_defaults()
+    used = doc.get("finetune_defaults", {**now, **LEGACY_FINETUNE_DEFAULTS})
+    changed = [
+        f"{k} {used.get(k)!r} (now {now[k]!r})" for k in now if used.get(k, now[k]) != now[k]
+    ]
+    if not changed:
+        return ""
+    return " **Stale fine-tune defaults**: run with " + ", ".join(changed) + "."
+
+
 def evaluate_block(st: Settings, section: Section, md_dir: Path, doc: dict) -> list[str]:
     from swatch.eval.report import curve_table, markdown_table, prior_vs_random_markdown
 
@@ -463,7 +483,7 @@ def evaluate_block(st: Settings, section: Section, md_dir: Path, doc: dict) -> l
         f"Materials: {material_names(doc)}; {cfg['photo_size']}-px photos under the "
         f"{cfg['lighting']} lighting, {cfg['k']} {cfg['exemplar_source']} exemplar(s) of "
         f"{cfg['exemplar_size']} px, {cfg['iterations']} fine-tune steps, seeds {cfg['seeds']}. "
-        f"Total wall time {duration(doc['seconds'])}. {weights_note(doc)}",
+        f"Total wall time {duration(doc['seconds'])}. {weights_note(doc)}{finetune_note(doc)}",
         "",
         markdown_table(doc["summary"], cfg["conditions"]),
         "",

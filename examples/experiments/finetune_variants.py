@@ -1,7 +1,8 @@
 """Fine-tune variants on the Table-1 protocol, one field of FinetuneConfig at a time (docs/decisions.md).
 
     python examples/experiments/finetune_variants.py MATERIAL_DIR [...] \
-        --field match_photo_footprint --values true false --steps 0 250 500 --jobs 2
+        --field match_photo_footprint --values true false --steps 0 250 500 --jobs 2 \
+        [--set ssim_views=9 ...]
 
 1024-px ambient render, one 256-px GT exemplar, the default fine-tune config with ``--field``
 set to each of ``--values`` (JSON literals). One fine-tune per (material, value), scored after
@@ -16,7 +17,7 @@ import json
 import multiprocessing as mp
 
 
-def one(job: tuple[str, str, object, list[int], int]) -> None:
+def one(job: tuple[str, str, object, list[int], int, dict]) -> None:
     import torch
 
     from swatch.eval.metrics import all_metrics
@@ -24,16 +25,16 @@ def one(job: tuple[str, str, object, list[int], int]) -> None:
     from swatch.materials import load_material
 
     torch.set_num_threads(1)
-    path, field, value, steps, size = job
+    path, field, value, steps, size, fixed = job
     case = make_case(path.rstrip("/").split("/")[-1], load_material(path), size)
 
     def on_snapshot(snap) -> None:
         m = all_metrics(snap.pred, case.gt)
-        row = {"material": case.name, field: value, "step": snap.step}
+        row = {"material": case.name, field: value, **fixed, "step": snap.step}
         row |= {k: round(v, 5) for k, v in m.items()} | {"seconds": round(snap.seconds, 1)}
         print(json.dumps(row), flush=True)
 
-    run_snapshots(case, "ours", steps, on_snapshot, **{field: value})
+    run_snapshots(case, "ours", steps, on_snapshot, **{**fixed, field: value})
 
 
 def main() -> None:
@@ -42,12 +43,16 @@ def main() -> None:
     p.add_argument("--field", required=True, help="a FinetuneConfig field, e.g. albedo_jitter")
     p.add_argument("--values", nargs="+", required=True, help="JSON literals: 0.2, true, ...")
     p.add_argument("--steps", type=int, nargs="+", default=[0, 250, 500])
+    p.add_argument(
+        "--set", nargs="*", default=[], metavar="FIELD=JSON", help="other fields, fixed for all"
+    )
     p.add_argument("--photo-size", type=int, default=1024)
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
     values = [json.loads(v) for v in args.values]
+    fixed = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
     jobs = [
-        (m, args.field, v, sorted(args.steps), args.photo_size)
+        (m, args.field, v, sorted(args.steps), args.photo_size, fixed)
         for m in args.materials
         for v in values
     ]

@@ -157,3 +157,25 @@ def test_make_results_passes_jobs_and_ignores_it_in_records(tmp_path, monkeypatc
     changed = [[*c[:-1], "--seeds", "1", c[-1]] for c in old["quality"].commands]
     record.write_text(json.dumps({"commands": changed}))
     assert any("would run" in line for line in mr.command_block(st, new["quality"]))
+
+
+def test_results_page_flags_sections_run_with_other_fine_tune_defaults(monkeypatch):
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    from swatch.eval.report import finetune_defaults
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "make_results.py"
+    spec = importlib.util.spec_from_file_location("make_results", path)
+    mr = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "make_results", mr)
+    spec.loader.exec_module(mr)
+
+    now = finetune_defaults()
+    assert mr.finetune_note({"finetune_defaults": now}) == ""
+    other = {**now, "lr": now["lr"] * 2}
+    assert "lr" in mr.finetune_note({"finetune_defaults": other})
+    # Records from before the defaults were stored are compared with the legacy defaults.
+    legacy = {**now, **mr.LEGACY_FINETUNE_DEFAULTS}
+    assert mr.finetune_note({}) == mr.finetune_note({"finetune_defaults": legacy})

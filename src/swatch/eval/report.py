@@ -129,6 +129,13 @@ def _score(case: Case, snap: Snapshot, cfg: EvalConfig) -> dict:
     }
 
 
+def finetune_defaults() -> dict:
+    """FinetuneConfig's defaults as JSON values (conditions override some, e.g. no_augment)."""
+    from swatch.train.finetune import FinetuneConfig
+
+    return json.loads(json.dumps(asdict(FinetuneConfig())))
+
+
 def _weights_hashes(cfg) -> dict[str, str | None]:
     """SHA-256 of the networks a run used, so stale results can be told from fresh ones."""
     from swatch.errors import SwatchError
@@ -586,6 +593,8 @@ def evaluate(
             "convergence": curves,
             "seconds": time.perf_counter() - t0,
             "weights_sha256": _weights_hashes(cfg),
+            # The fine-tune defaults this run used, so a results page can tell when they change.
+            "finetune_defaults": finetune_defaults(),
         }
         with staged_folder(output, force) as staged:
             staged.mkdir(parents=True)
