@@ -468,9 +468,15 @@ def finetune_note(doc: dict) -> str:
     changed = [
         f"{k} {used.get(k)!r} (now {now[k]!r})" for k in now if used.get(k, now[k]) != now[k]
     ]
-    if not changed:
-        return ""
-    return " **Stale fine-tune defaults**: run with " + ", ".join(changed) + "."
+    note = (
+        "" if not changed else " **Stale fine-tune defaults**: run with " + ", ".join(changed) + "."
+    )
+    if "finetune_defaults" not in doc:  # recorded since session 6, with the banded MS-SSIM blur
+        note += (
+            " Made before session 6, with pytorch-msssim's own blur: a re-run today differs by"
+            " float-rounding noise, a few per cent per material (docs/decisions.md)."
+        )
+    return note
 
 
 def evaluate_block(st: Settings, section: Section, md_dir: Path, doc: dict) -> list[str]:

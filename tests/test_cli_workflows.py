@@ -181,6 +181,27 @@ def test_compile_loss_is_opt_in(capsys, monkeypatch, tiny_weights, tmp_path, sce
     assert _meta(tmp_path / "compiled")["finetune"]["compile_loss"] is True
 
 
+def test_crop_size_reaches_the_fine_tune_and_bad_sizes_are_one_line(
+    capsys, monkeypatch, tiny_weights, tmp_path, scene
+):
+    photo, exemplar, _ = scene
+    seen = []
+    real = swatch.train.finetune.exemplar_sample
+    monkeypatch.setattr(
+        swatch.train.finetune,
+        "exemplar_sample",
+        lambda ex, size, *a, **k: seen.append(size) or real(ex, size, *a, **k),
+    )
+    args = _transfer_args(photo, exemplar, tmp_path / "c512", tiny_weights(), "--iterations", "1")
+    rc, _, err = _run(capsys, *args, "--crop-size", "512")
+    assert rc == 0, err
+    assert seen == [512] and _meta(tmp_path / "c512")["finetune"]["crop_size"] == 512
+    args = _transfer_args(photo, exemplar, tmp_path / "bad", tiny_weights())
+    rc, _, err = _run(capsys, *args, "--crop-size", "300")
+    assert rc != 0 and "multiple of 256" in err and "--crop-size" in err
+    assert not (tmp_path / "bad").exists()
+
+
 def test_tta_is_recorded_and_changes_the_maps(capsys, tiny_weights, tmp_path, scene):
     """--tta 8 averages rotated copies: recorded in material.json, and the maps differ from
     the single pass (a random net is far from equivariant)."""

@@ -417,6 +417,13 @@ def transfer(
             help="Known photo/exemplar pixel-scale ratio; centres the random scale range."
         ),
     ] = 1.0,
+    crop_size: Annotated[
+        int,
+        typer.Option(
+            help="Fine-tune crop in pixels (multiple of 256). 512 fits exemplars of 512 px and "
+            "more: better maps per step at ≈ 3.3× the time per step (weights/MODEL_CARD.md)."
+        ),
+    ] = 256,
     exposure: Annotated[
         str, typer.Option(help="auto (match the exemplars), none, or a number of EV.")
     ] = "auto",
@@ -474,6 +481,7 @@ def transfer(
     cfg = FinetuneConfig(
         iterations=iterations,
         seed=seed,
+        crop_size=crop_size,
         augment=not no_augment,
         exemplar_scale=exemplar_scale,
         compile_loss=compile_loss,

@@ -178,4 +178,7 @@ def test_results_page_flags_sections_run_with_other_fine_tune_defaults(monkeypat
     assert "lr" in mr.finetune_note({"finetune_defaults": other})
     # Records from before the defaults were stored are compared with the legacy defaults.
     legacy = {**now, **mr.LEGACY_FINETUNE_DEFAULTS}
-    assert mr.finetune_note({}) == mr.finetune_note({"finetune_defaults": legacy})
+    legacy_note = mr.finetune_note({"finetune_defaults": legacy})
+    assert mr.finetune_note({}).startswith(legacy_note) and "before session 6" in mr.finetune_note(
+        {}
+    )

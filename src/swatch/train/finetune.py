@@ -99,7 +99,8 @@ class FinetuneConfig:
             )
         if self.crop_size % 256 or self.crop_size <= 0:
             raise SwatchError(
-                f"fine-tune crop size must be a multiple of 256, got {self.crop_size}"
+                f"fine-tune crop size must be a multiple of 256, got {self.crop_size}",
+                fix="use --crop-size 256 (the default) or 512",
             )
         if not 0 < self.lr_final_ratio <= 1:
             raise SwatchError(
