@@ -203,6 +203,8 @@ def build_sections(st: Settings) -> dict[str, Section]:
                 *("--photo-size", st.photo, "--iterations", it),
                 *("--conditions", "pretrained,ours,random_init,mean,lookup"),
                 *("--convergence", _steps(f"0,50,100,250,{DEFAULT_ITERATIONS}", "0,1,2", st)),
+                # One seed moves the bar's diffuse cut by about its gap to the bar (session 6).
+                *("--seeds", _steps("0,1,2", "0", st)),
             )
         ],
         [st.out / "quality" / "metrics.json"],

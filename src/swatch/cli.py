@@ -710,7 +710,10 @@ def evaluate(
     ] = 1,
     force: Annotated[bool, typer.Option(help="Replace an existing report folder.")] = False,
 ) -> None:
-    """The paper's Table 1 protocol: conditions × materials → metrics.json, table.md, plots."""
+    """The paper's Table 1 protocol: conditions × materials → metrics.json, table.md, plots.
+
+    A killed run resumes: run the same command again (finished cases wait in .OUTPUT.cases/).
+    """
     from swatch.eval.protocol import CONDITIONS
     from swatch.eval.report import EvalConfig
     from swatch.eval.report import evaluate as run_evaluate

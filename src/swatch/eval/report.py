@@ -15,6 +15,12 @@ With ``jobs`` > 1 the materials × seeds run in that many spawned worker process
 thread each); the parent merges their rows and curves in the sequential order, so the report is
 the one a sequential run writes (up to the wall times).
 
+Resuming: each finished material × seed is kept at once in ``.<output>.cases/`` beside the
+report (its rows, curves and grid), under a key of everything its numbers depend on (material,
+seed, protocol, weights, fine-tune defaults and the source of the package). A run that is
+killed and started again with the same arguments reuses those cases and runs only the rest; the
+folder is removed once the report is written.
+
 ``metrics.json``::
 
     {"config": {...}, "materials": [...], "seconds": total,
@@ -35,7 +41,6 @@ import json
 import multiprocessing
 import os
 import shutil
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -370,6 +375,57 @@ def case_name(material: str | Path, seed: int) -> str:
     return f"{Path(material).name}_s{seed}"
 
 
+def _source_sha256() -> str:
+    """SHA-256 of the package's Python source: a cached case made by other code is not reused."""
+    import hashlib
+
+    import swatch
+
+    h = hashlib.sha256()
+    root = Path(swatch.__file__).parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def case_key(material: str | Path, seed: int, cfg: EvalConfig, context: dict) -> str:
+    """The cache key of one material × seed: what its numbers depend on, not what only changes
+    the wall time or the other tasks (``seeds``, ``jobs``)."""
+    import hashlib
+
+    protocol = {k: v for k, v in asdict(cfg).items() if k not in ("seeds", "jobs")}
+    doc = {
+        "material": str(Path(material).resolve()),
+        "seed": seed,
+        "protocol": protocol,
+        **context,
+    }
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _cache_paths(cache: Path, material: str | Path, seed: int, key: str) -> tuple[Path, Path]:
+    stem = f"{case_name(material, seed)}-{key}"
+    return cache / f"{stem}.json", cache / f"{stem}.png"
+
+
+def _load_cached(result_path: Path, grid_path: Path):
+    """A finished case's ``(rows, curves)``, or None if absent or unreadable (then rerun)."""
+    if not (result_path.is_file() and grid_path.is_file()):
+        return None
+    try:
+        doc = json.loads(result_path.read_text())
+        return doc["rows"], doc["curves"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _save_case(result_path: Path, rows: dict, curves: dict) -> None:
+    """Written after the grid and atomically: a JSON file present means the case is complete."""
+    tmp = result_path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps({"rows": rows, "curves": curves}))
+    os.replace(tmp, result_path)
+
+
 def evaluate_case(
     material: str | Path,
     seed: int,
@@ -377,6 +433,7 @@ def evaluate_case(
     grid_path: Path,
     log: Callable[[str], None] | None = None,
     gt=None,
+    result_path: Path | None = None,
 ) -> tuple[dict[str, dict], dict[str, list[dict]]]:
     """Every condition of one material × seed; writes its error grid to ``grid_path``.
 
@@ -387,6 +444,8 @@ def evaluate_case(
         grid_path: PNG to write the GT | conditions grid to (replaced if present).
         log: called with one progress line per condition (and per curve step).
         gt: the material already loaded from ``material`` (read once for all its seeds).
+        result_path: where to keep the finished case's rows and curves (JSON), so that an
+            interrupted evaluation can resume; written last.
 
     Returns:
         ``({condition: metrics}, {init: curve rows})``; curves only for the conditions of
@@ -422,6 +481,8 @@ def evaluate_case(
     # Written now rather than with the report: no full-size prediction outlives its material,
     # and a worker process hands back only numbers.
     _error_grid(case, preds, grid_path)
+    if result_path is not None:
+        _save_case(result_path, rows, curves)
     return rows, curves
 
 
@@ -437,7 +498,9 @@ def _init_worker(log_queue) -> None:
     _worker_log = log_queue
 
 
-def _worker_case(material: str, seed: int, cfg: EvalConfig, grid_path: Path):
+def _worker_case(
+    material: str, seed: int, cfg: EvalConfig, grid_path: Path, result_path: Path | None = None
+):
     """:func:`evaluate_case` in a worker; its log lines go to the parent, led by the name."""
     name = case_name(material, seed)
 
@@ -445,7 +508,7 @@ def _worker_case(material: str, seed: int, cfg: EvalConfig, grid_path: Path):
         if _worker_log is not None:
             _worker_log.put(msg if msg.startswith(f"{name} ") else f"{name}: {msg}")
 
-    return evaluate_case(material, seed, cfg, grid_path, log)
+    return evaluate_case(material, seed, cfg, grid_path, log, result_path=result_path)
 
 
 @contextlib.contextmanager
@@ -499,7 +562,11 @@ def _raise_worker_error(exc: BaseException) -> None:
 
 
 def _run_parallel(
-    tasks: list[tuple[str, int]], cfg: EvalConfig, grids: list[Path], log: Callable[[str], None]
+    tasks: list[tuple[str, int]],
+    cfg: EvalConfig,
+    grids: list[Path],
+    log: Callable[[str], None],
+    result_paths: list[Path | None] | None = None,
 ) -> list[tuple[dict, dict]]:
     """:func:`evaluate_case` of every ``(material, seed)`` in ``cfg.jobs`` spawned workers;
     the results in task order."""
@@ -514,9 +581,10 @@ def _run_parallel(
                 min(cfg.jobs, len(tasks)), ctx, initializer=_init_worker, initargs=(log_queue,)
             )
             try:
+                paths = result_paths or [None] * len(tasks)
                 futures = [
-                    pool.submit(_worker_case, m, s, cfg, g)
-                    for (m, s), g in zip(tasks, grids, strict=True)
+                    pool.submit(_worker_case, m, s, cfg, g, r)
+                    for (m, s), g, r in zip(tasks, grids, paths, strict=True)
                 ]
                 wait(futures, return_when=FIRST_EXCEPTION)
                 for f in futures:  # the first failure in task order, as a sequential run
@@ -555,20 +623,42 @@ def evaluate(
     output = check_output_folder(output, force)  # before the long run, not after it
     t0 = time.perf_counter()
     tasks = [(str(m), seed) for m in materials for seed in cfg.seeds]
-    # Grids are written as each material finishes, beside the output (the same file system, so
-    # moving one into the staged report is a rename), named by task so that a repeated material
-    # name resolves as it always has: the later one wins.
-    scratch = Path(tempfile.mkdtemp(dir=output.parent, prefix=f".{output.name}.grids-"))
+    # Each finished case is kept beside the output until the report is written, so that a
+    # killed run resumes where it stopped (hours of fine-tuning at the full protocol).
+    cache = output.parent / f".{output.name}.cases"
+    cache.mkdir(parents=True, exist_ok=True)
+    context = {
+        "weights_sha256": _weights_hashes(cfg),
+        "finetune_defaults": finetune_defaults(),
+        "source_sha256": _source_sha256(),
+    }
+    paths = [_cache_paths(cache, m, s, case_key(m, s, cfg, context)) for m, s in tasks]
+    results: list = [_load_cached(r, g) for r, g in paths]
+    todo = [i for i, r in enumerate(results) if r is None]
+    if len(todo) < len(tasks):
+        log(f"resuming: {len(tasks) - len(todo)} of {len(tasks)} case(s) kept from an earlier run")
     try:
-        grid_files = [scratch / f"{i:04d}.png" for i in range(len(tasks))]
-        if cfg.jobs > 1 and len(tasks) > 1:
-            results = _run_parallel(tasks, cfg, grid_files, log)
+        if cfg.jobs > 1 and len(todo) > 1:
+            done = _run_parallel(
+                [tasks[i] for i in todo],
+                cfg,
+                [paths[i][1] for i in todo],
+                log,
+                [paths[i][0] for i in todo],
+            )
+            for i, r in zip(todo, done, strict=True):
+                results[i] = r
         else:
-            results, loaded = [], {}
-            for (m, seed), grid in zip(tasks, grid_files, strict=True):
+            loaded: dict = {}
+            for i in todo:
+                m, seed = tasks[i]
                 if m not in loaded:  # read once for all its seeds
                     loaded = {m: load_material(m)}
-                results.append(evaluate_case(m, seed, cfg, grid, log, gt=loaded[m]))
+                result_path, grid = paths[i]
+                results[i] = evaluate_case(
+                    m, seed, cfg, grid, log, gt=loaded[m], result_path=result_path
+                )
+        grid_files = [g for _, g in paths]
         per_material: dict[str, dict] = {}
         curves: dict[str, dict[str, list[dict]]] = {}
         grid_of: dict[str, Path] = {}
@@ -592,9 +682,11 @@ def evaluate(
             "convergence_steps": curve_steps(cfg) if curves else [],
             "convergence": curves,
             "seconds": time.perf_counter() - t0,
-            "weights_sha256": _weights_hashes(cfg),
+            "weights_sha256": context["weights_sha256"],
             # The fine-tune defaults this run used, so a results page can tell when they change.
-            "finetune_defaults": finetune_defaults(),
+            "finetune_defaults": context["finetune_defaults"],
+            # Cases reused from an interrupted run (their wall time is not in "seconds").
+            "resumed_cases": len(tasks) - len(todo),
         }
         with staged_folder(output, force) as staged:
             staged.mkdir(parents=True)
@@ -606,7 +698,15 @@ def evaluate(
             if "ours" in cfg.conditions and "random_init" in cfg.conditions:
                 (staged / "prior_vs_random.md").write_text(prior_vs_random_markdown(doc))
             for name, grid in grid_of.items():
-                os.replace(grid, staged / f"grid_{name}.png")
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
+                shutil.copyfile(grid, staged / f"grid_{name}.png")
+    except BaseException as exc:
+        # Kept for a resumed run; a stale case is never reused (its key differs).
+        from swatch.errors import SwatchError
+
+        if not any(cache.glob("*.json")):
+            shutil.rmtree(cache, ignore_errors=True)
+        elif not isinstance(exc, SwatchError):  # a bad input stays a one-line error
+            log(f"finished cases kept in {cache} (run the same command again to resume)")
+        raise
+    shutil.rmtree(cache, ignore_errors=True)
     return doc
