@@ -566,6 +566,17 @@ def verdict(ok: bool) -> str:
     return "**PASS**" if ok else "**FAIL**"
 
 
+def per_seed_cut(q: dict, key: str, seed: int) -> float | None:
+    """Pretrained / ours mean ``key`` RMSE over the materials of one seed (cases ``*_s{seed}``)."""
+    rows = [r for n, r in q["per_material"].items() if n.endswith(f"_s{seed}")]
+    rows = [r for r in rows if "pretrained" in r and "ours" in r]
+    if not rows:
+        return None
+    pre = sum(r["pretrained"][key] for r in rows) / len(rows)
+    ours = sum(r["ours"][key] for r in rows) / len(rows)
+    return ratio(pre, ours)
+
+
 def quality_bar(q: dict | None) -> list[str]:
     """Issue 7's checks, computed from the quality section."""
     if q is None or "ours" not in q["summary"]:
@@ -573,15 +584,20 @@ def quality_bar(q: dict | None) -> list[str]:
     s, lines = q["summary"], []
     p1 = PAPER_TABLE1["D18 no flash"]
     p2 = PAPER_TABLE1["Ours, GT exemplar"]
+    seeds = q["config"].get("seeds", [0])
     if "pretrained" in s:
         for k in ("diffuse", "roughness"):
             r = ratio(s["pretrained"][k], s["ours"][k])
             paper = p1[k] / p2[k]
+            spread = ""
+            if len(seeds) > 1:  # the bar is on the mean; each seed's own cut shows its noise
+                cuts = ", ".join(f"s{a} {fx(per_seed_cut(q, k, a))}" for a in seeds)
+                spread = f" ({len(seeds)} seeds; per seed {cuts})"
             lines.append(
                 f"- {verdict(r is not None and r >= BAR_CUT)} {k} RMSE cut by fine-tuning: "
-                f"pretrained {f4(s['pretrained'][k])} → ours {f4(s['ours'][k])} = {fx(r)} "
-                f"(bar ≥ {BAR_CUT:g}×; paper Table 1: D18 no flash {p1[k]} → ours with a GT "
-                f"exemplar {p2[k]} = {paper:.1f}×)"
+                f"pretrained {f4(s['pretrained'][k])} → ours {f4(s['ours'][k])} = {fx(r)}"
+                f"{spread} (bar ≥ {BAR_CUT:g}×; paper Table 1: D18 no flash {p1[k]} → ours with "
+                f"a GT exemplar {p2[k]} = {paper:.1f}×)"
             )
     base = {c: s[c]["render_rmse"] for c in ("mean", "lookup") if c in s}
     if base:

@@ -182,3 +182,36 @@ def test_results_page_flags_sections_run_with_other_fine_tune_defaults(monkeypat
     assert mr.finetune_note({}).startswith(legacy_note) and "before session 6" in mr.finetune_note(
         {}
     )
+
+
+def test_quality_bar_is_on_the_mean_over_seeds_and_shows_each_seed(monkeypatch):
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "make_results.py"
+    spec = importlib.util.spec_from_file_location("make_results", path)
+    mr = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "make_results", mr)
+    spec.loader.exec_module(mr)
+
+    def row(pre, ours):
+        keys = ("diffuse", "roughness", "render_rmse", "seam_ratio")
+        return {"pretrained": dict.fromkeys(keys, pre), "ours": dict.fromkeys(keys, ours)}
+
+    # Seed 0 cuts 1.5x, seed 1 3x: the mean over all cases (0.09 -> 0.04) is 2.25x.
+    per = {"a_s0": row(0.06, 0.04), "b_s0": row(0.06, 0.04), "a_s1": row(0.12, 0.04)}
+    per["b_s1"] = row(0.12, 0.04)
+    summary = {
+        c: {k: sum(r[c][k] for r in per.values()) / 4 for k in per["a_s0"][c]} for c in per["a_s0"]
+    }
+    q = {"config": {"seeds": [0, 1]}, "summary": summary, "per_material": per}
+    assert mr.per_seed_cut(q, "diffuse", 0) == pytest.approx(1.5)
+    assert mr.per_seed_cut(q, "diffuse", 1) == pytest.approx(3.0)
+    assert mr.per_seed_cut(q, "diffuse", 2) is None
+    line = next(x for x in mr.quality_bar(q) if " diffuse RMSE" in x)
+    assert (
+        line.startswith("- **PASS**") and "= 2.25× (2 seeds; per seed s0 1.50×, s1 3.00×)" in line
+    )
+    q["config"]["seeds"] = [0]  # one seed: no breakdown
+    assert "per seed" not in next(x for x in mr.quality_bar(q) if " diffuse RMSE" in x)
