@@ -7,9 +7,14 @@ training), compare the network on renders of its own scene with two trivial pred
   flat normals);
 * ``constant``: mid-grey diffuse, specular 0.04, roughness 0.5, flat.
 
+The result also breaks the network and the ``mean`` predictor down by procedural family
+(:func:`~swatch.synth.procedural.sample_family` of each seed), which shows where a prior loses
+to flat normals.
+
 Usage::
 
     python -m swatch.eval.prior --weights weights/ambient.safetensors --scene ambient --count 64
+    python -m swatch.eval.prior ... --by-family   # also print the per-family table
 """
 
 from __future__ import annotations
@@ -44,14 +49,21 @@ def constant_predictor(gt: Svbrdf) -> Svbrdf:
 def evaluate_prior(
     weights: str, scene: str, count: int = 64, size: int = 256, seed: int = 0
 ) -> dict:
-    from swatch.synth.procedural import generate
+    from swatch.synth.procedural import generate, sample_family
 
     model, info = load_weights(weights)
     g = torch.Generator().manual_seed(seed)
     sums: dict[str, dict[str, float]] = {"network": {}, "mean": {}, "constant": {}}
+    # Per family: sums of each predictor's metrics, divided by the family's count at the end.
+    families: dict[str, dict] = {}
     for i in range(count):
-        gt = generate(VALIDATION_SEED_BASE + REPORT_SEED_OFFSET + i, size=size)
+        material_seed = VALIDATION_SEED_BASE + REPORT_SEED_OFFSET + i
+        gt = generate(material_seed, size=size)
         pred = model.predict(render_scene(scene, gt, g, jitter=False))
+        fam = families.setdefault(
+            sample_family(material_seed), {"count": 0, "network": {}, "mean": {}}
+        )
+        fam["count"] += 1
         for name, p in (
             ("network", pred),
             ("mean", mean_predictor(gt)),
@@ -59,6 +71,11 @@ def evaluate_prior(
         ):
             for k, v in all_metrics(p, gt).items():
                 sums[name][k] = sums[name].get(k, 0.0) + v / count
+                if name in fam:
+                    fam[name][k] = fam[name].get(k, 0.0) + v
+    for fam in families.values():
+        for name in ("network", "mean"):
+            fam[name] = {k: v / fam["count"] for k, v in fam[name].items()}
     return {
         "weights": str(weights),
         "scene": scene,
@@ -66,6 +83,7 @@ def evaluate_prior(
         "size": size,
         "steps": info.get("total_steps", info.get("steps")),
         "metrics": sums,
+        "by_family": dict(sorted(families.items())),
     }
 
 
@@ -79,6 +97,23 @@ def markdown(result: dict) -> str:
     return "\n".join(lines)
 
 
+def markdown_by_family(result: dict, keys: tuple[str, ...] = ("normal", "render_rmse")) -> str:
+    """Network vs the ``mean`` predictor per family; a family's share of the mean gap is its
+    count × its gap / the total count (the column that says which family costs the most)."""
+    count = result["count"]
+    head = " | ".join(f"{k} net / mean | {k} share of gap" for k in keys)
+    lines = [f"| family | n | {head} |", "|---|---|" + "---|---|" * len(keys)]
+    for name, fam in result["by_family"].items():
+        cells = []
+        for k in keys:
+            net, mean = fam["network"][k], fam["mean"][k]
+            better = "**" if net < mean else ""
+            cells.append(f"{better}{net:.4f}{better} / {mean:.4f}")
+            cells.append(f"{fam['count'] * (net - mean) / count:+.4f}")
+        lines.append(f"| {name} | {fam['count']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--weights", required=True)
@@ -86,9 +121,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--count", type=int, default=64)
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--json", help="also write the result here")
+    ap.add_argument("--by-family", action="store_true", help="also print the per-family table")
     args = ap.parse_args(argv)
     result = evaluate_prior(args.weights, args.scene, args.count, args.size)
     print(markdown(result))
+    if args.by_family:
+        print()
+        print(markdown_by_family(result))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(result, f, indent=2)
