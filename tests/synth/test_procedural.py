@@ -227,3 +227,15 @@ def test_rms_tilt_is_size_independent():
     ta = torch.rad2deg(torch.acos(a.normal[:, 2])).mean()
     tb = torch.rad2deg(torch.acos(b.normal[:, 2])).mean()
     assert abs(float(ta - tb)) < 0.35 * float(ta)
+
+
+def test_rust_relief_follows_rust_colour():
+    """Dark rust lies low (corrosion pits), like the crevices that _cavity_darkening darkens in
+    every family: relief correlates with the rust's luminance, so the prior is taught neither
+    bumps that no cue reveals nor a rust-only exception to the cavity cue."""
+    for seed in range(8):
+        c = procedural._Ctx(np.random.default_rng(seed), 128, 128, False)
+        _, albedo, relief = procedural._rust_layer(c, 0.5)
+        lum = albedo.mean(0).flatten()
+        corr = float(torch.corrcoef(torch.stack([lum, relief.flatten()]))[0, 1])
+        assert corr > 0.25, (seed, corr)  # was near 0 (either sign) with an independent relief

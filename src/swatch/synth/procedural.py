@@ -547,7 +547,12 @@ def _rust_layer(c: _Ctx, coverage: float):
     r2 = c.hsv((15, 35), (0.4, 0.8), (0.12, 0.35))
     albedo = _mixc(r1, r2, _smoothstep(-1.2, 1.2, n[0] + 0.4 * fine))
     albedo = albedo * (1 + 0.1 * fine).unsqueeze(0)
-    relief = 0.5 * n[1] + fine
+    # The relief follows the rust's colour (coarse and fine alike): dark rust lies in corrosion
+    # pits, as crevices are darker in every family (_cavity_darkening). An independent relief
+    # channel taught the prior to invent bumps from colour contrast; dark-raised rust
+    # contradicted the cavity cue and was read inside out. n[1] stays drawn so the random stream
+    # of every other layer is unchanged.
+    relief = 0.5 * fine - n[0]
     return mask, albedo, relief
 
 
