@@ -239,3 +239,34 @@ def test_rust_relief_follows_rust_colour():
         lum = albedo.mean(0).flatten()
         corr = float(torch.corrcoef(torch.stack([lum, relief.flatten()]))[0, 1])
         assert corr > 0.25, (seed, corr)  # was near 0 (either sign) with an independent relief
+
+
+@pytest.mark.parametrize("family", ["rusty_metal", "painted_metal"])
+def test_rust_lies_below_the_surrounding_surface(family, monkeypatch):
+    """Rust patches on bare steel are pits, as rust in the chips of painted metal lies below the
+    paint: one look, one step, in both families (a raised patch was read inside out)."""
+    masks = []
+    original = procedural._rust_layer
+
+    def recording(c, coverage):
+        out = original(c, coverage)
+        masks.append(out[0])
+        return out
+
+    monkeypatch.setattr(procedural, "_rust_layer", recording)
+    done = 0
+    for seed in range(40):
+        masks.clear()
+        ctx = procedural._Ctx(np.random.default_rng(seed), 128, 128, False)
+        layers = procedural._FAMILY_FUNCS[family](ctx)
+        if not masks:
+            continue  # painted metal without rust under the paint
+        rust, other = masks[0] > 0.8, masks[0] < 0.2
+        if family == "painted_metal":
+            rust &= layers.roughness > 0.85  # visible in a chip (paint roughness <= 0.68)
+            other = ~rust
+        if rust.float().mean() < 0.05 or other.float().mean() < 0.05:
+            continue
+        assert float(layers.height[rust].mean()) < float(layers.height[other].mean()), seed
+        done += 1
+    assert done >= 5

@@ -564,7 +564,10 @@ def _rusty_metal(c: _Ctx) -> _Layers:
     diffuse = _mixc(_col(f0 * c.u(0.0, 0.02)) * torch.ones(3, c.h, c.w), rust, mask)
     spec = _mixc(_col(f0) * torch.ones(3, c.h, c.w), np.full(3, c.u(0.02, 0.05), np.float32), mask)
     rough = _lerp(m_rough, c.u(0.65, 0.95) + 0.04 * relief, mask)
-    height = mask * (0.5 + 0.25 * relief) + 0.05 * low
+    # Corrosion eats the metal: rust sits in pits below the bare steel, as it sits in the chips
+    # below the paint of _painted_metal. Raised patches gave the same look the opposite step,
+    # and both priors read them as pits anyway (docs/decisions.md, session 9).
+    height = mask * (0.25 * relief - 0.5) + 0.05 * low
     return _Layers(height, diffuse, rough, spec, c.logu(0.8, 12), metal=True)
 
 
