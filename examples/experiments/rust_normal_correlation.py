@@ -6,7 +6,8 @@ the 64-material prior report (issue 3 §5; weights/MODEL_CARD.md, session 8).
         --no-rust-relief   # only the rust patches' step over the bare metal is left
 
 Prints, per material, the mean correlation of predicted and true normal x / y. Lights are drawn
-per rusty material only, so they differ from the report's.
+per rusty material only, so they differ from the report's. Since session 9 the generator sinks
+the rust patches into pits (docs/decisions.md); session 8's figures were on raised patches.
 """
 
 from __future__ import annotations
