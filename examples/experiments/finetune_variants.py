@@ -2,11 +2,12 @@
 
     python examples/experiments/finetune_variants.py MATERIAL_DIR [...] \
         --field match_photo_footprint --values true false --steps 0 250 500 --jobs 2 \
-        [--set ssim_views=9 ...]
+        [--set ssim_views=9 ...] [--seeds 0 1 2] [--weights runs/candidate.safetensors]
 
 1024-px ambient render, one 256-px GT exemplar, the default fine-tune config with ``--field``
 set to each of ``--values`` (JSON literals). One fine-tune per (material, value), scored after
-each of ``--steps`` on the whole photo. Prints one JSON line per (material, value, step).
+each of ``--steps`` on the whole photo. Prints one JSON line per (material, seed, value, step);
+a seed sets the crop position, the photo light and the fine-tune's draws, as in ``swatch evaluate``.
 Pick materials that no evaluation uses (the quality bar's six stay out of design decisions).
 """
 
@@ -17,7 +18,7 @@ import json
 import multiprocessing as mp
 
 
-def one(job: tuple[str, str, object, list[int], int, dict]) -> None:
+def one(job: tuple[str, str, object, list[int], int, dict, int, str | None]) -> None:
     import torch
 
     from swatch.eval.metrics import all_metrics
@@ -25,16 +26,16 @@ def one(job: tuple[str, str, object, list[int], int, dict]) -> None:
     from swatch.materials import load_material
 
     torch.set_num_threads(1)
-    path, field, value, steps, size, fixed = job
-    case = make_case(path.rstrip("/").split("/")[-1], load_material(path), size)
+    path, field, value, steps, size, fixed, seed, weights = job
+    case = make_case(path.rstrip("/").split("/")[-1], load_material(path), size, seed=seed)
 
     def on_snapshot(snap) -> None:
         m = all_metrics(snap.pred, case.gt)
-        row = {"material": case.name, field: value, **fixed, "step": snap.step}
+        row = {"material": case.name, "seed": seed, field: value, **fixed, "step": snap.step}
         row |= {k: round(v, 5) for k, v in m.items()} | {"seconds": round(snap.seconds, 1)}
         print(json.dumps(row), flush=True)
 
-    run_snapshots(case, "ours", steps, on_snapshot, **{**fixed, field: value})
+    run_snapshots(case, "ours", steps, on_snapshot, seed, weights, **{**fixed, field: value})
 
 
 def main() -> None:
@@ -47,13 +48,16 @@ def main() -> None:
         "--set", nargs="*", default=[], metavar="FIELD=JSON", help="other fields, fixed for all"
     )
     p.add_argument("--photo-size", type=int, default=1024)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--weights", default=None, help="ambient weights (default: shipped)")
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
     values = [json.loads(v) for v in args.values]
     fixed = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
     jobs = [
-        (m, args.field, v, sorted(args.steps), args.photo_size, fixed)
+        (m, args.field, v, sorted(args.steps), args.photo_size, fixed, seed, args.weights)
         for m in args.materials
+        for seed in args.seeds
         for v in values
     ]
     with mp.get_context("spawn").Pool(args.jobs) as pool:

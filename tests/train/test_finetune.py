@@ -237,3 +237,40 @@ def test_fine_tune_dropout_overrides_the_rate_during_training_and_restores_it():
 def test_bad_fine_tune_dropout_is_refused(rate):
     with pytest.raises(SwatchError, match="dropout"):
         FinetuneConfig(dropout=rate).check()
+
+
+def test_weight_average_returns_and_scores_the_moving_average_of_the_steps():
+    decay = 0.5
+    torch.manual_seed(0)
+    model = SvbrdfUNet(NetConfig(ngf=4))
+    trajectory = []
+
+    def record(step, loss):
+        trajectory.append({k: v.detach().clone() for k, v in model.named_parameters()})
+
+    scored = {}
+
+    def score(step, net):
+        scored[step] = {k: v.detach().clone() for k, v in net.named_parameters()}
+
+    cfg = FinetuneConfig(iterations=3, seed=0, weight_average=decay)
+    finetune(model, [generate(1, 64)], cfg, on_step=record, checkpoints=(2,), on_checkpoint=score)
+    # EMA of the weights after each step, started at the first step's weights.
+    expected = dict(trajectory[0])
+    averages = [dict(expected)]
+    for weights in trajectory[1:]:
+        expected = {k: decay * expected[k] + (1 - decay) * weights[k] for k in expected}
+        averages.append(expected)
+    for k, v in model.named_parameters():
+        torch.testing.assert_close(v.detach(), averages[2][k])
+        torch.testing.assert_close(scored[2][k], averages[1][k])
+    assert any(not torch.equal(averages[2][k], trajectory[2][k]) for k in expected)
+
+
+def test_weight_average_off_leaves_the_run_unchanged_and_bad_decays_are_refused():
+    plain, _ = _tiny_run()
+    off, _ = _tiny_run(weight_average=0.0)
+    assert all(torch.equal(plain[k], off[k]) for k in plain)
+    for decay in (-0.1, 1.0, math.nan):
+        with pytest.raises(SwatchError, match="weight_average"):
+            FinetuneConfig(weight_average=decay).check()

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import torch
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from swatch.augment import exemplar_sample, jitter_albedo
 from swatch.defaults import DEFAULT_ITERATIONS
@@ -77,6 +78,10 @@ class FinetuneConfig:
     # metal_plate_02 died at step ≈ 420 (loss 0.42 → 9, tanh outputs saturated, zero gradient
     # ever after; docs/decisions.md), and a user would get grey maps without a word.
     collapse_factor: float = 5.0
+    # Decay of an exponential moving average of the weights (0 = off: the last step's weights).
+    # When on, the average is what the convergence checkpoints score and what is returned: a
+    # batch-1 run at a constant rate wanders, and one late excursion decides the result.
+    weight_average: float = 0.0
     collapse_patience: int = 3
     snapshot_every: int = 50
     n_diffuse: int = 3
@@ -129,6 +134,11 @@ class FinetuneConfig:
             )
         if not (math.isfinite(self.collapse_factor) and self.collapse_factor >= 0):
             raise SwatchError(f"collapse_factor must be ≥ 0, got {self.collapse_factor}")
+        if not (math.isfinite(self.weight_average) and 0 <= self.weight_average < 1):
+            raise SwatchError(
+                f"weight_average must lie in [0, 1), got {self.weight_average}",
+                fix="use 0 to return the last step's weights",
+            )
         if self.collapse_patience < 1 or self.snapshot_every < 1:
             raise SwatchError("collapse_patience and snapshot_every must be ≥ 1")
         if not self.photo_light_lr > 0:
@@ -286,6 +296,11 @@ def finetune(
     loss_fn = make_loss(cfg.compile_loss)
     g = torch.Generator().manual_seed(cfg.seed)
     guard = _DivergenceGuard(cfg, model, opt)
+    averaged = None
+    if cfg.weight_average > 0:
+        averaged = AveragedModel(
+            model, multi_avg_fn=get_ema_multi_avg_fn(cfg.weight_average), use_buffers=True
+        )
     dropout = getattr(model, "dropout", None)  # SvbrdfUNet's shared nn.Dropout
     pretrained_dropout = dropout.p if dropout is not None else None
     if cfg.dropout is not None and dropout is not None:
@@ -338,6 +353,8 @@ def finetune(
             total.backward()
             if _guard_gradients(opt, cfg.max_grad_norm, history):
                 opt.step()
+            if averaged is not None:
+                averaged.update_parameters(model)
             value = float(terms.total.detach())
             history.losses.append(value)
             if guard.after_step(step, value):
@@ -345,9 +362,12 @@ def finetune(
             if on_step is not None:
                 on_step(step, value)
             if step in checkpoints and on_checkpoint is not None:
-                model.eval()
-                on_checkpoint(step, model)
+                scored = model if averaged is None else averaged.module
+                scored.eval()
+                on_checkpoint(step, scored)
                 model.train()
+    if averaged is not None:
+        model.load_state_dict(averaged.module.state_dict())
     model.eval()
     if dropout is not None:
         dropout.p = pretrained_dropout
