@@ -1,4 +1,5 @@
-# Stage 6 of the ambient prior: continues from stage 5 (the shipped weights since session 9) on
+# Stage 6 of the ambient prior: continues from stage 5 (not shipped; copy
+# weights/candidates/ambient_stage5.* from branch candidates-s8 to weights/ambient.* first) on
 # the same data and schedule, with the procedural rust on bare steel now lying in pits below the
 # metal, as it lies in the chips below the paint of painted metal (issue 3 §5: both priors read
 # the old raised rust patches inside out; docs/decisions.md, session 9).

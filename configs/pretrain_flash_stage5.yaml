@@ -1,4 +1,5 @@
-# Stage 5 of the flash prior: continues from stage 4 (the shipped weights since session 9) with
+# Stage 5 of the flash prior (shipped in session 9): continues from stage 4 (copy
+# weights/candidates/flash_stage4.* from branch candidates-s8 to weights/flash.* first) with
 # stage 2's loss and data, the procedural rust on bare steel now lying in pits (issue 3 §5; see
 # configs/pretrain_ambient_stage6.yaml).
 output_dir: runs/pretrain_flash_stage5
