@@ -2,7 +2,8 @@
 
     python examples/experiments/finetune_variants.py MATERIAL_DIR [...] \
         --field match_photo_footprint --values true false --steps 0 250 500 --jobs 2 \
-        [--set ssim_views=9 ...] [--seeds 0 1 2] [--weights runs/candidate.safetensors]
+        [--set ssim_views=9 ...] [--seeds 0 1 2] [--weights runs/candidate.safetensors] \
+        [--conditions ours random_init]
 
 1024-px ambient render, one 256-px GT exemplar, the default fine-tune config with ``--field``
 set to each of ``--values`` (JSON literals). One fine-tune per (material, value), scored after
@@ -18,7 +19,7 @@ import json
 import multiprocessing as mp
 
 
-def one(job: tuple[str, str, object, list[int], int, dict, int, str | None]) -> None:
+def one(job: tuple[str, str, object, list[int], int, dict, int, str | None, str]) -> None:
     import torch
 
     from swatch.eval.metrics import all_metrics
@@ -26,16 +27,17 @@ def one(job: tuple[str, str, object, list[int], int, dict, int, str | None]) -> 
     from swatch.materials import load_material
 
     torch.set_num_threads(1)
-    path, field, value, steps, size, fixed, seed, weights = job
+    path, field, value, steps, size, fixed, seed, weights, condition = job
     case = make_case(path.rstrip("/").split("/")[-1], load_material(path), size, seed=seed)
 
     def on_snapshot(snap) -> None:
         m = all_metrics(snap.pred, case.gt)
-        row = {"material": case.name, "seed": seed, field: value, **fixed, "step": snap.step}
+        row = {"material": case.name, "seed": seed, "condition": condition, field: value}
+        row |= {**fixed, "step": snap.step}
         row |= {k: round(v, 5) for k, v in m.items()} | {"seconds": round(snap.seconds, 1)}
         print(json.dumps(row), flush=True)
 
-    run_snapshots(case, "ours", steps, on_snapshot, seed, weights, **{**fixed, field: value})
+    run_snapshots(case, condition, steps, on_snapshot, seed, weights, **{**fixed, field: value})
 
 
 def main() -> None:
@@ -50,12 +52,16 @@ def main() -> None:
     p.add_argument("--photo-size", type=int, default=1024)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--weights", default=None, help="ambient weights (default: shipped)")
+    p.add_argument(
+        "--conditions", nargs="+", default=["ours"], help="ours (from the prior), random_init"
+    )
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
     values = [json.loads(v) for v in args.values]
     fixed = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
     jobs = [
-        (m, args.field, v, sorted(args.steps), args.photo_size, fixed, seed, args.weights)
+        (m, args.field, v, sorted(args.steps), args.photo_size, fixed, seed, args.weights, c)
+        for c in args.conditions
         for m in args.materials
         for seed in args.seeds
         for v in values
