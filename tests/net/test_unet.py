@@ -45,3 +45,25 @@ def test_global_track_sees_the_whole_image():
     y = x.clone()
     y[..., 200:, 200:] = 1
     assert not torch.allclose(net(x)[..., :8, :8], net(y)[..., :8, :8])
+
+
+def test_scale_relief_scales_only_the_pre_tanh_normal_channels():
+    torch.manual_seed(0)
+    net = SvbrdfUNet(NetConfig(ngf=4)).eval()
+    x = torch.randn(1, 3, 256, 256)
+    with torch.no_grad():
+        before = net(x).double()
+        after = net.scale_relief_(0.5)(x).double()
+    assert torch.allclose(after[:, 2:], before[:, 2:])
+    assert torch.allclose(torch.atanh(after[:, :2]), 0.5 * torch.atanh(before[:, :2]), atol=1e-5)
+    assert not torch.allclose(after[:, :2], before[:, :2])
+
+
+def test_scale_relief_zero_gives_flat_normals_and_rejects_bad_gains():
+    net = SvbrdfUNet(NetConfig(ngf=4)).eval()
+    with torch.no_grad():
+        normal = net.scale_relief_(0.0).predict(torch.randn(1, 3, 256, 256)).normal
+    assert torch.equal(normal[:, 2], torch.ones_like(normal[:, 2]))
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="relief gain"):
+            net.scale_relief_(bad)

@@ -203,6 +203,27 @@ class SvbrdfUNet(nn.Module):
         """Forward and decode to an :class:`Svbrdf`."""
         return Svbrdf.from_network(self(encoded))
 
+    def scale_relief_(self, gain: float) -> SvbrdfUNet:
+        """Multiply the pre-tanh ``n_x, n_y`` outputs by ``gain`` in place, by editing weights.
+
+        Exact: the last 3×3 conv and the global injection are linear in those two channels and
+        only the tanh follows them. Where one photo leaves relief ambiguous, a damped reading has
+        the lower RMSE (the conditional mean of the possible reliefs is flatter than any one of
+        them); ``gain`` 0 gives flat normals.
+
+        Args:
+            gain: factor ≥ 0.
+
+        Returns:
+            The same module.
+        """
+        if not (math.isfinite(gain) and gain >= 0):
+            raise ValueError(f"relief gain must be a finite number ≥ 0, got {gain}")
+        with torch.no_grad():
+            self.out_up.conv2.weight[:2] *= gain
+            self.out_inject.weight[:2] *= gain
+        return self
+
 
 def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
