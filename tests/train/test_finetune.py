@@ -36,6 +36,19 @@ def test_cosine_decay_runs_from_lr_to_the_final_ratio():
     assert all(a >= b for a, b in zip(rates, rates[1:], strict=False))
 
 
+def test_warmup_ramps_linearly_and_does_not_depend_on_the_run_length():
+    short, long = (FinetuneConfig(iterations=n, lr=1e-3, warmup_steps=10) for n in (20, 500))
+    rates = [finetune_learning_rate(short, s) for s in range(1, 21)]
+    assert rates[0] == pytest.approx(1e-4) and rates[4] == pytest.approx(5e-4)
+    assert rates[9:] == [1e-3] * 11
+    assert rates == [finetune_learning_rate(long, s) for s in range(1, 21)]
+
+
+def test_negative_warmup_is_refused():
+    with pytest.raises(SwatchError, match="warmup_steps"):
+        FinetuneConfig(warmup_steps=-1).check()
+
+
 @pytest.mark.parametrize("ratio", [0.0, -0.5, 1.5, math.nan])
 def test_bad_final_ratio_is_refused(ratio):
     with pytest.raises(SwatchError, match="lr_final_ratio"):

@@ -47,6 +47,10 @@ class FinetuneConfig:
     lr: float = 3e-4
     # Cosine decay of the learning rate to lr·lr_final_ratio over the run (1.0: constant).
     lr_final_ratio: float = 1.0
+    # Linear ramp of the rate over the first steps (0 = none). A pre-trained net's first Adam
+    # steps are full size whatever its gradients, which can scramble what it already knows;
+    # the ramp does not depend on ``iterations``, so step-N snapshots stay exact.
+    warmup_steps: int = 0
     beta1: float = 0.5
     augment: bool = True
     scale_range: tuple[float, float] = (0.5, 2.0)
@@ -111,6 +115,11 @@ class FinetuneConfig:
             raise SwatchError(
                 f"lr_final_ratio must lie in (0, 1], got {self.lr_final_ratio}",
                 fix="use 1 for a constant learning rate",
+            )
+        if self.warmup_steps < 0:
+            raise SwatchError(
+                f"warmup_steps must be ≥ 0, got {self.warmup_steps}",
+                fix="use 0 for no warm-up",
             )
         if not (math.isfinite(self.albedo_jitter) and 0 <= self.albedo_jitter <= 1):
             raise SwatchError(
@@ -180,12 +189,14 @@ def prepare_exemplars(exemplars: list[Svbrdf], crop_size: int) -> list[Svbrdf]:
 
 
 def finetune_learning_rate(cfg: FinetuneConfig, step: int) -> float:
-    """Learning rate of 1-based ``step``: cosine from ``lr`` to ``lr·lr_final_ratio``."""
+    """Learning rate of 1-based ``step``: cosine from ``lr`` to ``lr·lr_final_ratio``, times
+    a linear ramp ``step / warmup_steps`` over the first ``warmup_steps`` steps."""
+    ramp = min(1.0, step / cfg.warmup_steps) if cfg.warmup_steps > 0 else 1.0
     if cfg.lr_final_ratio == 1.0 or cfg.iterations <= 1:
-        return cfg.lr
+        return cfg.lr * ramp
     t = (step - 1) / (cfg.iterations - 1)
     low = cfg.lr * cfg.lr_final_ratio
-    return low + 0.5 * (cfg.lr - low) * (1 + math.cos(math.pi * t))
+    return ramp * (low + 0.5 * (cfg.lr - low) * (1 + math.cos(math.pi * t)))
 
 
 class _DivergenceGuard:
