@@ -9,6 +9,7 @@
 set to each of ``--values`` (JSON literals). One fine-tune per (material, value), scored after
 each of ``--steps`` on the whole photo. Prints one JSON line per (material, seed, value, step);
 a seed sets the crop position, the photo light and the fine-tune's draws, as in ``swatch evaluate``.
+A MATERIAL ending in ``.png`` is read as a Deschaintre-style strip (``swatch.materials.load_strip``).
 Pick materials that no evaluation uses (the quality bar's six stay out of design decisions).
 """
 
@@ -24,11 +25,14 @@ def one(job: tuple[str, str, object, list[int], int, dict, int, str | None, str]
 
     from swatch.eval.metrics import all_metrics
     from swatch.eval.protocol import make_case, run_snapshots
-    from swatch.materials import load_material
+    from swatch.materials import load_material, load_strip
 
     torch.set_num_threads(1)
     path, field, value, steps, size, fixed, seed, weights, condition = job
-    case = make_case(path.rstrip("/").split("/")[-1], load_material(path), size, seed=seed)
+    # A .png is a Deschaintre-style strip of renderings and maps (its first material).
+    gt = load_strip(path)[0] if path.endswith(".png") else load_material(path)
+    name = path.rstrip("/").split("/")[-1].removesuffix(".png")
+    case = make_case(name, gt, size, seed=seed)
 
     def on_snapshot(snap) -> None:
         m = all_metrics(snap.pred, case.gt)

@@ -17,6 +17,7 @@ from swatch.train.finetune import (
     FinetuneHistory,
     _DivergenceGuard,
     _guard_gradients,
+    _ReadoutBoost,
     finetune,
     finetune_learning_rate,
 )
@@ -47,6 +48,60 @@ def test_warmup_ramps_linearly_and_does_not_depend_on_the_run_length():
 def test_negative_warmup_is_refused():
     with pytest.raises(SwatchError, match="warmup_steps"):
         FinetuneConfig(warmup_steps=-1).check()
+
+
+def test_boost_falls_linearly_to_the_rate_and_does_not_depend_on_the_run_length():
+    short, long = (
+        FinetuneConfig(iterations=n, lr=1e-3, boost=3.0, boost_steps=11) for n in (20, 500)
+    )
+    rates = [finetune_learning_rate(short, s) for s in range(1, 21)]
+    assert rates[0] == pytest.approx(3e-3) and rates[5] == pytest.approx(2e-3)
+    assert rates[10:] == [1e-3] * 10
+    assert rates == [finetune_learning_rate(long, s) for s in range(1, 21)]
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("boost", 0.0), ("boost", math.nan), ("boost_steps", -1), ("head_lr_scale", 0.0),
+     ("head_lr_scale", math.inf), ("head_boost_steps", -2)],
+)  # fmt: skip
+def test_bad_boost_settings_are_refused(field, value):
+    with pytest.raises(SwatchError, match=field.split("_")[0]):
+        FinetuneConfig(**{field: value}).check()
+
+
+def _one_step(head_lr_scale: float) -> SvbrdfUNet:
+    torch.manual_seed(0)
+    net = SvbrdfUNet(NetConfig(ngf=4))
+    cfg = FinetuneConfig(
+        iterations=1, seed=0, head_lr_scale=head_lr_scale, head_boost_steps=0, collapse_factor=0
+    )
+    finetune(net, [generate(1, 64)], cfg)
+    return net
+
+
+def test_read_out_rate_scales_only_the_non_normal_rows_of_the_last_layers():
+    torch.manual_seed(0)
+    start = SvbrdfUNet(NetConfig(ngf=4)).state_dict()
+    plain, boosted = _one_step(1.0).state_dict(), _one_step(10.0).state_dict()
+    scaled = ("out_up.conv2.weight", "out_inject.weight")
+    for name in scaled:
+        step = plain[name] - start[name]
+        assert step[2:].abs().sum() > 0  # the step moved the read-out at all
+        torch.testing.assert_close(boosted[name][2:] - start[name][2:], 10 * step[2:])
+        torch.testing.assert_close(boosted[name][:2], plain[name][:2], rtol=0, atol=0)
+    for name in plain:  # Adam's first step is the same elsewhere
+        if name not in scaled:
+            torch.testing.assert_close(boosted[name], plain[name], rtol=0, atol=0)
+
+
+def test_read_out_boost_can_fall_to_the_plain_rate():
+    cfg = FinetuneConfig(head_lr_scale=10.0, head_boost_steps=100)
+    boost = _ReadoutBoost(SvbrdfUNet(NetConfig(ngf=4)), cfg)
+    assert boost.scale(1) == 10.0 and boost.scale(51) == pytest.approx(5.5)
+    assert boost.scale(101) == boost.scale(400) == 1.0
+    constant = _ReadoutBoost(SvbrdfUNet(NetConfig(ngf=4)), FinetuneConfig(head_lr_scale=3.0))
+    assert constant.scale(1) == constant.scale(1000) == 3.0
 
 
 @pytest.mark.parametrize("ratio", [0.0, -0.5, 1.5, math.nan])

@@ -51,6 +51,18 @@ class FinetuneConfig:
     # steps are full size whatever its gradients, which can scramble what it already knows;
     # the ramp does not depend on ``iterations``, so step-N snapshots stay exact.
     warmup_steps: int = 0
+    # Rate multiplier that falls linearly from ``boost`` at step 1 to 1 at ``boost_steps``
+    # (1 / 0 = none); like the warm-up it does not depend on ``iterations``.
+    boost: float = 1.0
+    boost_steps: int = 0
+    # Rate multiplier on the read-out of diffuse, roughness and specular (their rows of the last
+    # convolution and of the global injection into it); the normal rows keep ``lr``. With
+    # ``head_boost_steps`` > 0 it falls linearly to 1 over that many steps (not on ``iterations``,
+    # so step-N snapshots stay exact). 10 over 100 steps: the prior's read-out moves fast while
+    # its features, and so its normals, are left alone; better than 1 or a constant 10 on diffuse
+    # and roughness at 100 and 500 steps on materials no evaluation uses (docs/decisions.md).
+    head_lr_scale: float = 10.0
+    head_boost_steps: int = 100
     beta1: float = 0.5
     augment: bool = True
     scale_range: tuple[float, float] = (0.5, 2.0)
@@ -121,6 +133,21 @@ class FinetuneConfig:
                 f"warmup_steps must be ≥ 0, got {self.warmup_steps}",
                 fix="use 0 for no warm-up",
             )
+        if not (math.isfinite(self.boost) and self.boost > 0) or self.boost_steps < 0:
+            raise SwatchError(
+                f"boost must be > 0 and boost_steps ≥ 0, got {self.boost} and {self.boost_steps}",
+                fix="use boost 1 and boost_steps 0 for none",
+            )
+        if not (math.isfinite(self.head_lr_scale) and self.head_lr_scale > 0):
+            raise SwatchError(
+                f"head_lr_scale must be a positive finite number, got {self.head_lr_scale}",
+                fix="use 1 for one rate for the whole net",
+            )
+        if self.head_boost_steps < 0:
+            raise SwatchError(
+                f"head_boost_steps must be ≥ 0, got {self.head_boost_steps}",
+                fix="use 0 for a constant read-out rate",
+            )
         if not (math.isfinite(self.albedo_jitter) and 0 <= self.albedo_jitter <= 1):
             raise SwatchError(
                 f"albedo_jitter must lie in [0, 1], got {self.albedo_jitter}",
@@ -190,8 +217,11 @@ def prepare_exemplars(exemplars: list[Svbrdf], crop_size: int) -> list[Svbrdf]:
 
 def finetune_learning_rate(cfg: FinetuneConfig, step: int) -> float:
     """Learning rate of 1-based ``step``: cosine from ``lr`` to ``lr·lr_final_ratio``, times
-    a linear ramp ``step / warmup_steps`` over the first ``warmup_steps`` steps."""
+    a linear ramp ``step / warmup_steps`` over the first ``warmup_steps`` steps and a boost
+    falling linearly from ``boost`` to 1 over the first ``boost_steps`` steps."""
     ramp = min(1.0, step / cfg.warmup_steps) if cfg.warmup_steps > 0 else 1.0
+    if cfg.boost_steps > 0 and step < cfg.boost_steps:
+        ramp *= cfg.boost + (1.0 - cfg.boost) * (step - 1) / (cfg.boost_steps - 1)
     if cfg.lr_final_ratio == 1.0 or cfg.iterations <= 1:
         return cfg.lr * ramp
     t = (step - 1) / (cfg.iterations - 1)
@@ -257,6 +287,34 @@ def _guard_gradients(opt: torch.optim.Optimizer, max_norm: float, history) -> bo
     return True
 
 
+class _ReadoutBoost:
+    """Per-element learning rate for Adam on the read-out rows: after each step, the update of
+    the diffuse, roughness and specular rows (channels 2–8) of the last convolution and of the
+    global injection into it is scaled by ``scale``. Adam's update is element-wise, so this is
+    exactly a rate ``scale × lr`` on those rows; the normal rows keep ``lr``."""
+
+    def __init__(self, model: torch.nn.Module, cfg: FinetuneConfig):
+        self.weights = []
+        if cfg.head_lr_scale != 1.0 and hasattr(model, "out_up") and hasattr(model, "out_inject"):
+            self.weights = [model.out_up.conv2.weight, model.out_inject.weight]
+        self.cfg = cfg
+        self.before: list[torch.Tensor] = []
+
+    def scale(self, step: int) -> float:
+        """The read-out's rate multiplier at 1-based ``step``."""
+        s, k = self.cfg.head_lr_scale, self.cfg.head_boost_steps
+        return s if k == 0 else 1.0 + (s - 1.0) * max(0.0, 1.0 - (step - 1) / k)
+
+    def remember(self) -> None:
+        self.before = [w.detach()[2:].clone() for w in self.weights]
+
+    def apply(self, step: int) -> None:
+        scale = self.scale(step)
+        with torch.no_grad():
+            for w, old in zip(self.weights, self.before, strict=True):
+                w[2:] = old + scale * (w[2:] - old)
+
+
 def finetune(
     model: SvbrdfUNet,
     exemplars: list[Svbrdf],
@@ -293,6 +351,7 @@ def finetune(
     if cfg.iterations == 0:
         return history
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, 0.999))
+    readout = _ReadoutBoost(model, cfg)
     use_photo = cfg.photo_weight > 0 and photo is not None
     if use_photo:
         if photo.ndim != 4 or photo.shape[:2] != (1, 3):
@@ -363,7 +422,9 @@ def finetune(
             opt.zero_grad(set_to_none=True)
             total.backward()
             if _guard_gradients(opt, cfg.max_grad_norm, history):
+                readout.remember()
                 opt.step()
+                readout.apply(step)
             if averaged is not None:
                 averaged.update_parameters(model)
             value = float(terms.total.detach())
