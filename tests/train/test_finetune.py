@@ -100,7 +100,8 @@ def test_read_out_boost_can_fall_to_the_plain_rate():
     boost = _ReadoutBoost(SvbrdfUNet(NetConfig(ngf=4)), cfg)
     assert boost.scale(1) == 10.0 and boost.scale(51) == pytest.approx(5.5)
     assert boost.scale(101) == boost.scale(400) == 1.0
-    constant = _ReadoutBoost(SvbrdfUNet(NetConfig(ngf=4)), FinetuneConfig(head_lr_scale=3.0))
+    steady = FinetuneConfig(head_lr_scale=3.0, head_boost_steps=0)
+    constant = _ReadoutBoost(SvbrdfUNet(NetConfig(ngf=4)), steady)
     assert constant.scale(1) == constant.scale(1000) == 3.0
 
 
