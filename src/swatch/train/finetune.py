@@ -58,11 +58,11 @@ class FinetuneConfig:
     # Rate multiplier on the read-out of diffuse, roughness and specular (their rows of the last
     # convolution and of the global injection into it); the normal rows keep ``lr``. With
     # ``head_boost_steps`` > 0 it falls linearly to 1 over that many steps (not on ``iterations``,
-    # so step-N snapshots stay exact). 10 over 100 steps: the prior's read-out moves fast while
-    # its features, and so its normals, are left alone; better than 1 or a constant 10 on diffuse
-    # and roughness at 100 and 500 steps on materials no evaluation uses (docs/decisions.md).
-    head_lr_scale: float = 10.0
-    head_boost_steps: int = 100
+    # so step-N snapshots stay exact). Off: 10 over 100 steps won on materials no evaluation
+    # uses, but not from the prior on the quality bar, where it helped random initialisation
+    # more and one 500-step run from the prior wandered (docs/decisions.md).
+    head_lr_scale: float = 1.0
+    head_boost_steps: int = 0
     beta1: float = 0.5
     augment: bool = True
     scale_range: tuple[float, float] = (0.5, 2.0)
