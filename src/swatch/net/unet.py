@@ -159,11 +159,6 @@ class SvbrdfUNet(nn.Module):
         self.out_inject = _injection(g_prev, self.config.out_channels)
         self.dropout = nn.Dropout(self.config.dropout)
         self.n_dropout = 3  # d8, d7, d6
-        # Per-channel pre-tanh offset set by a fine-tune's read-out calibration
-        # (swatch.train.calibration); not saved, zero for every loaded or new net.
-        self.register_buffer(
-            "output_shift", torch.zeros(self.config.out_channels), persistent=False
-        )
 
     @staticmethod
     def _bias(lin: nn.Linear, g: torch.Tensor) -> torch.Tensor:
@@ -202,7 +197,7 @@ class SvbrdfUNet(nn.Module):
             g = self.dec_global[i](torch.cat([g, mu], 1))
             d = torch.cat([h, feats[-2 - i]], 1)
         out = self.out_up(F.leaky_relu(d, 0.2)) + self._bias(self.out_inject, g)
-        return torch.tanh(out + self.output_shift[None, :, None, None])
+        return torch.tanh(out)
 
     def predict(self, encoded: torch.Tensor) -> Svbrdf:
         """Forward and decode to an :class:`Svbrdf`."""

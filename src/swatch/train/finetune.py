@@ -33,10 +33,7 @@ from swatch.render.scenes import (
     render_input,
     sample_loss_views,
 )
-from swatch.train.calibration import calibrate_readout_
 from swatch.train.losses import RENDER_EPS, make_loss
-
-CALIBRATION_SEED_OFFSET = 104_729  # the calibration's generator: seed + this
 
 
 @dataclass
@@ -67,11 +64,6 @@ class FinetuneConfig:
     head_lr_scale: float = 1.0
     head_boost_steps: int = 0
     beta1: float = 0.5
-    # Before the first step, shift the net's diffuse, roughness and specular pre-tanh outputs so
-    # that their mean over ``calibration_renders`` exemplar crops matches the exemplars'
-    # (swatch.train.calibration); draws from its own generator, so the run's draws are unchanged.
-    calibrate_readout: bool = False
-    calibration_renders: int = 4
     augment: bool = True
     scale_range: tuple[float, float] = (0.5, 2.0)
     exemplar_scale: float = 1.0  # known photo/exemplar pixel-scale ratio; centres scale_range
@@ -358,11 +350,6 @@ def finetune(
     )
     if cfg.iterations == 0:
         return history
-    if cfg.calibrate_readout and hasattr(model, "output_shift"):
-        calib_g = torch.Generator().manual_seed(cfg.seed + CALIBRATION_SEED_OFFSET)
-        calibrate_readout_(
-            model, exemplars, cfg.crop_size, calib_g, cfg.calibration_renders, scale_range
-        )
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, 0.999))
     readout = _ReadoutBoost(model, cfg)
     use_photo = cfg.photo_weight > 0 and photo is not None
