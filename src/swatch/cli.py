@@ -6,6 +6,7 @@ Every command keeps its body small and calls into the library. ``main`` turns an
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -99,6 +100,10 @@ def pretrain(
         int | None,
         typer.Option(help="Stop (with a checkpoint) after this many steps in this call."),
     ] = None,
+    max_minutes: Annotated[
+        float | None,
+        typer.Option(help="Stop (with a checkpoint) after this many minutes of training."),
+    ] = None,
     no_progress: Annotated[
         bool, typer.Option("--no-progress", help="Log lines instead of a progress bar.")
     ] = False,
@@ -108,7 +113,18 @@ def pretrain(
     from swatch.train.pretrain import pretrain as run_pretrain
 
     cfg = PretrainConfig.from_yaml(config)
-    result = run_pretrain(cfg, resume=resume, progress=not no_progress, max_steps=max_steps)
+    if max_minutes is not None and not (math.isfinite(max_minutes) and max_minutes > 0):
+        raise SwatchError(
+            f"--max-minutes must be a positive number, got {max_minutes}",
+            fix="leave it out to train to the config's step count",
+        )
+    result = run_pretrain(
+        cfg,
+        resume=resume,
+        progress=not no_progress,
+        max_steps=max_steps,
+        max_seconds=None if max_minutes is None else 60 * max_minutes,
+    )
     typer.echo(f"run folder: {result.run} (step {result.step})")
 
 

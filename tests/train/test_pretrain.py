@@ -193,3 +193,50 @@ def test_squared_normal_term_pulls_an_ambiguous_relief_to_its_mean():
 
     assert expected(0.4, 0.0) < expected(0.2, 0.0) < expected(0.0, 0.0)
     assert expected(0.0, 10.0) < expected(0.2, 10.0) < expected(0.4, 10.0)
+
+
+def test_data_workers_give_the_same_run_as_the_loop(tmp_path):
+    # Each batch depends only on (seed, step, rank) and the thread count, so building it in
+    # workers ahead of the loop changes nothing; a sharing or ordering bug would change weights.
+    threads = torch.get_num_threads()
+    kw = dict(steps=3, val_count=0, checkpoint_every=3, mix_probability=1.0, threads=1)
+    try:
+        loop = pretrain(_config(tmp_path, "loop", **kw), progress=False).model.state_dict()
+        pool = pretrain(_config(tmp_path, "pool", data_workers=2, **kw), progress=False)
+    finally:
+        torch.set_num_threads(threads)  # the config's threads=1 is process-wide
+    for k, v in loop.items():
+        assert torch.equal(v, pool.model.state_dict()[k]), k
+
+
+def test_time_limit_stops_with_a_checkpoint_and_resumes(tmp_path):
+    cfg = _config(tmp_path, "t", steps=50, val_count=0, checkpoint_every=25)
+    first = pretrain(cfg, progress=False, max_seconds=0.0)  # past the limit after step 1
+    assert first.step == 1
+    info = yaml.safe_load((Path(cfg.output_dir) / "checkpoint.json").read_text())
+    assert info["step"] == 1
+    again = pretrain(cfg, resume=True, progress=False, max_steps=2)
+    assert again.step == 3
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [("device", "tpu", "device must be cpu, cuda or auto"), ("data_workers", -1, "data_workers")],
+)
+def test_bad_device_settings_are_refused(field, value, message):
+    with pytest.raises(SwatchError, match=message):
+        PretrainConfig(**{field: value}).check()
+
+
+@pytest.mark.skipif(
+    torch.cuda.is_available(), reason="checks the message on a machine without CUDA"
+)
+def test_asking_for_cuda_without_a_gpu_is_one_clear_error(tmp_path):
+    with pytest.raises(SwatchError, match="no CUDA GPU"):
+        pretrain(_config(tmp_path, "c", device="cuda"), progress=False)
+
+
+def test_auto_device_trains_on_the_cpu_here(tmp_path):
+    result = pretrain(_config(tmp_path, "auto", device="auto", steps=1), progress=False)
+    want = "cuda" if torch.cuda.is_available() else "cpu"
+    assert next(result.model.parameters()).device.type == want

@@ -113,7 +113,7 @@ def svbrdf_loss(
         flat_t = st.reshape(b * k, 3, pred.height, pred.width)
         ssim = 1 - ms_ssim(flat_p, flat_t, data_range=1.0)
     else:
-        ssim = torch.zeros((), dtype=lp.dtype)
+        ssim = torch.zeros((), dtype=lp.dtype, device=lp.device)
     maps = map_loss(pred, target, normal_weight, normal_l2_weight)
     return LossTerms(render + ssim + map_weight * maps, render, ssim, maps)
 
