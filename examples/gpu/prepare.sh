@@ -33,6 +33,7 @@ if [[ "${1:-}" == "--slim" ]]; then
     mkdir -p "$ASIDE/$(dirname "$p")" && mv "$p" "$ASIDE/$p"
   done
 fi
-tracked=$(git ls-files -z | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1)
+# du fails on the files moved aside; count the ones present.
+tracked=$({ git ls-files -z | xargs -0 du -cb 2>/dev/null || true; } | tail -1 | cut -f1)
 carried=$(du -sb .gpu | cut -f1)
 echo "tracked files present: $((tracked / 1048576)) MiB, .gpu: $((carried / 1048576)) MiB (limit 64 MiB together)"
