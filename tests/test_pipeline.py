@@ -133,3 +133,33 @@ def test_cli_transfer_writes_complete_folder(scene, tiny_weights, tmp_path, sing
         "128",
     ]
     assert main(args2) == 0
+
+
+@pytest.mark.parametrize("init", ["prior", "random"])
+def test_only_a_prior_is_shrunk_and_perturbed_before_fine_tuning(
+    scene, tiny_weights, single_thread, monkeypatch, init
+):
+    import swatch.pipeline as pipeline
+    from swatch.net.unet import SvbrdfUNet
+    from swatch.net.weights import load_weights
+    from swatch.train.finetune import FinetuneHistory
+
+    seen = {}
+
+    def capture(model, exemplars, cfg, **kw):
+        seen["w"] = model.down[0].conv.weight.detach().clone()
+        return FinetuneHistory(losses=[0.5])
+
+    monkeypatch.setattr(pipeline, "finetune", capture)
+    gt, photo, ex = scene
+    cfg = FinetuneConfig(iterations=1, prior_shrink=0.5, prior_perturb=0.3, seed=4)
+    r = run_transfer(
+        photo, ex, finetune_config=cfg, weights=tiny_weights(), init=init, tile=256, overlap=128
+    )
+    prior, _ = load_weights(tiny_weights())
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(4)
+        fresh = SvbrdfUNet(prior.config).down[0].conv.weight.detach()
+    want = 0.5 * prior.down[0].conv.weight.detach() + 0.3 * fresh if init == "prior" else fresh
+    torch.testing.assert_close(seen["w"], want)
+    assert r.info["finetune"]["prior_shrink"] == 0.5

@@ -28,7 +28,7 @@ from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights
 from swatch.render.scenes import render_input
 from swatch.tiling import predict_tiled
-from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
+from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune, shrink_perturb
 from swatch.tta import dihedral_predict, dihedral_transforms
 
 # A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
@@ -253,6 +253,8 @@ def run_transfer(
     history = None
     if do_finetune and cfg.iterations > 0:
         t = time.perf_counter()
+        if init == "prior":
+            shrink_perturb(model, cfg.prior_shrink, cfg.prior_perturb, cfg.seed)
         history = finetune(
             model,
             [e.to(device) for e in ex],

@@ -20,6 +20,7 @@ from swatch.train.finetune import (
     _ReadoutBoost,
     finetune,
     finetune_learning_rate,
+    shrink_perturb,
 )
 
 
@@ -103,6 +104,50 @@ def test_read_out_boost_can_fall_to_the_plain_rate():
     steady = FinetuneConfig(head_lr_scale=3.0, head_boost_steps=0)
     constant = _ReadoutBoost(SvbrdfUNet(NetConfig(ngf=4)), steady)
     assert constant.scale(1) == constant.scale(1000) == 3.0
+
+
+def test_shrink_perturb_mixes_only_conv_and_linear_weights_with_a_seeded_fresh_net():
+    torch.manual_seed(3)
+    prior = SvbrdfUNet(NetConfig(ngf=4))
+    before = {n: p.detach().clone() for n, p in prior.named_parameters()}
+    torch.manual_seed(11)
+    fresh = dict(SvbrdfUNet(NetConfig(ngf=4)).named_parameters())
+    state = torch.random.get_rng_state()
+    shrink_perturb(prior, 0.5, 0.3, seed=11)
+    assert torch.equal(torch.random.get_rng_state(), state)  # the global RNG is left alone
+    changed = 0
+    for name, p in prior.named_parameters():
+        if p.ndim >= 2:
+            torch.testing.assert_close(p, 0.5 * before[name] + 0.3 * fresh[name])
+            changed += 1
+        else:  # norm gains/offsets and biases keep the prior's values
+            assert torch.equal(p, before[name]), name
+    assert changed > 10
+
+
+def test_shrink_perturb_is_a_no_op_at_one_and_zero_and_refuses_bad_factors():
+    net = SvbrdfUNet(NetConfig(ngf=4))
+    before = [p.detach().clone() for p in net.parameters()]
+    shrink_perturb(net, 1.0, 0.0, seed=0)
+    assert all(torch.equal(a, b) for a, b in zip(before, net.parameters(), strict=True))
+    with pytest.raises(ValueError, match="shrink"):
+        shrink_perturb(net, 0.0, 0.1, seed=0)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("prior_shrink", 0.0),
+        ("prior_shrink", 1.5),
+        ("prior_shrink", math.nan),
+        ("prior_perturb", -0.1),
+        ("prior_perturb", 2.0),
+        ("prior_perturb", math.inf),
+    ],
+)
+def test_bad_shrink_perturb_settings_are_refused(field, value):
+    with pytest.raises(SwatchError, match=field):
+        FinetuneConfig(**{field: value}).check()
 
 
 @pytest.mark.parametrize("ratio", [0.0, -0.5, 1.5, math.nan])

@@ -180,7 +180,7 @@ def run_snapshots(
     from swatch.images import log_encode
     from swatch.pipeline import load_network
     from swatch.tiling import check_tiling, predict_tiled
-    from swatch.train.finetune import FinetuneConfig, finetune
+    from swatch.train.finetune import FinetuneConfig, finetune, shrink_perturb
     from swatch.tta import dihedral_predict
 
     steps = sorted({int(s) for s in steps})
@@ -212,6 +212,8 @@ def run_snapshots(
     if steps[0] == 0:
         snapshot(0, model.eval())
     if steps[-1] > 0:
+        if init == "prior":  # as run_transfer: the step-0 snapshot is the prior unchanged
+            shrink_perturb(model, cfg.prior_shrink, cfg.prior_perturb, cfg.seed)
         finetune(
             model,
             exemplars,

@@ -63,6 +63,16 @@ class FinetuneConfig:
     # more and one 500-step run from the prior wandered (docs/decisions.md).
     head_lr_scale: float = 1.0
     head_boost_steps: int = 0
+    # Shrink and perturb the prior before its first step (Ash & Adams 2020, "On warm-starting
+    # neural network training"): every convolution and linear weight W becomes
+    # ``prior_shrink``·W + ``prior_perturb``·W_fresh, W_fresh a fresh net's (seeded by ``seed``).
+    # The convolutions feeding instance norms are scale-free, so shrinking them raises their
+    # effective Adam rate; the read-out and global track are pulled towards zero. Applied only
+    # when fine-tuning starts from a prior (``init="prior"``); a random init is fresh already.
+    # Off (1 / 0): 0.5 / 0.3 closed most of the prior's 100-step diffuse and roughness gap to
+    # random init on the quality bar but not all of it, and cost normals (docs/decisions.md).
+    prior_shrink: float = 1.0
+    prior_perturb: float = 0.0
     beta1: float = 0.5
     augment: bool = True
     scale_range: tuple[float, float] = (0.5, 2.0)
@@ -143,6 +153,16 @@ class FinetuneConfig:
                 f"head_lr_scale must be a positive finite number, got {self.head_lr_scale}",
                 fix="use 1 for one rate for the whole net",
             )
+        if not (math.isfinite(self.prior_shrink) and 0 < self.prior_shrink <= 1):
+            raise SwatchError(
+                f"prior_shrink must lie in (0, 1], got {self.prior_shrink}",
+                fix="use 1 to start from the prior's weights unchanged",
+            )
+        if not (math.isfinite(self.prior_perturb) and 0 <= self.prior_perturb <= 1):
+            raise SwatchError(
+                f"prior_perturb must lie in [0, 1], got {self.prior_perturb}",
+                fix="use 0 to add no fresh weights to the prior",
+            )
         if self.head_boost_steps < 0:
             raise SwatchError(
                 f"head_boost_steps must be ≥ 0, got {self.head_boost_steps}",
@@ -213,6 +233,35 @@ def prepare_exemplars(exemplars: list[Svbrdf], crop_size: int) -> list[Svbrdf]:
             e = e.resize(max(crop_size, round(e.height * f)), max(crop_size, round(e.width * f)))
         out.append(e.index(0) if e.batch > 1 else e)
     return out
+
+
+def shrink_perturb(model: SvbrdfUNet, shrink: float, perturb: float, seed: int) -> SvbrdfUNet:
+    """Shrink-and-perturb ``model`` in place: W ← shrink·W + perturb·W_fresh.
+
+    Only weights with two or more dimensions (convolutions, linear layers) change; instance-norm
+    gains and offsets and biases keep the prior's values. ``W_fresh`` comes from a fresh
+    :class:`SvbrdfUNet` of the same config built under ``torch.manual_seed(seed)`` (the global
+    RNG is restored afterwards), so a seed gives the same weights.
+
+    Args:
+        shrink: factor on the prior's weights, in (0, 1]; 1 with ``perturb`` 0 is a no-op.
+        perturb: factor on the fresh weights, in [0, 1].
+
+    Returns:
+        ``model``.
+    """
+    if not (0 < shrink <= 1 and 0 <= perturb <= 1):
+        raise ValueError(f"shrink must be in (0, 1] and perturb in [0, 1], got {shrink}, {perturb}")
+    if shrink == 1 and perturb == 0:
+        return model
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        fresh = dict(SvbrdfUNet(model.config).named_parameters())
+    with torch.no_grad():
+        for name, w in model.named_parameters():
+            if w.ndim >= 2:
+                w.mul_(shrink).add_(fresh[name].to(w.device, w.dtype), alpha=perturb)
+    return model
 
 
 def finetune_learning_rate(cfg: FinetuneConfig, step: int) -> float:
