@@ -415,11 +415,13 @@ def test_missing_or_broken_exemplar_is_refused(capsys, assets, tmp_material, tmp
 
 
 # ---------------------------------------------------------------------- outputs
-def test_missing_output_parent_is_refused(capsys, assets, tmp_path):
-    out = tmp_path / "no_such_folder" / "out"
+def test_output_below_a_file_is_refused(capsys, assets, tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    out = blocker / "sub" / "out"
     rc, _, err = _transfer(capsys, assets, out=out)
-    _refused(rc, err, name=out, says="does not exist — create it first")
-    assert not out.parent.exists()
+    _refused(rc, err, name=out, says="is not a folder — choose an output inside a folder")
+    assert blocker.is_file()
 
 
 @pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes anywhere")

@@ -404,9 +404,12 @@ def test_save_image_refuses_overwrite_unless_forced(tmp_path):
 
 
 def test_save_image_errors(tmp_path):
-    with pytest.raises(SwatchError, match="does not exist") as e:
-        save_image(torch.zeros(3, 4, 4), tmp_path / "missing" / "x.png")
-    _one_line_naming(e, tmp_path / "missing" / "x.png")
+    # Missing parents are created (mkdir -p); a file in the way is refused in one line.
+    assert save_image(torch.zeros(3, 4, 4), tmp_path / "missing" / "deep" / "x.png").is_file()
+    (tmp_path / "blocker").write_text("")
+    with pytest.raises(SwatchError, match="is not a folder") as e:
+        save_image(torch.zeros(3, 4, 4), tmp_path / "blocker" / "x.png")
+    _one_line_naming(e, tmp_path / "blocker" / "x.png")
     with pytest.raises(SwatchError, match="16-bit JPEG"):
         save_image(torch.zeros(3, 4, 4), tmp_path / "x.jpg", bits=16)
     with pytest.raises(SwatchError, match="cannot write"):

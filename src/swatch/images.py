@@ -749,8 +749,21 @@ def encode_image(image: torch.Tensor | np.ndarray, fh: BinaryIO, fmt: str, bits:
 def check_output_path(path: Path, force: bool, what: str = "file") -> None:
     """Raise :class:`SwatchError` unless ``path`` can be created (or replaced, with ``force``)."""
     parent = path.parent
+    # Missing parent folders are created, as `mkdir -p` does: a fresh checkout has no `out/`.
+    existing = next((p for p in (parent, *parent.parents) if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise SwatchError(
+            f"{existing} is not a folder", path=path, fix="choose an output inside a folder"
+        )
     if not parent.exists():
-        raise SwatchError(f"folder {parent} does not exist", path=path, fix="create it first")
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise SwatchError(
+                f"cannot create folder {parent} ({e.strerror or e})",
+                path=path,
+                fix="choose a writable location or fix its permissions",
+            ) from None
     if not parent.is_dir():
         raise SwatchError(
             f"{parent} is not a folder", path=path, fix="choose an output inside a folder"
