@@ -1,4 +1,6 @@
-# The shipped transfer prior: compact preset, ambient input scene, procedural SVBRDFs.
+# Stage 1 of the shipped ambient (transfer) prior, from random initialisation: compact preset,
+# ambient input scene, procedural SVBRDFs. The shipped chain ran 8,000 of its 12,000 steps:
+#   swatch pretrain configs/pretrain_ambient.yaml --max-steps 8000
 output_dir: runs/pretrain_ambient
 scene: ambient
 preset: compact

@@ -1,7 +1,7 @@
-# Stage 2 of the shipped ambient prior: continues from stage 1's weights (configs/pretrain_ambient.yaml)
-# with a 10x stronger direct map term, because stage 1's normals were no better than flat ones.
+# Stage 2 of the shipped ambient prior: continues from stage 1's output with a 10x stronger
+# direct map term, because stage 1's normals were no better than flat ones.
 output_dir: runs/pretrain_ambient_stage2
-init_weights: weights/ambient.safetensors
+init_weights: runs/pretrain_ambient/weights.safetensors
 scene: ambient
 preset: compact
 steps: 4000

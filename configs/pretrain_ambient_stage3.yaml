@@ -1,9 +1,11 @@
-# Stage 3 of the shipped ambient prior: continues from stage 2's weights with a 3x heavier normal
-# term and 30 % crops of seven real CC0 materials from ../shared/data. Only materials that no
-# evaluation uses are listed: the six of the transfer quality bar (Bricks102, Ground054, bark,
-# facade, metal_plate_02, rusty_metal_05) stay held out (weights/MODEL_CARD.md).
+# Stage 3 of the shipped ambient prior: continues from stage 2's output with a 3x heavier normal
+# term and 30 % crops of seven real CC0 materials (ambientCG, Poly Haven; listed below, read
+# from the sample-data folder beside the repository). Only materials that no evaluation uses
+# are listed.
+# The quality bar's six materials (Bricks102, Ground054, bark, facade, metal_plate_02,
+# rusty_metal_05) stay held out (weights/MODEL_CARD.md).
 output_dir: runs/pretrain_ambient_stage3
-init_weights: weights/ambient.safetensors
+init_weights: runs/pretrain_ambient_stage2/weights.safetensors
 scene: ambient
 preset: compact
 steps: 6000

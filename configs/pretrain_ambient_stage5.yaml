@@ -1,11 +1,12 @@
-# Stage 5 of the ambient prior: continues from stage 3 (the shipped weights) on the same data as
-# stage 3, with the procedural rust relief now following the rust colour (issue 3 §5: the net had
-# learned to invent relief from rust colour contrast, which alone cost more than its whole gap to
-# flat normals). Lower learning rate than stage 3, since this stage only corrects a data flaw.
+# Stage 5 of the shipped ambient prior (the chain has no stage 4: one with a squared normal term
+# was measured and not kept, docs/decisions.md): continues from stage 3's output on
+# stage 3's data, with the procedural rust relief following the rust colour (the net had
+# learned to invent relief from rust colour contrast). Lower learning rate than stage 3, since
+# this stage only corrects a data flaw.
 # The quality bar's six materials (Bricks102, Ground054, bark, facade, metal_plate_02,
 # rusty_metal_05) stay held out (weights/MODEL_CARD.md).
 output_dir: runs/pretrain_ambient_stage5
-init_weights: weights/ambient.safetensors
+init_weights: runs/pretrain_ambient_stage3/weights.safetensors
 scene: ambient
 preset: compact
 steps: 4000

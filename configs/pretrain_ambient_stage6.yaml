@@ -1,12 +1,10 @@
-# Stage 6 of the ambient prior: continues from stage 5 (not shipped; copy
-# weights/candidates/ambient_stage5.* from branch candidates-s8 to weights/ambient.* first) on
-# the same data and schedule, with the procedural rust on bare steel now lying in pits below the
-# metal, as it lies in the chips below the paint of painted metal (issue 3 §5: both priors read
-# the old raised rust patches inside out; docs/decisions.md, session 9).
+# Final stage of the shipped ambient prior (weights/ambient.safetensors): continues from stage
+# 5's output on the same data and schedule, with the procedural rust on bare steel lying in
+# pits below the metal, as it lies in the chips below the paint of painted metal.
 # The quality bar's six materials (Bricks102, Ground054, bark, facade, metal_plate_02,
 # rusty_metal_05) stay held out (weights/MODEL_CARD.md).
 output_dir: runs/pretrain_ambient_stage6
-init_weights: weights/ambient.safetensors
+init_weights: runs/pretrain_ambient_stage5/weights.safetensors
 scene: ambient
 preset: compact
 steps: 4000

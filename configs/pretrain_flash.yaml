@@ -1,4 +1,6 @@
-# The shipped capture prior: compact preset, flash input scene, procedural SVBRDFs.
+# Stage 1 of the shipped flash (capture) prior, from random initialisation: compact preset, flash
+# input scene, procedural SVBRDFs. The shipped chain ran 4,500 of its 8,000 steps:
+#   swatch pretrain configs/pretrain_flash.yaml --max-steps 4500
 output_dir: runs/pretrain_flash
 scene: flash
 preset: compact

@@ -1,7 +1,7 @@
-# Stage 2 of the shipped flash prior: continues from stage 1's weights (configs/pretrain_flash.yaml)
-# with a 10x stronger direct map term, because stage 1's normals were no better than flat ones.
+# Stage 2 of the shipped flash prior: continues from stage 1's output with a 10x stronger direct
+# map term, because stage 1's normals were no better than flat ones.
 output_dir: runs/pretrain_flash_stage2
-init_weights: weights/flash.safetensors
+init_weights: runs/pretrain_flash/weights.safetensors
 scene: flash
 preset: compact
 steps: 3000

@@ -1,9 +1,8 @@
-# Stage 4 of the flash prior: continues from stage 2 (the shipped weights) with stage 2's loss and
-# data, the procedural rust relief now following the rust colour (issue 3 §5; see
-# configs/pretrain_ambient_stage5.yaml). Stage 3's heavier normal term and real crops are not
-# reused: that stage lost diffuse and re-rendering and was not shipped.
+# Stage 4 of the shipped flash prior (the chain has no stage 3: one with a heavier normal term and
+# real crops lost diffuse and re-rendering, docs/decisions.md): continues from stage 2's
+# output with stage 2's loss and data, the procedural rust relief following the rust colour.
 output_dir: runs/pretrain_flash_stage4
-init_weights: weights/flash.safetensors
+init_weights: runs/pretrain_flash_stage2/weights.safetensors
 scene: flash
 preset: compact
 steps: 4000

@@ -1,9 +1,9 @@
-# Stage 5 of the flash prior (shipped in session 9): continues from stage 4 (copy
-# weights/candidates/flash_stage4.* from branch candidates-s8 to weights/flash.* first) with
-# stage 2's loss and data, the procedural rust on bare steel now lying in pits (issue 3 §5; see
-# configs/pretrain_ambient_stage6.yaml).
+# Final stage of the shipped flash prior: continues from stage 4's output with stage 2's loss and
+# data, the procedural rust on bare steel lying in pits. The written weights have their relief
+# damped to 0.4x (output_relief_gain; gain chosen on the training stream, weights/MODEL_CARD.md).
 output_dir: runs/pretrain_flash_stage5
-init_weights: weights/flash.safetensors
+init_weights: runs/pretrain_flash_stage4/weights.safetensors
+output_relief_gain: 0.4
 scene: flash
 preset: compact
 steps: 4000

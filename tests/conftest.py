@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,9 +11,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from hypothesis import settings
 from PIL import Image
 
-SHARED_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+# The sample materials live beside the repository (they are not redistributed with it), or
+# wherever SWATCH_TEST_DATA points; a test that needs one skips and says so.
+SHARED_DATA = Path(
+    os.environ.get("SWATCH_TEST_DATA")
+    or Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+)
+
+# Property tests run derandomized by default, so the suite gives the same verdict on every run;
+# `HYPOTHESIS_PROFILE=explore python -m pytest tests/test_properties.py` searches afresh.
+settings.register_profile("default", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False, max_examples=500)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 
 @pytest.fixture
@@ -32,7 +45,9 @@ def single_thread():
 def shared_data() -> Path:
     """``../shared/data`` next to the repository, or skip the test when it is absent."""
     if not SHARED_DATA.is_dir():
-        pytest.skip(f"shared test data not found at {SHARED_DATA}")
+        pytest.skip(
+            f"shared test data not found at {SHARED_DATA} — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     return SHARED_DATA.resolve()
 
 
@@ -149,7 +164,9 @@ def crane_strip(shared_data: Path) -> Path:
     """The Deschaintre 2020 exemplar strip ``crane1_example.png`` (2 rows of 4 tiles), or skip."""
     path = shared_data / STRIP
     if not path.is_file():
-        pytest.skip(f"{STRIP} not in the shared data")
+        pytest.skip(
+            f"{STRIP} not in the shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     return path
 
 

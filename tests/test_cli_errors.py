@@ -424,7 +424,10 @@ def test_output_below_a_file_is_refused(capsys, assets, tmp_path):
     assert blocker.is_file()
 
 
-@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes anywhere")
+@pytest.mark.skipif(
+    hasattr(os, "geteuid") and os.geteuid() == 0,
+    reason="root writes anywhere: run the tests as a non-root user",
+)
 def test_read_only_output_parent_is_refused(capsys, assets, tmp_path):
     parent = tmp_path / "ro"
     parent.mkdir()

@@ -54,7 +54,9 @@ def test_info_names_the_right_file_for_every_map(
 ):
     path = shared_data / expected_folder
     if not path.is_dir():
-        pytest.skip(f"{expected_folder} not in shared data")
+        pytest.skip(
+            f"{expected_folder} not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     rc, out, err = _run(capsys, "info", path, "--size", "64")
     assert rc == 0, err
     rows = _table(out)
@@ -72,7 +74,9 @@ def test_info_names_the_right_file_for_every_map(
 def test_info_bricks_details(capsys, shared_data):
     path = shared_data / "ambientcg_via_renderer_rs/Bricks102_1K-JPG"
     if not path.is_dir():
-        pytest.skip("Bricks102 not in shared data")
+        pytest.skip(
+            "Bricks102 not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     rc, out, _ = _run(capsys, "info", path)
     assert rc == 0
     rows = _table(out)
@@ -86,7 +90,9 @@ def test_info_bricks_details(capsys, shared_data):
 def test_info_rosewood_16bit_and_green_roughness(capsys, shared_data):
     path = shared_data / "polyhaven_via_robotlocomotion_models/rosewood_veneer1"
     if not path.is_dir():
-        pytest.skip("rosewood not in shared data")
+        pytest.skip(
+            "rosewood not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     rc, out, _ = _run(capsys, "info", path, "--size", "64")
     assert rc == 0
     rows = _table(out)

@@ -7,6 +7,7 @@ dielectric F0 other than 0.04, a missing y flip, or a ×3 normal scale that is n
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,10 @@ from swatch.maps import (
     normal_gl_to_dx,
 )
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+DATA = Path(
+    os.environ.get("SWATCH_TEST_DATA")
+    or Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+)
 
 
 def random_normals(b: int, h: int, w: int, gen: torch.Generator, max_slope: float = 2.0):
@@ -170,7 +174,9 @@ def test_gl_dx_on_real_ambientcg_pair():
     """ambientCG ships the same normals as NormalGL and NormalDX: our flip must map one to the other."""
     folder = DATA / "ambientcg_via_renderer_rs" / "Bricks102_1K-JPG"
     if not folder.is_dir():
-        pytest.skip("shared data not available")
+        pytest.skip(
+            "shared data not available — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     gl = decode_normal(_load_rgb(folder / "Bricks102_1K-JPG_NormalGL.jpg"))
     dx = decode_normal(_load_rgb(folder / "Bricks102_1K-JPG_NormalDX.jpg"))
     after = float((normal_gl_to_dx(gl) - dx).abs().mean())
@@ -254,7 +260,9 @@ def test_metal_rough_ambiguous_region_keeps_appearance():
 def test_metal_rough_round_trip_on_real_material():
     folder = DATA / "ambientcg_via_renderer_rs" / "Metal049A_1K-JPG"
     if not folder.is_dir():
-        pytest.skip("shared data not available")
+        pytest.skip(
+            "shared data not available — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     base = srgb_to_linear(_load_rgb(folder / "Metal049A_1K-JPG_Color.jpg")).double()
     metal = _load_rgb(folder / "Metal049A_1K-JPG_Metalness.jpg")[:, :1].double()
     d, s = metal_rough_to_diffuse_specular(base, metal)

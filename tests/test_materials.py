@@ -119,7 +119,9 @@ def test_shared_material_loads_with_the_right_files(shared_data, expected_folder
     folder = expected_folder
     path = shared_data / folder
     if not path.is_dir():
-        pytest.skip(f"{folder} not in shared data")
+        pytest.skip(
+            f"{folder} not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     m, report = load_material_with_report(path, size=256)
     _check_material(m)
     assert max(m.height, m.width) == 256
@@ -138,7 +140,9 @@ def test_shared_material_loads_with_the_right_files(shared_data, expected_folder
 def test_bricks102_prefers_gl_and_ignores_preview(shared_data):
     path = shared_data / "ambientcg_via_renderer_rs/Bricks102_1K-JPG"
     if not path.is_dir():
-        pytest.skip("Bricks102 not in shared data")
+        pytest.skip(
+            "Bricks102 not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     m, report = load_material_with_report(path, size=128)
     assert (m.width, m.height) == (128, 64)  # the 2:1 aspect is kept
     ignored = dict(report.ignored)
@@ -150,7 +154,9 @@ def test_bricks102_prefers_gl_and_ignores_preview(shared_data):
 def test_rosewood_quirks(shared_data):
     folder = shared_data / "polyhaven_via_robotlocomotion_models/rosewood_veneer1"
     if not folder.is_dir():
-        pytest.skip("rosewood not in shared data")
+        pytest.skip(
+            "rosewood not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     m, report = load_material_with_report(folder)  # full size: check exact values
     rough_file = folder / "rosewood_veneer1_rough_1k.png"
     expected = _u8(rough_file)[:, 1:2]  # the G channel
@@ -171,7 +177,9 @@ def test_rosewood_quirks(shared_data):
 def test_shared_diffuse_is_srgb_decoded(shared_data):
     folder = shared_data / "ambientcg_via_simonwadsack/bark"
     if not folder.is_dir():
-        pytest.skip("bark not in shared data")
+        pytest.skip(
+            "bark not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     m = load_material(folder)
     expected = srgb_to_linear(_u8(folder / "albedo.jpg"))  # no metal map: diffuse = base
     torch.testing.assert_close(m.diffuse, expected, rtol=0, atol=1e-6)
@@ -201,7 +209,9 @@ def test_crane_strip(crane_strip):
 def test_deschaintre2019_layout(shared_data):
     files = sorted((shared_data / "deschaintre2019_multi_image").glob("*/*.png"))
     if not files:
-        pytest.skip("no Deschaintre 2019 files in shared data")
+        pytest.skip(
+            "no Deschaintre 2019 files in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     (m,) = load_strip(files[0])
     _check_material(m)
     raw = _u8(files[0])
@@ -211,7 +221,9 @@ def test_deschaintre2019_layout(shared_data):
 def test_load_exemplars_folder(shared_data):
     folder = shared_data / "ambientcg_via_simonwadsack/onyx"
     if not folder.is_dir():
-        pytest.skip("onyx not in shared data")
+        pytest.skip(
+            "onyx not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     (m,) = load_exemplars(folder, size=64)
     _check_material(m)
 
@@ -527,7 +539,9 @@ def test_save_load_round_trip_16bit_exact(tmp_path):
 def test_metal_rough_round_trip_on_shared_materials(shared_data, tmp_path, folder):
     src = shared_data / folder
     if not src.is_dir():
-        pytest.skip(f"{folder} not in shared data")
+        pytest.skip(
+            f"{folder} not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     m = load_material(src, size=128)
     out = save_material(m, tmp_path / "saved")
     # A metal-rough-only copy: base colour + metalness + normal + roughness, no diffuse/specular.

@@ -56,6 +56,20 @@ TILE = 256
 QUICK = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow], print_blob=True)
 
 
+def floats32(lo: float, hi: float) -> st.SearchStrategy[float]:
+    """Finite floats in [lo, hi] that float32 holds exactly, without subnormals.
+
+    Arrays are float32 (or float64 built from float32 maps): a float64 draw would be rounded on
+    the way in, which hypothesis refuses on some draws and not others.
+    """
+    lo32, hi32 = np.float32(lo), np.float32(hi)
+    if lo32 < lo:  # round the bounds inwards so both are exactly representable
+        lo32 = np.nextafter(lo32, np.float32(np.inf))
+    if hi32 > hi:
+        hi32 = np.nextafter(hi32, np.float32(-np.inf))
+    return st.floats(float(lo32), float(hi32), width=32, allow_subnormal=False)
+
+
 @pytest.fixture(scope="module", autouse=True)
 def one_thread():
     before = torch.get_num_threads()
@@ -80,7 +94,7 @@ def _channels(s: Svbrdf) -> torch.Tensor:
 @given(
     h=st.integers(1, 520),
     w=st.integers(1, 520),
-    value=st.floats(-1, 1),
+    value=floats32(-1, 1),
     batch=st.integers(1, 5),
 )
 def test_tiling_reproduces_a_constant_image(h, w, value, batch):
@@ -140,15 +154,15 @@ def test_any_size_round_trips_in_shape_and_tile_batch_does_not_matter(h, w, over
 
 
 # ---------------------------------------------------------------------- normal conventions
-_unit_floats = st.floats(0, 1, allow_nan=False)
+_unit_floats = floats32(0, 1)
 
 
 @st.composite
 def normal_maps(draw, max_side: int = 6) -> torch.Tensor:
     """Unit normals in the upper hemisphere, grazing ones (n_z = 0) included."""
     h, w = draw(st.integers(1, max_side)), draw(st.integers(1, max_side))
-    theta = draw(hnp.arrays(np.float64, (h, w), elements=st.floats(0, math.pi / 2)))
-    phi = draw(hnp.arrays(np.float64, (h, w), elements=st.floats(-math.pi, math.pi)))
+    theta = draw(hnp.arrays(np.float64, (h, w), elements=floats32(0, math.pi / 2)))
+    phi = draw(hnp.arrays(np.float64, (h, w), elements=floats32(-math.pi, math.pi)))
     n = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
     return torch.from_numpy(n).unsqueeze(0)
 
@@ -187,7 +201,7 @@ def test_a_dx_normal_file_loads_as_the_gl_file_it_was_flipped_from(tmp_path_fact
 
 # ---------------------------------------------------------------------- metal-rough
 def _pixels(draw, n: int, lo: float = 0.0) -> torch.Tensor:
-    values = draw(hnp.arrays(np.float64, (1, n, 1, 1), elements=st.floats(lo, 1)))
+    values = draw(hnp.arrays(np.float64, (1, n, 1, 1), elements=floats32(lo, 1)))
     return torch.from_numpy(values)
 
 
@@ -197,7 +211,7 @@ def base_and_metal(draw, min_mean_base: float = 0.0) -> tuple[torch.Tensor, torc
     mean = float(base.mean())
     if mean < min_mean_base:  # lift into the region asked for, keeping the hue
         base = (base + (min_mean_base - mean)).clamp(0, 1)
-    metal = draw(st.one_of(st.just(0.0), st.just(1.0), st.floats(0, 1)))
+    metal = draw(st.one_of(st.just(0.0), st.just(1.0), floats32(0, 1)))
     return base, torch.full((1, 1, 1, 1), metal, dtype=torch.float64)
 
 
@@ -275,7 +289,7 @@ def valid_materials(draw) -> Svbrdf:
 @given(
     material=valid_materials(),
     seed=st.integers(0, 2**31 - 1),
-    light=st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(0.05, 5)),
+    light=st.tuples(floats32(-5, 5), floats32(-5, 5), floats32(0.05, 5)),
 )
 def test_renderer_outputs_are_finite_and_non_negative_for_any_valid_maps(material, seed, light):
     g = torch.Generator().manual_seed(seed)

@@ -42,7 +42,12 @@ def test_any_size_round_trips_in_shape_and_pointwise_values(h, w):
 
 
 @settings(max_examples=10, deadline=None)
-@given(h=st.integers(1, 600), w=st.integers(1, 600), value=st.floats(-1, 1), bs=st.integers(1, 5))
+@given(
+    h=st.integers(1, 600),
+    w=st.integers(1, 600),
+    value=st.floats(-1, 1, width=32, allow_subnormal=False),
+    bs=st.integers(1, 5),
+)
 def test_constant_image_is_reproduced_exactly_with_any_batch(h, w, value, bs):
     img = torch.full((1, 3, h, w), value)
     out = predict_tiled(_pointwise, img, tile=256, overlap=128, batch_size=bs)

@@ -7,7 +7,7 @@ from swatch.errors import SwatchError
 from swatch.maps import Svbrdf
 
 __all__ = ["Svbrdf", "SwatchError", "__version__", "transfer"]
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 
 def __getattr__(name: str):

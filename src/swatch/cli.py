@@ -22,7 +22,32 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
 )
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from swatch import __version__
+
+        typer.echo(f"swatch {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            callback=_print_version,
+            is_eager=True,
+            help="Print the version and exit.",
+        ),
+    ] = False,
+) -> None:
+    """Exemplar-guided SVBRDF capture and design of large planar surfaces."""
+
 
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
@@ -121,7 +146,8 @@ def pretrain(
     result = run_pretrain(
         cfg,
         resume=resume,
-        progress=not no_progress,
+        # A live bar needs a terminal; in a log, the loop's own plain lines show life.
+        progress=not no_progress and sys.stderr.isatty(),
         max_steps=max_steps,
         max_seconds=None if max_minutes is None else 60 * max_minutes,
     )
@@ -360,8 +386,75 @@ def preview(
         typer.echo(f"wrote {sheet_path}")
 
 
+class _PlainProgress:
+    """Progress as plain lines on stderr, for logs and CI where a live bar would print nothing.
+
+    Same ``add_task``/``update`` calls as :class:`rich.progress.Progress`; prints at most one line
+    every ``every_s`` seconds per task, plus the line that completes it.
+    """
+
+    def __init__(self, every_s: float = 5.0) -> None:
+        self.every_s = every_s
+        self._tasks: dict[int, dict] = {}
+
+    def __enter__(self) -> _PlainProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def add_task(self, description: str, total: float | None = None, **fields) -> int:
+        import time
+
+        task_id = len(self._tasks)
+        self._tasks[task_id] = {
+            "description": description,
+            "total": total,
+            "completed": 0,
+            "fields": fields,
+            "start": time.monotonic(),
+            "printed": float("-inf"),
+            "finished": False,
+        }
+        return task_id
+
+    def update(self, task_id: int, completed: float | None = None, total=None, **fields) -> None:
+        import time
+
+        t = self._tasks[task_id]
+        if total is not None:
+            t["total"] = total
+        if completed is not None:
+            t["completed"] = completed
+        t["fields"].update(fields)
+        now = time.monotonic()
+        done = bool(t["total"]) and t["completed"] >= t["total"]
+        if t["finished"] or (not done and now - t["printed"] < self.every_s):
+            return
+        t["printed"], t["finished"] = now, done
+        elapsed = now - t["start"]
+        line = f"{t['description']}: {t['completed']:.0f}"
+        if t["total"]:
+            line += f"/{t['total']:.0f}"
+        extra = t["fields"].get("extra")
+        if extra:
+            line += f", {extra}"
+        line += f", {_duration(elapsed)} elapsed"
+        if t["total"] and 0 < t["completed"] < t["total"]:
+            eta = elapsed * (t["total"] - t["completed"]) / t["completed"]
+            line += f", ETA {_duration(eta)}"
+        print(line, file=sys.stderr, flush=True)
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    return f"{seconds // 60}m{seconds % 60:02d}s" if seconds >= 60 else f"{seconds}s"
+
+
 def _progress():
-    """A rich progress display on stderr (quiet when stderr is not a terminal)."""
+    """A rich progress bar on stderr when it is a terminal, else plain progress lines."""
+    if not sys.stderr.isatty():
+        return _PlainProgress()
     from rich.console import Console
     from rich.progress import (
         BarColumn,

@@ -35,7 +35,9 @@ def _srgb_diff(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def test_all_formats_round_trip(tmp_path, shared_data, expected_folder):
     folder = shared_data / expected_folder
     if not folder.is_dir():
-        pytest.skip(f"{expected_folder} not in the shared data")
+        pytest.skip(
+            f"{expected_folder} not in the shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     m = load_material(folder, size=256)
     ref = prepare_maps(m, ao=True)
     for fmt in FORMATS:

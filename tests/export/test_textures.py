@@ -143,7 +143,7 @@ def test_missing_optional_package_names_the_extra(tmp_path, monkeypatch, materia
 
 def test_unwritable_place_is_a_one_line_error(tmp_path):
     if os.geteuid() == 0:
-        pytest.skip("root can write into read-only folders")
+        pytest.skip("root can write into read-only folders: run the tests as a non-root user")
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -18,7 +19,10 @@ from swatch.synth.stats import (
     per_material_statistics,
 )
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+DATA = Path(
+    os.environ.get("SWATCH_TEST_DATA")
+    or Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+)
 
 
 def test_statistics_of_constant_material():
@@ -71,7 +75,9 @@ def test_contact_sheet_layout():
 
 def test_real_materials_load():
     if not DATA.is_dir():
-        pytest.skip("../shared/data is absent")
+        pytest.skip(
+            "../shared/data is absent — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
     mats, names = load_real(DATA / "ambientcg_via_renderer_rs", 64)
     assert len(mats) >= 1 and len(names) == len(mats)
     st = map_statistics(mats)

@@ -73,6 +73,9 @@ class PretrainConfig:
     normal_weight: float = 1.0  # extra factor on the normal part of the map term
     normal_l2_weight: float = 0.0  # weight of a squared normal error in the map term (losses.py)
     init_weights: str = ""  # start a new run from these weights (staged training), not random
+    # Damp the relief of the written weights.safetensors by this factor (SvbrdfUNet.scale_relief_):
+    # where one photo leaves relief ambiguous, a damped reading has the lower RMSE.
+    output_relief_gain: float = 1.0
     # Where the net and the loss run: cpu, cuda, or auto (cuda when one is visible). Materials
     # and input renders are always made on the CPU, then moved.
     device: str = "cpu"
@@ -130,6 +133,8 @@ class PretrainConfig:
             bad(f"crop_size must be a multiple of 256, got {self.crop_size}")
         if not (self.map_weight >= 0 and self.normal_weight >= 0 and self.normal_l2_weight >= 0):
             bad("map_weight, normal_weight and normal_l2_weight must be ≥ 0")
+        if not self.output_relief_gain >= 0:
+            bad(f"output_relief_gain must be ≥ 0, got {self.output_relief_gain}")
         if not 0 <= self.real_fraction <= 1:
             bad(f"real_fraction must lie in [0, 1], got {self.real_fraction}")
         if self.device not in ("cpu", "cuda", "auto"):
@@ -696,17 +701,17 @@ def pretrain(
         if bar is not None:
             bar.stop()
     if rank == 0:
-        save_weights(
-            model,
-            run / "weights.safetensors",
-            metadata={
-                "scene": cfg.scene,
-                "preset": cfg.preset,
-                "steps": end,
-                "pretrain_config": asdict(cfg),
-                "loss_ema": ema,
-            },
-        )
+        meta = {
+            "scene": cfg.scene,
+            "preset": cfg.preset,
+            "steps": end,
+            "pretrain_config": asdict(cfg),
+            "loss_ema": ema,
+        }
+        if cfg.output_relief_gain != 1.0:
+            model.scale_relief_(cfg.output_relief_gain)
+            meta["relief_gain"] = cfg.output_relief_gain
+        save_weights(model, run / "weights.safetensors", metadata=meta)
         plot_curves(run)
     if world > 1:
         dist.barrier()
