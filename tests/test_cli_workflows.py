@@ -102,11 +102,13 @@ def test_capture_then_transfer(capsys, tiny_weights, tmp_path, scene):
 def test_demo_end_to_end(capsys, tiny_weights, tmp_path, monkeypatch):
     # The real wall is 1024×768; a smaller one exercises the same code (exemplars stay 256 px).
     monkeypatch.setattr(swatch.demo, "DEMO_SIZE", (256, 320))
-    out = tmp_path / "demo"
+    out = tmp_path / "not" / "yet" / "demo"  # as on a fresh clone: parents are created
     rc, text, err = _run(
         capsys, "demo", "-o", out, "--iterations", "1", "--weights", tiny_weights()
     )
     assert rc == 0, err
+    # stderr is not a terminal here: progress comes as plain lines, not a live bar.
+    assert "fine-tune: 1/1" in err and "tiles: " in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["size"] == [320, 256] and summary["iterations"] == 1
     assert set(summary["metrics"]) == {"pretrained", "finetuned"}
@@ -269,3 +271,29 @@ def test_swatch_transfer_is_the_python_api(tiny_weights, scene):
     out = swatch.transfer(photo, [exemplar], iterations=0, weights=tiny_weights())
     assert isinstance(out, Svbrdf) and (out.height, out.width) == (SIZE, SIZE)
     out.validate()
+
+
+# ---------------------------------------------------------------------- CLI basics
+def test_version_and_short_help(capsys):
+    rc, text, _ = _run(capsys, "--version")
+    assert rc == 0 and text.strip() == f"swatch {swatch.__version__}"
+    rc, text, _ = _run(capsys, "-h")
+    assert rc == 0 and "transfer" in text and "--version" in text
+
+
+def test_plain_progress_lines_are_rate_limited(capsys, monkeypatch):
+    from swatch import cli
+
+    clock = iter([0.0, 0.0, 1.0, 2.0, 7.0, 8.0, 9.0])
+    monkeypatch.setattr("time.monotonic", lambda: next(clock))
+    bar = cli._PlainProgress(every_s=5.0)
+    task = bar.add_task("fine-tune", total=10, extra="")
+    for step in (1, 2, 5, 9, 10):  # at t = 0, 1, 2, 7, 8 (s)
+        bar.update(task, completed=step, extra=f"loss {step / 10:.3f}")
+    lines = capsys.readouterr().err.splitlines()
+    assert [line.split(",")[0] for line in lines] == [
+        "fine-tune: 1/10",
+        "fine-tune: 9/10",
+        "fine-tune: 10/10",
+    ]
+    assert "ETA" in lines[1] and "loss 0.900" in lines[1] and "ETA" not in lines[2]
