@@ -135,16 +135,24 @@ def test_flat_exemplar_normals_suggest_keep_pretrained_normals(
     rc, _, err = _run(
         capsys, *_transfer_args(photo, flat_dir, tmp_path / "a", tiny_weights(), *common)
     )
-    assert rc == 0, err
-    assert "hint: exemplar(s) [1] have flat normals: consider --keep-pretrained-normals" in err
+    assert rc == 0 and "hint:" not in err, err  # every exemplar flat: auto keeps the prior's
+    meta = _meta(tmp_path / "a")
+    assert meta["normals_from"] == "pretrained"
+    assert meta["keep_pretrained_normals"] == {"mode": "auto", "kept": True, "flat_exemplars": [1]}
+    # One flat exemplar beside a bumpy one: auto fine-tunes the normals and hints.
     rc, _, err = _run(
-        capsys, *_transfer_args(photo, exemplar, tmp_path / "b", tiny_weights(), *common)
+        capsys,
+        *_transfer_args(photo, flat_dir, tmp_path / "b", tiny_weights(), *common),
+        *("-e", exemplar),
     )
-    assert rc == 0 and "hint:" not in err  # bumpy normals: no hint
+    assert rc == 0, err
+    assert "hint: exemplar(s) [1] have flat normals: consider --keep-pretrained-normals on" in err
+    assert "normals_from" not in _meta(tmp_path / "b")
     args = _transfer_args(photo, flat_dir, tmp_path / "c", tiny_weights(), *common)
-    rc, _, err = _run(capsys, *args, "--keep-pretrained-normals")
-    assert rc == 0 and "hint:" not in err  # the flag taken: no hint
-    assert _meta(tmp_path / "c")["normals_from"] == "pretrained"
+    rc, _, err = _run(capsys, *args, "--keep-pretrained-normals", "OFF")
+    assert rc == 0 and "normals_from" not in _meta(tmp_path / "c")
+    rc, _, err = _run(capsys, *args, "--keep-pretrained-normals", "sometimes", "--force")
+    assert rc == 2 and "must be auto, on or off" in err
 
 
 def test_no_augment_fine_tunes_on_plain_crops(capsys, tiny_weights, tmp_path, scene, monkeypatch):

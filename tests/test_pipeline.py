@@ -39,7 +39,7 @@ def test_lookup_and_pretrained_normals(scene, tiny_weights, single_thread):
         weights=tiny_weights(),
         tile=256,
         overlap=128,
-        keep_pretrained_normals=True,
+        keep_pretrained_normals="on",
     )
     assert r.info["normals_from"] == "pretrained"
     base = run_transfer(photo, ex, do_finetune=False, weights=tiny_weights(), tile=256, overlap=128)
@@ -163,3 +163,14 @@ def test_only_a_prior_is_shrunk_and_perturbed_before_fine_tuning(
     want = 0.5 * prior.down[0].conv.weight.detach() + 0.3 * fresh if init == "prior" else fresh
     torch.testing.assert_close(seen["w"], want)
     assert r.info["finetune"]["prior_shrink"] == 0.5
+
+
+def test_keep_pretrained_normals_modes():
+    from swatch.pipeline import resolve_keep_pretrained_normals as keep
+
+    assert keep("auto", 2, 2) and not keep("auto", 1, 2) and not keep("auto", 2, 2, "random")
+    assert keep("ON", 0, 2) and not keep("off", 2, 2) and keep(True, 0, 1) and not keep(False, 1, 1)
+    with pytest.raises(ValueError, match="keep_pretrained_normals"):
+        keep("maybe", 0, 1)
+    with pytest.raises(ValueError, match="keep_pretrained_normals"):
+        keep(1, 0, 1)

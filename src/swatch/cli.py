@@ -514,12 +514,13 @@ def transfer(
         bool, typer.Option("--no-augment", help="Ablation: plain exemplar crops, no mixing.")
     ] = False,
     keep_pretrained_normals: Annotated[
-        bool,
+        str,
         typer.Option(
             "--keep-pretrained-normals",
-            help="Take normals from the pre-trained net (for exemplars with flat normals).",
+            help="Take normals from the pre-trained net: auto (when every exemplar has flat "
+            "normals), on, or off.",
         ),
-    ] = False,
+    ] = "auto",
     exemplar_scale: Annotated[
         float,
         typer.Option(
@@ -587,6 +588,10 @@ def transfer(
 
     if bits not in (8, 16):
         raise SwatchError(f"--bits must be 8 or 16, got {bits}")
+    if keep_pretrained_normals.lower() not in ("auto", "on", "off"):
+        raise SwatchError(
+            f"--keep-pretrained-normals must be auto, on or off, got {keep_pretrained_normals!r}"
+        )
     cfg = FinetuneConfig(
         iterations=iterations,
         seed=seed,

@@ -105,6 +105,39 @@ def mean_normal_tilt_degrees(svbrdf: Svbrdf) -> float:
     return float(torch.rad2deg(torch.acos(svbrdf.normal[:, 2].clamp(-1, 1))).mean())
 
 
+def resolve_keep_pretrained_normals(
+    mode: bool | str, n_flat: int, n_exemplars: int, init: str = "prior"
+) -> bool:
+    """Whether the output takes its normals from the pre-trained net instead of the fine-tuned one.
+
+    Fine-tuning on exemplars whose normals are all flat teaches the net to draw no relief, even
+    where the photo shows it; the prior still reads relief from shading, so with ``"auto"`` its
+    normals are kept exactly when every exemplar is flat (Deschaintre et al. 2020, §4) and the
+    net starts from the prior (a random init has no relief to keep).
+
+    Args:
+        mode: ``True``/``"on"``, ``False``/``"off"``, or ``"auto"``.
+        n_flat: how many exemplars have flat normals.
+        n_exemplars: how many exemplars there are.
+        init: ``"prior"`` or ``"random"``.
+
+    Raises:
+        ValueError: ``mode`` is none of these.
+    """
+    if isinstance(mode, str):
+        key = mode.lower()
+        if key not in ("auto", "on", "off"):
+            raise ValueError(
+                f"keep_pretrained_normals must be True, False, 'auto', 'on' or 'off', got {mode!r}"
+            )
+        if key != "auto":
+            return key == "on"
+        return init == "prior" and n_exemplars > 0 and n_flat == n_exemplars
+    if isinstance(mode, bool):
+        return mode
+    raise ValueError(f"keep_pretrained_normals must be a bool or 'auto', got {mode!r}")
+
+
 def load_network(
     weights: str | Path | None, init: str, seed: int, device: str
 ) -> tuple[SvbrdfUNet, dict]:
@@ -178,7 +211,7 @@ def run_transfer(
     tile_batch: int = 1,
     tta: int = DEFAULT_TTA,
     device: str = "cpu",
-    keep_pretrained_normals: bool = False,
+    keep_pretrained_normals: bool | str = "auto",
     exposure: str | float = "auto",
     init: str = "prior",
     method: str = "net",
@@ -229,9 +262,15 @@ def run_transfer(
         "method": method,
     }
     flat = [i for i, e in enumerate(ex) if mean_normal_tilt_degrees(e) < FLAT_NORMAL_DEGREES]
-    if flat and not keep_pretrained_normals and method == "net":
+    keep = resolve_keep_pretrained_normals(keep_pretrained_normals, len(flat), len(ex), init)
+    info["keep_pretrained_normals"] = {
+        "mode": str(keep_pretrained_normals).lower(),
+        "kept": keep,
+        "flat_exemplars": [i + 1 for i in flat],
+    }
+    if flat and not keep and method == "net":
         info["hint"] = (
-            f"exemplar(s) {[i + 1 for i in flat]} have flat normals: consider --keep-pretrained-normals"
+            f"exemplar(s) {[i + 1 for i in flat]} have flat normals: consider --keep-pretrained-normals on"
         )
     if method == "lookup":
         from swatch.eval.baselines import nearest_colour_lookup
@@ -249,7 +288,7 @@ def run_transfer(
     info["preset"] = next(
         (k for k, v in PRESETS.items() if v == model.config), f"ngf{model.config.ngf}"
     )
-    pretrained = copy.deepcopy(model) if keep_pretrained_normals else None
+    pretrained = copy.deepcopy(model) if keep else None
     history = None
     if do_finetune and cfg.iterations > 0:
         t = time.perf_counter()
