@@ -54,7 +54,7 @@ REFERENCE_PRESET = "compact"  # ratios are "<other>/compact"
 # Speed targets of a default transfer: (megapixels, limit on the total seconds, how to name it).
 TARGETS = (
     (1.0, 300.0, "a 1-megapixel photo"),
-    (4.0, 480.0, "a 4-megapixel photo (the 2048×2048-equivalent)"),
+    (4.0, 480.0, "a 4-megapixel photo (about 2048×2048)"),
 )
 MP_TOLERANCE = 0.05  # a row counts as "N MP" within ±5 %
 # Load averages: above IDLE_LOAD the machine was not idle; a spread above LOAD_SPREAD between

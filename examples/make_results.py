@@ -9,8 +9,8 @@
     python examples/make_results.py --jobs 4          # 4 worker processes per swatch evaluate
 
 Sections (each writes under ``--out``, default docs/results, and is *cached*: a section whose
-output exists is not run again unless named in ``--rerun``, so they can be run one by one across
-sessions; the page is rebuilt from whatever exists after every call):
+output exists is not run again unless named in ``--rerun``, so they can be run one at a time,
+over several days if need be; the page is rebuilt from whatever exists after every call):
 
 * ``quality``: ``swatch evaluate`` on six real materials, 1024-px photos, pretrained / ours /
   random_init / mean / lookup, convergence curves of both inits (also the prior-vs-random table);
@@ -56,7 +56,7 @@ QUALITY = [
     "polyhaven_via_wirehouse/metal_plate_02",
     "polyhaven_via_wirehouse/rusty_metal_05",
 ]
-LONG = QUALITY[:2]  # issue 7: RMSE after 0 … 1000 steps on Bricks102 and Ground054
+LONG = QUALITY[:2]  # RMSE after 0 … 1000 steps on Bricks102 and Ground054
 ABLATION = [QUALITY[0], QUALITY[3], QUALITY[5]]  # surfaces with several materials in them
 CAPTURE = [QUALITY[0], QUALITY[2], QUALITY[5]]
 EXPOSURE = QUALITY[0]
@@ -114,7 +114,7 @@ PAPER_TABLE1 = {
         "render_rmse": 0.071,
     },
 }
-# Issue 7's quality bar.
+# The quality bar (docs/decisions.md).
 BAR_CUT = 2.0  # diffuse and roughness RMSE: pretrained / ours
 BAR_RENDER = 1.2  # render RMSE: best of mean/lookup / ours
 BAR_SEAM = 1.1  # seam ratio of ours
@@ -203,7 +203,7 @@ def build_sections(st: Settings) -> dict[str, Section]:
                 *("--photo-size", st.photo, "--iterations", it),
                 *("--conditions", "pretrained,ours,random_init,mean,lookup"),
                 *("--convergence", _steps(f"0,50,100,250,{DEFAULT_ITERATIONS}", "0,1,2", st)),
-                # One seed moves the bar's diffuse cut by about its gap to the bar (session 6).
+                # One seed moves the bar's diffuse cut by about its gap to the bar (decisions.md).
                 *("--seeds", _steps("0,1,2", "0", st)),
             )
         ],
@@ -455,9 +455,9 @@ def weights_note(doc: dict) -> str:
     return "Networks: " + ", ".join(parts) + "." if parts else ""
 
 
-# How the fine-tune defaults of runs made before results recorded them (sessions 1–5) differ
-# from today's: not at all so far (session 6 added ``dropout``, whose default None keeps the old
-# behaviour). Add a field here when a default changes, so those sections are flagged.
+# How the fine-tune defaults of runs made before results recorded them (before 2026-12-16)
+# differ from today's: not at all so far (fields added since keep the old behaviour by default).
+# Add a field here when a default changes, so those sections are flagged.
 LEGACY_FINETUNE_DEFAULTS: dict = {}
 
 
@@ -473,10 +473,11 @@ def finetune_note(doc: dict) -> str:
     note = (
         "" if not changed else " **Stale fine-tune defaults**: run with " + ", ".join(changed) + "."
     )
-    if "finetune_defaults" not in doc:  # recorded since session 6, with the banded MS-SSIM blur
+    if "finetune_defaults" not in doc:  # recorded since 2026-12-16, with the banded MS-SSIM blur
         note += (
-            " Made before session 6, with pytorch-msssim's own blur: a re-run today differs by"
-            " float-rounding noise, a few per cent per material (docs/decisions.md)."
+            " Made before the banded MS-SSIM blur (2026-12-16), with pytorch-msssim's own blur:"
+            " a re-run today differs by float-rounding noise, a few per cent per material"
+            " (docs/decisions.md)."
         )
     return note
 
@@ -578,7 +579,7 @@ def per_seed_cut(q: dict, key: str, seed: int) -> float | None:
 
 
 def quality_bar(q: dict | None) -> list[str]:
-    """Issue 7's checks, computed from the quality section."""
+    """The quality bar's checks, computed from the quality section."""
     if q is None or "ours" not in q["summary"]:
         return ["- the quality section has not been run: the quality bar cannot be checked."]
     s, lines = q["summary"], []
@@ -900,7 +901,7 @@ def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> No
             parts += exposure_table(exposure)
     q = docs["quality"]
     parts += ["## Discussion", "", "Computed from the sections above.", ""]
-    parts += ["**Quality bar of issue 7** (quality section):", "", *quality_bar(q), ""]
+    parts += ["**Quality bar** (quality section):", "", *quality_bar(q), ""]
     parts += [
         "**Against the paper's Table 1** (paper: synthetic SVBRDFs, one exemplar; D18 = the "
         "single-image network of Deschaintre et al. 2018 retrained without flash, Li17 = Li et "
