@@ -10,7 +10,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 ASIDE=/tmp/swatch_aside
 if [[ "${1:-}" == "--restore" ]]; then
-  for p in weights/checkpoints docs/results; do
+  for p in weights/training_logs docs/results; do
     [[ -e "$ASIDE/$p" ]] && mkdir -p "$(dirname "$p")" && mv "$ASIDE/$p" "$p"
   done
   git status --short weights docs | head
@@ -29,7 +29,7 @@ version=$(python -c "import importlib.metadata as m; print(m.version('pytorch-ms
 python -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
   --implementation cp -d .gpu/whl "pytorch-msssim==$version"
 if [[ "${1:-}" == "--slim" ]]; then
-  for p in weights/checkpoints docs/results; do
+  for p in weights/training_logs docs/results; do
     mkdir -p "$ASIDE/$(dirname "$p")" && mv "$p" "$ASIDE/$p"
   done
 fi
