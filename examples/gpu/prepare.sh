@@ -1,39 +1,45 @@
 #!/usr/bin/env bash
-# Run HERE (not on the GPU machine) before a device call: puts what the GPU run needs but the
-# device tool does not send into the git-ignored .gpu/ folder, which the call then carries:
-#   - the seven real training materials of stage 6 (../shared does not travel), never committed;
-#   - the pytorch-msssim wheel (the GPU image lacks it; pip download works here).
-# With --slim it also moves the committed resume checkpoints and result images (about 120 MB)
-# to /tmp/swatch_aside, because the tree that travels is capped at 64 MiB; --restore puts them
-# back. Then: run(command="bash examples/gpu/pretrain.sh 8", carry=[".gpu"], timeout_s=590).
+# Prepare a checkout for configs/pretrain_ambient_gpu.yaml (see examples/gpu/README.md).
+#
+#   bash examples/gpu/prepare.sh [DATA_ROOT] [--wheels]
+#
+# Copies the seven real CC0 training materials of ambient stage 6 from DATA_ROOT (the folder
+# holding the ambientcg_via_* and polyhaven_via_* collections; default ../shared/data) into the
+# git-ignored .gpu/data/, where the config reads them. They are never committed.
+# With --wheels it also downloads the pytorch-msssim wheel of the installed version into
+# .gpu/whl/, for a GPU machine without internet access (examples/gpu/pretrain.sh installs it).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-ASIDE=/tmp/swatch_aside
-if [[ "${1:-}" == "--restore" ]]; then
-  for p in weights/checkpoints docs/results; do
-    [[ -e "$ASIDE/$p" ]] && mkdir -p "$(dirname "$p")" && mv "$ASIDE/$p" "$p"
-  done
-  git status --short weights docs | head
-  exit 0
-fi
 DATA=../shared/data
-mkdir -p .gpu/data .gpu/whl
+WHEELS=0
+for arg in "$@"; do
+  case "$arg" in
+    --wheels) WHEELS=1 ;;
+    -h | --help) sed -n 2,10p "$0"; exit 0 ;;
+    -*) echo "error: unknown option $arg — use --wheels or --help" >&2; exit 2 ;;
+    *) DATA=$arg ;;
+  esac
+done
+if [[ ! -d "$DATA" ]]; then
+  echo "error: $DATA: no such folder — pass the folder that holds the CC0 material collections" >&2
+  exit 2
+fi
+mkdir -p .gpu/data
 for d in ambientcg_via_renderer_rs/Metal049A_1K-JPG ambientcg_via_simonwadsack/metal \
   ambientcg_via_simonwadsack/mossyrock ambientcg_via_simonwadsack/onyx \
   polyhaven_via_edward_h26_personalwebsite/cliff_side \
   polyhaven_via_liminal/interior_concrete_wall_001 \
   polyhaven_via_robotlocomotion_models/rosewood_veneer1; do
+  if [[ ! -d "$DATA/$d" ]]; then
+    echo "error: $DATA/$d: material folder missing — check DATA_ROOT" >&2
+    exit 2
+  fi
   rm -rf ".gpu/data/$(basename "$d")" && cp -r "$DATA/$d" ".gpu/data/"
 done
-version=$(python -c "import importlib.metadata as m; print(m.version('pytorch-msssim'))")
-python -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
-  --implementation cp -d .gpu/whl "pytorch-msssim==$version"
-if [[ "${1:-}" == "--slim" ]]; then
-  for p in weights/checkpoints docs/results; do
-    mkdir -p "$ASIDE/$(dirname "$p")" && mv "$p" "$ASIDE/$p"
-  done
+if [[ $WHEELS == 1 ]]; then
+  mkdir -p .gpu/whl
+  version=$(python -c "import importlib.metadata as m; print(m.version('pytorch-msssim'))")
+  python -m pip download -q --no-deps --only-binary=:all: -d .gpu/whl "pytorch-msssim==$version"
 fi
-# du fails on the files moved aside; count the ones present.
-tracked=$({ git ls-files -z | xargs -0 du -cb 2>/dev/null || true; } | tail -1 | cut -f1)
-carried=$(du -sb .gpu | cut -f1)
-echo "tracked files present: $((tracked / 1048576)) MiB, .gpu: $((carried / 1048576)) MiB (limit 64 MiB together)"
+echo "prepared .gpu/ ($(du -sh .gpu | cut -f1)): $(ls .gpu/data | wc -l) materials"
+if [[ -d .gpu/whl ]]; then echo "wheels: $(ls .gpu/whl | tr '\n' ' ')"; fi
