@@ -1,4 +1,4 @@
-"""Time the procedural material generator (DESIGN §5): ms per material, per family.
+"""Time the procedural material generator (docs/design.md §5.1): ms per material, per family.
 
 Training streams these materials on the fly, so one 256×256 material should take ≲ 30 ms on
 one core. Run: ``python benchmarks/bench_synth.py [--sizes 256 512] [--reps 5] [--threads 1]

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Benchmarks for docs/benchmarks.md, on an otherwise idle machine (session 2).
+# Benchmarks for docs/benchmarks.md, on an otherwise idle machine (the 2026-12-14 figures there
+# came from this script on a 2-core Intel Xeon).
 set -u
 cd "$(dirname "$0")/.."  # repository root
 . .venv/bin/activate

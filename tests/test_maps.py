@@ -1,4 +1,4 @@
-"""Tests for the map conventions of :mod:`swatch.maps` (DESIGN §2).
+"""Tests for the map conventions of :mod:`swatch.maps` (docs/design.md §2).
 
 Every numeric test here compares against an independent expectation (a hand formula, the
 inverse operation, or a property that must hold) and would fail on a wrong constant: e.g. a

@@ -19,8 +19,8 @@ def _pointwise(batch: torch.Tensor) -> Svbrdf:
 def test_window_values():
     w = gaussian_window(512)
     assert w.max() == pytest.approx(1.0, abs=1e-4)
-    # The plain Gaussian is 0.044 at the edge (notes §6); ours is lowered to reach 0 there so a
-    # tile's share of the blend grows continuously from its border.
+    # The plain Gaussian is 0.044 at the edge (docs/design.md §7.2); ours is lowered to reach 0
+    # there so a tile's share of the blend grows continuously from its border.
     assert float(w[0, 256]) == pytest.approx(1e-4, rel=1e-3) and float(w[256, 0]) == pytest.approx(
         1e-4, rel=1e-3
     )

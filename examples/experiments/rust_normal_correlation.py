@@ -1,13 +1,14 @@
 """Correlation of a prior's predicted normals with the true ones on the rusty_metal materials of
-the 64-material prior report (issue 3 §5; weights/MODEL_CARD.md, session 8).
+the 64-material prior report (weights/MODEL_CARD.md).
 
     python examples/experiments/rust_normal_correlation.py weights/ambient.safetensors ambient
     python examples/experiments/rust_normal_correlation.py weights/ambient.safetensors ambient \
         --no-rust-relief   # only the rust patches' step over the bare metal is left
 
 Prints, per material, the mean correlation of predicted and true normal x / y. Lights are drawn
-per rusty material only, so they differ from the report's. Since session 9 the generator sinks
-the rust patches into pits (docs/decisions.md); session 8's figures were on raised patches.
+per rusty material only, so they differ from the report's. Since 2026-12-16 the generator sinks
+the rust patches into pits (docs/decisions.md, "Rust on bare steel lies in pits"); figures made
+before that were on raised patches.
 """
 
 from __future__ import annotations

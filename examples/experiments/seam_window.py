@@ -3,7 +3,8 @@ lowered to 0 at the tile edge, seam ratio against the shifted-grid reference.
 
     python examples/experiments/seam_window.py MATERIAL_DIR [...]
 
-"gauss" is the plain Gaussian of notes §6 (0.044 at the edge), "zero_edge" the shipped window.
+"gauss" is the plain Gaussian of the authors' code (0.044 at the edge; docs/design.md §7.2),
+"zero_edge" the shipped window.
 """
 
 import sys

@@ -11,8 +11,9 @@ __version__ = "0.1.0"
 
 
 def __getattr__(name: str):
-    # ``swatch.transfer(photo, exemplars, ...) -> Svbrdf`` (DESIGN §7), imported on first use so
-    # that ``import swatch`` (and every CLI start) does not load the network and training code.
+    # ``swatch.transfer(photo, exemplars, ...) -> Svbrdf`` (docs/design.md §8.5), imported on first
+    # use so that ``import swatch`` (and every CLI start) does not load the network and training
+    # code.
     if name == "transfer":
         from swatch.pipeline import transfer
 

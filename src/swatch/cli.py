@@ -1,4 +1,4 @@
-"""The ``swatch`` command line (DESIGN §7).
+"""The ``swatch`` command line (docs/design.md §8).
 
 Every command keeps its body small and calls into the library. ``main`` turns any
 :class:`SwatchError` into one line on stderr and a non-zero exit — never a traceback.

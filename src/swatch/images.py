@@ -1,9 +1,9 @@
 """Photo decoding and the colour-space transforms every input goes through.
 
-Real photos and synthetic renders take the same path into the network (notes §2):
+Real photos and synthetic renders take the same path into the network (docs/design.md §2.4):
 sRGB-encoded 8-bit → linear → log encoding L(x) = ln((x+0.01)/0.01)/ln(101) → 2x−1.
 
-File I/O lives here too (DESIGN §2, "Photos"):
+File I/O lives here too (docs/design.md §2.8):
 
 * :func:`read_image` / :func:`read_image_with_info` decode PNG (8 and **16** bit), JPEG, TIFF
   (integer and float), EXR (when the optional ``OpenEXR`` package is installed) and whatever
@@ -77,7 +77,7 @@ def quantize(x: torch.Tensor, bits: int = 8) -> torch.Tensor:
 
 
 def log_encode(linear: torch.Tensor) -> torch.Tensor:
-    """The network's input encoding: [0, 1] linear → [−1, 1] (notes §2)."""
+    """The network's input encoding: [0, 1] linear → [−1, 1] (docs/design.md §2.4)."""
     return (torch.log((linear.clamp(0, 1) + LOG_EPS) / LOG_EPS) / _LOG_NORM) * 2 - 1
 
 

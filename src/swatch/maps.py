@@ -1,13 +1,13 @@
 """The SVBRDF container and the conversions between map conventions.
 
-One source of truth for conventions (DESIGN §2):
+One source of truth for conventions (docs/design.md §2):
 
 * tensors are ``[B, C, H, W]``, float32, **linear**, values in [0, 1] unless noted;
 * ``normal`` holds unit vectors in the OpenGL frame (x right, y up, z out of the surface);
 * ``diffuse`` and ``specular`` are albedos ρd, ρs with the energy split f_d = ρd(1−ρs)/π;
 * ``roughness`` is perceptual roughness r, GGX α = r².
 
-The network works in two packed layouts (deschaintre_code_notes §1):
+The network works in two packed layouts (docs/design.md §2.3):
 
 * the **9-channel output** of tanh units ``[n_x, n_y | d(3) | r | s(3)]`` in [−1, 1], decoded
   with n = normalize(3·o_x, 3·o_y, 1) and v ↦ (v+1)/2 for the others;
@@ -236,7 +236,8 @@ class Svbrdf:
     def from_network(cls, out: torch.Tensor) -> Svbrdf:
         """Decode the network's 9 tanh channels ``[n_x, n_y, d(3), r, s(3)]``."""
         _check_bchw("network output", out, 9)
-        nxy = out[:, 0:2] * 3.0  # ×3 allows tilts up to atan(3) ≈ 72° per axis (notes §1)
+        # ×3 allows tilts up to atan(3) ≈ 72° per axis (docs/design.md §2.3).
+        nxy = out[:, 0:2] * 3.0
         normal = normalize(torch.cat([nxy, torch.ones_like(out[:, :1])], dim=1))
         return cls(normal, (out[:, 2:5] + 1) / 2, (out[:, 5:6] + 1) / 2, (out[:, 6:9] + 1) / 2)
 
@@ -332,7 +333,8 @@ def diffuse_specular_to_metal_rough(
 
 
 def mix_normals(n_a: torch.Tensor, n_b: torch.Tensor, alpha: torch.Tensor | float) -> torch.Tensor:
-    """Blend two normal maps in slope space (notes §5): n/max(n_z, 0.01), lerp, renormalise."""
+    """Blend two normal maps in slope space: n/max(n_z, 0.01), lerp, renormalise (docs/design.md
+    §5.2)."""
     sa = n_a / n_a[:, 2:3].clamp_min(0.01)
     sb = n_b / n_b[:, 2:3].clamp_min(0.01)
     return normalize(sa * alpha + sb * (1 - alpha))

@@ -1,4 +1,5 @@
-"""Tiled inference over photos of any size at constant memory (paper §3.5, DESIGN §6).
+"""Tiled inference over photos of any size at constant memory (Deschaintre et al. 2020, §3.5;
+docs/design.md §7).
 
 The photo is reflect-padded so every pixel lies well inside some tile, cut into ``tile``-pixel
 tiles at stride ``tile − overlap``, each tile goes through the network, and the predictions are
@@ -129,11 +130,11 @@ def gaussian_window(tile: int, sigma: float = 0.2, dtype=torch.float32) -> torch
     """``[tile, tile]`` Gaussian weights (σ = ``sigma``·tile), 1 at the centre and lowered so they
     reach exactly 0 at the tile edge.
 
-    The plain Gaussian is ≈ 0.044 at an edge (notes §6), so a tile's share of the blend *jumps*
-    from 0 to 4 % where it begins, and any disagreement between neighbouring tiles shows as a
-    one-pixel line. Subtracting the edge value makes the blend continuous: the content-controlled
-    seam ratio of the pre-trained net's diffuse map fell from 1.04–1.18 to 0.97–1.05 on four
-    shared materials (docs/decisions.md).
+    The plain Gaussian is ≈ 0.044 at an edge (docs/design.md §7.2), so a tile's share of the
+    blend *jumps* from 0 to 4 % where it begins, and any disagreement between neighbouring tiles
+    shows as a one-pixel line. Subtracting the edge value makes the blend continuous: the
+    content-controlled seam ratio of the pre-trained net's diffuse map fell from 1.04–1.18 to
+    0.97–1.05 on four shared materials (docs/decisions.md).
     """
     u = torch.linspace(0, 1, tile, dtype=torch.float64)
     g = torch.exp(-0.5 * ((u - 0.5) / sigma) ** 2)

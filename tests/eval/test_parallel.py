@@ -179,9 +179,8 @@ def test_results_page_flags_sections_run_with_other_fine_tune_defaults(monkeypat
     # Records from before the defaults were stored are compared with the legacy defaults.
     legacy = {**now, **mr.LEGACY_FINETUNE_DEFAULTS}
     legacy_note = mr.finetune_note({"finetune_defaults": legacy})
-    assert mr.finetune_note({}).startswith(legacy_note) and "before session 6" in mr.finetune_note(
-        {}
-    )
+    # ... plus a line on how those older runs differ (the MS-SSIM blur they were made with).
+    assert mr.finetune_note({}).startswith(legacy_note) and "blur" in mr.finetune_note({})
 
 
 def test_quality_bar_is_on_the_mean_over_seeds_and_shows_each_seed(monkeypatch):

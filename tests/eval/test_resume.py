@@ -61,7 +61,7 @@ def test_killed_run_resumes_with_the_report_of_an_uninterrupted_one(
     def dies_on_b(material, seed, *args, **kwargs):
         calls.append(report.case_name(material, seed))
         if calls[-1] == "b_s0":
-            raise KeyboardInterrupt  # the session ends mid-run
+            raise KeyboardInterrupt  # the process is stopped mid-run (Ctrl-C)
         return run(material, seed, *args, **kwargs)
 
     monkeypatch.setattr(report, "evaluate_case", dies_on_b)

@@ -5,7 +5,7 @@ from swatch.net.unet import PRESETS, NetConfig, SvbrdfUNet, count_parameters
 
 
 def test_paper_preset_matches_reference_parameter_count():
-    # deschaintre_code_notes §1: the reference graph has 57,301,209 trainable values.
+    # The network of Deschaintre et al. 2018 has 57,301,209 trainable values (docs/design.md §4.2).
     assert count_parameters(SvbrdfUNet(PRESETS["paper"])) == 57_301_209
 
 

@@ -1,4 +1,4 @@
-"""Tests for the Cook-Torrance BRDF of :mod:`swatch.render.brdf` (DESIGN §3, notes §3).
+"""Tests for the Cook-Torrance BRDF of :mod:`swatch.render.brdf` (docs/design.md §3.3).
 
 The integrals are computed by deterministic quadrature in float64, so the measured values are
 reproducible; they are quoted in the docstrings (measured with torch 2.13 CPU).

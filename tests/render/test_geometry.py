@@ -1,5 +1,6 @@
-"""Tests for the scene frame of :mod:`swatch.render.geometry` (notes §3: x right, y up, top row
-y = +1, camera on +z) and a rendering check that normal maps, lights and pixels agree on it."""
+"""Tests for the scene frame of :mod:`swatch.render.geometry` (docs/design.md §3.1: x right, y up,
+top row y = +1, camera on +z) and a rendering check that normal maps, lights and pixels agree on
+it."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
-"""Tests for :mod:`swatch.render.scenes` and the sensor's colour transforms (DESIGN §3).
+"""Tests for :mod:`swatch.render.scenes` and the sensor's colour transforms (docs/design.md §3).
 
 Golden images are not stored files: each is computed in the test from the closed form of the
 scene (by hand, or per pixel with the independent numpy Cook-Torrance below, written from
-notes §3), so an expected image can never drift with the code it checks.
+docs/design.md §3), so an expected image can never drift with the code it checks.
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ F64 = torch.float64
 
 # --------------------------------------------------------------------------- helpers
 def numpy_grid(h: int, w: int) -> np.ndarray:
-    """Pixel centres [3, H, W] per notes §3: x = linspace(−1,1)[j], y = −linspace(−1,1)[i]."""
+    """Pixel centres [3, H, W] (docs/design.md §3.1): x = linspace(−1,1)[j],
+    y = −linspace(−1,1)[i]."""
     y, x = np.meshgrid(-np.linspace(-1, 1, h), np.linspace(-1, 1, w), indexing="ij")
     return np.stack([x, y, np.zeros_like(x)])
 
@@ -552,7 +553,7 @@ def test_log_encode_maps_unit_interval_monotonically_and_inverts():
     assert float(e[-1]) == pytest.approx(1.0, abs=1e-12)
     assert bool((e[1:] > e[:-1]).all())
     torch.testing.assert_close(log_decode(e), x, rtol=0, atol=1e-12)
-    # L(x) = ln((x+0.01)/0.01)/ln(101), then 2L−1 (notes §2).
+    # L(x) = ln((x+0.01)/0.01)/ln(101), then 2L−1 (docs/design.md §2.4).
     assert float(log_encode(torch.tensor(0.25, dtype=F64))) == pytest.approx(
         2 * math.log(26) / math.log(101) - 1
     )

@@ -61,7 +61,7 @@ def test_resume_is_bit_exact(tmp_path):
     for k, v in straight.items():
         assert torch.equal(v, resumed[k]), k
     with pytest.raises(SwatchError, match="--resume"):
-        pretrain(cfg, progress=False)  # an existing run is never silently restarted
+        pretrain(cfg, progress=False)  # an existing run is never restarted without a word
 
 
 def test_seeds_never_reach_validation_range_and_schedule_warms_up():

@@ -1,4 +1,4 @@
-"""Non-neural baselines the networks must beat (issue 4, DESIGN §9).
+"""Non-neural baselines the networks must beat (docs/design.md §1.3).
 
 * :func:`mean_material`: every pixel gets the exemplars' average maps;
 * :func:`nearest_colour_lookup`: every photo pixel copies the maps of the exemplar pixel whose

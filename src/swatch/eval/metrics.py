@@ -1,4 +1,4 @@
-"""Error metrics of the paper's Table 1 protocol (DESIGN §9).
+"""Error metrics of the paper's Table 1 protocol (Deschaintre et al. 2020, §4; docs/design.md §1.3).
 
 * map RMSE in [0, 1] encodings: normals as (n+1)/2, diffuse and specular as linear albedos,
   roughness as stored;

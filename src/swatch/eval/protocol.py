@@ -1,4 +1,5 @@
-"""The paper's Table 1 protocol on materials with ground truth (DESIGN §9, issue 4).
+"""The paper's Table 1 protocol on materials with ground truth (Deschaintre et al. 2020, §4;
+docs/design.md §1.3).
 
 For a ground-truth material: render a "large photo" of it under the ambient input scene (or the
 harder ``mixed`` lighting), cut K exemplars from its ground truth at seeded positions, run every

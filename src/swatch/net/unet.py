@@ -1,4 +1,5 @@
-"""The Deschaintre et al. 2018/2020 SVBRDF U-Net with its global-feature track (notes §1).
+"""The Deschaintre et al. 2018/2020 SVBRDF U-Net with its global-feature track (docs/design.md
+§4.1).
 
 Eight stride-2 4×4 down-convs (reflect padding, no bias), instance norm on e2–e7, LeakyReLU(0.2)
 pre-activations, decoder of bilinear ×2 + two 3×3 convs (no nonlinearity between them), skip

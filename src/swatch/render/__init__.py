@@ -1,4 +1,4 @@
-"""Differentiable Cook-Torrance rendering of planar SVBRDFs (DESIGN §3).
+"""Differentiable Cook-Torrance rendering of planar SVBRDFs (docs/design.md §3).
 
 Split like PyTorch3D: :mod:`geometry` (plane and camera), :mod:`lights`, :mod:`brdf` and
 :mod:`scenes`, which compose them into the input and loss renderings of the paper.

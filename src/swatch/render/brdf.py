@@ -1,5 +1,5 @@
-"""The Cook-Torrance BRDF of the paper (notes §3): GGX D with α = r², Smith–Schlick G with
-k = α/2 (the 1/(n·l · n·v) of Cook-Torrance folded in), Schlick Fresnel, and the energy split
+"""The Cook-Torrance BRDF of the paper (docs/design.md §3.3): GGX D with α = r², Smith–Schlick G
+with k = α/2 (the 1/(n·l · n·v) of Cook-Torrance folded in), Schlick Fresnel, and the energy split
 f_d = ρd(1−ρs)/π.
 
 Functions broadcast over any leading dimensions; the vector/channel axis is ``-3`` and pixels are
@@ -13,7 +13,7 @@ import torch
 
 from swatch.maps import Svbrdf
 
-# Clamps from the reference implementation (notes §7): keep denominators away from zero.
+# Clamps from the authors' implementation (docs/design.md §3.4): keep denominators away from zero.
 _DENOM_EPS = 1e-3
 MIN_ROUGHNESS = 1e-3
 

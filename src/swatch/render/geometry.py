@@ -1,4 +1,4 @@
-"""Scene geometry: the material plane z = 0 and the camera above it (notes §3).
+"""Scene geometry: the material plane z = 0 and the camera above it (docs/design.md §3.1).
 
 Pixel (i, j) sits at x = linspace(−1, 1, W)[j], y = −linspace(−1, 1, H)[i]: x right, y up (top
 row y = +1), z towards the camera, so normal maps are OpenGL style. Non-square images keep

@@ -43,7 +43,7 @@ class DirectionalLight:
 def sample_hemisphere(
     n: int, generator: torch.Generator | None, u1_max: float, u1_min: float = 0.001
 ) -> torch.Tensor:
-    """Directions with sin²θ uniform in [u1_min, u1_max] (notes §3), ``[n, 3]``.
+    """Directions with sin²θ uniform in [u1_min, u1_max] (docs/design.md §3.2), ``[n, 3]``.
 
     u1 ≤ 0.5 caps the polar angle at 45°, u1 ≤ 0.9 at 71.6°.
     """

@@ -1,12 +1,12 @@
 """Scenes: the lights and cameras the networks see, composed from geometry, lights and BRDF.
 
-* **Ambient input scene** (pre-training and fine-tuning inputs, notes §3): a point light at
-  distance 2.197 with polar angle ≤ 45°, inverse-square falloff, intensity |N(5, 0.15)| times an
-  exposure factor, the sky-dome approximation ρd ← ρd + 0.15·ρs, then sensor noise, clipping,
-  sRGB encoding and 8-bit quantisation — the same path a real photo takes.
+* **Ambient input scene** (pre-training and fine-tuning inputs, docs/design.md §3.5): a point
+  light at distance 2.197 with polar angle ≤ 45°, inverse-square falloff, intensity |N(5, 0.15)|
+  times an exposure factor, the sky-dome approximation ρd ← ρd + 0.15·ρs, then sensor noise,
+  clipping, sRGB encoding and 8-bit quantisation — the same path a real photo takes.
 * **Flash input scene** (capture network, Deschaintre 2018): a light collocated with the camera.
 * **Loss views**: 3 "diffuse" (independent directional light and view) and 6 "specular"
-  (mirror configuration, shifted point light and viewer) configurations, notes §4.
+  (mirror configuration, shifted point light and viewer) configurations, docs/design.md §3.8.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def render_point_light(
 ) -> torch.Tensor:
     """Linear radiance of a plane lit by point lights and seen by a perspective camera.
 
-    L = f · I · π / d² · max(0, n·l)  (notes §3; the π makes I the irradiance scale of a
+    L = f · I · π / d² · max(0, n·l)  (docs/design.md §3.5; the π makes I the irradiance scale of a
     Lambertian white surface at unit distance).
 
     Args:
@@ -101,7 +101,7 @@ def sample_input_light(
     omega = sample_hemisphere(batch, generator, u1_max=0.5)
     position = INPUT_LIGHT_DISTANCE * omega
     camera = camera_position(batch)
-    if jitter:  # pre-training only (notes §3)
+    if jitter:  # pre-training only (docs/design.md §3.5)
         position = position + _normal((batch, 3), generator, std=0.01).clamp(-0.05, 0.05)
         camera = camera + _normal((batch, 3), generator, std=0.03).clamp(-0.05, 0.05)
     if augment:
@@ -163,7 +163,7 @@ def render_flash_input(
 
 @dataclass
 class LossViews:
-    """K light/view configurations per batch element for the rendering loss (notes §4).
+    """K light/view configurations per batch element for the rendering loss (docs/design.md §3.8).
 
     ``light`` and ``view`` are ``[B, K, 3]``: a direction where ``is_point`` is 0 (directional
     light, orthographic view) and a position where it is 1; ``is_point`` is ``[B, K, 1]``.
@@ -206,7 +206,7 @@ def render_loss_views(svbrdf: Svbrdf, views: LossViews) -> torch.Tensor:
     """Render the loss configurations, ``[B, K, 3, H, W]`` linear radiance.
 
     L = f · 1.5π · max(0, n·l) / max(l_z, 0.001): no distance falloff, and the division by the
-    light's cosine to the plane normalises the irradiance of a flat surface (notes §3).
+    light's cosine to the plane normalises the irradiance of a flat surface (docs/design.md §3.8).
     """
     grid = plane_grid(svbrdf.height, svbrdf.width, svbrdf.device, svbrdf.dtype).unsqueeze(1)
     w = views.is_point.to(svbrdf.device, svbrdf.dtype)[..., None, None]

@@ -1,4 +1,4 @@
-"""Procedural SVBRDF materials for pre-training (DESIGN §5).
+"""Procedural SVBRDF materials for pre-training (docs/design.md §5.1).
 
 * :mod:`swatch.synth.noise` — seeded spectral, cellular and Perlin noise;
 * :mod:`swatch.synth.procedural` — material families and :func:`generate`;

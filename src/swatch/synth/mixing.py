@@ -1,7 +1,7 @@
-"""Material mixing: low-frequency Perlin masks and pair blending (DESIGN §5, notes §5).
+"""Material mixing: low-frequency Perlin masks and pair blending (docs/design.md §5.2, §6.3).
 
-* Pre-training blends pairs of materials with one α ~ U[0.1, 0.9] per pair (paper §4; notes §5),
-  normals in slope space (:func:`swatch.maps.mix`).
+* Pre-training blends pairs of materials with one α ~ U[0.1, 0.9] per pair, as the authors'
+  code does, normals in slope space (:func:`swatch.maps.mix`; docs/design.md §5.2).
 * Fine-tuning switches between two exemplars with a *binary* mask made by thresholding a real
   low-frequency Perlin noise — a few lattice cells spanning the image, a random coverage. The
   original code multiplied the lattice coordinates by 3 and extrapolated a single cell
@@ -91,7 +91,7 @@ def perlin_mask(
 def random_alpha(
     generator: torch.Generator | None = None, low: float = 0.1, high: float = 0.9
 ) -> float:
-    """The pre-training mixing weight α ~ U[low, high] (paper: U[0.1, 0.9])."""
+    """The pre-training mixing weight α ~ U[low, high] (the authors' code: U[0.1, 0.9])."""
     return float(torch.empty(()).uniform_(low, high, generator=generator))
 
 
@@ -99,7 +99,7 @@ def mix_pair(a: Svbrdf, b: Svbrdf, alpha: float | torch.Tensor) -> Svbrdf:
     """Blend two materials: ``alpha`` of ``a`` and ``1 − alpha`` of ``b``.
 
     ``alpha`` is a scalar (pre-training α), a per-sample ``[B, 1, 1, 1]`` tensor, or a mask
-    ``[B or 1, 1, H, W]`` (fine-tuning). Normals are mixed in slope space (notes §5).
+    ``[B or 1, 1, H, W]`` (fine-tuning). Normals are mixed in slope space (docs/design.md §5.2).
 
     Example:
         >>> a = Svbrdf.constant(1, 4, 4, diffuse=0.2)

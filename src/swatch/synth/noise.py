@@ -1,4 +1,4 @@
-"""Fast, seeded noise primitives for procedural materials (DESIGN §5).
+"""Fast, seeded noise primitives for procedural materials (docs/design.md §5.1).
 
 Everything here is vectorised torch on ``[H, W]`` fields (no per-pixel Python loops) and takes
 its randomness from a ``numpy.random.Generator`` so that a seed fixes the output exactly.
@@ -11,7 +11,8 @@ material keeps its look when generated at 256 or 1024 px (only finer detail is a
 * :func:`worley` — cellular (Worley/Voronoi) distances F1, F2 and the nearest cell's index,
   from a jittered point per grid cell and a 3×3 neighbourhood search; periodic on request.
 * :func:`perlin` — classic gradient (Perlin) noise on a coarse lattice, used for the
-  low-frequency mixing masks of fine-tuning (notes §5, without the original extrapolation quirk).
+  low-frequency mixing masks of fine-tuning (docs/design.md §6.3, without the original
+  extrapolation quirk).
 """
 
 from __future__ import annotations
@@ -291,7 +292,7 @@ def perlin(
 
     Random unit gradients on the lattice nodes, quintic fade 6t⁵−15t⁴+10t³, the lattice spanning
     the image exactly (unlike the original code, which multiplied the coordinates by 3 and
-    extrapolated one cell; notes §5). Values lie in about [−1, 1] (scaled by √2).
+    extrapolated one cell; docs/design.md §6.3). Values lie in about [−1, 1] (scaled by √2).
 
     Example:
         >>> n = perlin(np.random.default_rng(0), 20, 30, (2, 3))

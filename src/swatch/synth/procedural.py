@@ -1,4 +1,5 @@
-"""Procedural SVBRDFs: the pre-training data that replaces the paper's artist dataset (DESIGN §5).
+"""Procedural SVBRDFs: the pre-training data that replaces the paper's artist dataset
+(docs/design.md §5.1).
 
 Each *family* is a small function that draws its parameters from a seeded
 ``numpy.random.Generator`` and builds four correlated fields on the pixel grid:
@@ -40,7 +41,7 @@ from swatch.synth.noise import spectral_noise, worley
 __all__ = ["FAMILIES", "generate", "generate_batch", "height_to_normal", "sample_family"]
 
 # Largest per-axis slope kept in the normals: the network decodes n_xy with a ×3 factor
-# (notes §1), so tilts beyond atan(3) ≈ 72° per axis cannot be represented anyway.
+# (docs/design.md §2.3), so tilts beyond atan(3) ≈ 72° per axis cannot be represented anyway.
 _MAX_SLOPE = 3.0
 
 
@@ -566,7 +567,8 @@ def _rusty_metal(c: _Ctx) -> _Layers:
     rough = _lerp(m_rough, c.u(0.65, 0.95) + 0.04 * relief, mask)
     # Corrosion eats the metal: rust sits in pits below the bare steel, as it sits in the chips
     # below the paint of _painted_metal. Raised patches gave the same look the opposite step,
-    # and both priors read them as pits anyway (docs/decisions.md, session 9).
+    # and both priors read them as pits anyway (docs/decisions.md, "Rust on bare steel lies in
+    # pits").
     height = mask * (0.25 * relief - 0.5) + 0.05 * low
     return _Layers(height, diffuse, rough, spec, c.logu(0.8, 12), metal=True)
 

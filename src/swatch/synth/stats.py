@@ -1,4 +1,5 @@
-"""Statistics and contact sheets to judge procedural materials against real ones (DESIGN §5).
+"""Statistics and contact sheets to judge procedural materials against real ones
+(docs/design.md §5.1).
 
 The functions summarise a list of :class:`~swatch.maps.Svbrdf` by the distributions that matter
 for a prior: albedo luminance (sRGB-encoded, as people judge it), colour saturation, roughness,

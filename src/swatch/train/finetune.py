@@ -71,7 +71,7 @@ class FinetuneConfig:
     # when fine-tuning starts from a prior (``init="prior"``); a random init is fresh already.
     # Off (1 / 0): 0.5 / 0.3 closed most of the prior's 100-step diffuse and roughness gap to
     # random init on the quality bar, not all of it, and at 500 steps was worse than the plain
-    # prior on every map (docs/decisions.md, session 13).
+    # prior on every map (docs/decisions.md, "shrink and perturb the prior").
     prior_shrink: float = 1.0
     prior_perturb: float = 0.0
     beta1: float = 0.5

@@ -1,4 +1,4 @@
-"""The training loss of the paper (notes §4):
+"""The training loss of the paper (docs/design.md §5.3):
 
     L = L_render + (1 − MS-SSIM) + 0.1 · L_maps
 
