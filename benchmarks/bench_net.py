@@ -1,4 +1,4 @@
-"""Network cost per preset: forward and train-step time and peak RSS (issue 6).
+"""Network cost per preset: forward and train-step time and peak RSS.
 
 For every preset (compact, medium, paper) and input size (256, 512) it times one forward pass
 (eval mode, no grad) and one train step (forward, the fine-tuning loss, backward, Adam), each

@@ -1,4 +1,4 @@
-"""Micro-benchmarks of the speed-ups kept in the fine-tune loop (issue 6 §4), before vs after in
+"""Micro-benchmarks of the speed-ups kept in the fine-tune loop, before vs after in
 one run, with the largest difference of the results (the "evaluation unchanged" check).
 
     python benchmarks/bench_ops.py [--size 256] [--reps 20] [--threads 0] [--json FILE]
@@ -121,7 +121,7 @@ def main() -> None:
         label = f"eager loss + backward, MS-SSIM on {n_views}: depthwise blur → banded matmuls"
         rows.append((label, before, after, diff))
 
-    # Candidates from issue 6 §4 not adopted in the code (measured so the choice can be revisited).
+    # Candidates not adopted in the code (measured so the choice can be revisited).
     from swatch.net.unet import PRESETS, SvbrdfUNet
 
     torch.manual_seed(0)

@@ -1,5 +1,4 @@
-"""What each default of fine-tuning costs and buys (issue 3: "show in the model card what each
-choice costs in quality").
+"""What each default of fine-tuning costs and buys in quality (for the model card).
 
     python examples/design_choices.py --json docs/results/design_choices.json \\
         ../shared/data/ambientcg_via_renderer_rs/Bricks102_1K-JPG ../shared/data/ambientcg_via_simonwadsack/bark

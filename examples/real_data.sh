@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Real data (issue 7 §8): the paper's crane1 photo with its strip exemplars, and the on-site
+# Real data: the paper's crane1 photo with its strip exemplars, and the on-site
 # chain capture → transfer on Deschaintre 2018's real flash photos. Writes out/real/*; the
 # preview sheets the README shows are copied to docs/img/ (our own renders, small).
 set -euo pipefail

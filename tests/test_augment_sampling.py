@@ -1,4 +1,4 @@
-"""The fine-tuning targets of :func:`swatch.augment.exemplar_sample` (issue 7 §1, paper §3.4).
+"""The fine-tuning targets of :func:`swatch.augment.exemplar_sample` (Deschaintre et al. 2020, §3.4).
 
 ``tests/test_augment.py`` checks the single transforms; here, what a fine-tuning step draws:
 pieces of two *different* exemplars switched by a binary low-frequency mask of varying

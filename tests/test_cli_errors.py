@@ -1,4 +1,4 @@
-"""The bad-input matrix (issue 6): every way a user can get a command wrong, at the CLI level.
+"""The bad-input matrix: every way a user can get a command wrong, at the CLI level.
 
 Each refused row asserts the contract of :func:`swatch.cli.main`: exit code 2, exactly one
 ``error:`` line on stderr that names the file (or option) and the fix, no traceback, and no

@@ -1,4 +1,4 @@
-"""The user workflows of issue 7 through the CLI, with tiny networks (about a second each).
+"""The user workflows (docs/design.md §1) through the CLI, with tiny networks (about a second each).
 
 ``tests/test_pipeline.py`` checks one transfer's folder; here: the on-site workflow
 (``capture`` → ``transfer``), ``demo`` end to end, the flat-normal hint, ``--no-augment``,

@@ -464,7 +464,7 @@ def test_save_image_permissions_follow_umask(tmp_path):
 
 
 def test_a_16k_photo_header_passes_the_size_guards(tmp_path):
-    # Issue 7: tiling handles up to 16k px; Pillow's default bomb limit (≈ 179 MP) would refuse
+    # Tiling handles up to 16k px; Pillow's default bomb limit (≈ 179 MP) would refuse
     # a 16384² PNG at open time. Only the header is read here (no 800 MB decode).
     import struct
     import zlib

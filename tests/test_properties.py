@@ -1,4 +1,4 @@
-"""Property tests (hypothesis) of the invariants issue 6 lists, on one thread, in well under 2 min.
+"""Property tests (hypothesis) of the library's invariants, on one thread, in well under 2 min.
 
 What is already covered elsewhere, and not repeated here:
 
@@ -140,9 +140,6 @@ def test_any_size_round_trips_in_shape_and_tile_batch_does_not_matter(h, w, over
 
 
 # ---------------------------------------------------------------------- normal conventions
-_unit_floats = st.floats(0, 1, allow_nan=False)
-
-
 @st.composite
 def normal_maps(draw, max_side: int = 6) -> torch.Tensor:
     """Unit normals in the upper hemisphere, grazing ones (n_z = 0) included."""
@@ -263,7 +260,10 @@ def test_metal_rough_inverse_of_any_maps_is_valid(data):
 def valid_materials(draw) -> Svbrdf:
     n = draw(normal_maps(max_side=5)).float()
     h, w = n.shape[-2:]
-    edge = st.one_of(st.just(0.0), st.just(1.0), _unit_floats)
+    # float32 maps: draw float32 values (width=32), and no subnormals, which a flush-to-zero
+    # NumPy build turns into 0 (hypothesis then refuses the draw).
+    unit32 = st.floats(0, 1, allow_nan=False, width=32, allow_subnormal=False)
+    edge = st.one_of(st.just(0.0), st.just(1.0), unit32)
 
     def maps(c: int) -> torch.Tensor:
         return torch.from_numpy(draw(hnp.arrays(np.float32, (1, c, h, w), elements=edge)))

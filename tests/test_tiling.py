@@ -119,7 +119,7 @@ def test_seam_ratio_with_shifted_reference_ignores_grid_aligned_content():
     grid = plan_grid(512, 512, 256, 128)
     edge = grid.stride - grid.pad_left + 256
     seamy[..., :, edge:] += 0.3
-    assert seam_ratio(seamy, 256, 128, reference=stripes) > 1.1  # the goal of issue 4
+    assert seam_ratio(seamy, 256, 128, reference=stripes) > 1.1  # above the goal of 1.1
 
 
 def test_no_overlap_still_weights_every_pixel():

@@ -1,4 +1,4 @@
-"""Why the priors' normals lose to flat ones (issue 3 §5): per-material correlation.
+"""Why the priors' normals lose to flat ones: per-material correlation.
 
     python examples/experiments/normal_correlation.py weights/ambient.safetensors ambient --count 24
 

@@ -1,4 +1,4 @@
-"""How much relief should a prior draw? Damp its normal channels and measure (issue 3 §5).
+"""How much relief should a prior draw? Damp its normal channels and measure.
 
 A net that reads relief from one photo can be right about its sign and wrong about its size:
 where the photo leaves relief ambiguous, the RMSE-optimal answer is a *damped* reading.

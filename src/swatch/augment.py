@@ -130,7 +130,7 @@ def exemplar_sample(
     cropped, rotated and flipped, composed through a thresholded low-frequency Perlin mask.
 
     With one exemplar only scale and crop are applied (paper §3.4: "when only one exemplar is
-    provided, we only augment it with scaling and cropping"; issue 7); with probability
+    provided, we only augment it with scaling and cropping"); with probability
     ``single_probability`` of K ≥ 2 one transformed exemplar is used without a mask. With
     ``augment=False`` (the paper's ablation) it is a plain random crop of one exemplar.
     """

@@ -256,7 +256,7 @@ def seam_ratio(
     overlap: int = 256,
     reference: torch.Tensor | None = None,
 ) -> float:
-    """Gradient energy on tile borders over that of the interior (goal ≤ 1.1; issue 4).
+    """Gradient energy on tile borders over that of the interior (the goal is ≤ 1.1).
 
     Borders are the columns/rows where the stride grid puts a tile edge, in image coordinates.
 

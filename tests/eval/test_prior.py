@@ -1,4 +1,4 @@
-"""The prior report (issue 3 §5): per-family breakdown consistent with the overall figures."""
+"""The prior report: per-family breakdown consistent with the overall figures."""
 
 from __future__ import annotations
 

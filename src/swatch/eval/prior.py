@@ -1,4 +1,4 @@
-"""Is a pre-trained prior measurably useful? (issue 3 §5)
+"""Is a pre-trained prior measurably useful?
 
 On procedural validation materials (seeds ≥ :data:`VALIDATION_SEED_BASE`, never drawn by
 training), compare the network on renders of its own scene with two trivial predictors:
