@@ -19,8 +19,8 @@ def _pointwise(batch: torch.Tensor) -> Svbrdf:
 def test_window_values():
     w = gaussian_window(512)
     assert w.max() == pytest.approx(1.0, abs=1e-4)
-    # The plain Gaussian is 0.044 at the edge (notes §6); ours is lowered to reach 0 there so a
-    # tile's share of the blend grows continuously from its border.
+    # The plain Gaussian is 0.044 at the edge (docs/design.md §7.2); ours is lowered to reach 0
+    # there so a tile's share of the blend grows continuously from its border.
     assert float(w[0, 256]) == pytest.approx(1e-4, rel=1e-3) and float(w[256, 0]) == pytest.approx(
         1e-4, rel=1e-3
     )
@@ -124,7 +124,7 @@ def test_seam_ratio_with_shifted_reference_ignores_grid_aligned_content():
     grid = plan_grid(512, 512, 256, 128)
     edge = grid.stride - grid.pad_left + 256
     seamy[..., :, edge:] += 0.3
-    assert seam_ratio(seamy, 256, 128, reference=stripes) > 1.1  # the goal of issue 4
+    assert seam_ratio(seamy, 256, 128, reference=stripes) > 1.1  # above the goal of 1.1
 
 
 def test_no_overlap_still_weights_every_pixel():
