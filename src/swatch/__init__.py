@@ -3,10 +3,10 @@
 Conventions (tensor layout, colour spaces, normal frame) live in :mod:`swatch.maps`.
 """
 
-from swatch.errors import SwatchError
+from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf
 
-__all__ = ["Svbrdf", "SwatchError", "__version__", "transfer"]
+__all__ = ["ParameterError", "Svbrdf", "SwatchError", "__version__", "transfer"]
 __version__ = "0.2.0"
 
 
