@@ -2,7 +2,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from swatch.augment import flip, jitter_albedo, random_transform, rotate90, scale_crop
+from swatch.augment import flip, random_transform, rotate90, scale_crop
 from swatch.maps import Svbrdf
 from swatch.render.lights import PointLight
 from swatch.render.scenes import render_point_light
@@ -59,32 +59,3 @@ def test_scale_crop_and_random_transform_shapes_and_determinism():
     assert torch.equal(a.diffuse, b.diffuse)
     assert not torch.equal(a.diffuse, c.diffuse)
     a.validate()
-
-
-def test_albedo_jitter_scales_each_channel_by_one_gain_in_range():
-    m = _bumpy(seed=2)
-    m.diffuse = m.diffuse * 0.7  # room to brighten without clamping
-    g = torch.Generator().manual_seed(0)
-    gains = []
-    for _ in range(100):
-        out = jitter_albedo(m, g, 0.3)
-        ratio = out.diffuse / m.diffuse
-        per_channel = ratio.flatten(2)
-        torch.testing.assert_close(per_channel, per_channel[..., :1].expand_as(per_channel))
-        gains.append(per_channel[0, :, 0])
-        assert out.normal is m.normal and out.roughness is m.roughness
-        assert out.specular is m.specular
-    gains = torch.stack(gains).log()
-    assert float(gains.abs().max()) <= 0.3 + 1e-5
-    assert float(gains.max()) > 0.25 and float(gains.min()) < -0.25  # covers the range
-    assert float(gains[:, 0].std()) > 0.1 and not torch.allclose(gains[:, 0], gains[:, 1])
-
-
-def test_albedo_jitter_clamps_off_and_rejects_bad_ranges():
-    m = Svbrdf.constant(1, 4, 4, diffuse=0.99)
-    out = jitter_albedo(m, torch.Generator().manual_seed(1), 1.0)
-    assert float(out.diffuse.max()) <= 1.0
-    assert jitter_albedo(m, torch.Generator(), 0.0) is m
-    for bad in (-0.1, float("nan")):
-        with pytest.raises(ValueError, match="log_range"):
-            jitter_albedo(m, torch.Generator(), bad)

@@ -319,7 +319,7 @@ def _finetuned(seed: int, global_seed: int) -> dict[str, torch.Tensor]:
     model.load_state_dict(_tiny_net().state_dict())
     torch.manual_seed(global_seed)  # whatever the caller's RNG state, the result must not change
     before = torch.get_rng_state()
-    cfg = FinetuneConfig(iterations=3, seed=seed, compile_loss=False)
+    cfg = FinetuneConfig(iterations=3, seed=seed)
     finetune(model, list(_exemplars()), cfg)
     assert torch.equal(torch.get_rng_state(), before)  # and the caller's RNG is left alone
     return {k: v.detach().clone() for k, v in model.state_dict().items()}

@@ -77,36 +77,6 @@ def random_transform(
     return out
 
 
-def jitter_albedo(svbrdf: Svbrdf, generator: torch.Generator, log_range: float) -> Svbrdf:
-    """Multiply the diffuse albedo by a random gain per colour channel, log-uniform in
-    ``[−log_range, log_range]`` (clamped to [0, 1]); other maps are unchanged.
-
-    Fine-tuning on one small exemplar pulls every prediction towards that exemplar's colours; a
-    gain that the rendered input carries too teaches the net that brighter or redder pixels mean
-    a brighter or redder albedo, so parts of the photo unlike the exemplar keep their colour.
-
-    Args:
-        svbrdf: ``[B, C, H, W]`` maps (one gain per batch element and channel).
-        log_range: half-width of the log-gain interval; 0 returns the input unchanged.
-
-    Example:
-        >>> m = Svbrdf.constant(1, 4, 4, diffuse=0.5)
-        >>> out = jitter_albedo(m, torch.Generator().manual_seed(0), 0.2)
-        >>> bool(((out.diffuse > 0.5 * 0.81) & (out.diffuse < 0.5 * 1.23)).all())
-        True
-    """
-    if not log_range >= 0:
-        raise ValueError(f"log_range must be ≥ 0, got {log_range}")
-    if log_range == 0:
-        return svbrdf
-    b = svbrdf.batch
-    u = torch.rand(b, 3, 1, 1, generator=generator) * 2 - 1
-    gain = torch.exp(u * log_range).to(svbrdf.diffuse)
-    return Svbrdf(
-        svbrdf.normal, (svbrdf.diffuse * gain).clamp(0, 1), svbrdf.roughness, svbrdf.specular
-    )
-
-
 def resize_to_multiple(image: torch.Tensor, multiple: int) -> torch.Tensor:
     """Reflect-pad ``[B, C, H, W]`` up to the next multiple (used for small inputs)."""
     h, w = image.shape[-2:]
