@@ -602,7 +602,6 @@ BAD_OPTIONS = {
     "overlap-too-large": (["--overlap", "512"], "--overlap", "— use --overlap 256 with --tile 512"),
     "overlap-negative": (["--overlap", "-1"], "--overlap", "in [0, tile)"),
     "tile-batch-zero": (["--tile-batch", "0"], "--tile-batch", "— use --tile-batch 1"),
-    "tta-three": (["--tta", "3"], "--tta", "— use 1 (off), 2 (mirror)"),
     "bits": (["--bits", "12"], "--bits", "8 or 16"),
     "exposure": (["--exposure", "bright"], "--exposure", "auto, none or a number of EV"),
     "gamma-zero": (["--gamma", "0"], "--gamma", "— use --gamma 2.2"),
@@ -640,6 +639,41 @@ def test_bad_option_is_refused_before_fine_tuning(capsys, assets, tmp_path, monk
     rest = [] if extra[0] == "--iterations" else extra
     rc, _, err = _transfer(capsys, assets, *rest, out=out, iterations=iterations)
     _refused(rc, err, name=name, says=says, out=out)
+
+
+@pytest.mark.parametrize("row", ["tile-batch-zero", "gamma-zero", "device-unknown"])
+def test_the_cli_names_flags_where_the_library_names_parameters(capsys, assets, tmp_path, row):
+    """The library's error speaks Python (``tile_batch``, ``use gamma=2.2``); the CLI's line
+    speaks flags (``--tile-batch``, ``use --gamma 2.2``) and never the Python spelling."""
+    from swatch.errors import ParameterError
+    from swatch.pipeline import check_transfer_options
+
+    extra, name, says = BAD_OPTIONS[row]
+    parameter = extra[0].removeprefix("--").replace("-", "_")
+    value = float(extra[1]) if parameter == "gamma" else extra[1]
+    value = int(value) if parameter == "tile_batch" else value
+    with pytest.raises(ParameterError) as caught:
+        check_transfer_options(**{parameter: value})
+    assert caught.value.parameter == parameter and "--" not in str(caught.value)
+    rc, _, err = _transfer(capsys, assets, *extra, out=tmp_path / "out")
+    line = _refused(rc, err, name=name, says=says)
+    assert line.startswith(f"error: {name} ") and "=" not in line, line
+    assert parameter not in line.replace(name, ""), line  # only ever spelt as the flag
+
+
+def test_parameter_errors_are_translated_into_flags():
+    from swatch.cli import parameter_error_line
+    from swatch.errors import ParameterError
+
+    e = ParameterError("tile_batch", "must be ≥ 1, got 0", fix="use tile_batch=1")
+    assert parameter_error_line(e) == "error: --tile-batch must be ≥ 1, got 0 — use --tile-batch 1"
+    e = ParameterError("device", "cuda was asked for", fix="use device='cpu'")
+    assert parameter_error_line(e) == "error: --device cuda was asked for — use --device cpu"
+    e = ParameterError(
+        "overlap", "must be in [0, tile), got 512", fix="use overlap=256 with tile=512"
+    )
+    assert parameter_error_line(e).endswith("— use --overlap 256 with --tile 512")
+    assert parameter_error_line(ParameterError("seed", "is odd")) == "error: --seed is odd"
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")

@@ -161,7 +161,7 @@ def test_no_augment_fine_tunes_on_plain_crops(capsys, tiny_weights, tmp_path, sc
     real = swatch.pipeline.finetune
 
     def spy(model, exemplars, cfg, **kw):
-        seen.append(cfg.augment)
+        seen.append(cfg.sampling.augment)
         return real(model, exemplars, cfg, **kw)
 
     monkeypatch.setattr(swatch.pipeline, "finetune", spy)
@@ -170,25 +170,7 @@ def test_no_augment_fine_tunes_on_plain_crops(capsys, tiny_weights, tmp_path, sc
         rc, _, err = _run(capsys, *args, *flag)
         assert rc == 0, err
     assert seen == [True, False]
-    assert _meta(tmp_path / "plain")["finetune"]["augment"] is False
-
-
-def test_compile_loss_is_opt_in(capsys, monkeypatch, tiny_weights, tmp_path, scene):
-    """Eager loss by default (faster on the CI machine); --compile-loss asks for torch.compile."""
-    photo, exemplar, _ = scene
-    asked = []
-    monkeypatch.setattr(
-        swatch.train.finetune,
-        "make_loss",
-        lambda compile_loss=False: asked.append(compile_loss) or make_loss(),
-    )
-    for flag, out in (([], "eager"), (["--compile-loss"], "compiled")):
-        args = _transfer_args(photo, exemplar, tmp_path / out, tiny_weights(), "--iterations", "1")
-        rc, _, err = _run(capsys, *args, *flag)
-        assert rc == 0, err
-    assert asked == [False, True]
-    assert _meta(tmp_path / "eager")["finetune"]["compile_loss"] is False
-    assert _meta(tmp_path / "compiled")["finetune"]["compile_loss"] is True
+    assert _meta(tmp_path / "plain")["finetune"]["sampling"]["augment"] is False
 
 
 def test_crop_size_reaches_the_fine_tune_and_bad_sizes_are_one_line(
@@ -205,25 +187,11 @@ def test_crop_size_reaches_the_fine_tune_and_bad_sizes_are_one_line(
     args = _transfer_args(photo, exemplar, tmp_path / "c512", tiny_weights(), "--iterations", "1")
     rc, _, err = _run(capsys, *args, "--crop-size", "512")
     assert rc == 0, err
-    assert seen == [512] and _meta(tmp_path / "c512")["finetune"]["crop_size"] == 512
+    assert seen == [512] and _meta(tmp_path / "c512")["finetune"]["sampling"]["crop_size"] == 512
     args = _transfer_args(photo, exemplar, tmp_path / "bad", tiny_weights())
     rc, _, err = _run(capsys, *args, "--crop-size", "300")
     assert rc != 0 and "multiple of 256" in err and "--crop-size" in err
     assert not (tmp_path / "bad").exists()
-
-
-def test_tta_is_recorded_and_changes_the_maps(capsys, tiny_weights, tmp_path, scene):
-    """--tta 8 averages rotated copies: recorded in material.json, and the maps differ from
-    the single pass (a random net is far from equivariant)."""
-    photo, exemplar, _ = scene
-    weights = tiny_weights()
-    for flag, out in ((["--tta", "1"], "one"), (["--tta", "8"], "eight")):
-        args = _transfer_args(photo, exemplar, tmp_path / out, weights, "--iterations", "0")
-        rc, _, err = _run(capsys, *args, *flag, "--bits", "16")
-        assert rc == 0, err
-        assert _meta(tmp_path / out)["tta"] == int(flag[1])
-    one = (tmp_path / "one" / "diffuse.png").read_bytes()
-    assert one != (tmp_path / "eight" / "diffuse.png").read_bytes()
 
 
 def test_same_seed_same_result_files(capsys, tiny_weights, tmp_path, scene):

@@ -20,9 +20,7 @@ def scene():
 
 def test_transfer_api_returns_full_size_svbrdf(scene, tiny_weights, single_thread):
     gt, photo, ex = scene
-    out = transfer(
-        photo, ex, iterations=2, weights=tiny_weights(), tile=256, overlap=128, compile_loss=False
-    )
+    out = transfer(photo, ex, iterations=2, weights=tiny_weights(), tile=256, overlap=128)
     assert isinstance(out, Svbrdf) and (out.height, out.width) == (96, 160)
     out.validate()
 
@@ -31,7 +29,7 @@ def test_lookup_and_pretrained_normals(scene, tiny_weights, single_thread):
     gt, photo, ex = scene
     look = run_transfer(photo, ex, method="lookup")
     assert (look.svbrdf.height, look.svbrdf.width) == (96, 160)
-    cfg = FinetuneConfig(iterations=1, compile_loss=False)
+    cfg = FinetuneConfig(iterations=1)
     r = run_transfer(
         photo,
         ex,
@@ -135,34 +133,64 @@ def test_cli_transfer_writes_complete_folder(scene, tiny_weights, tmp_path, sing
     assert main(args2) == 0
 
 
-@pytest.mark.parametrize("init", ["prior", "random"])
-def test_only_a_prior_is_shrunk_and_perturbed_before_fine_tuning(
-    scene, tiny_weights, single_thread, monkeypatch, init
-):
+def test_transfer_maps_flat_fine_tune_keywords_into_the_groups(scene, tiny_weights, monkeypatch):
     import swatch.pipeline as pipeline
-    from swatch.net.unet import SvbrdfUNet
-    from swatch.net.weights import load_weights
     from swatch.train.finetune import FinetuneHistory
 
-    seen = {}
+    seen = []
 
     def capture(model, exemplars, cfg, **kw):
-        seen["w"] = model.down[0].conv.weight.detach().clone()
+        seen.append(cfg)
         return FinetuneHistory(losses=[0.5])
 
     monkeypatch.setattr(pipeline, "finetune", capture)
     gt, photo, ex = scene
-    cfg = FinetuneConfig(iterations=1, prior_shrink=0.5, prior_perturb=0.3, seed=4)
-    r = run_transfer(
-        photo, ex, finetune_config=cfg, weights=tiny_weights(), init=init, tile=256, overlap=128
-    )
-    prior, _ = load_weights(tiny_weights())
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(4)
-        fresh = SvbrdfUNet(prior.config).down[0].conv.weight.detach()
-    want = 0.5 * prior.down[0].conv.weight.detach() + 0.3 * fresh if init == "prior" else fresh
-    torch.testing.assert_close(seen["w"], want)
-    assert r.info["finetune"]["prior_shrink"] == 0.5
+    kw = {"weights": tiny_weights(), "tile": 256, "overlap": 128}
+    transfer(photo, ex, iterations=3, seed=7, augment=False, exemplar_scale=1.5, lr=1e-3, **kw)
+    cfg = seen[-1]
+    assert (cfg.iterations, cfg.seed, cfg.optim.lr) == (3, 7, 1e-3)
+    assert cfg.sampling.augment is False and cfg.sampling.exemplar_scale == 1.5
+    assert cfg.loss == FinetuneConfig().loss and cfg.guard == FinetuneConfig().guard
+    # Dotted paths, and flat keywords on top of a given config.
+    base = FinetuneConfig(iterations=2).updated(map_weight=0.5)
+    transfer(photo, ex, finetune_config=base, **{"optim.beta1": 0.9}, **kw)
+    cfg = seen[-1]
+    assert (cfg.iterations, cfg.loss.map_weight, cfg.optim.beta1) == (2, 0.5, 0.9)
+
+
+LIBRARY_ERRORS = {
+    "tile": {"tile": 100},
+    "overlap": {"overlap": 512},
+    "tile_batch": {"tile_batch": 0},
+    "gamma": {"gamma": 0.0},
+    "method": {"method": "magic"},
+    "device": {"device": "gpu"},
+    "init": {"init": "pretrained"},
+    "exposure": {"exposure": "bright"},
+    "iterations": {"iterations": -1},
+    "exemplar_scale": {"exemplar_scale": 0.0},
+    "crop_size": {"crop_size": 300},
+}
+
+
+@pytest.mark.parametrize("parameter", sorted(LIBRARY_ERRORS))
+def test_library_errors_name_the_python_parameter_not_a_flag(
+    scene, tiny_weights, monkeypatch, parameter
+):
+    import swatch.pipeline as pipeline
+    from swatch.errors import ParameterError
+
+    def no_work(*a, **k):
+        raise AssertionError("fine-tuning started despite a bad option")
+
+    monkeypatch.setattr(pipeline, "finetune", no_work)
+    gt, photo, ex = scene
+    with pytest.raises(ParameterError) as caught:
+        transfer(photo, ex, weights=tiny_weights(), **LIBRARY_ERRORS[parameter])
+    e = caught.value
+    assert isinstance(e, ValueError) and e.parameter == parameter
+    assert str(e).startswith(f"{parameter} "), str(e)
+    assert "--" not in str(e), str(e)
 
 
 def test_keep_pretrained_normals_modes():

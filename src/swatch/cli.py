@@ -1,20 +1,22 @@
 """The ``swatch`` command line (DESIGN §7).
 
 Every command keeps its body small and calls into the library. ``main`` turns any
-:class:`SwatchError` into one line on stderr and a non-zero exit — never a traceback.
+:class:`SwatchError` into one line on stderr and a non-zero exit — never a traceback; a
+:class:`ParameterError` names a Python parameter, which that line names by its flag.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from swatch.defaults import DEFAULT_ITERATIONS, DEFAULT_TTA
-from swatch.errors import SwatchError
+from swatch.defaults import DEFAULT_ITERATIONS
+from swatch.errors import ParameterError, SwatchError
 
 app = typer.Typer(
     name="swatch",
@@ -498,13 +500,6 @@ def transfer(
     tile: Annotated[int, typer.Option(help="Tile size in pixels (multiple of 256).")] = 512,
     overlap: Annotated[int, typer.Option(help="Tile overlap in pixels.")] = 256,
     tile_batch: Annotated[int, typer.Option(help="Tiles per forward pass.")] = 1,
-    tta: Annotated[
-        int,
-        typer.Option(
-            help="Test-time augmentation: average 1 (off), 2, 4 or 8 rotated/mirrored copies "
-            "of every tile (inference cost × N)."
-        ),
-    ] = DEFAULT_TTA,
     device: Annotated[str, typer.Option(help="cpu or cuda.")] = "cpu",
     no_finetune: Annotated[
         bool,
@@ -561,14 +556,6 @@ def transfer(
         ),
     ] = None,
     bits: Annotated[int, typer.Option(help="Bits per channel of the written maps: 8 or 16.")] = 8,
-    compile_loss: Annotated[
-        bool,
-        typer.Option(
-            "--compile-loss",
-            help="torch.compile the render loss: faster on some CPUs, slower on others "
-            "(measure with benchmarks/bench_finetune.py --compile both).",
-        ),
-    ] = False,
     force: Annotated[
         bool, typer.Option(help="Replace an existing output folder / weights file.")
     ] = False,
@@ -592,15 +579,13 @@ def transfer(
         raise SwatchError(
             f"--keep-pretrained-normals must be auto, on or off, got {keep_pretrained_normals!r}"
         )
-    cfg = FinetuneConfig(
+    cfg = FinetuneConfig().updated(
         iterations=iterations,
         seed=seed,
         crop_size=crop_size,
         augment=not no_augment,
         exemplar_scale=exemplar_scale,
-        compile_loss=compile_loss,
     )
-    cfg.check()
     check_output_folder(output, force)  # fail before minutes of work, not after
     if save_finetuned is not None:
         check_output_path(save_finetuned, force)
@@ -625,7 +610,6 @@ def transfer(
             tile=tile,
             overlap=overlap,
             tile_batch=tile_batch,
-            tta=tta,
             device=device,
             keep_pretrained_normals=keep_pretrained_normals,
             exposure=exposure,
@@ -662,7 +646,7 @@ def transfer(
             },
         )
     if "hint" in info:
-        typer.echo(f"hint: {info['hint']}", err=True)
+        typer.echo(f"hint: {flag_text(info['hint'])}", err=True)
     for notice in info.get("notices", []):
         typer.echo(f"note: {notice}", err=True)
     t = info["timings"]
@@ -872,6 +856,28 @@ def evaluate(
     typer.echo(f"wrote {output} in {doc['seconds']:.0f} s")
 
 
+# Parameters whose flag is not ``--`` + the name with dashes.
+_FLAGS = {"exemplars": "--exemplar"}
+# ``name=value`` in a library message (``use tile_batch=1``, ``device='cpu'``).
+_ASSIGNMENT = re.compile(r"\b([a-z][a-z0-9_]*)=(['\"]?)([^\s,'\"]*)\2")
+
+
+def flag(parameter: str) -> str:
+    """The flag of a Python parameter: ``tile_batch`` → ``--tile-batch``."""
+    return _FLAGS.get(parameter, "--" + parameter.replace("_", "-"))
+
+
+def flag_text(text: str) -> str:
+    """A library message in flags: ``use tile_batch=1`` → ``use --tile-batch 1``."""
+    return _ASSIGNMENT.sub(lambda m: f"{flag(m[1])} {m[3]}", text)
+
+
+def parameter_error_line(e: ParameterError) -> str:
+    """``error: --flag problem — fix`` for a library error that names a Python parameter."""
+    line = f"{flag(e.parameter)} {flag_text(e.problem)}"
+    return f"error: {line} — {flag_text(e.fix)}" if e.fix else f"error: {line}"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, mapping user errors to one line and exit code 2."""
     _INVOCATION[:] = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
@@ -881,6 +887,9 @@ def main(argv: list[str] | None = None) -> int:
         # raising: without this check an interrupted run would exit 0.
         if code == EXIT_INTERRUPTED:
             raise KeyboardInterrupt
+    except ParameterError as e:
+        print(parameter_error_line(e), file=sys.stderr)
+        return EXIT_USER_ERROR
     except SwatchError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USER_ERROR

@@ -4,6 +4,3 @@
 # improved at the measured learning rate while a 1-MP transfer stays inside 5 minutes on 2 CPU
 # cores (docs/decisions.md, docs/benchmarks.md).
 DEFAULT_ITERATIONS = 500
-
-# Dihedral copies averaged per tile at inference (swatch.tta): 1 = off.
-DEFAULT_TTA = 1

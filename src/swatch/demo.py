@@ -81,8 +81,7 @@ def run_demo(
     from swatch.report import write_previews
     from swatch.train.finetune import FinetuneConfig
 
-    cfg = FinetuneConfig(iterations=iterations, seed=seed)
-    cfg.check()  # a bad --iterations fails now, not after the pre-trained run
+    cfg = FinetuneConfig(iterations=iterations, seed=seed)  # bad values fail now, not later
     t0 = time.perf_counter()
     scene = build_scene(seed)
     ex = [e for _, e in scene.exemplars]

@@ -1,6 +1,6 @@
 """Guided material transfer end to end (paper Fig. 2): photo + exemplars → large SVBRDF.
 
-1. decode the photo to linear, correct its exposure against the exemplars (``--exposure``);
+1. decode the photo to linear, correct its exposure against the exemplars (``exposure``);
 2. fine-tune the pre-trained ambient network on augmented renders of the exemplars;
 3. run it tile by tile over the whole photo and blend (:mod:`swatch.tiling`);
 4. optionally take the normals from the pre-trained network instead (paper §4).
@@ -20,16 +20,14 @@ from pathlib import Path
 
 import torch
 
-from swatch.defaults import DEFAULT_TTA
-from swatch.errors import SwatchError
+from swatch.errors import ParameterError, SwatchError
 from swatch.images import log_encode
 from swatch.maps import Svbrdf, luminance
 from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights
 from swatch.render.scenes import render_input
 from swatch.tiling import predict_tiled
-from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune, shrink_perturb
-from swatch.tta import dihedral_predict, dihedral_transforms
+from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
 
 # A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
 # the fine-tuned net output flat normals; use the pre-trained net's normals instead).
@@ -40,7 +38,7 @@ MAX_PIXELS = 16384 * 16384
 # placeholder or a mistake, not a surface); refuse it instead of writing a 1-pixel material.
 MIN_PHOTO_SIDE = 8
 MAX_EXPOSURE_GAIN = 16.0
-MAX_EXPOSURE_EV = 16.0  # an explicit --exposure EV beyond this is a typo, not a photo
+MAX_EXPOSURE_EV = 16.0  # an explicit exposure EV beyond this is a typo, not a photo
 
 
 @dataclass
@@ -78,21 +76,23 @@ def photo_luminance(photo: torch.Tensor) -> float:
 
 
 def exposure_gain(mode: str | float, photo: torch.Tensor, exemplars: list[Svbrdf]) -> float:
-    """The linear gain for ``--exposure auto|none|EV``."""
+    """The linear gain for ``exposure`` ``"auto"``, ``"none"`` or a number of EV."""
     if isinstance(mode, int | float) or (isinstance(mode, str) and mode not in ("auto", "none")):
         try:
             ev = float(mode)
         except ValueError:
-            raise SwatchError(
-                f"--exposure must be auto, none or a number of EV, got {mode!r}"
+            raise ParameterError(
+                "exposure",
+                f"must be auto, none or a number of EV, got {mode!r}",
+                fix="use exposure='auto', or e.g. exposure=-1",
             ) from None
         # NaN would reach the network and surface as a confusing "NaN in the normal map" error;
         # beyond ±16 EV 2**ev overflows or turns the photo black or white.
         if not abs(ev) <= MAX_EXPOSURE_EV:
-            raise SwatchError(
-                f"--exposure must be auto, none or a number of EV within ±{MAX_EXPOSURE_EV:g}, "
-                f"got {mode!r}",
-                fix="use --exposure auto, or e.g. --exposure -1",
+            raise ParameterError(
+                "exposure",
+                f"must be auto, none or a number of EV within ±{MAX_EXPOSURE_EV:g}, got {mode!r}",
+                fix="use exposure='auto', or e.g. exposure=-1",
             )
         return 2.0**ev
     if mode == "none":
@@ -141,10 +141,9 @@ def resolve_keep_pretrained_normals(
 def load_network(
     weights: str | Path | None, init: str, seed: int, device: str
 ) -> tuple[SvbrdfUNet, dict]:
-    """The ambient prior (or ``--weights``), or a randomly initialised net of the same preset."""
+    """The ambient prior (or ``weights``), or a randomly initialised net of the same preset."""
     path = Path(weights) if weights is not None else shipped_weights("ambient")
-    if init not in ("prior", "random"):
-        raise SwatchError(f"--init must be prior or random, got {init!r}")
+    _check_init(init)
     model, info = load_weights(path, device=device)
     info = {**info, "path": str(path), "sha256": info.get("sha256") or file_sha256(path)}
     if init == "random":
@@ -165,8 +164,10 @@ def _as_exemplars(exemplars) -> list[Svbrdf]:
         else:
             out.extend(load_exemplars(e))
     if not out:
-        raise SwatchError(
-            "no exemplars given", fix="pass at least one -e EXEMPLAR (material folder or strip PNG)"
+        raise ParameterError(
+            "exemplars",
+            "holds no exemplar",
+            fix="pass at least one exemplar: a material folder, a strip PNG or an Svbrdf",
         )
     return out
 
@@ -209,7 +210,6 @@ def run_transfer(
     tile: int = 512,
     overlap: int = 256,
     tile_batch: int = 1,
-    tta: int = DEFAULT_TTA,
     device: str = "cpu",
     keep_pretrained_normals: bool | str = "auto",
     exposure: str | float = "auto",
@@ -220,58 +220,25 @@ def run_transfer(
     on_step: Callable[[int, float], None] | None = None,
     on_tile: Callable[[int, int], None] | None = None,
 ) -> TransferResult:
-    """Transfer the exemplars' reflectance onto the photo; see module docstring."""
-    from swatch.tiling import check_tiling
+    """Transfer the exemplars' reflectance onto the photo; see module docstring.
 
+    Raises:
+        ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
+    """
     cfg = finetune_config or FinetuneConfig()
-    cfg.check()
-    if not math.isfinite(cfg.exemplar_scale):  # NaN/inf pass cfg.check() and crash in cropping
-        raise SwatchError(
-            f"--exemplar-scale must be a positive finite number, got {cfg.exemplar_scale}",
-            fix="use 1 when the photo and the exemplars have the same pixel scale",
-        )
-    check_tiling(tile, overlap)
-    # Checked here, not only in predict_tiled, so a bad value fails before minutes of fine-tuning.
-    if tile_batch < 1:
-        raise SwatchError(f"--tile-batch must be >= 1, got {tile_batch}", fix="use --tile-batch 1")
-    dihedral_transforms(tta)  # fails early on a bad --tta
-    if gamma is not None and not gamma > 0:
-        raise SwatchError(
-            f"--gamma must be a positive number, got {gamma}", fix="use --gamma 2.2 or leave it out"
-        )
-    if method not in ("net", "lookup"):
-        raise SwatchError(f"--method must be net or lookup, got {method!r}")
-    if device != "cpu" and not (device == "cuda" or device.startswith("cuda:")):
-        # torch would accept "meta" or "mps" here and fail later with a traceback.
-        raise SwatchError(f"--device must be cpu or cuda, got {device!r}", fix="use --device cpu")
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise SwatchError(
-            "--device cuda was asked for but no CUDA GPU is available", fix="use --device cpu"
-        )
+    check_transfer_options(
+        tile=tile,
+        overlap=overlap,
+        tile_batch=tile_batch,
+        device=device,
+        init=init,
+        method=method,
+        gamma=gamma,
+    )
     timings: dict[str, float] = {}
-    t = time.perf_counter()
-    linear = _as_photo(photo, gamma)
-    ex = _as_exemplars(exemplars)
-    gain = exposure_gain(exposure, linear, ex)
-    linear = (linear * gain).clamp(0, 1)
-    timings["load_s"] = time.perf_counter() - t
-    info: dict = {
-        "photo_size": [int(linear.shape[3]), int(linear.shape[2])],
-        "exemplars": len(ex),
-        "exposure": {"mode": str(exposure), "gain": gain, "ev": math.log2(gain)},
-        "method": method,
-    }
-    flat = [i for i, e in enumerate(ex) if mean_normal_tilt_degrees(e) < FLAT_NORMAL_DEGREES]
-    keep = resolve_keep_pretrained_normals(keep_pretrained_normals, len(flat), len(ex), init)
-    info["keep_pretrained_normals"] = {
-        "mode": str(keep_pretrained_normals).lower(),
-        "kept": keep,
-        "flat_exemplars": [i + 1 for i in flat],
-    }
-    if flat and not keep and method == "net":
-        info["hint"] = (
-            f"exemplar(s) {[i + 1 for i in flat]} have flat normals: consider --keep-pretrained-normals on"
-        )
+    linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings)
+    info["method"] = method
+    keep = _normals_choice(ex, keep_pretrained_normals, init, method, info)
     if method == "lookup":
         from swatch.eval.baselines import nearest_colour_lookup
 
@@ -291,44 +258,15 @@ def run_transfer(
     pretrained = copy.deepcopy(model) if keep else None
     history = None
     if do_finetune and cfg.iterations > 0:
-        t = time.perf_counter()
-        if init == "prior":
-            shrink_perturb(model, cfg.prior_shrink, cfg.prior_perturb, cfg.seed)
-        history = finetune(
-            model,
-            [e.to(device) for e in ex],
-            cfg,
-            on_step=on_step,
-            photo_shape=(int(linear.shape[2]), int(linear.shape[3])),
-            photo=linear.to(device),
-        )
-        timings["finetune_s"] = time.perf_counter() - t
-        info["finetune"] = {
-            **cfg.to_dict(),
-            "final_loss": history.losses[-1] if history.losses else None,
-            "clipped_steps": history.clipped_steps,
-            "skipped_steps": history.skipped_steps,
-            "rollbacks": history.rollbacks,
-        }
-        if history.rollbacks:
-            info.setdefault("notices", []).append(
-                f"fine-tuning collapsed at step(s) {history.rollbacks}; resumed from the last "
-                "healthy snapshot at half the learning rate"
-            )
-        if history.photo_light is not None:
-            info["finetune"]["photo_light_position"] = history.photo_light
-            info["finetune"]["final_photo_loss"] = history.photo_losses[-1]
+        history = _run_finetune(model, ex, cfg, device, on_step, info, timings)
     else:
         info["finetune"] = None
     model.eval()
     encoded = log_encode(linear).to(device)
     t = time.perf_counter()
-    predict = dihedral_predict(model.predict, tta)
-    svbrdf = predict_tiled(predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
-    info["tta"] = tta
+    svbrdf = predict_tiled(model.predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
     if pretrained is not None:
-        base_predict = dihedral_predict(pretrained.eval().predict, tta)
-        base = predict_tiled(base_predict, encoded, tile, overlap, tile_batch)
+        base = predict_tiled(pretrained.eval().predict, encoded, tile, overlap, tile_batch)
         svbrdf.normal = base.normal
         info["normals_from"] = "pretrained"
     timings["inference_s"] = time.perf_counter() - t
@@ -336,15 +274,131 @@ def run_transfer(
     return TransferResult(svbrdf, info, model, history, linear)
 
 
+def _check_init(init: str) -> None:
+    if init not in ("prior", "random"):
+        raise ParameterError(
+            "init", f"must be prior or random, got {init!r}", fix="use init='prior'"
+        )
+
+
+def _check_device(device: str) -> None:
+    if device != "cpu" and not (device == "cuda" or device.startswith("cuda:")):
+        # torch would accept "meta" or "mps" here and fail later with a traceback.
+        raise ParameterError(
+            "device", f"must be cpu or cuda, got {device!r}", fix="use device='cpu'"
+        )
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ParameterError(
+            "device",
+            f"{device} was asked for but no CUDA GPU is available",
+            fix="use device='cpu'",
+        )
+
+
+def check_transfer_options(
+    *,
+    tile: int = 512,
+    overlap: int = 256,
+    tile_batch: int = 1,
+    device: str = "cpu",
+    init: str = "prior",
+    method: str = "net",
+    gamma: float | None = None,
+) -> None:
+    """Refuse bad :func:`run_transfer` options before minutes of fine-tuning.
+
+    Raises:
+        ParameterError: naming the first bad option.
+    """
+    from swatch.tiling import check_tiling
+
+    check_tiling(tile, overlap)
+    # Checked here, not only in predict_tiled, so a bad value fails before minutes of fine-tuning.
+    if tile_batch < 1:
+        raise ParameterError("tile_batch", f"must be ≥ 1, got {tile_batch}", fix="use tile_batch=1")
+    if gamma is not None and not gamma > 0:
+        raise ParameterError(
+            "gamma", f"must be a positive number, got {gamma}", fix="use gamma=2.2 or leave it out"
+        )
+    if method not in ("net", "lookup"):
+        raise ParameterError(
+            "method", f"must be net or lookup, got {method!r}", fix="use method='net'"
+        )
+    _check_init(init)
+    _check_device(device)
+
+
+def _load_inputs(
+    photo, exemplars, exposure: str | float, gamma: float | None, timings: dict
+) -> tuple[torch.Tensor, list[Svbrdf], dict]:
+    """The linear, exposure-corrected photo, the exemplars, and their part of the info."""
+    t = time.perf_counter()
+    linear = _as_photo(photo, gamma)
+    ex = _as_exemplars(exemplars)
+    gain = exposure_gain(exposure, linear, ex)
+    linear = (linear * gain).clamp(0, 1)
+    timings["load_s"] = time.perf_counter() - t
+    info: dict = {
+        "photo_size": [int(linear.shape[3]), int(linear.shape[2])],
+        "exemplars": len(ex),
+        "exposure": {"mode": str(exposure), "gain": gain, "ev": math.log2(gain)},
+    }
+    return linear, ex, info
+
+
+def _normals_choice(ex: list[Svbrdf], mode: bool | str, init: str, method: str, info: dict) -> bool:
+    """Whether the output keeps the pre-trained net's normals; records why in ``info``."""
+    flat = [i for i, e in enumerate(ex) if mean_normal_tilt_degrees(e) < FLAT_NORMAL_DEGREES]
+    keep = resolve_keep_pretrained_normals(mode, len(flat), len(ex), init)
+    info["keep_pretrained_normals"] = {
+        "mode": str(mode).lower(),
+        "kept": keep,
+        "flat_exemplars": [i + 1 for i in flat],
+    }
+    if flat and not keep and method == "net":
+        info["hint"] = (
+            f"exemplar(s) {[i + 1 for i in flat]} have flat normals: consider keep_pretrained_normals='on'"
+        )
+    return keep
+
+
+def _run_finetune(
+    model: SvbrdfUNet,
+    ex: list[Svbrdf],
+    cfg: FinetuneConfig,
+    device: str,
+    on_step: Callable[[int, float], None] | None,
+    info: dict,
+    timings: dict,
+) -> FinetuneHistory:
+    """Fine-tune ``model`` in place and record the run in ``info["finetune"]``."""
+    t = time.perf_counter()
+    history = finetune(model, [e.to(device) for e in ex], cfg, on_step=on_step)
+    timings["finetune_s"] = time.perf_counter() - t
+    info["finetune"] = {
+        **cfg.to_dict(),
+        "final_loss": history.losses[-1] if history.losses else None,
+        "skipped_steps": history.skipped_steps,
+        "rollbacks": history.rollbacks,
+    }
+    if history.rollbacks:
+        info.setdefault("notices", []).append(
+            f"fine-tuning collapsed at step(s) {history.rollbacks}; resumed from the last "
+            "healthy snapshot at half the learning rate"
+        )
+    return history
+
+
 def transfer(photo, exemplars, **kwargs) -> Svbrdf:
     """Python API: ``swatch.transfer(photo, [exemplar, ...], iterations=..., seed=...) -> Svbrdf``.
 
     ``photo`` is a path or a linear ``[1, 3, H, W]`` tensor; exemplars are material folders,
-    strip PNGs or :class:`Svbrdf` objects. Fine-tuning options (``iterations``, ``seed``,
-    ``augment``, ``exemplar_scale``, ``lr``) go into :class:`FinetuneConfig`; the rest are
-    :func:`run_transfer`'s keywords.
+    strip PNGs or :class:`Svbrdf` objects. Fine-tuning settings (``iterations``, ``seed``,
+    ``augment``, ``exemplar_scale``, ``lr``, any name of :meth:`FinetuneConfig.settings`) are
+    applied with :meth:`FinetuneConfig.updated` on top of ``finetune_config`` (default: the
+    defaults); the rest are :func:`run_transfer`'s keywords.
     """
-    ft_keys = set(FinetuneConfig.__dataclass_fields__)
-    ft = {k: kwargs.pop(k) for k in list(kwargs) if k in ft_keys}
-    cfg = FinetuneConfig(**ft)
+    names = FinetuneConfig.settings()
+    settings = {k: kwargs.pop(k) for k in list(kwargs) if k in names}
+    cfg = (kwargs.pop("finetune_config", None) or FinetuneConfig()).updated(**settings)
     return run_transfer(photo, exemplars, finetune_config=cfg, **kwargs).svbrdf

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from swatch.errors import SwatchError
+from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf
 
 # 10 output channels: normal (3), diffuse (3), roughness (1), specular (3).
@@ -66,14 +66,14 @@ class TileGrid:
 
 def check_tiling(tile: int, overlap: int) -> None:
     if tile <= 0 or tile % NETWORK_MULTIPLE:
-        raise SwatchError(
-            f"--tile must be a positive multiple of {NETWORK_MULTIPLE} (the network halves the size 8 times), got {tile}",
-            fix="use --tile 256, 512 or 768",
+        raise ParameterError(
+            "tile",
+            f"must be a positive multiple of {NETWORK_MULTIPLE} (the network halves the size 8 times), got {tile}",
+            fix="use tile=256, 512 or 768",
         )
     if overlap < 0 or overlap >= tile:
-        raise SwatchError(
-            f"--overlap must be in [0, tile), got {overlap}",
-            fix="use --overlap 256 with --tile 512",
+        raise ParameterError(
+            "overlap", f"must be in [0, tile), got {overlap}", fix="use overlap=256 with tile=512"
         )
 
 

@@ -174,8 +174,12 @@ def test_results_page_flags_sections_run_with_other_fine_tune_defaults(monkeypat
 
     now = finetune_defaults()
     assert mr.finetune_note({"finetune_defaults": now}) == ""
-    other = {**now, "lr": now["lr"] * 2}
+    other = {**now, "optim": {**now["optim"], "lr": now["optim"]["lr"] * 2}}
     assert "lr" in mr.finetune_note({"finetune_defaults": other})
+    # Records from before the settings were grouped stored them flat; they still compare.
+    flat = {"lr": now["optim"]["lr"], "lr_final_ratio": 1.0, "map_weight": 0.1}
+    assert "map_weight 0.1 (now 1.0)" in mr.finetune_note({"finetune_defaults": flat})
+    assert "lr" not in mr.finetune_note({"finetune_defaults": {"lr": now["optim"]["lr"]}})
     # Records from before the defaults were stored are compared with the legacy defaults.
     legacy = {**now, **mr.LEGACY_FINETUNE_DEFAULTS}
     legacy_note = mr.finetune_note({"finetune_defaults": legacy})

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import torch
 
-from swatch.defaults import DEFAULT_TTA
 from swatch.maps import Svbrdf
 from swatch.render.lights import PointLight
 from swatch.render.scenes import render_input, render_point_light, sensor
@@ -106,7 +105,6 @@ def run_condition(
     tile: int = 512,
     overlap: int = 256,
     on_step: Callable[[int, float], None] | None = None,
-    tta: int = DEFAULT_TTA,
 ) -> tuple[Svbrdf, float, object]:
     """Run one condition; returns the prediction, its wall time in seconds and the
     :class:`~swatch.pipeline.TransferResult` (``None`` for the mean material)."""
@@ -122,7 +120,6 @@ def run_condition(
         "exposure": "none",
         "tile": tile,
         "overlap": overlap,
-        "tta": tta,
         "weights": weights,
         "on_step": on_step,
     }
@@ -135,7 +132,7 @@ def run_condition(
         kw["init"], overrides = finetune_setup(condition)
     else:
         raise ValueError(f"unknown condition {condition!r}; choose from {CONDITIONS}")
-    cfg = FinetuneConfig(iterations=iterations, seed=seed, **overrides)
+    cfg = FinetuneConfig(iterations=iterations, seed=seed).updated(**overrides)
     result = run_transfer(case.photo, case.exemplars, finetune_config=cfg, **kw)
     return result.svbrdf, time.perf_counter() - t, result
 
@@ -160,36 +157,36 @@ def run_snapshots(
     tile: int = 512,
     overlap: int = 256,
     on_step: Callable[[int, float], None] | None = None,
-    tta: int = DEFAULT_TTA,
     **finetune_overrides,
 ) -> None:
     """Fine-tune ONCE up to ``max(steps)`` and predict the whole photo after each of ``steps``.
 
-    With the default constant learning rate (``lr_final_ratio`` 1) and every random draw taken
-    from the fine-tune's own seeded streams (eval-mode inference draws none), the snapshot at
-    step N is bit-identical to :func:`run_condition` with ``iterations=N`` — one run gives both
-    the table row and the convergence curve (a decaying rate would break that). ``Snapshot.seconds`` excludes the time spent on earlier snapshots and on
+    With the constant learning rate and every random draw taken from the fine-tune's own seeded
+    streams (eval-mode inference draws none), the snapshot at step N is bit-identical to
+    :func:`run_condition` with ``iterations=N`` — one run gives both the table row and the
+    convergence curve. ``Snapshot.seconds`` excludes the time spent on earlier snapshots and on
     the shifted (seam-reference) inference, so it is what the N-step run alone would have cost.
 
     Args:
         steps: fine-tune step counts (0 = the initial network).
         on_snapshot: called with each :class:`Snapshot` in step order (score it there; the
             model keeps training afterwards).
-        finetune_overrides: :class:`~swatch.train.finetune.FinetuneConfig` fields (e.g. ``lr``).
+        finetune_overrides: :class:`~swatch.train.finetune.FinetuneConfig` settings by name or
+            dotted path (e.g. ``lr`` or ``optim.lr``; see ``FinetuneConfig.updated``).
     """
     from swatch.images import log_encode
     from swatch.pipeline import load_network
     from swatch.tiling import check_tiling, predict_tiled
-    from swatch.train.finetune import FinetuneConfig, finetune, shrink_perturb
-    from swatch.tta import dihedral_predict
+    from swatch.train.finetune import FinetuneConfig, finetune
 
     steps = sorted({int(s) for s in steps})
     if not steps or steps[0] < 0:
         raise ValueError(f"snapshot steps must be ≥ 0 and not empty, got {steps}")
     t0 = time.perf_counter()
     init, overrides = finetune_setup(condition)
-    cfg = FinetuneConfig(iterations=steps[-1], seed=seed, **{**overrides, **finetune_overrides})
-    cfg.check()
+    cfg = FinetuneConfig(iterations=steps[-1], seed=seed).updated(
+        **{**overrides, **finetune_overrides}
+    )
     check_tiling(tile, overlap)
     # As run_transfer with exposure "none": a gain of 1, then the same clamp.
     encoded = log_encode((case.photo * 1.0).clamp(0, 1))
@@ -200,11 +197,10 @@ def run_snapshots(
     def snapshot(step: int, net) -> None:
         nonlocal excluded
         t = time.perf_counter()
-        predict = dihedral_predict(net.predict, tta)
-        pred = predict_tiled(predict, encoded, tile, overlap)
+        pred = predict_tiled(net.predict, encoded, tile, overlap)
         t_pred = time.perf_counter()
         seconds = t_pred - t0 - excluded
-        shifted = predict_tiled(predict, encoded, tile, overlap, shift=(tile - overlap) // 2)
+        shifted = predict_tiled(net.predict, encoded, tile, overlap, shift=(tile - overlap) // 2)
         on_snapshot(Snapshot(step, pred, shifted, seconds))
         # The prediction itself counts for this snapshot only, not for later ones.
         excluded += time.perf_counter() - t
@@ -212,8 +208,6 @@ def run_snapshots(
     if steps[0] == 0:
         snapshot(0, model.eval())
     if steps[-1] > 0:
-        if init == "prior":  # as run_transfer: the step-0 snapshot is the prior unchanged
-            shrink_perturb(model, cfg.prior_shrink, cfg.prior_perturb, cfg.seed)
         finetune(
             model,
             exemplars,
@@ -221,22 +215,17 @@ def run_snapshots(
             on_step=on_step,
             checkpoints=tuple(s for s in steps if s > 0),
             on_checkpoint=snapshot,
-            photo_shape=(int(encoded.shape[2]), int(encoded.shape[3])),
-            photo=(case.photo * 1.0).clamp(0, 1),
         )
 
 
-def shifted_prediction(
-    result, tile: int = 512, overlap: int = 256, tta: int = DEFAULT_TTA
-) -> Svbrdf | None:
+def shifted_prediction(result, tile: int = 512, overlap: int = 256) -> Svbrdf | None:
     """The same network and photo on a tile grid shifted by half a stride (the seam metric's
     reference, see :func:`swatch.tiling.seam_ratio`); ``None`` for untiled methods."""
     from swatch.images import log_encode
     from swatch.tiling import predict_tiled
-    from swatch.tta import dihedral_predict
 
     if result is None or result.model is None or result.photo is None:
         return None
     encoded = log_encode(result.photo)
-    predict = dihedral_predict(result.model.eval().predict, result.info.get("tta", tta))
+    predict = result.model.eval().predict
     return predict_tiled(predict, encoded, tile, overlap, shift=(tile - overlap) // 2)

@@ -135,10 +135,11 @@ def _score(case: Case, snap: Snapshot, cfg: EvalConfig) -> dict:
 
 
 def finetune_defaults() -> dict:
-    """FinetuneConfig's defaults as JSON values (conditions override some, e.g. no_augment)."""
+    """FinetuneConfig's defaults as nested JSON values (conditions override some, e.g.
+    no_augment)."""
     from swatch.train.finetune import FinetuneConfig
 
-    return json.loads(json.dumps(asdict(FinetuneConfig())))
+    return json.loads(json.dumps(FinetuneConfig().to_dict()))
 
 
 def _weights_hashes(cfg) -> dict[str, str | None]:
@@ -192,7 +193,8 @@ def convergence_curve(
     """Metrics after each of ``cfg.convergence_steps`` fine-tune steps (one run).
 
     ``init`` is ``prior`` (the shipped net, condition ``ours``) or ``random``;
-    ``finetune_overrides`` replace :class:`FinetuneConfig` fields (e.g. ``lr`` for sweeps).
+    ``finetune_overrides`` replace :class:`FinetuneConfig` settings by name or dotted path
+    (e.g. ``lr`` or ``optim.lr`` for sweeps).
     """
     condition = {v: k for k, v in CURVE_INITS.items()}[init]
     rows: list[dict] = []
