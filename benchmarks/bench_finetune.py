@@ -4,7 +4,9 @@ Each preset runs :func:`swatch.train.finetune.finetune` — exemplar sampling wi
 the ambient render, forward, loss, backward, Adam: the real step ``swatch transfer`` takes — on
 two procedural 512² exemplars, in its own subprocess. The first step is reported on its own (it
 includes ``torch.compile`` of the loss when that is on); the steady state is the median of the
-remaining steps, and the extrapolation is ``first + (N − 1) × median``.
+remaining steps, and the extrapolation is ``first + (N − 1) × median``. The fine-tune always runs
+the loss eager; ``--compile on`` swaps in the compiled loss (pre-training's ``compile_loss``) to
+time what it would buy.
 
 Run::
 
@@ -40,16 +42,20 @@ from swatch.defaults import DEFAULT_ITERATIONS
 def worker(spec: dict) -> dict:
     import torch
 
+    import swatch.train.finetune as finetune_module
     from swatch.net.unet import PRESETS, SvbrdfUNet
     from swatch.synth.procedural import generate
     from swatch.train.finetune import FinetuneConfig, finetune
+    from swatch.train.losses import make_loss
 
     if spec.get("threads"):
         torch.set_num_threads(spec["threads"])
     torch.manual_seed(0)
     model = SvbrdfUNet(PRESETS[spec["preset"]])
     exemplars = [generate(s, spec["exemplar_size"]) for s in (11, 12)]
-    cfg = FinetuneConfig(iterations=spec["steps"], seed=0, compile_loss=spec["compile"])
+    cfg = FinetuneConfig(iterations=spec["steps"], seed=0)
+    if spec["compile"]:
+        finetune_module.make_loss = lambda: make_loss(compile_loss=True)
     stamps = [time.perf_counter()]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

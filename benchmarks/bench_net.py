@@ -217,7 +217,7 @@ def worker(spec: dict) -> dict:
     target = generate(0, size)
     with torch.no_grad():
         x = log_encode(render_input(target, g))
-    views = sample_loss_views(1, g, ft.n_diffuse, ft.n_specular)
+    views = sample_loss_views(1, g, ft.loss.n_diffuse, ft.loss.n_specular)
     result = {
         **spec,
         "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
@@ -230,14 +230,14 @@ def worker(spec: dict) -> dict:
     result["forward_rss_mb"] = peak_rss_mb()
 
     model.train()
-    opt = torch.optim.Adam(model.parameters(), lr=ft.lr, betas=(ft.beta1, 0.999))
+    opt = torch.optim.Adam(model.parameters(), lr=ft.optim.lr, betas=(ft.optim.beta1, 0.999))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         loss_fn = make_loss(spec["compile"])
 
         def step() -> None:
             pred = Svbrdf.from_network(model(x))
-            terms = loss_fn(pred, target, views, True, ft.ssim_views)
+            terms = loss_fn(pred, target, views, True, ft.loss.ssim_views)
             opt.zero_grad(set_to_none=True)
             terms.total.backward()
             opt.step()

@@ -46,7 +46,7 @@ def main() -> None:
         losses_module.ms_ssim = ms_ssim
         model, _ = load_network(None, "prior", 0, "cpu")
         stamps: list[float] = [time.perf_counter()]
-        cfg = FinetuneConfig(iterations=args.steps, **overrides)
+        cfg = FinetuneConfig(iterations=args.steps).updated(**overrides)
         finetune(model, exemplar, cfg, lambda step, loss, s=stamps: s.append(time.perf_counter()))
         steady = sorted(b - a for a, b in zip(stamps[3:], stamps[4:], strict=False))
         print(f"{name}: {steady[len(steady) // 2]:.3f} s/step", flush=True)

@@ -16,8 +16,8 @@ Run::
 
 Without ``--weights`` the shipped ``weights/ambient.safetensors`` is used, or — when it is not
 there yet — a freshly initialised net of ``--preset`` (same architecture, same speed).
-The loss runs eager, as ``swatch transfer`` does by default; ``--compile-loss`` passes the CLI's
-``--compile-loss`` to time the compiled loss instead.
+The loss runs eager, as ``swatch transfer`` always does (``benchmarks/bench_finetune.py
+--compile both`` times the compiled loss).
 """
 
 from __future__ import annotations
@@ -114,9 +114,6 @@ def main() -> None:
     p.add_argument("--weights", type=Path, help="default: shipped ambient prior (see above)")
     p.add_argument("--preset", default="compact", help="net to initialise without --weights")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    p.add_argument(
-        "--compile-loss", action="store_true", help="pass --compile-loss (default: eager)"
-    )
     p.add_argument("--timeout", type=float, default=7200, help="seconds per run")
     p.add_argument("--keep", type=Path, help="keep photos and results in this folder")
     p.add_argument("--json", help="also write the results to this JSON file")
@@ -138,7 +135,7 @@ def main() -> None:
         print(format_facts(facts))
         print(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}")
         print(
-            f"weights: {wnote}; loss {'compiled' if args.compile_loss else 'eager (the default)'}; "
+            f"weights: {wnote}; loss eager (the default); "
             "tile 512, overlap 256; times from material.json, wall clock\n"
         )
         header = (
@@ -156,7 +153,6 @@ def main() -> None:
             for iterations, batch in runs:
                 out = root / f"out_{w}x{h}_it{iterations}_b{batch}"
                 extra = ["--iterations", str(iterations), "--tile-batch", str(batch)]
-                extra += ["--compile-loss"] if args.compile_loss else []
                 r = run_transfer_cli(photo, exemplars, out, weights, extra, env, args.timeout)
                 row = {"width": w, "height": h, "mp": h * w / 1e6, "iterations": iterations}
                 row |= {"tile_batch": batch, "tiles": tiles}
@@ -195,7 +191,7 @@ def main() -> None:
                 "facts": facts,
                 "argv": sys.argv,
                 "weights": wnote,
-                "compile_loss": args.compile_loss,
+                "compile_loss": False,  # swatch transfer runs the loss eager
                 "rows": rows,
             },
         )

@@ -461,12 +461,21 @@ def weights_note(doc: dict) -> str:
 LEGACY_FINETUNE_DEFAULTS: dict = {}
 
 
+def _leaves(settings: dict) -> dict:
+    """Fine-tune settings by name: the nested groups of today's records (``{"optim": {"lr": ..}}``)
+    and the flat fields of older ones (``{"lr": ..}``) both give ``{"lr": ..}``."""
+    out: dict = {}
+    for k, v in settings.items():
+        out.update(_leaves(v) if isinstance(v, dict) else {k: v})
+    return out
+
+
 def finetune_note(doc: dict) -> str:
     """Whether the run used today's fine-tune defaults; names the fields that differ."""
     from swatch.eval.report import finetune_defaults
 
-    now = finetune_defaults()
-    used = doc.get("finetune_defaults", {**now, **LEGACY_FINETUNE_DEFAULTS})
+    now = _leaves(finetune_defaults())
+    used = _leaves(doc.get("finetune_defaults", {**now, **LEGACY_FINETUNE_DEFAULTS}))
     changed = [
         f"{k} {used.get(k)!r} (now {now[k]!r})" for k in now if used.get(k, now[k]) != now[k]
     ]

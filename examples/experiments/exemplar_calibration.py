@@ -35,7 +35,6 @@ def fit_affine(pred: torch.Tensor, gt: torch.Tensor) -> tuple[torch.Tensor, torc
 
 
 def one(job: tuple) -> None:
-    from swatch.defaults import DEFAULT_TTA
     from swatch.eval.metrics import all_metrics
     from swatch.eval.protocol import finetune_setup, make_case
     from swatch.images import log_encode
@@ -45,7 +44,6 @@ def one(job: tuple) -> None:
     from swatch.render.scenes import render_input
     from swatch.tiling import predict_tiled
     from swatch.train.finetune import FinetuneConfig, finetune
-    from swatch.tta import dihedral_predict
 
     torch.set_num_threads(1)
     path, steps, size, seed, weights, condition, renders = job
@@ -54,7 +52,7 @@ def one(job: tuple) -> None:
     case = make_case(name, gt, size, seed=seed)
     encoded = log_encode(case.photo.clamp(0, 1))
     init, overrides = finetune_setup(condition)
-    cfg = FinetuneConfig(iterations=max(steps), seed=seed, **overrides)
+    cfg = FinetuneConfig(iterations=max(steps), seed=seed).updated(**overrides)
     model, _ = load_network(weights, init, seed, "cpu")
     ex = case.exemplars[0]
     g = torch.Generator().manual_seed(12345 + seed)
@@ -62,7 +60,7 @@ def one(job: tuple) -> None:
         ex_inputs = log_encode(torch.cat([render_input(ex, g) for _ in range(renders)]))
 
     def snapshot(step: int, net) -> None:
-        predict = dihedral_predict(net.predict, DEFAULT_TTA)
+        predict = net.predict
         with torch.no_grad():
             pred = predict_tiled(predict, encoded, 512, 256)
             ex_pred = predict(ex_inputs)

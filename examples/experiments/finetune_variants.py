@@ -1,12 +1,14 @@
-"""Fine-tune variants on the Table-1 protocol, one field of FinetuneConfig at a time (docs/decisions.md).
+"""Fine-tune variants on the Table-1 protocol, one setting of FinetuneConfig at a time (docs/decisions.md).
 
     python examples/experiments/finetune_variants.py MATERIAL_DIR [...] \
-        --field match_photo_footprint --values true false --steps 0 250 500 --jobs 2 \
-        [--set ssim_views=9 ...] [--seeds 0 1 2] [--weights runs/candidate.safetensors] \
+        --field optim.lr --values 1e-4 3e-4 1e-3 --steps 0 250 500 --jobs 2 \
+        [--set loss.ssim_views=9 ...] [--seeds 0 1 2] [--weights runs/candidate.safetensors] \
         [--conditions ours random_init]
 
 1024-px ambient render, one 256-px GT exemplar, the default fine-tune config with ``--field``
-set to each of ``--values`` (JSON literals). One fine-tune per (material, value), scored after
+set to each of ``--values`` (JSON literals). A setting is a dotted path (``optim.lr``,
+``loss.map_weight``, ``sampling.scale_range``) or its bare name (``lr``); see
+``FinetuneConfig.settings()``. One fine-tune per (material, value), scored after
 each of ``--steps`` on the whole photo. Prints one JSON line per (material, seed, value, step);
 a seed sets the crop position, the photo light and the fine-tune's draws, as in ``swatch evaluate``.
 A MATERIAL ending in ``.png`` is read as a Deschaintre-style strip (``swatch.materials.load_strip``).
@@ -47,7 +49,9 @@ def one(job: tuple[str, str, object, list[int], int, dict, int, str | None, str]
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("materials", nargs="+")
-    p.add_argument("--field", required=True, help="a FinetuneConfig field, e.g. albedo_jitter")
+    p.add_argument(
+        "--field", required=True, help="a FinetuneConfig setting, e.g. optim.lr or loss.map_weight"
+    )
     p.add_argument("--values", nargs="+", required=True, help="JSON literals: 0.2, true, ...")
     p.add_argument("--steps", type=int, nargs="+", default=[0, 250, 500])
     p.add_argument(
@@ -63,6 +67,10 @@ def main() -> None:
     args = p.parse_args()
     values = [json.loads(v) for v in args.values]
     fixed = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
+    from swatch.train.finetune import FinetuneConfig
+
+    for value in values:  # a typo or a bad value fails here, not in every worker
+        FinetuneConfig().updated(**{**fixed, args.field: value})
     jobs = [
         (m, args.field, v, sorted(args.steps), args.photo_size, fixed, seed, args.weights, c)
         for c in args.conditions
