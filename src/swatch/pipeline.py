@@ -238,7 +238,7 @@ def run_transfer(
     timings: dict[str, float] = {}
     linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings)
     info["method"] = method
-    keep = _normals_choice(ex, keep_pretrained_normals, init, method, info)
+    keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
     if method == "lookup":
         from swatch.eval.baselines import nearest_colour_lookup
 
@@ -346,7 +346,9 @@ def _load_inputs(
     return linear, ex, info
 
 
-def _normals_choice(ex: list[Svbrdf], mode: bool | str, init: str, method: str, info: dict) -> bool:
+def keeps_pretrained_normals(
+    ex: list[Svbrdf], mode: bool | str, init: str, method: str, info: dict
+) -> bool:
     """Whether the output keeps the pre-trained net's normals; records why in ``info``."""
     flat = [i for i, e in enumerate(ex) if mean_normal_tilt_degrees(e) < FLAT_NORMAL_DEGREES]
     keep = resolve_keep_pretrained_normals(mode, len(flat), len(ex), init)

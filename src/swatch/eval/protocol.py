@@ -176,7 +176,7 @@ def run_snapshots(
             dotted path (e.g. ``lr`` or ``optim.lr``; see ``FinetuneConfig.updated``).
     """
     from swatch.images import log_encode
-    from swatch.pipeline import load_network
+    from swatch.pipeline import keeps_pretrained_normals, load_network
     from swatch.tiling import check_tiling, predict_tiled
     from swatch.train.finetune import FinetuneConfig, finetune
 
@@ -193,15 +193,28 @@ def run_snapshots(
     encoded = log_encode((case.photo * 1.0).clamp(0, 1))
     exemplars = [e.index(i) for e in case.exemplars for i in range(e.batch)]
     model, _ = load_network(weights, init, cfg.seed, "cpu")
+    shift = (tile - overlap) // 2
+    # The same rule as run_transfer (keep_pretrained_normals="auto"): with only flat exemplars
+    # every snapshot takes its normals from the initial network.
+    base = None
+    if keeps_pretrained_normals(exemplars, "auto", init, "net", {}):
+        base = tuple(
+            predict_tiled(model.eval().predict, encoded, tile, overlap, shift=sh)
+            for sh in (0, shift)
+        )
     excluded = 0.0  # seconds spent on snapshots, not part of any single run
 
     def snapshot(step: int, net) -> None:
         nonlocal excluded
         t = time.perf_counter()
         pred = predict_tiled(net.predict, encoded, tile, overlap)
+        if base is not None:
+            pred.normal = base[0].normal
         t_pred = time.perf_counter()
         seconds = t_pred - t0 - excluded
-        shifted = predict_tiled(net.predict, encoded, tile, overlap, shift=(tile - overlap) // 2)
+        shifted = predict_tiled(net.predict, encoded, tile, overlap, shift=shift)
+        if base is not None:
+            shifted.normal = base[1].normal
         on_snapshot(Snapshot(step, pred, shifted, seconds))
         # The prediction itself counts for this snapshot only, not for later ones.
         excluded += time.perf_counter() - t
