@@ -169,3 +169,35 @@ def test_divergence_guard_can_be_turned_off():
     )
     assert guard.snapshot is None
     assert not any(guard.after_step(s, 0.5 if s < 30 else 50.0) for s in range(1, 60))
+
+
+# ---------------------------------------------------------------------- training light
+def test_training_input_is_the_input_scene_unless_photo_lighting_is_asked_for():
+    from swatch.render.photo_lighting import render_photo_lighting
+    from swatch.render.scenes import render_input
+    from swatch.synth.procedural import generate
+    from swatch.train.finetune import LightingConfig, render_training_input
+
+    m = generate(7, 32)
+
+    def seeded():
+        return torch.Generator().manual_seed(5)
+
+    # photo_lighting 0 draws no extra number: the same stream as before the option existed.
+    assert torch.equal(
+        render_training_input(m, LightingConfig(), seeded()), render_input(m, seeded())
+    )
+    g = seeded()
+    torch.rand((), generator=g)  # the draw that decides the lighting
+    want = render_photo_lighting(m, g)
+    assert torch.equal(render_training_input(m, LightingConfig(photo_lighting=1.0), seeded()), want)
+
+
+def test_photo_lighting_is_a_setting_and_is_checked():
+    from swatch.errors import ParameterError
+    from swatch.train.finetune import FinetuneConfig
+
+    cfg = FinetuneConfig().updated(photo_lighting=0.5)
+    assert cfg.lighting.photo_lighting == 0.5 and cfg.to_dict()["lighting"]["photo_lighting"] == 0.5
+    with pytest.raises(ParameterError, match="photo_lighting"):
+        FinetuneConfig().updated(photo_lighting=1.5)

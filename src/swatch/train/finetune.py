@@ -29,6 +29,7 @@ from swatch.errors import ParameterError
 from swatch.images import log_encode
 from swatch.maps import Svbrdf
 from swatch.net.unet import SvbrdfUNet
+from swatch.render.photo_lighting import PhotoLightingConfig, render_photo_lighting
 from swatch.render.scenes import render_input, sample_loss_views
 from swatch.train.losses import make_loss
 
@@ -165,9 +166,31 @@ class GuardConfig:
                 raise ParameterError(name, f"must be a whole number ≥ 1, got {value!r}")
 
 
+@dataclass(frozen=True)
+class LightingConfig:
+    """The light each training crop is rendered under."""
+
+    photo_lighting: float = 0.0  # share of steps under a random photo lighting, not the input scene
+    photo_range: PhotoLightingConfig = field(default_factory=PhotoLightingConfig)  # its range
+
+    def __post_init__(self) -> None:
+        if not (_finite(self.photo_lighting) and 0 <= self.photo_lighting <= 1):
+            raise ParameterError(
+                "photo_lighting",
+                f"must lie in [0, 1], got {self.photo_lighting}",
+                fix="use photo_lighting=0 to render every crop under the input scene",
+            )
+        if not isinstance(self.photo_range, PhotoLightingConfig):
+            raise ParameterError(
+                "photo_range",
+                f"must be a PhotoLightingConfig, got {type(self.photo_range).__name__}",
+            )
+
+
 _GROUPS = {
     "optim": OptimConfig,
     "sampling": SamplingConfig,
+    "lighting": LightingConfig,
     "loss": LossConfig,
     "guard": GuardConfig,
 }
@@ -187,6 +210,7 @@ class FinetuneConfig:
     sampling: SamplingConfig = field(default_factory=SamplingConfig)  # the training crops
     loss: LossConfig = field(default_factory=LossConfig)  # the loss of each step
     guard: GuardConfig = field(default_factory=GuardConfig)  # the divergence guard
+    lighting: LightingConfig = field(default_factory=LightingConfig)  # the training renders' light
 
     def __post_init__(self) -> None:
         if not (_whole(self.iterations) and self.iterations >= 0):
@@ -324,6 +348,20 @@ def _finite_gradients(opt: torch.optim.Optimizer, history: FinetuneHistory) -> b
     return True
 
 
+def render_training_input(
+    target: Svbrdf, cfg: LightingConfig, generator: torch.Generator
+) -> torch.Tensor:
+    """The "photo" of a training crop: the input scene, or with probability
+    ``cfg.photo_lighting`` a random photo lighting (:mod:`swatch.render.photo_lighting`).
+
+    With ``photo_lighting`` 0 no extra random number is drawn, so runs match those made before
+    the option existed bit for bit.
+    """
+    if cfg.photo_lighting > 0 and float(torch.rand((), generator=generator)) < cfg.photo_lighting:
+        return render_photo_lighting(target, generator, cfg.photo_range)
+    return render_input(target, generator)
+
+
 def _train_step(
     model: torch.nn.Module,
     opt: torch.optim.Optimizer,
@@ -338,7 +376,7 @@ def _train_step(
     target = exemplar_sample(
         exemplars, s.crop_size, generator, s.augment, s.scale_bounds, s.rotate, s.single_probability
     )
-    inputs = log_encode(render_input(target, generator))
+    inputs = log_encode(render_training_input(target, cfg.lighting, generator))
     pred = Svbrdf.from_network(model(inputs))
     views = sample_loss_views(1, generator, lc.n_diffuse, lc.n_specular)
     terms = loss_fn(pred, target, views, True, lc.ssim_views, lc.map_weight)
