@@ -22,7 +22,7 @@ import json
 import multiprocessing as mp
 
 
-def one(job: tuple[str, str, object, list[int], int, dict, int, str | None, str]) -> None:
+def one(job: tuple) -> None:
     import torch
 
     from swatch.eval.metrics import all_metrics
@@ -30,15 +30,16 @@ def one(job: tuple[str, str, object, list[int], int, dict, int, str | None, str]
     from swatch.materials import load_material, load_strip
 
     torch.set_num_threads(1)
-    path, field, value, steps, size, fixed, seed, weights, condition = job
+    path, field, value, steps, size, fixed, seed, weights, condition, lighting = job
     # A .png is a Deschaintre-style strip of renderings and maps (its first material).
     gt = load_strip(path)[0] if path.endswith(".png") else load_material(path)
     name = path.rstrip("/").split("/")[-1].removesuffix(".png")
-    case = make_case(name, gt, size, seed=seed)
+    case = make_case(name, gt, size, seed=seed, lighting=lighting)
 
     def on_snapshot(snap) -> None:
         m = all_metrics(snap.pred, case.gt)
-        row = {"material": case.name, "seed": seed, "condition": condition, field: value}
+        row = {"material": case.name, "seed": seed, "condition": condition, "lighting": lighting}
+        row[field] = value
         row |= {**fixed, "step": snap.step}
         row |= {k: round(v, 5) for k, v in m.items()} | {"seconds": round(snap.seconds, 1)}
         print(json.dumps(row), flush=True)
@@ -63,6 +64,12 @@ def main() -> None:
     p.add_argument(
         "--conditions", nargs="+", default=["ours"], help="ours (from the prior), random_init"
     )
+    p.add_argument(
+        "--lightings",
+        nargs="+",
+        default=["ambient"],
+        help="photo lightings (swatch.eval.protocol.LIGHTINGS)",
+    )
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
     values = [json.loads(v) for v in args.values]
@@ -72,7 +79,8 @@ def main() -> None:
     for value in values:  # a typo or a bad value fails here, not in every worker
         FinetuneConfig().updated(**{**fixed, args.field: value})
     jobs = [
-        (m, args.field, v, sorted(args.steps), args.photo_size, fixed, seed, args.weights, c)
+        (m, args.field, v, sorted(args.steps), args.photo_size, fixed, seed, args.weights, c, light)
+        for light in args.lightings
         for c in args.conditions
         for m in args.materials
         for seed in args.seeds

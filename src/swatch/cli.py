@@ -759,7 +759,8 @@ def evaluate(
     lighting: Annotated[
         str,
         typer.Option(
-            help="ambient (the training scene) or mixed (unseen: area lights, sky, gradient)."
+            help="ambient (the training scene); unseen: mixed (area lights, sky, gradient), "
+            "raking (a grazing warm lamp) or overcast (a tilted sky alone)."
         ),
     ] = "ambient",
     exemplars: Annotated[
@@ -827,8 +828,10 @@ def evaluate(
     bad = [c for c in conds if c not in CONDITIONS]
     if bad:
         raise SwatchError(f"unknown condition(s) {bad}", fix=f"choose from {','.join(CONDITIONS)}")
-    if lighting not in ("ambient", "mixed"):
-        raise SwatchError(f"--lighting must be ambient or mixed, got {lighting!r}")
+    from swatch.eval.protocol import LIGHTINGS
+
+    if lighting not in LIGHTINGS:
+        raise SwatchError(f"--lighting must be one of {', '.join(LIGHTINGS)}, got {lighting!r}")
     if exemplars not in ("gt", "capture"):
         raise SwatchError(f"--exemplar-source must be gt or capture, got {exemplars!r}")
     if iterations < 0 or k < 1:

@@ -15,11 +15,15 @@ from dataclasses import dataclass
 
 import torch
 
+from swatch.eval.lightings import UNSEEN_LIGHTINGS, render_unseen
 from swatch.maps import Svbrdf
 from swatch.render.lights import PointLight
 from swatch.render.scenes import render_input, render_point_light, sensor
 
 CONDITIONS = ("pretrained", "random_init", "no_augment", "ours", "mean", "lookup")
+
+
+LIGHTINGS = ("ambient", "mixed", *UNSEEN_LIGHTINGS)
 
 
 @dataclass
@@ -71,8 +75,10 @@ def make_case(
             photo = render_input(gt, g, augment=False)
         elif lighting == "mixed":
             photo = render_mixed(gt, g)
+        elif lighting in UNSEEN_LIGHTINGS:
+            photo = render_unseen(lighting, gt, g)
         else:
-            raise ValueError(f"lighting must be ambient or mixed, got {lighting!r}")
+            raise ValueError(f"lighting must be one of {LIGHTINGS}, got {lighting!r}")
     size = min(exemplar_size, gt.height, gt.width)
     exemplars = []
     for _ in range(k):

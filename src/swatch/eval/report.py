@@ -84,7 +84,7 @@ ROW_NAMES = {
 class EvalConfig:
     photo_size: int = 1024
     exemplar_size: int = 256
-    lighting: str = "ambient"  # ambient | mixed
+    lighting: str = "ambient"  # ambient | mixed | raking | overcast (swatch.eval.protocol)
     exemplar_source: str = "gt"  # gt | capture
     k: int = 1
     iterations: int = DEFAULT_ITERATIONS
