@@ -199,7 +199,7 @@ def worker(spec: dict) -> dict:
     """Time one (preset, size, compile) configuration in this process."""
     import torch
 
-    from swatch.images import log_encode
+    from swatch.color import log_encode
     from swatch.maps import Svbrdf
     from swatch.net.unet import PRESETS, SvbrdfUNet
     from swatch.render.scenes import render_input, sample_loss_views

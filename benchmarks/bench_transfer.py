@@ -55,7 +55,8 @@ def make_scene(root: Path, height: int, width: int, seed: int = 0) -> tuple[Path
     """Write ``photo.png`` (h×w) and two exemplar folders cut from the same material."""
     import torch
 
-    from swatch.images import linear_to_srgb, save_image
+    from swatch.color import linear_to_srgb
+    from swatch.images import save_image
     from swatch.materials import save_material
     from swatch.render import render_input
     from swatch.synth.procedural import generate

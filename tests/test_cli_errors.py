@@ -65,7 +65,8 @@ import swatch.outputs
 import swatch.pipeline
 import swatch.train.finetune
 from swatch.cli import EXIT_INTERRUPTED, EXIT_USER_ERROR, main
-from swatch.images import encode_png16, linear_to_srgb, save_image
+from swatch.color import linear_to_srgb
+from swatch.images import encode_png16, save_image
 from swatch.materials import save_material
 from swatch.net.unet import NetConfig, SvbrdfUNet
 from swatch.net.weights import save_weights

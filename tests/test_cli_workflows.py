@@ -21,7 +21,8 @@ import swatch.demo
 import swatch.pipeline
 import swatch.train.finetune
 from swatch.cli import main
-from swatch.images import linear_to_srgb, save_image
+from swatch.color import linear_to_srgb
+from swatch.images import save_image
 from swatch.maps import Svbrdf
 from swatch.materials import load_material, save_material
 from swatch.render import render_flash_input, render_input

@@ -17,17 +17,16 @@ import torch
 from PIL import Image, ImageOps
 
 import swatch.images as images
+from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.images import (
     MAX_SIDE,
     apply_orientation,
     encode_png16,
-    linear_to_srgb,
     load_photo,
     read_image,
     read_image_with_info,
     save_image,
-    srgb_to_linear,
 )
 
 ROSEWOOD_NORMAL = (

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import torch
 
+from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.images import srgb_to_linear
 from swatch.maps import (
     DIELECTRIC_F0,
     Svbrdf,

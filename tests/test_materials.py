@@ -15,8 +15,9 @@ import torch
 from PIL import Image
 
 import swatch.materials as materials
+from swatch.color import linear_to_srgb, quantize, srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.images import encode_png16, linear_to_srgb, quantize, read_image, srgb_to_linear
+from swatch.images import encode_png16, read_image
 from swatch.maps import (
     DIELECTRIC_F0,
     Svbrdf,

@@ -71,7 +71,8 @@ def test_exposure_modes(scene):
 
 
 def test_cli_transfer_writes_complete_folder(scene, tiny_weights, tmp_path, single_thread):
-    from swatch.images import linear_to_srgb, save_image
+    from swatch.color import linear_to_srgb
+    from swatch.images import save_image
     from swatch.materials import save_material
 
     gt, photo, ex = scene

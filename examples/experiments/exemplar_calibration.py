@@ -35,10 +35,10 @@ def fit_affine(pred: torch.Tensor, gt: torch.Tensor) -> tuple[torch.Tensor, torc
 
 
 def one(job: tuple) -> None:
+    from swatch.color import log_encode
     from swatch.defaults import DEFAULT_TTA
     from swatch.eval.metrics import all_metrics
     from swatch.eval.protocol import finetune_setup, make_case
-    from swatch.images import log_encode
     from swatch.maps import Svbrdf
     from swatch.materials import load_material, load_strip
     from swatch.pipeline import load_network

@@ -24,9 +24,9 @@ import time
 def one(job: tuple[str, float, list[int], list[int]]) -> None:
     import torch
 
+    from swatch.color import log_encode
     from swatch.eval.metrics import all_metrics
     from swatch.eval.protocol import make_case
-    from swatch.images import log_encode
     from swatch.materials import load_material
     from swatch.pipeline import load_network
     from swatch.tiling import predict_tiled

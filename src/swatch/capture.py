@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
+from swatch.color import log_encode
 from swatch.errors import SwatchError
-from swatch.images import log_encode
 from swatch.maps import Svbrdf, normalize
 from swatch.net.weights import load_weights, shipped_weights
 from swatch.render.scenes import render_flash_input
@@ -55,7 +55,7 @@ def flash_render(svbrdf: Svbrdf) -> torch.Tensor:
 
 def photo_error(svbrdf: Svbrdf, photo: torch.Tensor) -> float:
     """RMSE between the flash re-render and the photo, both sRGB-encoded."""
-    from swatch.images import linear_to_srgb
+    from swatch.color import linear_to_srgb
 
     a = linear_to_srgb(flash_render(svbrdf).clamp(0, 1))
     b = linear_to_srgb(photo.clamp(0, 1))

@@ -66,7 +66,8 @@ def render(
     """Render a material under the light the networks see."""
     import torch
 
-    from swatch.images import linear_to_srgb, save_image
+    from swatch.color import linear_to_srgb
+    from swatch.images import save_image
     from swatch.materials import load_material
     from swatch.render import PointLight, render_flash_input, render_input, render_point_light
     from swatch.render.scenes import INPUT_LIGHT_INTENSITY, SKY_DOME_FACTOR, sensor

@@ -16,9 +16,10 @@ from pathlib import Path
 
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.eval.metrics import all_metrics
-from swatch.images import linear_to_srgb, save_image
+from swatch.images import save_image
 from swatch.maps import Svbrdf
 from swatch.outputs import staged_folder
 

@@ -81,6 +81,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.images import (
     IMAGE_SUFFIXES,
@@ -88,9 +89,7 @@ from swatch.images import (
     check_output_path,
     encode_image,
     image_format,
-    linear_to_srgb,
     read_image_with_info,
-    srgb_to_linear,
 )
 from swatch.maps import (
     Svbrdf,

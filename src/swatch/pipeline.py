@@ -20,9 +20,9 @@ from pathlib import Path
 
 import torch
 
+from swatch.color import log_encode
 from swatch.defaults import DEFAULT_TTA
 from swatch.errors import SwatchError
-from swatch.images import log_encode
 from swatch.maps import Svbrdf, luminance
 from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights

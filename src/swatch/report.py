@@ -10,7 +10,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from swatch.images import linear_to_srgb, save_image
+from swatch.color import linear_to_srgb
+from swatch.images import save_image
 from swatch.maps import Svbrdf, encode_normal
 from swatch.render.lights import PointLight
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY, render_point_light

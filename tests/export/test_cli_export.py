@@ -7,9 +7,9 @@ import json
 import pytest
 
 from swatch.cli import main
+from swatch.color import linear_to_srgb
 from swatch.export import read_export
 from swatch.export.gltf import read_glb
-from swatch.images import linear_to_srgb
 from swatch.materials import load_material, save_material
 
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -7,11 +7,11 @@ import json
 import pytest
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export import export_material, read_export
 from swatch.export.prepare import prepare_maps
 from swatch.export.textures import read_texture
-from swatch.images import linear_to_srgb
 from swatch.maps import decode_normal, metal_rough_to_diffuse_specular
 
 pytestmark = pytest.mark.usefixtures("single_thread")

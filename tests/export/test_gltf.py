@@ -8,10 +8,10 @@ import subprocess
 import pytest
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export import export_material
 from swatch.export.gltf import SPECULAR_EXTENSION, plane_geometry, read_glb
-from swatch.images import linear_to_srgb
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 pygltflib = pytest.importorskip("pygltflib")

@@ -8,11 +8,11 @@ import json
 import pytest
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export import export_material, read_export
 from swatch.export.mtlx import read_mtlx_textures, standard_libraries, validate_document
 from swatch.export.textures import read_texture
-from swatch.images import linear_to_srgb
 from swatch.maps import metal_rough_to_diffuse_specular
 
 pytestmark = pytest.mark.usefixtures("single_thread")

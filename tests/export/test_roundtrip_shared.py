@@ -10,10 +10,10 @@ from __future__ import annotations
 import pytest
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.export import FORMATS, export_material, read_export
 from swatch.export.gltf import read_glb
 from swatch.export.prepare import prepare_maps
-from swatch.images import linear_to_srgb
 from swatch.maps import metal_rough_to_diffuse_specular
 from swatch.materials import load_material
 

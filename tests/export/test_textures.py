@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export.textures import (
     MANIFEST_NAME,
@@ -18,7 +19,6 @@ from swatch.export.textures import (
     read_texture,
     write_bytes_atomic,
 )
-from swatch.images import linear_to_srgb
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

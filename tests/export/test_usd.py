@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.export import export_material, read_export
 from swatch.export.textures import read_texture
 from swatch.export.usd import read_usd_textures
-from swatch.images import linear_to_srgb
 from swatch.maps import decode_normal
 
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -8,6 +8,7 @@ import re
 import pytest
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export.viewer import (
     decode_viewer_textures,
@@ -16,7 +17,6 @@ from swatch.export.viewer import (
     viewer_html,
     write_viewer,
 )
-from swatch.images import linear_to_srgb
 from swatch.render.geometry import CAMERA_DISTANCE
 
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.export.browser import chromium_executable
 from swatch.export.viewer import decode_viewer_textures, read_viewer_data, write_viewer
-from swatch.images import linear_to_srgb
 from swatch.render import PointLight, render_point_light
 
 pytestmark = pytest.mark.usefixtures("single_thread")

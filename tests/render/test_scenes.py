@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from swatch.images import linear_to_srgb, log_decode, log_encode, quantize, srgb_to_linear
+from swatch.color import linear_to_srgb, quantize, srgb_to_linear
 from swatch.maps import Svbrdf
 from swatch.render.geometry import CAMERA_DISTANCE, crop_window, plane_grid
 from swatch.render.lights import PointLight
@@ -520,39 +520,3 @@ def test_sensor_noise_level():
     sigma = float((noisy - flat).std())
     # σ = exp(N(ln 0.005, 0.3)): within ±4 standard deviations of the log-normal.
     assert 0.005 * math.exp(-1.2) < sigma < 0.005 * math.exp(1.2)
-
-
-# --------------------------------------------------------------------------- colour transforms
-def test_srgb_round_trip_and_anchor_values():
-    x = torch.linspace(0, 1, 10001, dtype=F64)
-    torch.testing.assert_close(srgb_to_linear(linear_to_srgb(x)), x, rtol=0, atol=1e-12)
-    torch.testing.assert_close(linear_to_srgb(srgb_to_linear(x)), x, rtol=0, atol=1e-12)
-    # IEC 61966-2-1 values: the knee and mid grey.
-    assert float(srgb_to_linear(torch.tensor(0.04045, dtype=F64))) == pytest.approx(0.04045 / 12.92)
-    assert float(srgb_to_linear(torch.tensor(0.5, dtype=F64))) == pytest.approx(0.21404, abs=1e-5)
-    assert float(linear_to_srgb(torch.tensor(0.0031308, dtype=F64))) == pytest.approx(
-        0.04045, abs=1e-6
-    )
-    # The paper's gamma 2.2 curve round-trips too.
-    torch.testing.assert_close(srgb_to_linear(linear_to_srgb(x, 2.2), 2.2), x, rtol=0, atol=1e-10)
-    assert float(srgb_to_linear(torch.tensor(0.5, dtype=F64), 2.2)) == pytest.approx(0.5**2.2)
-
-
-def test_quantize_levels():
-    x = torch.rand(1000, generator=torch.Generator().manual_seed(17))
-    q = quantize(x, 8)
-    torch.testing.assert_close(q * 255, (q * 255).round())
-    assert float((q - x).abs().max()) <= 0.5 / 255 + 1e-7
-
-
-def test_log_encode_maps_unit_interval_monotonically_and_inverts():
-    x = torch.linspace(0, 1, 10001, dtype=F64)
-    e = log_encode(x)
-    assert float(e[0]) == pytest.approx(-1.0, abs=1e-12)
-    assert float(e[-1]) == pytest.approx(1.0, abs=1e-12)
-    assert bool((e[1:] > e[:-1]).all())
-    torch.testing.assert_close(log_decode(e), x, rtol=0, atol=1e-12)
-    # L(x) = ln((x+0.01)/0.01)/ln(101), then 2L−1 (notes §2).
-    assert float(log_encode(torch.tensor(0.25, dtype=F64))) == pytest.approx(
-        2 * math.log(26) / math.log(101) - 1
-    )

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from scipy.spatial import cKDTree
 
-from swatch.images import log_encode
+from swatch.color import log_encode
 from swatch.maps import Svbrdf, normalize
 from swatch.render.lights import PointLight
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY, render_input

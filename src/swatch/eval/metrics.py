@@ -14,7 +14,7 @@ import math
 import torch
 from pytorch_msssim import ssim
 
-from swatch.images import linear_to_srgb
+from swatch.color import linear_to_srgb
 from swatch.maps import Svbrdf
 from swatch.render.lights import PointLight
 from swatch.render.scenes import novel_light_views, render_point_light

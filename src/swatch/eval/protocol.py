@@ -177,7 +177,7 @@ def run_snapshots(
             model keeps training afterwards).
         finetune_overrides: :class:`~swatch.train.finetune.FinetuneConfig` fields (e.g. ``lr``).
     """
-    from swatch.images import log_encode
+    from swatch.color import log_encode
     from swatch.pipeline import load_network
     from swatch.tiling import check_tiling, predict_tiled
     from swatch.train.finetune import FinetuneConfig, finetune, shrink_perturb
@@ -231,7 +231,7 @@ def shifted_prediction(
 ) -> Svbrdf | None:
     """The same network and photo on a tile grid shifted by half a stride (the seam metric's
     reference, see :func:`swatch.tiling.seam_ratio`); ``None`` for untiled methods."""
-    from swatch.images import log_encode
+    from swatch.color import log_encode
     from swatch.tiling import predict_tiled
     from swatch.tta import dihedral_predict
 

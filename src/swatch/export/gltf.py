@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export.manifest import encode_normal_for
 from swatch.export.prepare import ExportMaps
 from swatch.export.textures import encode_texture, require, write_bytes_atomic
-from swatch.images import srgb_to_linear
 from swatch.maps import DIELECTRIC_F0, decode_normal, metal_rough_to_diffuse_specular
 
 SPECULAR_EXTENSION = "KHR_materials_specular"

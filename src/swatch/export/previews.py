@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export.height import height_from_normals, normalize_height
 from swatch.export.textures import check_writable, write_bytes_atomic
-from swatch.images import linear_to_srgb
 from swatch.maps import Svbrdf, encode_normal
 from swatch.render import PointLight, novel_light_views, render_point_light
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY

@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.images import encode_png16, linear_to_srgb, srgb_to_linear
+from swatch.images import encode_png16
 
 TEXTURE_FORMATS = ("png", "jpg", "exr")
 _SUFFIX = {"png": ".png", "jpg": ".jpg", "exr": ".exr"}

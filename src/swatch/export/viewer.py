@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export.textures import write_bytes_atomic
-from swatch.images import linear_to_srgb, srgb_to_linear
 from swatch.maps import Svbrdf, decode_normal, encode_normal
 from swatch.render.geometry import CAMERA_DISTANCE
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY

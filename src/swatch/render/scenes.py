@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import torch
 
-from swatch.images import linear_to_srgb, quantize, srgb_to_linear
+from swatch.color import linear_to_srgb, quantize, srgb_to_linear
 from swatch.maps import Svbrdf
 from swatch.render.brdf import shade
 from swatch.render.geometry import (

@@ -33,6 +33,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from swatch.color import srgb_to_linear_np
 from swatch.errors import SwatchError
 from swatch.maps import Svbrdf
 from swatch.synth.noise import spectral_noise, worley
@@ -45,11 +46,6 @@ _MAX_SLOPE = 3.0
 
 
 # ====================================================================== small helpers
-def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    c = np.clip(c, 0.0, 1.0)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
 def _smoothstep(
     e0: float | torch.Tensor, e1: float | torch.Tensor, x: torch.Tensor
 ) -> torch.Tensor:
@@ -142,7 +138,7 @@ class _Ctx:
         """A linear RGB colour drawn in sRGB HSV (hue in degrees, wrapping)."""
         h = (self.u(*hue) % 360.0) / 360.0
         rgb = colorsys.hsv_to_rgb(h, self.u(*sat), self.u(*val))
-        return _srgb_to_linear(np.array(rgb, dtype=np.float32)).astype(np.float32)
+        return srgb_to_linear_np(np.array(rgb, dtype=np.float32)).astype(np.float32)
 
     def jitter_color(self, c: np.ndarray, value: float = 0.15, hue: float = 0.05) -> np.ndarray:
         """A nearby colour: multiplicative value and per-channel tint jitter (linear)."""

@@ -20,8 +20,8 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
+from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
-from swatch.images import linear_to_srgb
 from swatch.maps import Svbrdf, encode_normal, luminance, normal_slope_degrees
 
 __all__ = [

@@ -20,9 +20,9 @@ import torch
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from swatch.augment import exemplar_sample, jitter_albedo
+from swatch.color import log_encode
 from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.errors import SwatchError
-from swatch.images import log_encode
 from swatch.maps import Svbrdf
 from swatch.net.unet import SvbrdfUNet
 from swatch.render.geometry import crop_window, sample_plane_window

@@ -24,8 +24,8 @@ import torch.distributed as dist
 import yaml
 from safetensors.torch import load_file, save_file
 
+from swatch.color import log_encode
 from swatch.errors import SwatchError
-from swatch.images import log_encode
 from swatch.maps import Svbrdf, mix
 from swatch.net.unet import PRESETS, NetConfig, SvbrdfUNet
 from swatch.net.weights import _atomic_write_bytes, save_weights
