@@ -56,15 +56,15 @@ def make_scene(root: Path, height: int, width: int, seed: int = 0) -> tuple[Path
     import torch
 
     from swatch.color import linear_to_srgb
-    from swatch.images import save_image
     from swatch.materials import save_material
+    from swatch.outputs import write_image
     from swatch.render import render_input
     from swatch.synth.procedural import generate
 
     material = generate(seed, (height, width))
     with torch.no_grad():
         photo = render_input(material, torch.Generator().manual_seed(seed))
-    photo_path = save_image(linear_to_srgb(photo[0]), root / f"photo_{width}x{height}.png")
+    photo_path = write_image(linear_to_srgb(photo[0]), root / f"photo_{width}x{height}.png")
     side = min(512, height, width)
     exemplars = []
     for i, (top, left) in enumerate([(0, 0), (height - side, width - side)]):

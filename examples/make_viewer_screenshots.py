@@ -23,8 +23,8 @@ import torch
 
 from swatch.export.browser import chromium_page
 from swatch.export.prepare import safe_name
-from swatch.export.textures import write_bytes_atomic
 from swatch.export.viewer import write_viewer
+from swatch.outputs import write_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT / ".." / "shared" / "data"
@@ -95,10 +95,10 @@ def main() -> None:
                 strip.append(_resize(page.pixels(), STRIP_TILE))
             gap = np.full((strip[0].shape[0], 8, 3), 255, np.uint8)
             row = np.concatenate([x for img in strip for x in (img, gap)][:-1], axis=1)
-            write_bytes_atomic(args.out / f"viewer_{name}_lights.png", _png(row), force=True)
+            write_bytes(args.out / f"viewer_{name}_lights.png", _png(row), force=True)
             page.set_light(PAGE_LIGHT)
             shot = page.page.screenshot(full_page=True)
-            write_bytes_atomic(args.out / f"viewer_{name}.png", shot, force=True)
+            write_bytes(args.out / f"viewer_{name}.png", shot, force=True)
             print(f"wrote {args.out / f'viewer_{name}.png'} and viewer_{name}_lights.png")
 
 

@@ -66,10 +66,11 @@ import swatch.pipeline
 import swatch.train.finetune
 from swatch.cli import EXIT_INTERRUPTED, EXIT_USER_ERROR, main
 from swatch.color import linear_to_srgb
-from swatch.images import encode_png16, save_image
+from swatch.images import encode_png16
 from swatch.materials import save_material
 from swatch.net.unet import NetConfig, SvbrdfUNet
 from swatch.net.weights import save_weights
+from swatch.outputs import write_image
 from swatch.render import render_input
 from swatch.synth.procedural import generate
 from swatch.train.losses import make_loss
@@ -100,7 +101,7 @@ def assets(tmp_path_factory) -> Assets:
         material = generate(3, PHOTO_SIZE)
         exemplar = save_material(material, root / "exemplar")
         photo = render_input(material, torch.Generator().manual_seed(0))
-        photo_path = save_image(linear_to_srgb(photo[0]), root / "photo.png")
+        photo_path = write_image(linear_to_srgb(photo[0]), root / "photo.png")
         torch.manual_seed(0)
         weights = save_weights(SvbrdfUNet(NetConfig(ngf=4)), root / "tiny.safetensors")
     finally:
@@ -799,7 +800,7 @@ def test_full_disk_while_saving_finetuned_weights(capsys, assets, tmp_path, monk
     )
     w = tmp_path / "ft.safetensors"
     rc, _, err = _transfer(capsys, assets, "--save-finetuned", w, out=tmp_path / "out")
-    _refused(rc, err, name=w, says="could not write the weights (No space left on device) — check")
+    _refused(rc, err, name=w, says="could not write the weights: No space left on device — check")
     assert not w.exists() and not w.with_suffix(".json").exists()
     assert _leftovers(w) == []
 

@@ -22,9 +22,9 @@ import swatch.pipeline
 import swatch.train.finetune
 from swatch.cli import main
 from swatch.color import linear_to_srgb
-from swatch.images import save_image
 from swatch.maps import Svbrdf
 from swatch.materials import load_material, save_material
+from swatch.outputs import write_image
 from swatch.render import render_flash_input, render_input
 from swatch.synth.procedural import generate
 from swatch.train.losses import make_loss
@@ -45,7 +45,7 @@ def scene(tmp_path) -> tuple[Path, Path, Svbrdf]:
     """A photo of a procedural material and an exemplar folder of the same material."""
     material = generate(3, SIZE)
     photo = render_input(material, torch.Generator().manual_seed(0))
-    photo_path = save_image(linear_to_srgb(photo[0]), tmp_path / "photo.png")
+    photo_path = write_image(linear_to_srgb(photo[0]), tmp_path / "photo.png")
     return photo_path, save_material(material, tmp_path / "exemplar"), material
 
 
@@ -68,7 +68,7 @@ def _meta(folder: Path) -> dict:
 def test_capture_then_transfer(capsys, tiny_weights, tmp_path, scene):
     photo, _, material = scene
     flash = render_flash_input(material, torch.Generator().manual_seed(1))
-    flash_path = save_image(linear_to_srgb(flash[0]), tmp_path / "closeup.png")
+    flash_path = write_image(linear_to_srgb(flash[0]), tmp_path / "closeup.png")
     exemplar = tmp_path / "captured"
     rc, out, err = _run(
         capsys,

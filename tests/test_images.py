@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import errno
 import logging
-import os
 import struct
 import sys
 import zlib
@@ -26,8 +24,8 @@ from swatch.images import (
     load_photo,
     read_image,
     read_image_with_info,
-    save_image,
 )
+from swatch.outputs import write_image
 
 ROSEWOOD_NORMAL = (
     "polyhaven_via_robotlocomotion_models/rosewood_veneer1/rosewood_veneer1_nor_gl_1k.png"
@@ -345,7 +343,7 @@ def test_load_photo_float_tiff_is_linear(tmp_path):
     np.testing.assert_array_equal(t[0].permute(1, 2, 0).numpy(), f)
 
 
-# ---------------------------------------------------------------------- save_image
+# ---------------------------------------------------------------------- writing (encoders)
 @pytest.mark.parametrize(
     "make",
     [
@@ -356,9 +354,9 @@ def test_load_photo_float_tiff_is_linear(tmp_path):
         lambda: np.random.default_rng(0).random((10, 14)).astype(np.float32),
     ],
 )
-def test_save_image_shapes_and_8bit_round_trip(tmp_path, make):
+def test_write_image_shapes_and_8bit_round_trip(tmp_path, make):
     img = make()
-    out = save_image(img, tmp_path / "x.png")
+    out = write_image(img, tmp_path / "x.png")
     back = read_image(out)
     arr = img.detach().numpy() if isinstance(img, torch.Tensor) else img
     if isinstance(img, torch.Tensor):
@@ -370,9 +368,9 @@ def test_save_image_shapes_and_8bit_round_trip(tmp_path, make):
 
 
 @pytest.mark.parametrize("seed", range(5))
-def test_save_image_16bit_exact(tmp_path, seed):
+def test_write_image_16bit_exact(tmp_path, seed):
     img = torch.rand(3, 9, 11, generator=torch.Generator().manual_seed(seed))
-    save_image(img, tmp_path / "x16.png", bits=16)
+    write_image(img, tmp_path / "x16.png", bits=16)
     back = read_image(tmp_path / "x16.png")
     expected = np.round(img.permute(1, 2, 0).numpy().astype(np.float64) * 65535) / 65535
     np.testing.assert_allclose(back, expected, rtol=0, atol=1e-7)
@@ -381,85 +379,14 @@ def test_save_image_16bit_exact(tmp_path, seed):
         im.load()
 
 
-def test_save_image_jpeg_and_tiff(tmp_path):
+def test_write_image_jpeg_and_tiff(tmp_path):
     img = linear_to_srgb(torch.rand(3, 16, 16, generator=torch.Generator().manual_seed(0)))
-    save_image(img, tmp_path / "x.jpg")
+    write_image(img, tmp_path / "x.jpg")
     assert read_image(tmp_path / "x.jpg").shape == (16, 16, 3)
-    save_image(img, tmp_path / "x.tif", bits=16)
+    write_image(img, tmp_path / "x.tif", bits=16)
     np.testing.assert_allclose(
         read_image(tmp_path / "x.tif"), img.permute(1, 2, 0).numpy(), atol=1 / 65535
     )
-
-
-def test_save_image_refuses_overwrite_unless_forced(tmp_path):
-    path = tmp_path / "x.png"
-    save_image(torch.zeros(3, 4, 4), path)
-    with pytest.raises(SwatchError, match="already exists") as e:
-        save_image(torch.ones(3, 4, 4), path)
-    _one_line_naming(e, path)
-    assert read_image(path).max() == 0
-    save_image(torch.ones(3, 4, 4), path, force=True)
-    assert read_image(path).min() == 1
-
-
-def test_save_image_errors(tmp_path):
-    # Missing parents are created (mkdir -p); a file in the way is refused in one line.
-    assert save_image(torch.zeros(3, 4, 4), tmp_path / "missing" / "deep" / "x.png").is_file()
-    (tmp_path / "blocker").write_text("")
-    with pytest.raises(SwatchError, match="is not a folder") as e:
-        save_image(torch.zeros(3, 4, 4), tmp_path / "blocker" / "x.png")
-    _one_line_naming(e, tmp_path / "blocker" / "x.png")
-    with pytest.raises(SwatchError, match="16-bit JPEG"):
-        save_image(torch.zeros(3, 4, 4), tmp_path / "x.jpg", bits=16)
-    with pytest.raises(SwatchError, match="cannot write"):
-        save_image(torch.zeros(3, 4, 4), tmp_path / "x.gif")
-    with pytest.raises(SwatchError, match="NaN"):
-        save_image(torch.full((3, 4, 4), float("nan")), tmp_path / "x.png")
-    with pytest.raises(SwatchError, match="C in 1..4"):
-        save_image(torch.zeros(5, 4, 4), tmp_path / "x.png")
-    assert not list(tmp_path.glob("*.png"))
-
-
-def test_save_image_read_only_folder(tmp_path, monkeypatch):
-    monkeypatch.setattr(images.os, "access", lambda *a, **k: False)
-    with pytest.raises(SwatchError, match="not writable") as e:
-        save_image(torch.zeros(3, 4, 4), tmp_path / "x.png")
-    _one_line_naming(e, tmp_path / "x.png")
-
-
-@pytest.mark.skipif(
-    hasattr(os, "geteuid") and os.geteuid() == 0, reason="root ignores folder permissions"
-)
-def test_save_image_real_read_only_folder(tmp_path):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    try:
-        with pytest.raises(SwatchError, match="not writable"):
-            save_image(torch.zeros(3, 4, 4), ro / "x.png")
-    finally:
-        ro.chmod(0o700)
-
-
-def test_save_image_failure_leaves_nothing(tmp_path, monkeypatch):
-    path = tmp_path / "x.png"
-
-    def broken(image, fh, fmt, bits=8):
-        fh.write(b"partial")
-        raise OSError(errno.ENOSPC, "No space left on device")
-
-    monkeypatch.setattr(images, "encode_image", broken)
-    with pytest.raises(SwatchError, match="No space left") as e:
-        save_image(torch.zeros(3, 4, 4), path)
-    _one_line_naming(e, path)
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_save_image_permissions_follow_umask(tmp_path):
-    path = save_image(torch.zeros(3, 4, 4), tmp_path / "x.png")
-    umask = os.umask(0)
-    os.umask(umask)
-    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
 
 
 def test_a_16k_photo_header_passes_the_size_guards(tmp_path):
@@ -479,7 +406,6 @@ def test_a_16k_photo_header_passes_the_size_guards(tmp_path):
     p = tmp_path / "big.png"
     ihdr = struct.pack(">IIBBBBB", 16384, 16384, 8, 2, 0, 0, 0)
     p.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
-    import swatch.images as images
 
     # Opening through our reader raises the Pillow limit before Image.open.
     with pytest.raises(Exception) as info:

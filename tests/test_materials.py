@@ -592,13 +592,15 @@ def test_save_material_argument_errors(tmp_path):
         save_material(Svbrdf.constant(2, 4, 4), tmp_path / "a")
     with pytest.raises(SwatchError, match="16"):
         save_material(Svbrdf.constant(1, 4, 4), tmp_path / "a", bits=12)
-    with pytest.raises(SwatchError, match="does not exist"):
-        save_material(Svbrdf.constant(1, 4, 4), tmp_path / "missing" / "a")
+    # Missing parent folders are created (mkdir -p); a file in the way is refused.
+    assert save_material(Svbrdf.constant(1, 4, 4), tmp_path / "missing" / "a").is_dir()
     (tmp_path / "file").write_text("x")
+    with pytest.raises(SwatchError, match="is not a folder"):
+        save_material(Svbrdf.constant(1, 4, 4), tmp_path / "file" / "a")
     with pytest.raises(SwatchError, match="not a folder"):
         save_material(Svbrdf.constant(1, 4, 4), tmp_path / "file", force=True)
     bad = Svbrdf.constant(1, 4, 4)
     bad.diffuse[0, 0, 0, 0] = float("nan")
     with pytest.raises(SwatchError, match="NaN"):
         save_material(bad, tmp_path / "a")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "missing"]

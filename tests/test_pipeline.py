@@ -72,11 +72,11 @@ def test_exposure_modes(scene):
 
 def test_cli_transfer_writes_complete_folder(scene, tiny_weights, tmp_path, single_thread):
     from swatch.color import linear_to_srgb
-    from swatch.images import save_image
     from swatch.materials import save_material
+    from swatch.outputs import write_image
 
     gt, photo, ex = scene
-    save_image(linear_to_srgb(photo[0]), tmp_path / "photo.png")
+    write_image(linear_to_srgb(photo[0]), tmp_path / "photo.png")
     save_material(ex[0], tmp_path / "ex")
     out = tmp_path / "out"
     args = [

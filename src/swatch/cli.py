@@ -67,8 +67,8 @@ def render(
     import torch
 
     from swatch.color import linear_to_srgb
-    from swatch.images import save_image
     from swatch.materials import load_material
+    from swatch.outputs import write_image
     from swatch.render import PointLight, render_flash_input, render_input, render_point_light
     from swatch.render.scenes import INPUT_LIGHT_INTENSITY, SKY_DOME_FACTOR, sensor
 
@@ -87,7 +87,7 @@ def render(
             image = render_input(svbrdf, generator)
         else:
             image = render_flash_input(svbrdf, generator)
-    save_image(linear_to_srgb(image[0]), output, force=force)
+    write_image(linear_to_srgb(image[0]), output, force=force)
     typer.echo(f"wrote {output} ({svbrdf.width}x{svbrdf.height}, scene {scene}, seed {seed})")
 
 
@@ -144,29 +144,19 @@ def synth(
     force: Annotated[bool, typer.Option(help="Overwrite an existing output folder.")] = False,
 ) -> None:
     """Write procedural materials (the pre-training data) and a contact sheet to judge them."""
-    import shutil
-
     import torch
 
+    from swatch.materials import save_material
+    from swatch.outputs import staged_folder
     from swatch.synth.procedural import FAMILIES, generate, sample_family
     from swatch.synth.stats import contact_sheet, save_png
-
-    try:
-        from swatch.materials import save_material
-    except ImportError:  # materials.py not written yet: minimal writer of the same layout
-        from swatch.synth.stats import write_material_fallback as save_material
 
     if count < 1 or size < 8:
         raise SwatchError(f"--count must be >= 1 and --size >= 8, got {count} and {size}")
     if family is not None and family not in FAMILIES:
         raise SwatchError(f"unknown --family {family!r} — use one of: {', '.join(FAMILIES)}")
-    if output.exists() and not force:
-        raise SwatchError("output folder exists", path=output, fix="pass --force to overwrite it")
-    tmp = output.with_name(f".{output.name}.partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    try:
+    with staged_folder(output, force) as tmp:
+        tmp.mkdir()
         thumbs = []
         for i in range(count):
             s = seed + i
@@ -178,12 +168,6 @@ def synth(
             thumbs.append(m.resize(128, 128) if size > 128 else m)
         with torch.no_grad():
             save_png(contact_sheet(thumbs, thumb=128, seed=seed), tmp / "contact_sheet.png")
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if output.exists():
-        shutil.rmtree(output)
-    tmp.rename(output)
     typer.echo(f"wrote {count} materials and contact_sheet.png to {output}")
 
 
@@ -346,13 +330,13 @@ def preview(
 ) -> None:
     """Render an orbiting-light animation and a still contact sheet of a material."""
     from swatch.export.previews import write_animation, write_contact_sheet
-    from swatch.export.textures import check_writable
     from swatch.materials import load_material
+    from swatch.outputs import check_output_path
 
     sheet_path = None if no_sheet else (sheet or output.with_name(f"{output.stem}_sheet.png"))
-    check_writable(output, force)  # fail before rendering anything
+    check_output_path(output, force)  # fail before rendering anything
     if sheet_path is not None:
-        check_writable(sheet_path, force)
+        check_output_path(sheet_path, force)
     svbrdf = load_material(material, size=size)
     write_animation(svbrdf, output, frames=frames, fps=fps, exposure=exposure, force=force)
     typer.echo(f"wrote {output} ({frames} frames, {svbrdf.width}x{svbrdf.height})")
@@ -485,10 +469,9 @@ def transfer(
     import shlex
     import time
 
-    from swatch.images import check_output_path
     from swatch.materials import save_material
     from swatch.net.weights import save_weights
-    from swatch.outputs import check_output_folder, staged_folder
+    from swatch.outputs import check_output_path, staged_folder
     from swatch.pipeline import run_transfer
     from swatch.report import write_previews
     from swatch.train.finetune import FinetuneConfig
@@ -504,7 +487,7 @@ def transfer(
         compile_loss=compile_loss,
     )
     cfg.check()
-    check_output_folder(output, force)  # fail before minutes of work, not after
+    check_output_path(output, force, what="folder")  # fail before minutes of work, not after
     if save_finetuned is not None:
         check_output_path(save_finetuned, force)
     t0 = time.perf_counter()
@@ -587,9 +570,9 @@ def demo(
 ) -> None:
     """Bundled example end to end: a procedural wall, its photo, exemplars, and the transfer."""
     from swatch.demo import format_summary, run_demo
-    from swatch.outputs import check_output_folder
+    from swatch.outputs import check_output_path
 
-    check_output_folder(output, force)
+    check_output_path(output, force, what="folder")
     with _progress() as bar:
         steps = bar.add_task("fine-tune", total=iterations, extra="")
         tiles = bar.add_task("tiles", total=None, extra="")
@@ -641,10 +624,10 @@ def capture(
     """On-site workflow, step 1: turn a flash photo into an exemplar folder for `swatch transfer`."""
     from swatch.capture import capture as run_capture
     from swatch.materials import save_material
-    from swatch.outputs import check_output_folder, staged_folder
+    from swatch.outputs import check_output_path, staged_folder
     from swatch.report import write_previews
 
-    check_output_folder(output, force)
+    check_output_path(output, force, what="folder")
     if refine and refine_steps < 1:
         raise SwatchError(
             f"--refine-steps must be ≥ 1, got {refine_steps}", fix="use --refine-steps 300"
@@ -734,7 +717,7 @@ def evaluate(
     from swatch.eval.protocol import CONDITIONS
     from swatch.eval.report import EvalConfig
     from swatch.eval.report import evaluate as run_evaluate
-    from swatch.outputs import check_output_folder
+    from swatch.outputs import check_output_path
 
     def ints(text: str, what: str) -> list[int]:
         try:
@@ -754,7 +737,7 @@ def evaluate(
         raise SwatchError("--iterations must be ≥ 0 and -k ≥ 1")
     if jobs < 1:
         raise SwatchError(f"--jobs must be ≥ 1, got {jobs}", fix="pass --jobs 1 to run in-process")
-    check_output_folder(output, force)
+    check_output_path(output, force, what="folder")
     steps = ints(convergence, "--convergence")
     cfg = EvalConfig(
         photo_size=photo_size,

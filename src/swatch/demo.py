@@ -19,9 +19,8 @@ import torch
 from swatch.color import linear_to_srgb
 from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.eval.metrics import all_metrics
-from swatch.images import save_image
 from swatch.maps import Svbrdf
-from swatch.outputs import staged_folder
+from swatch.outputs import staged_folder, write_image
 
 # (family, seed) of the three materials of the wall: rough brick, shiny painted metal, tiles.
 DEMO_MATERIALS = (("bricks", 11), ("painted_metal", 23), ("tiles", 5))
@@ -106,7 +105,7 @@ def run_demo(
         summary["timings"][name] = r.info.get("timings", {})
     with staged_folder(output, force) as staged:
         staged.mkdir(parents=True)
-        save_image(linear_to_srgb(scene.photo[0]), staged / "photo.png")
+        write_image(linear_to_srgb(scene.photo[0]), staged / "photo.png")
         save_material(scene.truth, staged / "truth", metadata={"demo": "ground truth"})
         (staged / "exemplars").mkdir()
         for family, e in scene.exemplars:

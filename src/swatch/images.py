@@ -9,7 +9,8 @@ File I/O lives here too (DESIGN §2, "Photos"):
   else Pillow reads, apply the EXIF orientation and return float32 ``H×W×C`` with C ∈ {1, 3}.
   Integer files are scaled to [0, 1]; float files (EXR, float TIFF) are returned as stored.
 * :func:`load_photo` turns a photo into the linear ``[1, 3, H, W]`` tensor the pipeline uses.
-* :func:`save_image` writes an already *encoded* image atomically (PNG 8/16-bit, JPEG, TIFF).
+* :func:`encode_image` turns an image already in its file encoding (values in [0, 1]) into PNG
+  8/16-bit, JPEG or TIFF data; :func:`swatch.outputs.write_image` writes it atomically.
 
 Decisions worth knowing:
 
@@ -33,7 +34,6 @@ from __future__ import annotations
 import io
 import logging
 import os
-import secrets
 import struct
 import warnings
 import zlib
@@ -706,92 +706,3 @@ def encode_image(image: torch.Tensor | np.ndarray, fh: BinaryIO, fmt: str, bits:
         pil.save(fh, format="JPEG", quality=95, subsampling=0)
     else:
         pil.save(fh, format="PNG")
-
-
-def check_output_path(path: Path, force: bool, what: str = "file") -> None:
-    """Raise :class:`SwatchError` unless ``path`` can be created (or replaced, with ``force``)."""
-    parent = path.parent
-    # Missing parent folders are created, as `mkdir -p` does: a fresh checkout has no `out/`.
-    existing = next((p for p in (parent, *parent.parents) if p.exists()), None)
-    if existing is not None and not existing.is_dir():
-        raise SwatchError(
-            f"{existing} is not a folder", path=path, fix="choose an output inside a folder"
-        )
-    if not parent.exists():
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise SwatchError(
-                f"cannot create folder {parent} ({e.strerror or e})",
-                path=path,
-                fix="choose a writable location or fix its permissions",
-            ) from None
-    if not parent.is_dir():
-        raise SwatchError(
-            f"{parent} is not a folder", path=path, fix="choose an output inside a folder"
-        )
-    if path.exists() or path.is_symlink():
-        if not force:
-            raise SwatchError(
-                "already exists",
-                path=path,
-                fix="pass --force (force=True) to overwrite it, or choose another name",
-            )
-        if what == "file" and path.is_dir():
-            raise SwatchError("is a folder", path=path, fix="choose a file name")
-        if what == "folder" and not path.is_dir():
-            raise SwatchError("exists and is not a folder", path=path, fix="choose another name")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise SwatchError(
-            f"folder {parent} is not writable",
-            path=path,
-            fix="choose a writable folder or fix its permissions",
-        )
-
-
-def save_image(
-    image: torch.Tensor | np.ndarray, path: str | os.PathLike, force: bool = False, bits: int = 8
-) -> Path:
-    """Write an *encoded* image (values in [0, 1]) atomically: PNG 8/16-bit, JPEG or TIFF.
-
-    The caller applies :func:`linear_to_srgb` where the file should be sRGB. The data go to a
-    temporary file in the same folder, which then replaces ``path`` in one step, so a failure
-    never leaves a half-written file.
-
-    Args:
-        image: ``[C, H, W]`` (or ``[1, C, H, W]``) tensor, or ``H×W[×C]`` numpy array; C ∈ 1..4.
-        path: output file; the extension picks the format (.png, .jpg/.jpeg, .tif/.tiff).
-        force: replace an existing file.
-        bits: 8 or 16 (PNG, TIFF; JPEG is 8-bit only); 32 writes a float TIFF.
-
-    Returns:
-        ``path`` as a :class:`~pathlib.Path`.
-
-    Raises:
-        SwatchError: existing output without ``force``, missing or read-only folder, unsupported
-            extension or bit depth, NaN/inf values, or an OS error while writing.
-
-    Example:
-        >>> save_image(linear_to_srgb(torch.rand(3, 8, 8)), "out.png")  # doctest: +SKIP
-    """
-    path = Path(path)
-    fmt = image_format(path, bits)
-    check_output_path(path, force)
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
-    try:
-        # os.open with 0o666 lets the umask decide the final permissions (mkstemp would give 0600).
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with os.fdopen(fd, "wb") as fh:
-            encode_image(image, fh, fmt, bits)
-        os.replace(tmp, path)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        raise SwatchError(
-            f"could not write the image: {e.strerror or e}",
-            path=path,
-            fix="check free space and permissions; nothing was written",
-        ) from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path

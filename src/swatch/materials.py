@@ -72,8 +72,6 @@ import json
 import logging
 import os
 import re
-import secrets
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -86,7 +84,6 @@ from swatch.errors import SwatchError
 from swatch.images import (
     IMAGE_SUFFIXES,
     ImageInfo,
-    check_output_path,
     encode_image,
     image_format,
     read_image_with_info,
@@ -97,6 +94,7 @@ from swatch.maps import (
     encode_normal,
     metal_rough_to_diffuse_specular,
 )
+from swatch.outputs import check_output_path, staged_folder
 
 logger = logging.getLogger(__name__)
 
@@ -1059,34 +1057,11 @@ def save_material(
         "basecolor.png": linear_to_srgb(base)[0],
         "metallic.png": metal[0],
     }
-    token = secrets.token_hex(4)
-    tmp = path.parent / f".{path.name}.{token}.tmp"
-    old = path.parent / f".{path.name}.{token}.old"
-    try:
-        os.mkdir(tmp, 0o777)  # the umask decides, as for any folder the user makes
+    with staged_folder(path, force, what="the material") as tmp:
+        tmp.mkdir()
         for name, img in images.items():
             with open(tmp / name, "wb") as fh:
                 encode_image(img, fh, "PNG", bits)
         (tmp / SIDECAR).write_text(sidecar + "\n", encoding="utf-8")
-        if path.exists():
-            os.rename(path, old)
-            try:
-                os.rename(tmp, path)
-            except BaseException:
-                os.rename(old, path)
-                raise
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, path)
-    except OSError as e:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise SwatchError(
-            f"could not write the material: {e.strerror or e}",
-            path=path,
-            fix="check free space and permissions; nothing was written",
-        ) from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     logger.info("wrote %s (%dx%d, %d-bit)", path, sv.width, sv.height, bits)
     return path

@@ -11,8 +11,8 @@ import torch
 import torch.nn.functional as F
 
 from swatch.color import linear_to_srgb
-from swatch.images import save_image
 from swatch.maps import Svbrdf, encode_normal
+from swatch.outputs import write_image
 from swatch.render.lights import PointLight
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY, render_point_light
 
@@ -86,9 +86,9 @@ def write_previews(folder: Path, photo_linear: torch.Tensor | None, svbrdf: Svbr
     """Write ``render_<light>.png`` and ``preview.png`` into ``folder``; returns the file names."""
     names = []
     for name, img in preview_renders(svbrdf).items():
-        save_image(img, folder / f"render_{name}.png")
+        write_image(img, folder / f"render_{name}.png")
         names.append(f"render_{name}.png")
-    save_image(preview_sheet(photo_linear, svbrdf), folder / "preview.png")
+    write_image(preview_sheet(photo_linear, svbrdf), folder / "preview.png")
     names.append("preview.png")
     return names
 

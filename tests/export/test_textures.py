@@ -1,9 +1,6 @@
-"""Texture encoding (PNG 8/16, JPEG, EXR), the PNG16 reader, and atomic outputs."""
+"""Texture encoding (PNG 8/16, JPEG, EXR), the PNG16 reader, and export folders."""
 
 from __future__ import annotations
-
-import os
-import stat
 
 import numpy as np
 import pytest
@@ -17,8 +14,8 @@ from swatch.export.textures import (
     check_texture_format,
     encode_texture,
     read_texture,
-    write_bytes_atomic,
 )
+from swatch.outputs import write_bytes
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -31,7 +28,7 @@ def _ramp(c: int, h: int = 9, w: int = 13, seed: int = 0) -> torch.Tensor:
 @pytest.mark.parametrize("bits", [8, 16])
 def test_png_roundtrip_is_exact_to_the_quantisation(tmp_path, channels, bits):
     x = _ramp(channels)
-    p = write_bytes_atomic(tmp_path / "t.png", encode_texture(x, "png", bits, "linear"))
+    p = write_bytes(tmp_path / "t.png", encode_texture(x, "png", bits, "linear"))
     y = read_texture(p)
     levels = 2**bits - 1
     assert y.shape == x.shape
@@ -41,7 +38,7 @@ def test_png_roundtrip_is_exact_to_the_quantisation(tmp_path, channels, bits):
 
 def test_srgb_encoding_applies_the_curve_to_colour_not_alpha(tmp_path):
     x = _ramp(4)
-    p = write_bytes_atomic(tmp_path / "t.png", encode_texture(x, "png", 16, "srgb"))
+    p = write_bytes(tmp_path / "t.png", encode_texture(x, "png", 16, "srgb"))
     raw = read_texture(p, colorspace="linear")
     assert torch.allclose(raw[:, :3], linear_to_srgb(x[:, :3]), atol=1 / 65535)
     assert torch.allclose(raw[:, 3:], x[:, 3:], atol=1 / 65535)
@@ -51,7 +48,7 @@ def test_srgb_encoding_applies_the_curve_to_colour_not_alpha(tmp_path):
 
 def test_jpeg_is_close_and_refuses_alpha(tmp_path):
     x = torch.full((1, 3, 16, 16), 0.5)
-    p = write_bytes_atomic(tmp_path / "t.jpg", encode_texture(x, "jpg", 8, "linear"))
+    p = write_bytes(tmp_path / "t.jpg", encode_texture(x, "jpg", 8, "linear"))
     assert (read_texture(p) - x).abs().max() < 2 / 255
     with pytest.raises(SwatchError, match="alpha"):
         encode_texture(_ramp(4), "jpg", 8, "linear")
@@ -61,9 +58,9 @@ def test_jpeg_is_close_and_refuses_alpha(tmp_path):
 def test_exr_is_linear_float(tmp_path, bits, tol):
     pytest.importorskip("OpenEXR")
     x = _ramp(3)
-    p = write_bytes_atomic(tmp_path / "t.exr", encode_texture(x, "exr", bits, "linear"))
+    p = write_bytes(tmp_path / "t.exr", encode_texture(x, "exr", bits, "linear"))
     assert (read_texture(p) - x).abs().max() < tol
-    g = write_bytes_atomic(tmp_path / "g.exr", encode_texture(_ramp(1), "exr", bits, "linear"))
+    g = write_bytes(tmp_path / "g.exr", encode_texture(_ramp(1), "exr", bits, "linear"))
     assert read_texture(g).shape == (1, 1, 9, 13)
 
 
@@ -71,19 +68,6 @@ def test_exr_is_linear_float(tmp_path, bits, tol):
 def test_impossible_format_and_depth(fmt, bits):
     with pytest.raises(SwatchError):
         check_texture_format(fmt, bits)
-
-
-def test_write_refuses_to_overwrite_and_uses_normal_permissions(tmp_path):
-    p = write_bytes_atomic(tmp_path / "a.bin", b"one")
-    with pytest.raises(SwatchError, match="--force"):
-        write_bytes_atomic(p, b"two")
-    assert p.read_bytes() == b"one"
-    write_bytes_atomic(p, b"two", force=True)
-    assert p.read_bytes() == b"two"
-    mask = os.umask(0)
-    os.umask(mask)
-    assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~mask
-    assert [q.name for q in tmp_path.iterdir()] == ["a.bin"]  # no temporary files left
 
 
 def test_atomic_dir_leaves_nothing_on_failure(tmp_path):
@@ -138,29 +122,4 @@ def test_missing_optional_package_names_the_extra(tmp_path, monkeypatch, materia
     monkeypatch.setitem(sys.modules, module, None)  # makes `import module` raise ImportError
     with pytest.raises(SwatchError, match=r"pip install 'swatch\[export\]'"):
         export_material(material, tmp_path / "out", fmt)
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_unwritable_place_is_a_one_line_error(tmp_path):
-    if os.geteuid() == 0:
-        pytest.skip("root can write into read-only folders")
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    try:
-        with pytest.raises(SwatchError, match="cannot write"):
-            write_bytes_atomic(ro / "v.html", b"x")
-        with pytest.raises(SwatchError, match="cannot write"), atomic_dir(ro / "out"):
-            pass
-    finally:
-        ro.chmod(0o700)
-
-
-def test_os_errors_while_writing_become_swatch_errors(tmp_path, monkeypatch):
-    def fail(*args, **kwargs):
-        raise PermissionError(13, "Permission denied")
-
-    monkeypatch.setattr(os, "replace", fail)
-    with pytest.raises(SwatchError, match="Permission denied"):
-        write_bytes_atomic(tmp_path / "a.bin", b"x")
     assert list(tmp_path.iterdir()) == []

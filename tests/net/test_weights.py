@@ -1,4 +1,8 @@
+import errno
 import json
+import os
+import stat
+from pathlib import Path
 
 import pytest
 import torch
@@ -52,3 +56,40 @@ def test_missing_files(tmp_path):
     (tmp_path / "w.json").unlink()
     with pytest.raises(SwatchError, match="sidecar is missing"):
         load_weights(p)
+
+
+@pytest.mark.parametrize("mask", [0o022, 0o002])
+def test_weights_files_get_the_users_umask(tmp_path, mask):
+    # Weights are shared files (shipped, copied to other machines): not owner-only.
+    before = os.umask(mask)
+    try:
+        p = save_weights(SvbrdfUNet(NetConfig(ngf=4)), tmp_path / "w.safetensors")
+    finally:
+        os.umask(before)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~mask
+    assert stat.S_IMODE(p.with_suffix(".json").stat().st_mode) == 0o666 & ~mask
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["w.json", "w.safetensors"]
+
+
+def test_full_disk_leaves_neither_file(tmp_path, monkeypatch):
+    import swatch.net.weights as weights
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    net = SvbrdfUNet(NetConfig(ngf=4))
+    monkeypatch.setattr(weights, "save_file", full)
+    with pytest.raises(SwatchError, match=r"could not write the weights: No space left"):
+        save_weights(net, tmp_path / "w.safetensors")
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.undo()
+    real_write_text = Path.write_text
+
+    def full_text(self, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", full_text)
+    with pytest.raises(SwatchError, match=r"could not write the weights sidecar"):
+        save_weights(net, tmp_path / "w.safetensors")
+    monkeypatch.setattr(Path, "write_text", real_write_text)
+    assert list(tmp_path.iterdir()) == []  # tensors without their sidecar are removed too

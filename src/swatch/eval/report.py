@@ -62,6 +62,7 @@ from swatch.eval.protocol import (
     run_snapshots,
     shifted_prediction,
 )
+from swatch.outputs import write_bytes
 
 CONVERGENCE_STEPS = (0, 50, 100, 250, 500, 1000)
 # Fine-tuned conditions that get a convergence curve, and the init each one starts from.
@@ -235,7 +236,7 @@ def _fmt(row: dict) -> str:
 def _error_grid(case: Case, preds: dict, path: Path) -> None:
     """GT and each condition (render under the first novel light) with |error| heat-maps."""
     from swatch.eval.metrics import novel_renders
-    from swatch.images import save_image
+    from swatch.outputs import write_image
 
     gt = novel_renders(case.gt, 256)[0]
     tiles = [torch.cat([gt, torch.zeros_like(gt)], 1)]
@@ -244,7 +245,7 @@ def _error_grid(case: Case, preds: dict, path: Path) -> None:
         err = (r - gt).abs().mean(0, keepdim=True).clamp(0, 0.25) * 4
         heat = torch.cat([err, 1 - (2 * err - 1).abs(), 1 - err], 0)  # red = large error
         tiles.append(torch.cat([r, heat], 1))
-    save_image(torch.cat(tiles, 2), path, force=True)
+    write_image(torch.cat(tiles, 2), path, force=True)
 
 
 def plot_convergence(curves: dict[str, dict[str, list[dict]]], path: Path) -> None:
@@ -421,9 +422,7 @@ def _load_cached(result_path: Path, grid_path: Path):
 
 def _save_case(result_path: Path, rows: dict, curves: dict) -> None:
     """Written after the grid and atomically: a JSON file present means the case is complete."""
-    tmp = result_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({"rows": rows, "curves": curves}))
-    os.replace(tmp, result_path)
+    write_bytes(result_path, json.dumps({"rows": rows, "curves": curves}).encode(), force=True)
 
 
 def evaluate_case(
@@ -616,11 +615,11 @@ def evaluate(
     workers are spawned, so a script calling this needs the ``if __name__ == "__main__":`` guard.
     """
     from swatch.materials import load_material
-    from swatch.outputs import check_output_folder, staged_folder
+    from swatch.outputs import check_output_path, staged_folder
 
     if cfg.jobs < 1:
         raise ValueError(f"jobs must be ≥ 1, got {cfg.jobs}")
-    output = check_output_folder(output, force)  # before the long run, not after it
+    output = check_output_path(output, force, what="folder")  # before the long run, not after it
     t0 = time.perf_counter()
     tasks = [(str(m), seed) for m in materials for seed in cfg.seeds]
     # Each finished case is kept beside the output until the report is written, so that a

@@ -28,8 +28,9 @@ from swatch.export.height import (
 )
 from swatch.export.manifest import read_export
 from swatch.export.prepare import ExportMaps, prepare_maps, safe_name
-from swatch.export.textures import atomic_dir, check_texture_format, write_bytes_atomic
+from swatch.export.textures import atomic_dir, check_texture_format
 from swatch.maps import Svbrdf
+from swatch.outputs import check_output_path, write_bytes
 
 FORMATS = ("gltf", "mtlx", "usd", "unreal", "unity", "blender")
 DEFAULT_NORMAL = {
@@ -107,7 +108,7 @@ def export_material(
 
         maps = prepare_maps(svbrdf, name, tileable=tileable, height=False, ao=ao)
         data = build_glb(maps, texture_format=texture_format, bits=bits, normal=normal)
-        return write_bytes_atomic(target, data, force=force)
+        return write_bytes(target, data, force=force)
     maps = prepare_maps(svbrdf, name, tileable=tileable, height=height, ao=ao)
     with atomic_dir(target, force=force) as tmp:
         if fmt == "mtlx":
@@ -150,7 +151,7 @@ def check_export_options(
         SwatchError: unknown format or convention, a bit depth the texture format cannot
             store, a missing optional package, or an existing output without ``force``.
     """
-    from swatch.export.textures import check_writable, require
+    from swatch.export.textures import require
 
     if fmt not in FORMATS:
         raise SwatchError(f"unknown export format {fmt!r}", fix=f"use one of {', '.join(FORMATS)}")
@@ -174,7 +175,7 @@ def check_export_options(
                 fix="drop --normal dx for glTF",
             )
         target = output if output.suffix.lower() == ".glb" else output / f"{name}.glb"
-        check_writable(target, force)
+        check_output_path(target, force)
         return fmt, normal, bits, target
     if output.suffix.lower() in (".glb", ".mtlx", ".usda", ".usd", ".usdz"):
         raise SwatchError(
@@ -186,5 +187,5 @@ def check_export_options(
         require("MaterialX", "MaterialX export")
     elif fmt == "usd":
         require("pxr", "USD export")
-    check_writable(output, force)
+    check_output_path(output, force, what="folder")
     return fmt, normal, bits, output

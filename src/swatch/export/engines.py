@@ -185,14 +185,14 @@ def write_blender(
 
 
 def _write_notes(folder: Path, name: str, text: str, maps: ExportMaps | None) -> None:
-    from swatch.export.textures import write_bytes_atomic
+    from swatch.outputs import write_bytes
 
     if maps is not None and not maps.fits_metal_rough:
         text += (
             f"\nNote: this material's specular does not fit metal-rough exactly (error {maps.fit_error:.3f});"
             " base colour and metalness are the closest fit.\n"
         )
-    write_bytes_atomic(folder / name, text.encode(), force=True)
+    write_bytes(folder / name, text.encode(), force=True)
 
 
 _UNREAL_NOTES = """# Unreal Engine import

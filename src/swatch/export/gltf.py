@@ -30,8 +30,9 @@ from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export.manifest import encode_normal_for
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import encode_texture, require, write_bytes_atomic
+from swatch.export.textures import encode_texture, require
 from swatch.maps import DIELECTRIC_F0, decode_normal, metal_rough_to_diffuse_specular
+from swatch.outputs import write_bytes
 
 SPECULAR_EXTENSION = "KHR_materials_specular"
 _MIME = {"png": "image/png", "jpg": "image/jpeg"}
@@ -202,7 +203,7 @@ def build_glb(
 
 def write_glb(maps: ExportMaps, path: str | Path, *, force: bool = False, **kwargs: Any) -> Path:
     """Build (:func:`build_glb`) and write the ``.glb`` atomically."""
-    return write_bytes_atomic(path, build_glb(maps, **kwargs), force=force)
+    return write_bytes(path, build_glb(maps, **kwargs), force=force)
 
 
 # --------------------------------------------------------------------- reading back

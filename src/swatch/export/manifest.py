@@ -24,9 +24,9 @@ from swatch.export.textures import (
     read_texture,
     stored_colorspace,
     texture_suffix,
-    write_bytes_atomic,
 )
 from swatch.maps import decode_normal, encode_normal, normal_gl_to_dx
+from swatch.outputs import write_bytes
 
 MANIFEST_VERSION = 1
 NORMAL_CONVENTIONS = {"gl": "opengl", "dx": "directx"}
@@ -84,9 +84,7 @@ class TextureWriter:
             bits = 8
         colorspace = stored_colorspace(color, fmt)
         name = stem + texture_suffix(fmt)
-        write_bytes_atomic(
-            self.folder / name, encode_texture(image, fmt, bits, colorspace), force=True
-        )
+        write_bytes(self.folder / name, encode_texture(image, fmt, bits, colorspace), force=True)
         self.entries[key] = {
             "file": name,
             "colorspace": colorspace,
@@ -100,7 +98,7 @@ def write_manifest(folder: Path, data: dict[str, Any], textures: dict[str, dict[
     """Write ``export.json`` (sorted keys, so identical exports are identical files)."""
     body = {"swatch_export": MANIFEST_VERSION, **data, "textures": textures}
     text = json.dumps(body, indent=2, sort_keys=True) + "\n"
-    return write_bytes_atomic(folder / MANIFEST_NAME, text.encode(), force=True)
+    return write_bytes(folder / MANIFEST_NAME, text.encode(), force=True)
 
 
 def read_manifest(folder: str | Path) -> dict[str, Any]:

@@ -21,7 +21,8 @@ from swatch.errors import SwatchError
 from swatch.export.engines import export_metadata
 from swatch.export.manifest import TextureWriter, encode_normal_for, write_manifest
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import require, write_bytes_atomic
+from swatch.export.textures import require
+from swatch.outputs import write_bytes
 
 # Keeps the IOR finite and the tint bounded where a texel's specular is black.
 _MIN_F0 = 1e-4
@@ -162,7 +163,7 @@ def write_mtlx(
     doc = build_document(maps, w.entries, normal)
     validate_document(doc)
     mtlx_name = f"{maps.name}.mtlx"
-    write_bytes_atomic(folder / mtlx_name, mx.writeToXmlString(doc).encode(), force=True)
+    write_bytes(folder / mtlx_name, mx.writeToXmlString(doc).encode(), force=True)
     write_manifest(folder, export_metadata(maps, "mtlx", normal, document=mtlx_name), w.entries)
     return sorted([mtlx_name, *(e["file"] for e in w.entries.values())])
 

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import io
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +17,8 @@ import torch
 from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export.height import height_from_normals, normalize_height
-from swatch.export.textures import check_writable, write_bytes_atomic
 from swatch.maps import Svbrdf, encode_normal
+from swatch.outputs import check_output_path, staged_file, write_bytes
 from swatch.render import PointLight, novel_light_views, render_point_light
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY
 
@@ -99,7 +97,7 @@ def write_animation(
         raise SwatchError("unknown animation format", path=path, fix="name the output .gif or .mp4")
     if fps < 1:
         raise SwatchError(f"--fps must be at least 1, got {fps}")
-    check_writable(path, force)
+    check_output_path(path, force)
     if suffix == ".mp4" and (svbrdf.width % 2 or svbrdf.height % 2):
         # H.264 in yuv420p needs even sizes; drop one row/column rather than rescaling.
         svbrdf = svbrdf.crop(0, 0, svbrdf.height // 2 * 2, svbrdf.width // 2 * 2)
@@ -109,7 +107,7 @@ def write_animation(
     if suffix == ".gif":
         buf = io.BytesIO()
         iio.imwrite(buf, video, extension=".gif", duration=1000 / fps, loop=0)
-        return write_bytes_atomic(path, buf.getvalue(), force=force)
+        return write_bytes(path, buf.getvalue(), force=force)
     try:
         import imageio_ffmpeg  # noqa: F401
     except ImportError:
@@ -117,21 +115,16 @@ def write_animation(
             "MP4 previews need the imageio-ffmpeg package",
             fix="pip install 'swatch[export]' or write a .gif",
         ) from None
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".mp4", dir=path.parent)
-    os.close(fd)
-    try:
-        import imageio.v2 as iio2
+    import imageio.v2 as iio2
 
-        with iio2.get_writer(
+    with (
+        staged_file(path, force, what="the animation") as tmp,
+        iio2.get_writer(
             tmp, format="FFMPEG", fps=fps, codec="libx264", quality=8, macro_block_size=1
-        ) as w:
-            for frame in video:
-                w.append_data(frame)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        ) as w,
+    ):
+        for frame in video:
+            w.append_data(frame)
     return path
 
 
@@ -210,4 +203,4 @@ def write_contact_sheet(svbrdf: Svbrdf, path: str | Path, *, force: bool = False
         raise SwatchError("unknown contact sheet format", path=path, fix="name it .png or .jpg")
     buf = io.BytesIO()
     Image.fromarray(contact_sheet(svbrdf, **kwargs)).save(buf, format=fmt)
-    return write_bytes_atomic(path, buf.getvalue(), force=force)
+    return write_bytes(path, buf.getvalue(), force=force)

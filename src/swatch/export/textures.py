@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import shutil
 import struct
 import tempfile
 import zlib
@@ -26,6 +25,7 @@ import torch
 from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.images import encode_png16
+from swatch.outputs import check_output_path, staged_folder
 
 TEXTURE_FORMATS = ("png", "jpg", "exr")
 _SUFFIX = {"png": ".png", "jpg": ".jpg", "exr": ".exr"}
@@ -194,7 +194,7 @@ def read_texture(path: str | Path, colorspace: str = "linear") -> torch.Tensor:
     return t
 
 
-# --------------------------------------------------------------------- atomic file system
+# --------------------------------------------------------------------- optional packages, folders
 def require(module: str, purpose: str):
     """Import an optional dependency or raise a one-line :class:`SwatchError` naming the extra."""
     import importlib
@@ -208,98 +208,24 @@ def require(module: str, purpose: str):
         ) from None
 
 
-def check_writable(target: Path, force: bool) -> None:
-    """Refuse to overwrite an existing output unless ``force``."""
-    if target.exists() and not force:
-        raise SwatchError("output already exists", path=target, fix="pass --force to overwrite it")
-
-
-def write_bytes_atomic(target: str | Path, data: bytes, force: bool = False) -> Path:
-    """Write ``data`` to ``target`` via a temporary file in the same folder and ``os.replace``."""
-    target = Path(target)
-    check_writable(target, force)
-    if target.is_dir():
-        raise SwatchError(
-            "output is a folder, expected a file", path=target, fix="choose a file name"
-        )
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    except OSError as e:
-        raise _cannot_write(target, e) from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        _fix_mode(tmp, directory=False)
-        os.replace(tmp, target)
-    except BaseException as e:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(e, OSError):
-            raise _cannot_write(target, e) from None
-        raise
-    return target
-
-
-def _cannot_write(target: Path, e: OSError) -> SwatchError:
-    return SwatchError(
-        f"cannot write here ({e.strerror or e})", path=target, fix="choose another output with -o"
-    )
-
-
 MANIFEST_NAME = "export.json"
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _fix_mode(path: str | Path, directory: bool) -> None:
-    """mkstemp/mkdtemp create private (0600/0700) entries; outputs get the usual umask modes."""
-    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
 @contextlib.contextmanager
 def atomic_dir(target: str | Path, force: bool = False) -> Iterator[Path]:
-    """Yield a temporary folder next to ``target`` that becomes ``target`` on success.
+    """Yield a fresh folder that becomes ``target`` on success (a staged folder, as elsewhere).
 
     On any error the temporary folder is removed and ``target`` is untouched. With ``force``
     an existing ``target`` is replaced, but only if it is empty or an earlier export (it holds
     ``export.json``): ``-o .`` must never wipe an unrelated folder.
     """
-    target = Path(target)
-    if target.exists():
-        if not force:
-            check_writable(target, force)
-        if not target.is_dir():
-            raise SwatchError(
-                "output exists and is a file", path=target, fix="choose a folder name"
-            )
-        if any(target.iterdir()) and not (target / MANIFEST_NAME).is_file():
-            raise SwatchError(
-                "output folder exists and is not a swatch export, refusing to replace it",
-                path=target,
-                fix="choose a new or empty folder",
-            )
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-    except OSError as e:
-        raise _cannot_write(target, e) from None
-    try:
-        _fix_mode(tmp, directory=True)
+    target = check_output_path(target, force, what="folder")
+    if target.is_dir() and any(target.iterdir()) and not (target / MANIFEST_NAME).is_file():
+        raise SwatchError(
+            "output folder exists and is not a swatch export, refusing to replace it",
+            path=target,
+            fix="choose a new or empty folder",
+        )
+    with staged_folder(target, force, what="the export") as tmp:
+        tmp.mkdir()
         yield tmp
-        if target.exists():
-            old = target.with_name(f".{target.name}.old-{os.getpid()}")
-            os.replace(target, old)
-            os.replace(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, target)
-    except BaseException as e:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if isinstance(e, OSError):
-            raise _cannot_write(target, e) from None
-        raise

@@ -23,8 +23,8 @@ import torch
 
 from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.export.textures import write_bytes_atomic
 from swatch.maps import Svbrdf, decode_normal, encode_normal
+from swatch.outputs import write_bytes
 from swatch.render.geometry import CAMERA_DISTANCE
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY
 
@@ -145,4 +145,4 @@ def write_viewer(svbrdf: Svbrdf, path: str | Path, *, force: bool = False, **kwa
         raise SwatchError(
             "the viewer is an HTML page", path=path, fix="give -o a name ending in .html"
         )
-    return write_bytes_atomic(path, viewer_html(svbrdf, **kwargs).encode("utf-8"), force=force)
+    return write_bytes(path, viewer_html(svbrdf, **kwargs).encode("utf-8"), force=force)

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import torch
@@ -19,6 +17,7 @@ from safetensors.torch import load_file, save_file
 
 from swatch.errors import SwatchError
 from swatch.net.unet import NetConfig, SvbrdfUNet
+from swatch.outputs import staged_file
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
 FORMAT_VERSION = 1
@@ -36,18 +35,6 @@ def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def _atomic_write_bytes(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def save_weights(
     model: SvbrdfUNet,
     path: str | Path,
@@ -63,14 +50,9 @@ def save_weights(
     state = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
     if half:
         state = {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
-    try:
-        _atomic_write_bytes(path, lambda tmp: save_file(state, tmp))
-    except OSError as e:  # full disk, read-only folder: one line, and no partial file
-        raise SwatchError(
-            f"could not write the weights ({e.strerror or e})",
-            path=path,
-            fix="check free disk space and permissions",
-        ) from None
+    # A full disk or a read-only folder is one line, and leaves no partial file.
+    with staged_file(path, force=True, what="the weights") as tmp:
+        save_file(state, tmp)
     info = {
         "format_version": FORMAT_VERSION,
         "net": model.config.to_dict(),
@@ -79,16 +61,11 @@ def save_weights(
         **(metadata or {}),
     }
     try:
-        _atomic_write_bytes(
-            sidecar_path(path), lambda tmp: Path(tmp).write_text(json.dumps(info, indent=2))
-        )
-    except OSError as e:
+        with staged_file(sidecar_path(path), force=True, what="the weights sidecar") as tmp:
+            tmp.write_text(json.dumps(info, indent=2))
+    except SwatchError:
         path.unlink(missing_ok=True)  # tensors without their sidecar cannot be loaded
-        raise SwatchError(
-            f"could not write the weights sidecar ({e.strerror or e})",
-            path=sidecar_path(path),
-            fix="check free disk space and permissions",
-        ) from None
+        raise
     return path
 
 

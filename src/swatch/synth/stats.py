@@ -13,6 +13,7 @@ reserved for evaluation).
 from __future__ import annotations
 
 import argparse
+import io
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +24,7 @@ import torch.nn.functional as F
 from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.maps import Svbrdf, encode_normal, luminance, normal_slope_degrees
+from swatch.outputs import write_bytes
 
 __all__ = [
     "LUMINANCE_BINS",
@@ -184,10 +186,9 @@ def save_png(image: torch.Tensor, path: Path) -> None:
     from PIL import Image
 
     arr = (image.permute(1, 2, 0).numpy() * 255 + 0.5).clip(0, 255).astype(np.uint8)
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    Image.fromarray(arr).save(tmp, format="PNG")
-    tmp.replace(path)
+    buf = io.BytesIO()
+    Image.fromarray(arr).save(buf, format="PNG")
+    write_bytes(path, buf.getvalue(), force=True)
 
 
 # ---------------------------------------------------------------------- script
@@ -259,55 +260,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
-
-
-def write_material_fallback(
-    svbrdf: Svbrdf, path: Path, force: bool = False, bits: int = 8, metadata: dict | None = None
-) -> Path:
-    """Minimal swatch-layout writer, used only while :mod:`swatch.materials` is unavailable.
-
-    Writes ``normal.png`` ((n+1)/2), ``diffuse.png`` and ``specular.png`` (sRGB),
-    ``roughness.png`` (linear gray) and ``material.json`` into a temporary folder next to
-    ``path``, then renames it into place.
-    """
-    import json
-    import shutil
-
-    import numpy as np
-    from PIL import Image
-
-    path = Path(path)
-    if path.exists() and not force:
-        raise SwatchError("output folder exists", path=path, fix="pass --force to overwrite it")
-    tmp = path.with_name(f".{path.name}.tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    m = svbrdf.index(0)
-
-    def arr(t: torch.Tensor) -> np.ndarray:
-        return (t[0].permute(1, 2, 0).numpy() * 255 + 0.5).clip(0, 255).astype(np.uint8)
-
-    Image.fromarray(arr(encode_normal(m.normal))).save(tmp / "normal.png")
-    Image.fromarray(arr(linear_to_srgb(m.diffuse))).save(tmp / "diffuse.png")
-    Image.fromarray(arr(linear_to_srgb(m.specular))).save(tmp / "specular.png")
-    Image.fromarray(arr(m.roughness)[..., 0]).save(tmp / "roughness.png")
-    meta = {
-        "format": "swatch-material",
-        "format_version": 1,
-        "size": [m.width, m.height],
-        "normal": "opengl",
-        "color_spaces": {
-            "diffuse": "srgb",
-            "specular": "srgb",
-            "roughness": "linear",
-            "normal": "linear",
-        },
-        "bits": bits,
-    }
-    meta.update(metadata or {})
-    (tmp / "material.json").write_text(json.dumps(meta, indent=2) + "\n")
-    if path.exists():
-        shutil.rmtree(path)
-    tmp.rename(path)
-    return path

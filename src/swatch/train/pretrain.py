@@ -28,7 +28,8 @@ from swatch.color import log_encode
 from swatch.errors import SwatchError
 from swatch.maps import Svbrdf, mix
 from swatch.net.unet import PRESETS, NetConfig, SvbrdfUNet
-from swatch.net.weights import _atomic_write_bytes, save_weights
+from swatch.net.weights import save_weights
+from swatch.outputs import staged_file
 from swatch.render.scenes import (
     LossViews,
     render_flash_input,
@@ -360,9 +361,11 @@ def save_checkpoint(
         tensors["rng/cuda"] = torch.cuda.get_rng_state()
     tensors["meta/step"] = torch.tensor([step], dtype=torch.int64)
     st_path, js_path = _checkpoint_paths(run)
-    _atomic_write_bytes(st_path, lambda tmp: save_file(tensors, tmp))
+    with staged_file(st_path, force=True, what="the checkpoint") as tmp:
+        save_file(tensors, tmp)
     info = {"step": step, "optim_scalars": scalars, "lr": opt.param_groups[0]["lr"], **extra}
-    _atomic_write_bytes(js_path, lambda tmp: Path(tmp).write_text(json.dumps(info, indent=2)))
+    with staged_file(js_path, force=True, what="the checkpoint") as tmp:
+        tmp.write_text(json.dumps(info, indent=2))
 
 
 def load_checkpoint(run: Path, model: SvbrdfUNet, opt: torch.optim.Optimizer) -> dict:
