@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import struct
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +36,66 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared test data not found at {SHARED_DATA}")
     return SHARED_DATA.resolve()
+
+
+# Adam7: (first column, first row, column step, row step) of the seven passes.
+_ADAM7 = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4), (1, 0, 2, 2))
+_ADAM7 = (*_ADAM7, (0, 1, 1, 2))
+
+
+def _filtered_rows(raw: np.ndarray, bpp: int, filters: tuple[int, ...]) -> bytes:
+    """PNG scanlines of ``raw`` (rows of bytes), row i with filter ``filters[i % len]``."""
+    x = raw.astype(np.int32)
+    left = np.zeros_like(x)
+    left[:, bpp:] = x[:, :-bpp]
+    up = np.zeros_like(x)
+    up[1:] = x[:-1]
+    upleft = np.zeros_like(x)
+    upleft[1:, bpp:] = x[:-1, :-bpp]
+    p = left + up - upleft
+    pa, pb, pc = np.abs(p - left), np.abs(p - up), np.abs(p - upleft)
+    paeth = np.where((pa <= pb) & (pa <= pc), left, np.where(pb <= pc, up, upleft))
+    predictors = [0 * x, left, up, (left + up) // 2, paeth]
+    out = bytearray()
+    for i in range(x.shape[0]):
+        f = filters[i % len(filters)]
+        out.append(f)
+        out += ((x[i] - predictors[f][i]) % 256).astype(np.uint8).tobytes()
+    return bytes(out)
+
+
+def _png16(a: np.ndarray, filters: tuple[int, ...], interlace: bool) -> bytes:
+    """A 16-bit PNG written independently of the codec under test: any filters, Adam7."""
+
+    def chunk(tag: bytes, payload: bytes) -> bytes:
+        crc = struct.pack(">I", zlib.crc32(tag + payload))
+        return struct.pack(">I", len(payload)) + tag + payload + crc
+
+    h, w, c = a.shape
+    passes = _ADAM7 if interlace else ((0, 0, 1, 1),)
+    body = b""
+    for x0, y0, dx, dy in passes:
+        sub = a[y0::dy, x0::dx]
+        if sub.size:
+            raw = sub.astype(">u2").view(np.uint8).reshape(sub.shape[0], -1)
+            body += _filtered_rows(raw, 2 * c, filters)
+    ihdr = struct.pack(">IIBBBBB", w, h, 16, {1: 0, 2: 4, 3: 2, 4: 6}[c], 0, 0, int(interlace))
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", ihdr)
+        + chunk(b"IDAT", zlib.compress(body))
+        + chunk(b"IEND", b"")
+    )
+
+
+@pytest.fixture(scope="session")
+def reference_png16() -> Callable[[np.ndarray, tuple[int, ...], bool], bytes]:
+    """A 16-bit PNG writer independent of swatch's codec: ``(uint16 H×W×C, filters, interlace)``.
+
+    Row i uses PNG filter ``filters[i % len(filters)]`` (0 None … 4 Paeth); ``interlace`` writes
+    Adam7. Files from other software use all of these, swatch's own writer only "Sub".
+    """
+    return _png16
 
 
 # Which file (and channel) must become which map, for every PBR folder in ../shared/data.

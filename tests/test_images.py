@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import logging
 import struct
 import sys
@@ -102,6 +103,74 @@ def test_read_16bit_gray_png_written_by_pillow(tmp_path):
     arr, info = read_image_with_info(tmp_path / "g16.png")
     assert info.bits == 16
     np.testing.assert_array_equal(arr[..., 0], a.astype(np.float32) / 65535)
+
+
+@pytest.mark.parametrize("interlace", [False, True])
+@pytest.mark.parametrize("filters", [(0,), (1,), (2,), (3,), (4,), (4, 3, 2, 1, 0)])
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_16bit_png_every_filter_and_interlacing(
+    tmp_path, reference_png16, channels, filters, interlace
+):
+    a = _u16(11, 13, channels, seed=7 * channels + len(filters))
+    path = tmp_path / "f.png"
+    path.write_bytes(reference_png16(a, filters, interlace))
+    arr, info = read_image_with_info(path)
+    keep = 3 if channels >= 3 else 1
+    np.testing.assert_array_equal(arr, a[..., :keep].astype(np.float32) / 65535)
+    assert info.bits == 16 and info.had_alpha == (channels in (2, 4))
+    assert info.mode == {1: "I;16", 2: "LA;16", 3: "RGB;16", 4: "RGBA;16"}[channels]
+    # The one decoder, as the exporters call it: every sample back, alpha kept.
+    np.testing.assert_array_equal(images.decode_png16(path.read_bytes()), a)
+
+
+def test_encode_png16_is_read_back_by_an_independent_decoder(reference_png16):
+    # Pillow keeps the high byte of each 16-bit RGB sample: our writer's file must agree.
+    a = _u16(9, 12, 3, seed=5)
+    with Image.open(io.BytesIO(encode_png16(a))) as im:
+        high = np.asarray(im.convert("RGB"))
+    np.testing.assert_array_equal(high, (a >> 8).astype(np.uint8))
+    assert images.decode_png16(reference_png16(a, (0,), False)).tobytes() == a.tobytes()
+
+
+def test_decode_png16_leaves_other_files_and_refuses_corrupt_ones():
+    buf = io.BytesIO()
+    Image.fromarray(_rgb8()).save(buf, format="PNG")
+    assert images.decode_png16(buf.getvalue()) is None  # 8-bit: Pillow's
+    assert images.decode_png16(b"not a png at all, but long enough to have a header") is None
+    data = encode_png16(_u16(16, 16, 3))
+    with pytest.raises(ValueError, match="corrupt 16-bit PNG"):
+        images.decode_png16(data[: len(data) // 2])
+
+
+def test_truncated_16bit_png_is_one_line_error(tmp_path):
+    data = encode_png16(_u16(64, 64, 3))
+    path = tmp_path / "cut16.png"
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(SwatchError, match="truncated or not an image") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
+@pytest.mark.parametrize("orientation", range(1, 9))
+def test_16bit_png_exif_orientation_matches_pillow(tmp_path, orientation):
+    # Pillow cannot hold 16-bit RGB, so ImageOps.exif_transpose cannot orient these pixels:
+    # one orientation code serves every decoder. Compare the high bytes with Pillow's view.
+    a = _u16(6, 10, 3, seed=orientation)
+    exif = Image.Exif()
+    exif[0x0112] = orientation
+    data = encode_png16(a)
+    payload = exif.tobytes()
+    exif_chunk = struct.pack(">I", len(payload)) + b"eXIf" + payload
+    exif_chunk += struct.pack(">I", zlib.crc32(b"eXIf" + payload))
+    at = 8 + 25  # after the signature and IHDR
+    path = tmp_path / "o16.png"
+    path.write_bytes(data[:at] + exif_chunk + data[at:])
+    with Image.open(path) as im:
+        ref = np.asarray(ImageOps.exif_transpose(im).convert("RGB"))
+    arr, info = read_image_with_info(path)
+    assert info.orientation == orientation and info.bits == 16
+    high = (np.round(arr.astype(np.float64) * 65535).astype(np.uint16) >> 8).astype(np.uint8)
+    np.testing.assert_array_equal(high, ref)
 
 
 def test_rosewood_16bit_normal_keeps_16_bits(shared_data):

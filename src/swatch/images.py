@@ -14,9 +14,10 @@ File I/O lives here too (DESIGN §2, "Photos"):
 
 Decisions worth knowing:
 
-* Pillow reads 16-bit RGB(A) PNGs as 8-bit. We keep the precision by letting Pillow's own
-  decoder unfilter the stream twice, once taking the high and once the low byte of every
-  sample (raw modes ``RGB;16B`` and ``RGB;16L``), so no extra dependency is needed.
+* Pillow neither reads nor writes 16-bit RGB(A) PNGs (it reduces them to 8 bits), so every
+  16-bit PNG has one codec here: :func:`decode_png16` (libpng through ``imagecodecs``: all
+  filters, interlacing, every colour type) and :func:`encode_png16` (numpy and zlib; its
+  bytes are those of every 16-bit map swatch has written). Pillow still reads their metadata.
 * Alpha is dropped (``ImageInfo.had_alpha`` records it; callers log a warning), gray + alpha
   becomes gray, and more than four channels is an error.
 * CMYK files (print JPEGs) are converted to RGB with Pillow's uncalibrated formula and a
@@ -205,35 +206,6 @@ def _fold_channels(arr: np.ndarray, path: Path) -> tuple[np.ndarray, bool]:
 
 
 # ---------------------------------------------------------------------- Pillow
-def _pillow_16bit_png(path: Path, rawmode: str) -> np.ndarray | None:
-    """Read a 16-bit RGB/RGBA/LA PNG at full precision with Pillow's own decoder.
-
-    Pillow maps these to 8-bit modes. Its zip decoder unfilters by the *raw* pixel size, so we
-    decode twice with raw modes that pick the high and the low byte of each big-endian sample.
-    For LA (4 bytes/pixel) a single 8-bit RGBA decode yields the bytes [Lhi, Llo, Ahi, Alo].
-    Returns None when Pillow's internals do not allow it (then the caller falls back to 8 bit).
-    """
-    from PIL import Image
-
-    def decode(raw: str) -> np.ndarray:
-        with Image.open(path) as im:
-            im.tile = [im.tile[0]._replace(args=raw)]
-            im.load()
-            return np.asarray(im)
-
-    try:
-        if rawmode == "LA;16B":
-            b = decode("RGBA").astype(np.uint16)
-            return np.stack([b[..., 0] * 256 + b[..., 1], b[..., 2] * 256 + b[..., 3]], axis=-1)
-        base = rawmode[: -len(";16B")]
-        hi = decode(f"{base};16B").astype(np.uint16)
-        lo = decode(f"{base};16L").astype(np.uint16)
-        return hi * 256 + lo
-    except (AttributeError, TypeError, ValueError) as e:  # pragma: no cover - Pillow changed
-        logger.debug("16-bit PNG trick failed on %s: %s", path, e)
-        return None
-
-
 def _rawmode(im) -> str:
     """The raw pixel layout of a not-yet-loaded Pillow image (e.g. ``"RGB;16B"``), or ``""``."""
     if not getattr(im, "tile", None):
@@ -248,15 +220,11 @@ def _pillow_pixels(im, path: Path, info: ImageInfo, rawmode: str) -> np.ndarray:
     """Decode a Pillow image into an integer or float array, filling ``info``."""
     mode = im.mode
     info.mode = mode
-    if im.format == "PNG" and rawmode in ("RGB;16B", "RGBA;16B", "LA;16B"):
-        arr = _pillow_16bit_png(path, rawmode)
+    if im.format == "PNG" and _png_header(_file_head(path, _PNG_HEADER_SIZE))[2] == 16:
+        arr = decode_png16(path.read_bytes())
         if arr is not None:
-            info.mode = {"RGB;16B": "RGB;16", "RGBA;16B": "RGBA;16", "LA;16B": "LA;16"}[rawmode]
+            info.mode = _PNG16_MODES[arr.shape[2]]
             return arr
-        info.notes.append("16-bit PNG read at 8-bit precision")
-        logger.warning(
-            "%s: 16-bit PNG read at 8-bit precision (Pillow could not keep 16 bits)", path
-        )
     if mode in ("I;16", "I;16B", "I;16L", "I;16N"):
         return np.asarray(im).astype(np.uint16)
     if mode == "I":
@@ -612,7 +580,8 @@ def encode_png16(levels: np.ndarray) -> bytes:
     """A 16-bit PNG of a ``uint16`` ``H×W×C`` array (C = 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA).
 
     Pillow cannot write 16-bit RGB, so this writes the format directly: every row uses the
-    "Sub" filter, computed for the whole image at once.
+    "Sub" filter, computed for the whole image at once, and one zlib (level 6) IDAT chunk.
+    :func:`decode_png16` reads it back.
     """
     if levels.dtype != np.uint16 or levels.ndim != 3 or levels.shape[2] not in (1, 2, 3, 4):
         raise ValueError(
@@ -633,6 +602,53 @@ def encode_png16(levels: np.ndarray) -> bytes:
         + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), 6))
         + _png_chunk(b"IEND", b"")
     )
+
+
+_PNG_HEADER_SIZE = 33  # signature and IHDR chunk
+# How ImageInfo.mode names a 16-bit PNG by its channels (gray as Pillow names it).
+_PNG16_MODES = {1: "I;16", 2: "LA;16", 3: "RGB;16", 4: "RGBA;16"}
+
+
+def _file_head(path: Path, size: int) -> bytes:
+    with open(path, "rb") as fh:
+        return fh.read(size)
+
+
+def _png_header(data: bytes) -> tuple[int, int, int, int, int]:
+    """``(width, height, bit depth, colour type, interlace)`` of PNG data; zeros if not a PNG."""
+    if len(data) < _PNG_HEADER_SIZE or data[:8] != _PNG_SIGNATURE or data[12:16] != b"IHDR":
+        return 0, 0, 0, 0, 0
+    w, h, depth, color_type, _, _, interlace = struct.unpack(">IIBBBBB", data[16:29])
+    return w, h, depth, color_type, interlace
+
+
+def decode_png16(data: bytes) -> np.ndarray | None:
+    """Decode a 16-bit PNG to ``uint16`` ``H×W×C`` (C = 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA).
+
+    The one reader of 16-bit PNGs (photos, maps, textures): libpng through ``imagecodecs``,
+    so every filter and interlacing are handled and the stored samples come back exactly.
+
+    Args:
+        data: the file's bytes.
+
+    Returns:
+        The samples, or ``None`` when ``data`` is not a 16-bit PNG (8-bit and palette files are
+        left to Pillow).
+
+    Raises:
+        ValueError: truncated or corrupt data.
+    """
+    if _png_header(data)[2] != 16:
+        return None
+    import imagecodecs
+
+    try:
+        arr = imagecodecs.png_decode(data)
+    except imagecodecs.PngError as e:
+        raise ValueError(f"corrupt 16-bit PNG ({e})") from None
+    if arr.dtype != np.uint16:  # pragma: no cover - libpng keeps the depth it was given
+        raise ValueError(f"16-bit PNG decoded as {arr.dtype}")
+    return arr[:, :, None] if arr.ndim == 2 else arr
 
 
 _FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".tif": "TIFF", ".tiff": "TIFF"}

@@ -123,3 +123,21 @@ def test_missing_optional_package_names_the_extra(tmp_path, monkeypatch, materia
     with pytest.raises(SwatchError, match=r"pip install 'swatch\[export\]'"):
         export_material(material, tmp_path / "out", fmt)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("interlace", [False, True])
+@pytest.mark.parametrize("filters", [(3,), (4,), (4, 3, 2, 1, 0)])
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_reader_keeps_16_bits_of_files_from_other_software(
+    tmp_path, reference_png16, channels, filters, interlace
+):
+    # Average/Paeth filters and interlacing, as other tools write them: still every bit.
+    a = np.random.default_rng(channels).integers(0, 65536, (10, 7, channels), dtype=np.uint16)
+    p = tmp_path / "t.png"
+    p.write_bytes(reference_png16(a, filters, interlace))
+    t = read_texture(p)
+    assert t.shape == (1, channels, 10, 7)
+    assert torch.equal(
+        torch.round(t[0].permute(1, 2, 0) * 65535).to(torch.int32),
+        torch.from_numpy(a.astype(np.int32)),
+    )

@@ -237,7 +237,7 @@ def read_glb(path: str | Path) -> dict[str, torch.Tensor]:
     """
     from PIL import Image
 
-    from swatch.export.textures import _decode_png16
+    from swatch.images import decode_png16
 
     path = Path(path)
     doc, blob = _parse_glb(path.read_bytes())
@@ -247,7 +247,7 @@ def read_glb(path: str | Path) -> dict[str, torch.Tensor]:
         img = doc["images"][doc["textures"][tex_info["index"]]["source"]]
         view = doc["bufferViews"][img["bufferView"]]
         data = blob[view.get("byteOffset", 0) : view.get("byteOffset", 0) + view["byteLength"]]
-        arr16 = _decode_png16(data)
+        arr16 = decode_png16(data)
         if arr16 is not None:
             x = arr16.astype(np.float32) / 65535
         else:

@@ -1,11 +1,11 @@
-"""Texture files for exports: PNG (8/16-bit), JPEG (8-bit) and OpenEXR (half/float), written
-atomically, and a reader that gives the stored values back bit-exactly.
+"""Texture files for exports: PNG (8/16-bit), JPEG (8-bit) and OpenEXR (half/float), and a
+reader that gives the stored values back bit-exactly.
 
 Why not Pillow alone: Pillow and imageio neither write nor read 16-bit RGB(A) PNGs (they
-reduce them to 8 bits), and 16-bit normals and heights are the point of ``--bits 16``. Writing
-uses :func:`swatch.images.encode_png16`; the reader below decodes the subset of PNG that it
-writes (non-interlaced, filters 0-2), keeping alpha (Unity's smoothness), and leaves every other
-file to Pillow.
+reduce them to 8 bits), and 16-bit normals and heights are the point of ``--bits 16``. 16-bit
+PNGs go through the codec of :mod:`swatch.images` (:func:`~swatch.images.encode_png16`,
+:func:`~swatch.images.decode_png16`), keeping alpha (Unity's smoothness); every other file is
+Pillow's. Files are written by :mod:`swatch.outputs`.
 """
 
 from __future__ import annotations
@@ -13,9 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import struct
 import tempfile
-import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -24,12 +22,11 @@ import torch
 
 from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.images import encode_png16
+from swatch.images import decode_png16, encode_png16
 from swatch.outputs import check_output_path, staged_folder
 
 TEXTURE_FORMATS = ("png", "jpg", "exr")
 _SUFFIX = {"png": ".png", "jpg": ".jpg", "exr": ".exr"}
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _JPEG_QUALITY = 95
 
 
@@ -105,41 +102,6 @@ def encode_texture(image: torch.Tensor, fmt: str, bits: int, colorspace: str) ->
     return buf.getvalue()
 
 
-def _decode_png16(data: bytes) -> np.ndarray | None:
-    """Decode a non-interlaced 16-bit PNG written with filters 0-2; ``None`` if it is not one."""
-    if data[:8] != _PNG_SIGNATURE:
-        return None
-    pos, idat, header = 8, [], None
-    while pos < len(data):
-        (length,) = struct.unpack(">I", data[pos : pos + 4])
-        kind = data[pos + 4 : pos + 8]
-        body = data[pos + 8 : pos + 8 + length]
-        if kind == b"IHDR":
-            header = struct.unpack(">IIBBBBB", body)
-        elif kind == b"IDAT":
-            idat.append(body)
-        pos += 12 + length
-    if header is None:
-        return None
-    w, h, depth, color_type, _, _, interlace = header
-    channels = {0: 1, 2: 3, 4: 2, 6: 4}.get(color_type)
-    if depth != 16 or interlace or channels is None:
-        return None
-    stride = w * channels * 2
-    rows = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8).reshape(h, stride + 1)
-    filters, body = rows[:, 0], rows[:, 1:].copy()
-    if np.any(filters > 2):
-        return None  # Avg/Paeth: leave it to the general reader
-    bpp = channels * 2
-    for i in range(h):
-        if filters[i] == 1:
-            row = body[i].reshape(w, bpp).astype(np.uint64)
-            body[i] = (np.cumsum(row, axis=0) % 256).astype(np.uint8).reshape(-1)
-        elif filters[i] == 2 and i > 0:
-            body[i] = body[i] + body[i - 1]
-    return body.view(">u2").reshape(h, w, channels).astype(np.uint16)
-
-
 def _encode_exr(hwc: np.ndarray, bits: int) -> bytes:
     openexr = require("OpenEXR", "EXR textures")
     dtype = np.float16 if bits == 16 else np.float32
@@ -175,7 +137,7 @@ def read_texture(path: str | Path, colorspace: str = "linear") -> torch.Tensor:
             arr = arr[..., None]
         return torch.from_numpy(arr.copy()).permute(2, 0, 1).unsqueeze(0)
     data = path.read_bytes()
-    arr = _decode_png16(data)
+    arr = decode_png16(data)
     if arr is not None:
         x = arr.astype(np.float32) / 65535.0
     else:
