@@ -225,5 +225,10 @@ def test_render_refuses_existing_output(capsys, tmp_material, tmp_path):
     rc, out, err = _run(capsys, "render", mat.path, "-o", out_png, "--seed", "1")
     _assert_one_line_error(rc, err, "r.png")
     assert out_png.read_bytes() == before
+    # Missing parent folders are created (mkdir -p); a file in the way is refused.
     rc, out, err = _run(capsys, "render", mat.path, "-o", tmp_path / "missing" / "r.png")
+    assert rc == 0, err
+    assert (tmp_path / "missing" / "r.png").is_file()
+    rc, out, err = _run(capsys, "render", mat.path, "-o", out_png / "r.png")
     _assert_one_line_error(rc, err, "r.png")
+    assert "is not a folder" in err
