@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import errno
+import io
 import logging
-import os
 import struct
 import sys
 import zlib
@@ -17,18 +16,17 @@ import torch
 from PIL import Image, ImageOps
 
 import swatch.images as images
+from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.images import (
     MAX_SIDE,
     apply_orientation,
     encode_png16,
-    linear_to_srgb,
     load_photo,
     read_image,
     read_image_with_info,
-    save_image,
-    srgb_to_linear,
 )
+from swatch.outputs import write_image
 
 ROSEWOOD_NORMAL = (
     "polyhaven_via_robotlocomotion_models/rosewood_veneer1/rosewood_veneer1_nor_gl_1k.png"
@@ -105,6 +103,74 @@ def test_read_16bit_gray_png_written_by_pillow(tmp_path):
     arr, info = read_image_with_info(tmp_path / "g16.png")
     assert info.bits == 16
     np.testing.assert_array_equal(arr[..., 0], a.astype(np.float32) / 65535)
+
+
+@pytest.mark.parametrize("interlace", [False, True])
+@pytest.mark.parametrize("filters", [(0,), (1,), (2,), (3,), (4,), (4, 3, 2, 1, 0)])
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_16bit_png_every_filter_and_interlacing(
+    tmp_path, reference_png16, channels, filters, interlace
+):
+    a = _u16(11, 13, channels, seed=7 * channels + len(filters))
+    path = tmp_path / "f.png"
+    path.write_bytes(reference_png16(a, filters, interlace))
+    arr, info = read_image_with_info(path)
+    keep = 3 if channels >= 3 else 1
+    np.testing.assert_array_equal(arr, a[..., :keep].astype(np.float32) / 65535)
+    assert info.bits == 16 and info.had_alpha == (channels in (2, 4))
+    assert info.mode == {1: "I;16", 2: "LA;16", 3: "RGB;16", 4: "RGBA;16"}[channels]
+    # The one decoder, as the exporters call it: every sample back, alpha kept.
+    np.testing.assert_array_equal(images.decode_png16(path.read_bytes()), a)
+
+
+def test_encode_png16_is_read_back_by_an_independent_decoder(reference_png16):
+    # Pillow keeps the high byte of each 16-bit RGB sample: our writer's file must agree.
+    a = _u16(9, 12, 3, seed=5)
+    with Image.open(io.BytesIO(encode_png16(a))) as im:
+        high = np.asarray(im.convert("RGB"))
+    np.testing.assert_array_equal(high, (a >> 8).astype(np.uint8))
+    assert images.decode_png16(reference_png16(a, (0,), False)).tobytes() == a.tobytes()
+
+
+def test_decode_png16_leaves_other_files_and_refuses_corrupt_ones():
+    buf = io.BytesIO()
+    Image.fromarray(_rgb8()).save(buf, format="PNG")
+    assert images.decode_png16(buf.getvalue()) is None  # 8-bit: Pillow's
+    assert images.decode_png16(b"not a png at all, but long enough to have a header") is None
+    data = encode_png16(_u16(16, 16, 3))
+    with pytest.raises(ValueError, match="corrupt 16-bit PNG"):
+        images.decode_png16(data[: len(data) // 2])
+
+
+def test_truncated_16bit_png_is_one_line_error(tmp_path):
+    data = encode_png16(_u16(64, 64, 3))
+    path = tmp_path / "cut16.png"
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(SwatchError, match="truncated or not an image") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
+@pytest.mark.parametrize("orientation", range(1, 9))
+def test_16bit_png_exif_orientation_matches_pillow(tmp_path, orientation):
+    # Pillow cannot hold 16-bit RGB, so ImageOps.exif_transpose cannot orient these pixels:
+    # one orientation code serves every decoder. Compare the high bytes with Pillow's view.
+    a = _u16(6, 10, 3, seed=orientation)
+    exif = Image.Exif()
+    exif[0x0112] = orientation
+    data = encode_png16(a)
+    payload = exif.tobytes()
+    exif_chunk = struct.pack(">I", len(payload)) + b"eXIf" + payload
+    exif_chunk += struct.pack(">I", zlib.crc32(b"eXIf" + payload))
+    at = 8 + 25  # after the signature and IHDR
+    path = tmp_path / "o16.png"
+    path.write_bytes(data[:at] + exif_chunk + data[at:])
+    with Image.open(path) as im:
+        ref = np.asarray(ImageOps.exif_transpose(im).convert("RGB"))
+    arr, info = read_image_with_info(path)
+    assert info.orientation == orientation and info.bits == 16
+    high = (np.round(arr.astype(np.float64) * 65535).astype(np.uint16) >> 8).astype(np.uint8)
+    np.testing.assert_array_equal(high, ref)
 
 
 def test_rosewood_16bit_normal_keeps_16_bits(shared_data):
@@ -346,7 +412,7 @@ def test_load_photo_float_tiff_is_linear(tmp_path):
     np.testing.assert_array_equal(t[0].permute(1, 2, 0).numpy(), f)
 
 
-# ---------------------------------------------------------------------- save_image
+# ---------------------------------------------------------------------- writing (encoders)
 @pytest.mark.parametrize(
     "make",
     [
@@ -357,9 +423,9 @@ def test_load_photo_float_tiff_is_linear(tmp_path):
         lambda: np.random.default_rng(0).random((10, 14)).astype(np.float32),
     ],
 )
-def test_save_image_shapes_and_8bit_round_trip(tmp_path, make):
+def test_write_image_shapes_and_8bit_round_trip(tmp_path, make):
     img = make()
-    out = save_image(img, tmp_path / "x.png")
+    out = write_image(img, tmp_path / "x.png")
     back = read_image(out)
     arr = img.detach().numpy() if isinstance(img, torch.Tensor) else img
     if isinstance(img, torch.Tensor):
@@ -371,9 +437,9 @@ def test_save_image_shapes_and_8bit_round_trip(tmp_path, make):
 
 
 @pytest.mark.parametrize("seed", range(5))
-def test_save_image_16bit_exact(tmp_path, seed):
+def test_write_image_16bit_exact(tmp_path, seed):
     img = torch.rand(3, 9, 11, generator=torch.Generator().manual_seed(seed))
-    save_image(img, tmp_path / "x16.png", bits=16)
+    write_image(img, tmp_path / "x16.png", bits=16)
     back = read_image(tmp_path / "x16.png")
     expected = np.round(img.permute(1, 2, 0).numpy().astype(np.float64) * 65535) / 65535
     np.testing.assert_allclose(back, expected, rtol=0, atol=1e-7)
@@ -382,86 +448,14 @@ def test_save_image_16bit_exact(tmp_path, seed):
         im.load()
 
 
-def test_save_image_jpeg_and_tiff(tmp_path):
+def test_write_image_jpeg_and_tiff(tmp_path):
     img = linear_to_srgb(torch.rand(3, 16, 16, generator=torch.Generator().manual_seed(0)))
-    save_image(img, tmp_path / "x.jpg")
+    write_image(img, tmp_path / "x.jpg")
     assert read_image(tmp_path / "x.jpg").shape == (16, 16, 3)
-    save_image(img, tmp_path / "x.tif", bits=16)
+    write_image(img, tmp_path / "x.tif", bits=16)
     np.testing.assert_allclose(
         read_image(tmp_path / "x.tif"), img.permute(1, 2, 0).numpy(), atol=1 / 65535
     )
-
-
-def test_save_image_refuses_overwrite_unless_forced(tmp_path):
-    path = tmp_path / "x.png"
-    save_image(torch.zeros(3, 4, 4), path)
-    with pytest.raises(SwatchError, match="already exists") as e:
-        save_image(torch.ones(3, 4, 4), path)
-    _one_line_naming(e, path)
-    assert read_image(path).max() == 0
-    save_image(torch.ones(3, 4, 4), path, force=True)
-    assert read_image(path).min() == 1
-
-
-def test_save_image_errors(tmp_path):
-    # Missing parents are created (mkdir -p); a file in the way is refused in one line.
-    assert save_image(torch.zeros(3, 4, 4), tmp_path / "missing" / "deep" / "x.png").is_file()
-    (tmp_path / "blocker").write_text("")
-    with pytest.raises(SwatchError, match="is not a folder") as e:
-        save_image(torch.zeros(3, 4, 4), tmp_path / "blocker" / "x.png")
-    _one_line_naming(e, tmp_path / "blocker" / "x.png")
-    with pytest.raises(SwatchError, match="16-bit JPEG"):
-        save_image(torch.zeros(3, 4, 4), tmp_path / "x.jpg", bits=16)
-    with pytest.raises(SwatchError, match="cannot write"):
-        save_image(torch.zeros(3, 4, 4), tmp_path / "x.gif")
-    with pytest.raises(SwatchError, match="NaN"):
-        save_image(torch.full((3, 4, 4), float("nan")), tmp_path / "x.png")
-    with pytest.raises(SwatchError, match="C in 1..4"):
-        save_image(torch.zeros(5, 4, 4), tmp_path / "x.png")
-    assert not list(tmp_path.glob("*.png"))
-
-
-def test_save_image_read_only_folder(tmp_path, monkeypatch):
-    monkeypatch.setattr(images.os, "access", lambda *a, **k: False)
-    with pytest.raises(SwatchError, match="not writable") as e:
-        save_image(torch.zeros(3, 4, 4), tmp_path / "x.png")
-    _one_line_naming(e, tmp_path / "x.png")
-
-
-@pytest.mark.skipif(
-    hasattr(os, "geteuid") and os.geteuid() == 0,
-    reason="root ignores folder permissions: run the tests as a non-root user",
-)
-def test_save_image_real_read_only_folder(tmp_path):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    try:
-        with pytest.raises(SwatchError, match="not writable"):
-            save_image(torch.zeros(3, 4, 4), ro / "x.png")
-    finally:
-        ro.chmod(0o700)
-
-
-def test_save_image_failure_leaves_nothing(tmp_path, monkeypatch):
-    path = tmp_path / "x.png"
-
-    def broken(image, fh, fmt, bits=8):
-        fh.write(b"partial")
-        raise OSError(errno.ENOSPC, "No space left on device")
-
-    monkeypatch.setattr(images, "encode_image", broken)
-    with pytest.raises(SwatchError, match="No space left") as e:
-        save_image(torch.zeros(3, 4, 4), path)
-    _one_line_naming(e, path)
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_save_image_permissions_follow_umask(tmp_path):
-    path = save_image(torch.zeros(3, 4, 4), tmp_path / "x.png")
-    umask = os.umask(0)
-    os.umask(umask)
-    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
 
 
 def test_a_16k_photo_header_passes_the_size_guards(tmp_path):
@@ -481,7 +475,6 @@ def test_a_16k_photo_header_passes_the_size_guards(tmp_path):
     p = tmp_path / "big.png"
     ihdr = struct.pack(">IIBBBBB", 16384, 16384, 8, 2, 0, 0, 0)
     p.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
-    import swatch.images as images
 
     # Opening through our reader raises the Pillow limit before Image.open.
     with pytest.raises(Exception) as info:

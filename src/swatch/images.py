@@ -1,7 +1,6 @@
-"""Photo decoding and the colour-space transforms every input goes through.
+"""Photo and map decoding, and the encoders behind the image writers.
 
-Real photos and synthetic renders take the same path into the network (docs/design.md §2.4):
-sRGB-encoded 8-bit → linear → log encoding L(x) = ln((x+0.01)/0.01)/ln(101) → 2x−1.
+The colour maths (sRGB curves, the network's log encoding) live in :mod:`swatch.color`.
 
 File I/O lives here too (docs/design.md §2.8):
 
@@ -10,13 +9,15 @@ File I/O lives here too (docs/design.md §2.8):
   else Pillow reads, apply the EXIF orientation and return float32 ``H×W×C`` with C ∈ {1, 3}.
   Integer files are scaled to [0, 1]; float files (EXR, float TIFF) are returned as stored.
 * :func:`load_photo` turns a photo into the linear ``[1, 3, H, W]`` tensor the pipeline uses.
-* :func:`save_image` writes an already *encoded* image atomically (PNG 8/16-bit, JPEG, TIFF).
+* :func:`encode_image` turns an image already in its file encoding (values in [0, 1]) into PNG
+  8/16-bit, JPEG or TIFF data; :func:`swatch.outputs.write_image` writes it atomically.
 
 Decisions worth knowing:
 
-* Pillow reads 16-bit RGB(A) PNGs as 8-bit. We keep the precision by letting Pillow's own
-  decoder unfilter the stream twice, once taking the high and once the low byte of every
-  sample (raw modes ``RGB;16B`` and ``RGB;16L``), so no extra dependency is needed.
+* Pillow neither reads nor writes 16-bit RGB(A) PNGs (it reduces them to 8 bits), so every
+  16-bit PNG has one codec here: :func:`decode_png16` (libpng through ``imagecodecs``: all
+  filters, interlacing, every colour type) and :func:`encode_png16` (numpy and zlib; its
+  bytes are those of every 16-bit map swatch has written). Pillow still reads their metadata.
 * Alpha is dropped (``ImageInfo.had_alpha`` records it; callers log a warning), gray + alpha
   becomes gray, and more than four channels is an error.
 * CMYK files (print JPEGs) are converted to RGB with Pillow's uncalibrated formula and a
@@ -33,9 +34,7 @@ from __future__ import annotations
 
 import io
 import logging
-import math
 import os
-import secrets
 import struct
 import warnings
 import zlib
@@ -46,47 +45,11 @@ from typing import BinaryIO
 import numpy as np
 import torch
 
+from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 
 logger = logging.getLogger(__name__)
 
-LOG_EPS = 0.01
-_LOG_NORM = math.log((1 + LOG_EPS) / LOG_EPS)  # = ln(101): maps [0, 1] onto [0, 1]
-
-
-def srgb_to_linear(x: torch.Tensor, gamma: float | None = None) -> torch.Tensor:
-    """Decode sRGB (IEC 61966-2-1) values in [0, 1]; ``gamma=2.2`` uses the paper's power curve."""
-    x = x.clamp(0, 1)
-    if gamma is not None:
-        return x.pow(gamma)
-    return torch.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055).clamp_min(1e-12).pow(2.4))
-
-
-def linear_to_srgb(x: torch.Tensor, gamma: float | None = None) -> torch.Tensor:
-    """Encode linear values in [0, 1] with the sRGB curve (or ``x^(1/gamma)``)."""
-    x = x.clamp(0, 1)
-    if gamma is not None:
-        return x.clamp_min(1e-12).pow(1.0 / gamma)
-    return torch.where(x <= 0.0031308, x * 12.92, 1.055 * x.clamp_min(1e-12).pow(1 / 2.4) - 0.055)
-
-
-def quantize(x: torch.Tensor, bits: int = 8) -> torch.Tensor:
-    """Round to the nearest of 2^bits levels in [0, 1] (what writing an 8-bit file does)."""
-    levels = float(2**bits - 1)
-    return torch.round(x.clamp(0, 1) * levels) / levels
-
-
-def log_encode(linear: torch.Tensor) -> torch.Tensor:
-    """The network's input encoding: [0, 1] linear → [−1, 1] (docs/design.md §2.4)."""
-    return (torch.log((linear.clamp(0, 1) + LOG_EPS) / LOG_EPS) / _LOG_NORM) * 2 - 1
-
-
-def log_decode(encoded: torch.Tensor) -> torch.Tensor:
-    """Inverse of :func:`log_encode`."""
-    return torch.exp((encoded + 1) / 2 * _LOG_NORM) * LOG_EPS - LOG_EPS
-
-
-# ====================================================================== file I/O
 MAX_SIDE = 20000
 MAX_PIXELS = 400_000_000
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".webp", ".bmp", ".tga")
@@ -243,35 +206,6 @@ def _fold_channels(arr: np.ndarray, path: Path) -> tuple[np.ndarray, bool]:
 
 
 # ---------------------------------------------------------------------- Pillow
-def _pillow_16bit_png(path: Path, rawmode: str) -> np.ndarray | None:
-    """Read a 16-bit RGB/RGBA/LA PNG at full precision with Pillow's own decoder.
-
-    Pillow maps these to 8-bit modes. Its zip decoder unfilters by the *raw* pixel size, so we
-    decode twice with raw modes that pick the high and the low byte of each big-endian sample.
-    For LA (4 bytes/pixel) a single 8-bit RGBA decode yields the bytes [Lhi, Llo, Ahi, Alo].
-    Returns None when Pillow's internals do not allow it (then the caller falls back to 8 bit).
-    """
-    from PIL import Image
-
-    def decode(raw: str) -> np.ndarray:
-        with Image.open(path) as im:
-            im.tile = [im.tile[0]._replace(args=raw)]
-            im.load()
-            return np.asarray(im)
-
-    try:
-        if rawmode == "LA;16B":
-            b = decode("RGBA").astype(np.uint16)
-            return np.stack([b[..., 0] * 256 + b[..., 1], b[..., 2] * 256 + b[..., 3]], axis=-1)
-        base = rawmode[: -len(";16B")]
-        hi = decode(f"{base};16B").astype(np.uint16)
-        lo = decode(f"{base};16L").astype(np.uint16)
-        return hi * 256 + lo
-    except (AttributeError, TypeError, ValueError) as e:  # pragma: no cover - Pillow changed
-        logger.debug("16-bit PNG trick failed on %s: %s", path, e)
-        return None
-
-
 def _rawmode(im) -> str:
     """The raw pixel layout of a not-yet-loaded Pillow image (e.g. ``"RGB;16B"``), or ``""``."""
     if not getattr(im, "tile", None):
@@ -286,15 +220,11 @@ def _pillow_pixels(im, path: Path, info: ImageInfo, rawmode: str) -> np.ndarray:
     """Decode a Pillow image into an integer or float array, filling ``info``."""
     mode = im.mode
     info.mode = mode
-    if im.format == "PNG" and rawmode in ("RGB;16B", "RGBA;16B", "LA;16B"):
-        arr = _pillow_16bit_png(path, rawmode)
+    if im.format == "PNG" and _png_header(_file_head(path, _PNG_HEADER_SIZE))[2] == 16:
+        arr = decode_png16(path.read_bytes())
         if arr is not None:
-            info.mode = {"RGB;16B": "RGB;16", "RGBA;16B": "RGBA;16", "LA;16B": "LA;16"}[rawmode]
+            info.mode = _PNG16_MODES[arr.shape[2]]
             return arr
-        info.notes.append("16-bit PNG read at 8-bit precision")
-        logger.warning(
-            "%s: 16-bit PNG read at 8-bit precision (Pillow could not keep 16 bits)", path
-        )
     if mode in ("I;16", "I;16B", "I;16L", "I;16N"):
         return np.asarray(im).astype(np.uint16)
     if mode == "I":
@@ -650,7 +580,8 @@ def encode_png16(levels: np.ndarray) -> bytes:
     """A 16-bit PNG of a ``uint16`` ``H×W×C`` array (C = 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA).
 
     Pillow cannot write 16-bit RGB, so this writes the format directly: every row uses the
-    "Sub" filter, computed for the whole image at once.
+    "Sub" filter, computed for the whole image at once, and one zlib (level 6) IDAT chunk.
+    :func:`decode_png16` reads it back.
     """
     if levels.dtype != np.uint16 or levels.ndim != 3 or levels.shape[2] not in (1, 2, 3, 4):
         raise ValueError(
@@ -671,6 +602,53 @@ def encode_png16(levels: np.ndarray) -> bytes:
         + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), 6))
         + _png_chunk(b"IEND", b"")
     )
+
+
+_PNG_HEADER_SIZE = 33  # signature and IHDR chunk
+# How ImageInfo.mode names a 16-bit PNG by its channels (gray as Pillow names it).
+_PNG16_MODES = {1: "I;16", 2: "LA;16", 3: "RGB;16", 4: "RGBA;16"}
+
+
+def _file_head(path: Path, size: int) -> bytes:
+    with open(path, "rb") as fh:
+        return fh.read(size)
+
+
+def _png_header(data: bytes) -> tuple[int, int, int, int, int]:
+    """``(width, height, bit depth, colour type, interlace)`` of PNG data; zeros if not a PNG."""
+    if len(data) < _PNG_HEADER_SIZE or data[:8] != _PNG_SIGNATURE or data[12:16] != b"IHDR":
+        return 0, 0, 0, 0, 0
+    w, h, depth, color_type, _, _, interlace = struct.unpack(">IIBBBBB", data[16:29])
+    return w, h, depth, color_type, interlace
+
+
+def decode_png16(data: bytes) -> np.ndarray | None:
+    """Decode a 16-bit PNG to ``uint16`` ``H×W×C`` (C = 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA).
+
+    The one reader of 16-bit PNGs (photos, maps, textures): libpng through ``imagecodecs``,
+    so every filter and interlacing are handled and the stored samples come back exactly.
+
+    Args:
+        data: the file's bytes.
+
+    Returns:
+        The samples, or ``None`` when ``data`` is not a 16-bit PNG (8-bit and palette files are
+        left to Pillow).
+
+    Raises:
+        ValueError: truncated or corrupt data.
+    """
+    if _png_header(data)[2] != 16:
+        return None
+    import imagecodecs
+
+    try:
+        arr = imagecodecs.png_decode(data)
+    except imagecodecs.PngError as e:
+        raise ValueError(f"corrupt 16-bit PNG ({e})") from None
+    if arr.dtype != np.uint16:  # pragma: no cover - libpng keeps the depth it was given
+        raise ValueError(f"16-bit PNG decoded as {arr.dtype}")
+    return arr[:, :, None] if arr.ndim == 2 else arr
 
 
 _FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".tif": "TIFF", ".tiff": "TIFF"}
@@ -744,92 +722,3 @@ def encode_image(image: torch.Tensor | np.ndarray, fh: BinaryIO, fmt: str, bits:
         pil.save(fh, format="JPEG", quality=95, subsampling=0)
     else:
         pil.save(fh, format="PNG")
-
-
-def check_output_path(path: Path, force: bool, what: str = "file") -> None:
-    """Raise :class:`SwatchError` unless ``path`` can be created (or replaced, with ``force``)."""
-    parent = path.parent
-    # Missing parent folders are created, as `mkdir -p` does: a fresh checkout has no `out/`.
-    existing = next((p for p in (parent, *parent.parents) if p.exists()), None)
-    if existing is not None and not existing.is_dir():
-        raise SwatchError(
-            f"{existing} is not a folder", path=path, fix="choose an output inside a folder"
-        )
-    if not parent.exists():
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise SwatchError(
-                f"cannot create folder {parent} ({e.strerror or e})",
-                path=path,
-                fix="choose a writable location or fix its permissions",
-            ) from None
-    if not parent.is_dir():
-        raise SwatchError(
-            f"{parent} is not a folder", path=path, fix="choose an output inside a folder"
-        )
-    if path.exists() or path.is_symlink():
-        if not force:
-            raise SwatchError(
-                "already exists",
-                path=path,
-                fix="pass --force (force=True) to overwrite it, or choose another name",
-            )
-        if what == "file" and path.is_dir():
-            raise SwatchError("is a folder", path=path, fix="choose a file name")
-        if what == "folder" and not path.is_dir():
-            raise SwatchError("exists and is not a folder", path=path, fix="choose another name")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise SwatchError(
-            f"folder {parent} is not writable",
-            path=path,
-            fix="choose a writable folder or fix its permissions",
-        )
-
-
-def save_image(
-    image: torch.Tensor | np.ndarray, path: str | os.PathLike, force: bool = False, bits: int = 8
-) -> Path:
-    """Write an *encoded* image (values in [0, 1]) atomically: PNG 8/16-bit, JPEG or TIFF.
-
-    The caller applies :func:`linear_to_srgb` where the file should be sRGB. The data go to a
-    temporary file in the same folder, which then replaces ``path`` in one step, so a failure
-    never leaves a half-written file.
-
-    Args:
-        image: ``[C, H, W]`` (or ``[1, C, H, W]``) tensor, or ``H×W[×C]`` numpy array; C ∈ 1..4.
-        path: output file; the extension picks the format (.png, .jpg/.jpeg, .tif/.tiff).
-        force: replace an existing file.
-        bits: 8 or 16 (PNG, TIFF; JPEG is 8-bit only); 32 writes a float TIFF.
-
-    Returns:
-        ``path`` as a :class:`~pathlib.Path`.
-
-    Raises:
-        SwatchError: existing output without ``force``, missing or read-only folder, unsupported
-            extension or bit depth, NaN/inf values, or an OS error while writing.
-
-    Example:
-        >>> save_image(linear_to_srgb(torch.rand(3, 8, 8)), "out.png")  # doctest: +SKIP
-    """
-    path = Path(path)
-    fmt = image_format(path, bits)
-    check_output_path(path, force)
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
-    try:
-        # os.open with 0o666 lets the umask decide the final permissions (mkstemp would give 0600).
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with os.fdopen(fd, "wb") as fh:
-            encode_image(image, fh, fmt, bits)
-        os.replace(tmp, path)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        raise SwatchError(
-            f"could not write the image: {e.strerror or e}",
-            path=path,
-            fix="check free space and permissions; nothing was written",
-        ) from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path

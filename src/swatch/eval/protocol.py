@@ -181,7 +181,7 @@ def run_snapshots(
         finetune_overrides: :class:`~swatch.train.finetune.FinetuneConfig` settings by name or
             dotted path (e.g. ``lr`` or ``optim.lr``; see ``FinetuneConfig.updated``).
     """
-    from swatch.images import log_encode
+    from swatch.color import log_encode
     from swatch.pipeline import keeps_pretrained_normals, load_network
     from swatch.tiling import check_tiling, predict_tiled
     from swatch.train.finetune import FinetuneConfig, finetune
@@ -241,7 +241,7 @@ def run_snapshots(
 def shifted_prediction(result, tile: int = 512, overlap: int = 256) -> Svbrdf | None:
     """The same network and photo on a tile grid shifted by half a stride (the seam metric's
     reference, see :func:`swatch.tiling.seam_ratio`); ``None`` for untiled methods."""
-    from swatch.images import log_encode
+    from swatch.color import log_encode
     from swatch.tiling import predict_tiled
 
     if result is None or result.model is None or result.photo is None:

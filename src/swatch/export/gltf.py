@@ -26,12 +26,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export.manifest import encode_normal_for
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import encode_texture, require, write_bytes_atomic
-from swatch.images import srgb_to_linear
+from swatch.export.textures import encode_texture, require
 from swatch.maps import DIELECTRIC_F0, decode_normal, metal_rough_to_diffuse_specular
+from swatch.outputs import write_bytes
 
 SPECULAR_EXTENSION = "KHR_materials_specular"
 _MIME = {"png": "image/png", "jpg": "image/jpeg"}
@@ -202,7 +203,7 @@ def build_glb(
 
 def write_glb(maps: ExportMaps, path: str | Path, *, force: bool = False, **kwargs: Any) -> Path:
     """Build (:func:`build_glb`) and write the ``.glb`` atomically."""
-    return write_bytes_atomic(path, build_glb(maps, **kwargs), force=force)
+    return write_bytes(path, build_glb(maps, **kwargs), force=force)
 
 
 # --------------------------------------------------------------------- reading back
@@ -236,7 +237,7 @@ def read_glb(path: str | Path) -> dict[str, torch.Tensor]:
     """
     from PIL import Image
 
-    from swatch.export.textures import _decode_png16
+    from swatch.images import decode_png16
 
     path = Path(path)
     doc, blob = _parse_glb(path.read_bytes())
@@ -246,7 +247,7 @@ def read_glb(path: str | Path) -> dict[str, torch.Tensor]:
         img = doc["images"][doc["textures"][tex_info["index"]]["source"]]
         view = doc["bufferViews"][img["bufferView"]]
         data = blob[view.get("byteOffset", 0) : view.get("byteOffset", 0) + view["byteLength"]]
-        arr16 = _decode_png16(data)
+        arr16 = decode_png16(data)
         if arr16 is not None:
             x = arr16.astype(np.float32) / 65535
         else:

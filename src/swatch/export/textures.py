@@ -1,11 +1,11 @@
-"""Texture files for exports: PNG (8/16-bit), JPEG (8-bit) and OpenEXR (half/float), written
-atomically, and a reader that gives the stored values back bit-exactly.
+"""Texture files for exports: PNG (8/16-bit), JPEG (8-bit) and OpenEXR (half/float), and a
+reader that gives the stored values back bit-exactly.
 
 Why not Pillow alone: Pillow and imageio neither write nor read 16-bit RGB(A) PNGs (they
-reduce them to 8 bits), and 16-bit normals and heights are the point of ``--bits 16``. Writing
-uses :func:`swatch.images.encode_png16`; the reader below decodes the subset of PNG that it
-writes (non-interlaced, filters 0-2), keeping alpha (Unity's smoothness), and leaves every other
-file to Pillow.
+reduce them to 8 bits), and 16-bit normals and heights are the point of ``--bits 16``. 16-bit
+PNGs go through the codec of :mod:`swatch.images` (:func:`~swatch.images.encode_png16`,
+:func:`~swatch.images.decode_png16`), keeping alpha (Unity's smoothness); every other file is
+Pillow's. Files are written by :mod:`swatch.outputs`.
 """
 
 from __future__ import annotations
@@ -13,22 +13,20 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import shutil
-import struct
 import tempfile
-import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.images import encode_png16, linear_to_srgb, srgb_to_linear
+from swatch.images import decode_png16, encode_png16
+from swatch.outputs import check_output_path, staged_folder
 
 TEXTURE_FORMATS = ("png", "jpg", "exr")
 _SUFFIX = {"png": ".png", "jpg": ".jpg", "exr": ".exr"}
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _JPEG_QUALITY = 95
 
 
@@ -104,41 +102,6 @@ def encode_texture(image: torch.Tensor, fmt: str, bits: int, colorspace: str) ->
     return buf.getvalue()
 
 
-def _decode_png16(data: bytes) -> np.ndarray | None:
-    """Decode a non-interlaced 16-bit PNG written with filters 0-2; ``None`` if it is not one."""
-    if data[:8] != _PNG_SIGNATURE:
-        return None
-    pos, idat, header = 8, [], None
-    while pos < len(data):
-        (length,) = struct.unpack(">I", data[pos : pos + 4])
-        kind = data[pos + 4 : pos + 8]
-        body = data[pos + 8 : pos + 8 + length]
-        if kind == b"IHDR":
-            header = struct.unpack(">IIBBBBB", body)
-        elif kind == b"IDAT":
-            idat.append(body)
-        pos += 12 + length
-    if header is None:
-        return None
-    w, h, depth, color_type, _, _, interlace = header
-    channels = {0: 1, 2: 3, 4: 2, 6: 4}.get(color_type)
-    if depth != 16 or interlace or channels is None:
-        return None
-    stride = w * channels * 2
-    rows = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8).reshape(h, stride + 1)
-    filters, body = rows[:, 0], rows[:, 1:].copy()
-    if np.any(filters > 2):
-        return None  # Avg/Paeth: leave it to the general reader
-    bpp = channels * 2
-    for i in range(h):
-        if filters[i] == 1:
-            row = body[i].reshape(w, bpp).astype(np.uint64)
-            body[i] = (np.cumsum(row, axis=0) % 256).astype(np.uint8).reshape(-1)
-        elif filters[i] == 2 and i > 0:
-            body[i] = body[i] + body[i - 1]
-    return body.view(">u2").reshape(h, w, channels).astype(np.uint16)
-
-
 def _encode_exr(hwc: np.ndarray, bits: int) -> bytes:
     openexr = require("OpenEXR", "EXR textures")
     dtype = np.float16 if bits == 16 else np.float32
@@ -174,7 +137,7 @@ def read_texture(path: str | Path, colorspace: str = "linear") -> torch.Tensor:
             arr = arr[..., None]
         return torch.from_numpy(arr.copy()).permute(2, 0, 1).unsqueeze(0)
     data = path.read_bytes()
-    arr = _decode_png16(data)
+    arr = decode_png16(data)
     if arr is not None:
         x = arr.astype(np.float32) / 65535.0
     else:
@@ -193,7 +156,7 @@ def read_texture(path: str | Path, colorspace: str = "linear") -> torch.Tensor:
     return t
 
 
-# --------------------------------------------------------------------- atomic file system
+# --------------------------------------------------------------------- optional packages, folders
 def require(module: str, purpose: str):
     """Import an optional dependency or raise a one-line :class:`SwatchError` naming the extra."""
     import importlib
@@ -207,98 +170,24 @@ def require(module: str, purpose: str):
         ) from None
 
 
-def check_writable(target: Path, force: bool) -> None:
-    """Refuse to overwrite an existing output unless ``force``."""
-    if target.exists() and not force:
-        raise SwatchError("output already exists", path=target, fix="pass --force to overwrite it")
-
-
-def write_bytes_atomic(target: str | Path, data: bytes, force: bool = False) -> Path:
-    """Write ``data`` to ``target`` via a temporary file in the same folder and ``os.replace``."""
-    target = Path(target)
-    check_writable(target, force)
-    if target.is_dir():
-        raise SwatchError(
-            "output is a folder, expected a file", path=target, fix="choose a file name"
-        )
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    except OSError as e:
-        raise _cannot_write(target, e) from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        _fix_mode(tmp, directory=False)
-        os.replace(tmp, target)
-    except BaseException as e:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(e, OSError):
-            raise _cannot_write(target, e) from None
-        raise
-    return target
-
-
-def _cannot_write(target: Path, e: OSError) -> SwatchError:
-    return SwatchError(
-        f"cannot write here ({e.strerror or e})", path=target, fix="choose another output with -o"
-    )
-
-
 MANIFEST_NAME = "export.json"
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _fix_mode(path: str | Path, directory: bool) -> None:
-    """mkstemp/mkdtemp create private (0600/0700) entries; outputs get the usual umask modes."""
-    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
 @contextlib.contextmanager
 def atomic_dir(target: str | Path, force: bool = False) -> Iterator[Path]:
-    """Yield a temporary folder next to ``target`` that becomes ``target`` on success.
+    """Yield a fresh folder that becomes ``target`` on success (a staged folder, as elsewhere).
 
     On any error the temporary folder is removed and ``target`` is untouched. With ``force``
     an existing ``target`` is replaced, but only if it is empty or an earlier export (it holds
     ``export.json``): ``-o .`` must never wipe an unrelated folder.
     """
-    target = Path(target)
-    if target.exists():
-        if not force:
-            check_writable(target, force)
-        if not target.is_dir():
-            raise SwatchError(
-                "output exists and is a file", path=target, fix="choose a folder name"
-            )
-        if any(target.iterdir()) and not (target / MANIFEST_NAME).is_file():
-            raise SwatchError(
-                "output folder exists and is not a swatch export, refusing to replace it",
-                path=target,
-                fix="choose a new or empty folder",
-            )
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-    except OSError as e:
-        raise _cannot_write(target, e) from None
-    try:
-        _fix_mode(tmp, directory=True)
+    target = check_output_path(target, force, what="folder")
+    if target.is_dir() and any(target.iterdir()) and not (target / MANIFEST_NAME).is_file():
+        raise SwatchError(
+            "output folder exists and is not a swatch export, refusing to replace it",
+            path=target,
+            fix="choose a new or empty folder",
+        )
+    with staged_folder(target, force, what="the export") as tmp:
+        tmp.mkdir()
         yield tmp
-        if target.exists():
-            old = target.with_name(f".{target.name}.old-{os.getpid()}")
-            os.replace(target, old)
-            os.replace(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, target)
-    except BaseException as e:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if isinstance(e, OSError):
-            raise _cannot_write(target, e) from None
-        raise

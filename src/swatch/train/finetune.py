@@ -24,9 +24,9 @@ from dataclasses import asdict, dataclass, field
 import torch
 
 from swatch.augment import exemplar_sample
+from swatch.color import log_encode
 from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.errors import ParameterError
-from swatch.images import log_encode
 from swatch.maps import Svbrdf
 from swatch.net.unet import SvbrdfUNet
 from swatch.render.photo_lighting import PhotoLightingConfig, render_photo_lighting
