@@ -26,7 +26,7 @@ from swatch.train.finetune import (
 
 def test_settings_are_grouped_and_saved_as_nested_json():
     doc = json.loads(json.dumps(FinetuneConfig().to_dict()))
-    assert set(doc) == {"iterations", "seed", "optim", "sampling", "loss", "guard"}
+    assert set(doc) == {"iterations", "seed", "optim", "sampling", "lighting", "loss", "guard"}
     assert doc["optim"] == {"lr": 3e-4, "beta1": 0.5}
     assert doc["sampling"]["scale_range"] == [0.5, 2.0] and doc["sampling"]["augment"] is True
     assert set(doc["loss"]) == {"map_weight", "n_diffuse", "n_specular", "ssim_views"}
