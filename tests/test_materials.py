@@ -299,6 +299,81 @@ def test_directx_normal_is_flipped(tmp_material):
     torch.testing.assert_close(m_both.normal, m_gl.normal)
 
 
+def _relief_normal(h: int = 48, w: int = 64, directx: bool = False) -> np.ndarray:
+    """8-bit stored normals of a relief that varies along both axes (measurable convention)."""
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    height = 3 * np.sin(x / 4) * np.sin(y / 6)
+    d_row, d_col = np.gradient(height)
+    n = np.stack([-d_col, -d_row if directx else d_row, np.ones_like(d_col)], -1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return np.round((n + 1) / 2 * 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize(
+    "names",
+    [
+        ("Wall_BaseColor.jpg", "Wall_Normal.jpg"),  # Substance texture-set style
+        ("tjmobdkf_2K_Albedo.jpg", "tjmobdkf_2K_Normal.jpg"),  # Megascans style
+    ],
+)
+def test_unnamed_normal_convention_is_measured(tmp_path, names):
+    """No GL/DX token in the name: the map decides, and the report shows the score."""
+    colour, normal = names
+    folders = {}
+    for conv in ("gl", "dx"):
+        folder = tmp_path / conv
+        folder.mkdir()
+        Image.fromarray(np.full((48, 64, 3), 128, np.uint8)).save(folder / colour, quality=95)
+        Image.fromarray(_relief_normal(directx=conv == "dx")).save(
+            folder / normal, quality=100, subsampling=0
+        )
+        folders[conv] = folder
+    m_gl, r_gl = load_material_with_report(folders["gl"])
+    m_dx, r_dx = load_material_with_report(folders["dx"])
+    assert r_gl.map("normal").convention.startswith("OpenGL (detected, score +")
+    assert r_dx.map("normal").convention.startswith("DirectX (green flipped; detected, score -")
+    assert r_dx.map("normal").convention_score < -0.5 < 0.5 < r_gl.map("normal").convention_score
+    assert not any("normal" in w for w in r_gl.warnings + r_dx.warnings)
+    # JPEG noise differs between the two files (up to ~0.03); a wrong green sign would be ~0.9.
+    torch.testing.assert_close(m_dx.normal, m_gl.normal, atol=0.05, rtol=0)
+    assert float((m_gl.normal[:, 1]).abs().max()) > 0.4
+    # The override reads the file the other way, and says so.
+    m_forced, r_forced = load_material_with_report(folders["dx"], normal_convention="gl")
+    assert r_forced.map("normal").convention.startswith("OpenGL (as asked")
+    assert any("as asked, but the map measures DirectX" in w for w in r_forced.warnings)
+    torch.testing.assert_close(m_forced.normal[:, 1], -m_dx.normal[:, 1])
+    with pytest.raises(SwatchError, match="normal_convention must be"):
+        load_material_with_report(folders["dx"], normal_convention="directx")
+
+
+def test_name_contradicted_by_the_map_is_warned(tmp_path, tmp_material):
+    mat = tmp_material("polyhaven")
+    Image.fromarray(_relief_normal(32, 24, directx=True)[:24, :32]).save(
+        mat.path / mat.files["normal"]
+    )
+    _, report = load_material_with_report(mat.path)
+    assert report.map("normal").convention.startswith("OpenGL (file name")
+    assert any("file name says OpenGL but the map measures DirectX" in w for w in report.warnings)
+
+
+def test_unity_metallic_smoothness_folder(tmp_path):
+    rng = np.random.default_rng(3)
+    metal = (rng.random((24, 32)) > 0.5).astype(np.uint8) * 255
+    smooth = rng.integers(0, 256, (24, 32), dtype=np.uint8)
+    ms = np.stack([metal, metal, metal, smooth], -1)
+    Image.fromarray(np.full((24, 32, 3), 180, np.uint8)).save(tmp_path / "Wall_Albedo.png")
+    Image.fromarray(ms).save(tmp_path / "Wall_MetallicSmoothness.png")
+    m, report = load_material_with_report(tmp_path)
+    assert report.layout == "Unity"
+    assert report.map("roughness").channels == "1 − A" and report.map("metallic").channels == "R"
+    torch.testing.assert_close(m.roughness[0, 0], torch.from_numpy(1 - smooth / 255).float())
+    assert classify("Wall_MetallicSmoothness.png")[0] == "metal_smooth"
+    assert classify("Wall_Smoothness.png")[0] == "gloss"
+    Image.fromarray(ms[..., :3]).save(tmp_path / "Wall_MetallicSmoothness.png")
+    with pytest.raises(SwatchError, match="smoothness in its alpha channel.*export it as RGBA"):
+        load_material_with_report(tmp_path)
+
+
 def test_defaults_and_warnings(tmp_material, caplog):
     mat = tmp_material("generic", omit=("roughness", "metallic", "normal"))
     with caplog.at_level(logging.WARNING, logger="swatch"):

@@ -15,12 +15,13 @@ map            tokens (layout)
 base colour    ``color`` (ambientCG), ``diff``, ``col`` (Poly Haven), ``albedo``, ``basecolor``,
                ``base color``, ``diffuse`` (generic)
 normal         ``normalgl`` / ``normaldx`` (ambientCG), ``nor gl`` / ``nor dx`` (Poly Haven),
-               ``normal``, ``nor``, ``nrm`` (generic: assumed OpenGL, as in the swatch layout)
-roughness      ``roughness``, ``rough``; ``gloss``/``glossiness`` give 1 − gloss
+               ``normal``, ``nor``, ``nrm`` (generic: the convention is measured, see below)
+roughness      ``roughness``, ``rough``; ``gloss``/``glossiness``/``smoothness`` give 1 − gloss
 metalness      ``metalness``, ``metallic``, ``metal``
 specular       ``specular``, ``spec``
 packed         ``arm``, ``orm`` (R = AO, G = roughness, B = metal), ``metallicroughness``
-               (glTF: G = roughness, B = metal)
+               (glTF: G = roughness, B = metal), ``metallicsmoothness`` (Unity: R = metal,
+               A = smoothness = 1 − roughness)
 not maps       ``ao``, ``ambientocclusion``, ``displacement``, ``disp``, ``height``, ``bump``,
                ``preview``, ``opacity``, ``emission`` ... (ignored)
 =============  ==============================================================================
@@ -29,6 +30,16 @@ When a name holds several such tokens the **last one wins**: vendors put the map
 the material's name, so ``rusty_metal_05_diff_1k`` is a colour map, not a metal map. Files
 whose name has no map token (e.g. ambientCG's preview render ``Bricks102.png``) and files that
 are not images are ignored and listed in the report.
+
+**Normal convention.** A file name with a GL/DX token, a ``material.json`` sidecar, or the
+loaders' ``normal_convention="gl"|"dx"`` decides. Otherwise the map itself does:
+:mod:`swatch.readers.convention` measures how curl-free its slope field is read each way and
+reports the score; weak evidence falls back to OpenGL with a warning, and a name contradicted
+by strong evidence is warned about.
+
+**Other inputs.** ``.glb``/``.gltf``, ``.mtlx``, ``.usd*``, ``.zip`` archives and folders
+written by ``swatch export`` (with ``export.json``) are read by :mod:`swatch.readers` and give
+the same :class:`MaterialReport`.
 
 **Model.** When the folder has a specular map, the colour map is the diffuse albedo ρd and the
 two are used directly (this is the swatch layout, whose ``basecolor.png`` / ``metallic.png``
@@ -98,6 +109,7 @@ from swatch.maps import (
     encode_normal,
     metal_rough_to_diffuse_specular,
 )
+from swatch.readers.convention import check_convention, choose_convention
 
 logger = logging.getLogger(__name__)
 
@@ -135,6 +147,8 @@ _TOKENS: dict[str, tuple[str, str]] = {
     "roughness": ("roughness", "generic"),
     "gloss": ("gloss", "generic"),
     "glossiness": ("gloss", "generic"),
+    "smoothness": ("gloss", "Unity"),
+    "metallicsmoothness": ("metal_smooth", "Unity"),
     "metallic": ("metallic", "generic"),
     "specular": ("specular", "generic"),
     "metallicroughness": ("metal_rough", "glTF"),
@@ -195,7 +209,7 @@ def classify(name: str) -> tuple[str | None, str | None, str]:
     """The role a file name gives a map: ``(role, family, reason)``.
 
     ``role`` is one of ``basecolor, diffuse, specular, normal, normal_gl, normal_dx, roughness,
-    gloss, metallic, arm, metal_rough`` or None (not a map; ``reason`` says why). The last
+    gloss, metallic, arm, metal_rough, metal_smooth`` or None (not a map; ``reason`` says why). The last
     map token in the name wins.
 
     Example:
@@ -238,8 +252,11 @@ class MapSource:
         colorspace: ``"sRGB"`` (decoded) or ``"linear"``; ``"-"`` for defaults.
         size: ``(width, height)`` of the file, None for defaults.
         bits: bits per channel in the file.
-        convention: for normals, ``"OpenGL"`` or ``"DirectX (green flipped)"``.
+        convention: for normals, ``"OpenGL (...)"`` or ``"DirectX (green flipped; ...)"``
+            with what decided it and the measured score.
         note: defaults used, channels ignored, ICC profiles ignored ...
+        convention_score: for normals, :func:`swatch.readers.convention.normal_convention_score`
+            of the file as stored (> 0: OpenGL), None when not measured.
     """
 
     name: str
@@ -250,6 +267,7 @@ class MapSource:
     bits: int | None = None
     convention: str | None = None
     note: str = ""
+    convention_score: float | None = None
 
 
 @dataclass
@@ -544,7 +562,11 @@ def _colour_map(
 
 
 def _normal_map(
-    cand: _Candidate, sidecar: dict, report: MaterialReport, fit: _Fit
+    cand: _Candidate,
+    sidecar: dict,
+    report: MaterialReport,
+    fit: _Fit,
+    normal_convention: str = "auto",
 ) -> tuple[torch.Tensor, MapSource]:
     arr, info = _read(cand.path)
     if arr.shape[2] != 3:
@@ -553,27 +575,44 @@ def _normal_map(
             path=cand.path,
             fix="use the RGB normal map, or rename this file",
         )
-    directx = cand.role == "normal_dx"
+    stated, stated_by = {"normal_gl": "gl", "normal_dx": "dx"}.get(cand.role), "file name"
     convention = str(sidecar.get("normal_convention", "")).lower()
-    if cand.role == "normal" and convention in ("directx", "dx"):
-        directx = True
-    if cand.role == "normal":
-        conv_text = (
-            "DirectX (green flipped)" if directx else ("OpenGL" if sidecar else "OpenGL (assumed)")
-        )
-    else:
-        conv_text = "DirectX (green flipped)" if directx else "OpenGL"
+    if stated is None and convention in ("directx", "dx", "opengl", "gl"):
+        stated, stated_by = ("dx" if convention in ("directx", "dx") else "gl"), SIDECAR
+    encoded = _to_tensor(arr)
+    choice = choose_convention(
+        encoded, cand.path.name, requested=normal_convention, stated=stated, stated_by=stated_by
+    )
+    for w in choice.warnings:
+        report.warn(w)
     note = _data_note(info, report, "normal")
     src = MapSource(
-        "normal", cand.path, "RGB", "linear", (info.width, info.height), info.bits, conv_text, note
+        "normal",
+        cand.path,
+        "RGB",
+        "linear",
+        (info.width, info.height),
+        info.bits,
+        choice.text,
+        note,
     )
+    if choice.evidence is not None:
+        src.convention_score = round(choice.evidence.score, 4)
     # Averaging the stored (n+1)/2 is averaging the vectors; decoding renormalises afterwards.
-    n, inward = normal_from_encoded(fit(_to_tensor(arr), src), directx=directx)
+    n, inward = normal_from_encoded(fit(encoded, src), directx=choice.directx)
     if inward > _BACKFACING_WARN:
         report.warn(
             f"{cand.path.name}: {inward:.1%} of the normals point into the surface; folded onto it"
         )
     return n, src
+
+
+# role -> (roughness channel, metalness channel, roughness = 1 - channel, report label)
+_PACKED = {
+    "arm": (1, 2, False, "ARM/ORM"),
+    "metal_rough": (1, 2, False, "glTF metallicRoughness"),
+    "metal_smooth": (3, 0, True, "Unity MetallicSmoothness"),
+}
 
 
 def _packed(cand: _Candidate, report: MaterialReport) -> tuple[np.ndarray, ImageInfo]:
@@ -584,6 +623,24 @@ def _packed(cand: _Candidate, report: MaterialReport) -> tuple[np.ndarray, Image
             path=cand.path,
             fix="export it as RGB",
         )
+    if cand.role == "metal_smooth":
+        if not info.had_alpha:
+            raise SwatchError(
+                "a MetallicSmoothness map holds smoothness in its alpha channel, and this file "
+                "has none",
+                path=cand.path,
+                fix="export it as RGBA, or add a roughness map",
+            )
+        from swatch.export.textures import read_texture  # keeps alpha, 8/16-bit exact
+
+        alpha = read_texture(cand.path)[0, -1].numpy()
+        if alpha.shape != arr.shape[:2]:  # an EXIF-rotated file: alpha as displayed
+            raise SwatchError(
+                "alpha channel and colour channels differ in size",
+                path=cand.path,
+                fix="re-export the file without an orientation tag",
+            )
+        arr = np.concatenate([arr, alpha[..., None]], axis=2)
     return arr, info
 
 
@@ -612,14 +669,19 @@ class _Fit:
 
 # ---------------------------------------------------------------------- public loaders
 def load_material_with_report(
-    path: str | os.PathLike, size: int | None = None
+    path: str | os.PathLike, size: int | None = None, normal_convention: str = "auto"
 ) -> tuple[Svbrdf, MaterialReport]:
     """Read a material folder (ambientCG, Poly Haven, generic, glTF-packed or swatch layout).
 
+    ``.glb``/``.gltf``/``.mtlx``/``.usd*``/``.zip`` files and ``swatch export`` folders are
+    handed to :func:`swatch.readers.read_material`.
+
     Args:
-        path: the folder holding the maps.
+        path: the folder holding the maps (or one of the files above).
         size: resample to this many pixels on the long side (aspect kept); None keeps the
             colour map's size.
+        normal_convention: ``"auto"`` (file name, sidecar, else measured from the map),
+            ``"gl"`` or ``"dx"`` to override.
 
     Returns:
         ``(svbrdf, report)``: a validated batch-1 float32 :class:`Svbrdf` and what was read.
@@ -634,8 +696,13 @@ def load_material_with_report(
         'Bricks102_1K-JPG_NormalGL.jpg'
     """
     folder = Path(path)
+    normal_convention = check_convention(normal_convention)
     if not folder.exists():
         raise SwatchError("no such material folder", path=folder, fix="check the path")
+    from swatch import readers
+
+    if readers.handles(folder):
+        return readers.read_material(folder, size=size, normal_convention=normal_convention)
     if not folder.is_dir():
         raise SwatchError(
             "is a file, not a material folder",
@@ -690,7 +757,7 @@ def load_material_with_report(
         dx = []
     ncand = _one(folder, "normal", gl_like) or _one(folder, "normal", dx)
     if ncand is not None:
-        normal, nsrc = _normal_map(ncand, sidecar, report, fit)
+        normal, nsrc = _normal_map(ncand, sidecar, report, fit, normal_convention)
     else:
         normal = Svbrdf.constant(1, *target).normal
         nsrc = MapSource("normal", None, "-", "-", note="flat (0, 0, 1)")
@@ -698,7 +765,7 @@ def load_material_with_report(
     report.maps.append(nsrc)
 
     # --- packed metal-rough -----------------------------------------------------------
-    packed_cands = get("arm", []) + get("metal_rough", [])
+    packed_cands = get("arm", []) + get("metal_rough", []) + get("metal_smooth", [])
     packed = _one(folder, "packed metal-rough", packed_cands)
     packed_arr: np.ndarray | None = None
     packed_info: ImageInfo | None = None
@@ -709,8 +776,8 @@ def load_material_with_report(
         needs_metal = report.model == "metal-rough" and not metal_cands
         if needs_rough or needs_metal:
             packed_arr, packed_info = _packed(packed, report)
-            if packed.family == "glTF" and report.layout == "generic":
-                report.layout = "glTF"
+            if packed.family in ("glTF", "Unity") and report.layout == "generic":
+                report.layout = packed.family
         else:
             report.choose(f"explicit maps used; packed {packed.path.name} ignored")
             report.ignored.append((packed.path.name, "packed map not used: explicit maps present"))
@@ -755,16 +822,19 @@ def load_material_with_report(
             note="from glossiness",
         )
     elif packed_arr is not None and packed_info is not None:
-        rough = _to_tensor(packed_arr[..., 1:2])
-        role = "ARM/ORM" if packed.role == "arm" else "glTF metallicRoughness"
+        r_ch, _, invert, role = _PACKED[packed.role]
+        rough = _to_tensor(packed_arr[..., r_ch : r_ch + 1])
+        rough = 1 - rough if invert else rough
         rsrc = MapSource(
             "roughness",
             packed.path,
-            "G",
+            f"1 − {'RGBA'[r_ch]}" if invert else "RGBA"[r_ch],
             "linear",
             (packed_info.width, packed_info.height),
             packed_info.bits,
-            note=f"{role}: R = {'AO' if packed.role == 'arm' else 'unused'} ignored",
+            note=f"{role}: smoothness = 1 − roughness"
+            if invert
+            else f"{role}: R = {'AO' if packed.role == 'arm' else 'unused'} ignored",
         )
     else:
         rough = torch.full((1, 1, *target), DEFAULT_ROUGHNESS)
@@ -798,11 +868,12 @@ def load_material_with_report(
             if packed_arr is not None:
                 report.choose(f"metalness from {mcand.path.name}; B of {packed.path.name} ignored")
         elif packed_arr is not None and packed_info is not None:
-            metal = _to_tensor(packed_arr[..., 2:3])
+            m_ch = _PACKED[packed.role][1]
+            metal = _to_tensor(packed_arr[..., m_ch : m_ch + 1])
             msrc = MapSource(
                 "metallic",
                 packed.path,
-                "B",
+                "RGBA"[m_ch],
                 "linear",
                 (packed_info.width, packed_info.height),
                 packed_info.bits,
@@ -825,7 +896,9 @@ def load_material_with_report(
     return svbrdf, report
 
 
-def load_material(path: str | os.PathLike, size: int | None = None) -> Svbrdf:
+def load_material(
+    path: str | os.PathLike, size: int | None = None, normal_convention: str = "auto"
+) -> Svbrdf:
     """Read a material folder into a validated batch-1 :class:`Svbrdf`.
 
     See :func:`load_material_with_report` (and the module docstring for the file-name rules).
@@ -834,7 +907,7 @@ def load_material(path: str | os.PathLike, size: int | None = None) -> Svbrdf:
         >>> load_material("Bricks102_1K-JPG", size=256).normal.shape  # doctest: +SKIP
         torch.Size([1, 3, 128, 256])
     """
-    return load_material_with_report(path, size=size)[0]
+    return load_material_with_report(path, size=size, normal_convention=normal_convention)[0]
 
 
 # ---------------------------------------------------------------------- Deschaintre strips
@@ -945,26 +1018,35 @@ def load_strip(path: str | os.PathLike, size: int | None = None) -> list[Svbrdf]
 
 
 def load_exemplars_with_report(
-    path: str | os.PathLike, size: int | None = None
+    path: str | os.PathLike, size: int | None = None, normal_convention: str = "auto"
 ) -> tuple[list[Svbrdf], MaterialReport]:
-    """A material folder (→ one material) or a strip file (→ K), with the report."""
+    """A material (folder, document or archive: → one material) or a strip file (→ K).
+
+    ``normal_convention`` (``"auto"``, ``"gl"``, ``"dx"``) applies to materials; a strip's
+    normals are OpenGL by its format.
+    """
+    from swatch import readers
+
     p = Path(path)
+    normal_convention = check_convention(normal_convention)
     if not p.exists():
         raise SwatchError("no such exemplar folder or file", path=p, fix="check the path")
-    if p.is_dir():
-        m, report = load_material_with_report(p, size=size)
+    if p.is_dir() or readers.handles(p):
+        m, report = load_material_with_report(p, size=size, normal_convention=normal_convention)
         return [m], report
     return load_strip_with_report(p, size=size)
 
 
-def load_exemplars(path: str | os.PathLike, size: int | None = None) -> list[Svbrdf]:
-    """A material folder (→ one material) or a Deschaintre strip file (→ K materials).
+def load_exemplars(
+    path: str | os.PathLike, size: int | None = None, normal_convention: str = "auto"
+) -> list[Svbrdf]:
+    """A material (folder, document, archive: → one) or a Deschaintre strip file (→ K).
 
     Example:
         >>> len(load_exemplars("crane1_example.png"))  # doctest: +SKIP
         2
     """
-    return load_exemplars_with_report(path, size=size)[0]
+    return load_exemplars_with_report(path, size=size, normal_convention=normal_convention)[0]
 
 
 # ---------------------------------------------------------------------- writing

@@ -1,0 +1,131 @@
+"""Folders written by ``swatch export`` (``mtlx``, ``usd``, ``unreal``, ``unity``, ``blender``).
+
+Their ``export.json`` says, per texture file, its colour space and which map each channel
+holds (Unreal's ORM: ``{"R": "ao", "G": "roughness", "B": "metallic"}``; Unity's
+MetallicSmoothness: ``{"R": "metallic", "A": "smoothness"}``), and the normal convention
+(``directx`` for Unreal by default). That is read as stated, so every export reads back to the
+maps it was written from. Where the folder holds the exact diffuse/specular pair (USD, and
+MaterialX/Blender exports of materials that do not fit metal-rough), those are used rather than
+the metal-rough fit.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from swatch.errors import SwatchError
+from swatch.readers.assemble import MaterialDesc, Slot, Texture
+
+MANIFEST = "export.json"
+_CONVENTIONS = {"opengl": "gl", "gl": "gl", "directx": "dx", "dx": "dx"}
+
+
+def _manifest(folder: Path) -> dict[str, Any]:
+    from swatch.export.manifest import read_manifest
+
+    doc = read_manifest(folder)
+    textures = doc.get("textures")
+    if not isinstance(textures, dict) or not textures:
+        raise SwatchError(
+            "export.json lists no textures", path=folder / MANIFEST, fix="export the material again"
+        )
+    return doc
+
+
+def describe(folder: str | Path) -> MaterialDesc:
+    """The :class:`~swatch.readers.assemble.MaterialDesc` of a ``swatch export`` folder."""
+    folder = Path(folder)
+    doc = _manifest(folder)
+    fmt = str(doc.get("format", "export"))
+    # map name -> (file entry, channel letter or None for the whole image)
+    found: dict[str, tuple[dict[str, Any], str | None]] = {}
+    ignored: list[tuple[str, str]] = []
+    for entry in doc["textures"].values():
+        if not isinstance(entry, dict) or "file" not in entry or "channels" not in entry:
+            raise SwatchError(
+                "export.json has a texture entry without file or channels",
+                path=folder / MANIFEST,
+                fix="export the material again",
+            )
+        channels = entry["channels"]
+        if isinstance(channels, str):
+            found.setdefault(channels, (entry, None))
+        else:
+            for letter, what in channels.items():
+                found.setdefault(what, (entry, letter))
+    for what in ("height", "ao"):
+        if what in found:
+            entry, letter = found.pop(what)
+            why = "height is not used" if what == "height" else "ambient occlusion is not used"
+            ignored.append((entry["file"] + (f" ({letter})" if letter else ""), why))
+
+    def texture(what: str, channel: str, colour: bool) -> Texture:
+        entry, letter = found[what]
+        cs = "sRGB" if str(entry.get("colorspace", "linear")).lower() == "srgb" else "linear"
+        ch = letter if letter is not None else channel
+        if what == "smoothness":
+            ch = letter or "gray"
+        return Texture(
+            folder / entry["file"],
+            entry["file"],
+            channel=ch if ch != "RGB" or colour else "gray",
+            colorspace=cs,
+            invert=what == "smoothness",
+        )
+
+    choices: list[str] = [f"read as its export.json states ({fmt} export)"]
+    if "roughness" in found:
+        rough = Slot(texture("roughness", "gray", False), (1.0,))
+    elif "smoothness" in found:
+        rough = Slot(texture("smoothness", "gray", False), (1.0,))
+    else:
+        raise SwatchError(
+            "export.json names no roughness texture", path=folder / MANIFEST, fix="export again"
+        )
+    if "diffuse" in found and "specular" in found:
+        model = "diffuse-specular"
+        color = Slot(texture("diffuse", "RGB", True), (1.0, 1.0, 1.0))
+        metal, spec = None, Slot(texture("specular", "RGB", True), (1.0, 1.0, 1.0))
+        if "basecolor" in found:
+            choices.append("exact diffuse + specular used; the metal-rough fit is ignored")
+            for what in ("basecolor", "metallic"):
+                if what in found:
+                    ignored.append((found[what][0]["file"], "metal-rough fit not used"))
+    elif "basecolor" in found:
+        model = "metal-rough"
+        color = Slot(texture("basecolor", "RGB", True), (1.0, 1.0, 1.0))
+        metal = (
+            Slot(texture("metallic", "gray", False), (1.0,))
+            if "metallic" in found
+            else Slot(None, (0.0,), "no metalness texture")
+        )
+        spec = None
+    else:
+        raise SwatchError(
+            "export.json names no colour texture", path=folder / MANIFEST, fix="export again"
+        )
+    stated = _CONVENTIONS.get(str(doc.get("normal_convention", "opengl")).lower())
+    if stated is None:
+        raise SwatchError(
+            f"export.json has an unknown normal_convention {doc.get('normal_convention')!r}",
+            path=folder / MANIFEST,
+            fix="use opengl or directx",
+        )
+    normal = texture("normal", "RGB", False) if "normal" in found else None
+    if normal is not None:
+        normal.channel = "RGB"
+    return MaterialDesc(
+        path=folder,
+        layout=f"swatch export ({fmt})",
+        model=model,
+        color=color,
+        roughness=rough,
+        metallic=metal,
+        specular=spec,
+        normal=normal,
+        normal_stated=stated,
+        normal_stated_by=MANIFEST,
+        ignored=ignored,
+        choices=choices,
+    )

@@ -1,0 +1,247 @@
+"""USD (``.usd``, ``.usda``, ``.usdc``, ``.usdz``) materials, read with ``usd-core`` (``pxr``).
+
+The material bound to the first mesh (else the first material) is read; its surface must be a
+``UsdPreviewSurface``. Each input is a ``UsdUVTexture`` output (``rgb``, ``r``, ``g``, ``b``,
+``a``: the channel) with value = texel · ``scale`` + ``bias``, or a constant (the
+specification's default where it is not authored):
+
+* ``useSpecularWorkflow = 1``: ``diffuseColor`` and ``specularColor`` (F0) as they are;
+  otherwise ``diffuseColor`` is the base colour, ``metallic`` the metalness and the dielectric
+  F0 = ((ior − 1)/(ior + 1))².
+* ``sourceColorSpace``: ``sRGB`` decodes, ``raw`` does not, ``auto`` decodes colour inputs only.
+* ``normal``: tangent space with +Y along +t (OpenGL); a negative green ``scale`` (the DirectX
+  flip ``swatch export --format usd --normal dx`` writes) marks the file DirectX. The map is
+  checked against that.
+* ``UsdTransform2d`` on the texture coordinates is not applied (warned).
+
+A ``.usdz`` is a zip archive: it is extracted (with :mod:`swatch.readers.archive`'s guards) into
+``tmp`` and its first layer opened, so its textures are ordinary files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from swatch.errors import SwatchError
+from swatch.readers.assemble import MaterialDesc, Slot, Texture
+from swatch.readers.gltf import f0_from_ior
+
+_FIX_BROKEN = "re-export or re-download it"
+_DEFAULTS: dict[str, Any] = {
+    "diffuseColor": (0.18, 0.18, 0.18),
+    "specularColor": (0.0, 0.0, 0.0),
+    "roughness": 0.5,
+    "metallic": 0.0,
+    "ior": 1.5,
+    "useSpecularWorkflow": 0,
+}
+_CHANNEL = {"rgb": "RGB", "r": "R", "g": "G", "b": "B", "a": "A"}
+
+
+def _pxr():
+    try:
+        from pxr import Usd, UsdGeom, UsdShade
+    except ImportError:
+        raise SwatchError(
+            "reading USD needs the Python package 'usd-core', which is not installed",
+            fix="pip install 'swatch[export]'",
+        ) from None
+    return Usd, UsdGeom, UsdShade
+
+
+def _tuple(v: Any) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in v)
+    except TypeError:
+        return (float(v),)
+
+
+@dataclass
+class _Source:
+    """What feeds a UsdPreviewSurface input: a texture's output, or a value."""
+
+    texture: Any = None
+    output: str = ""
+    value: Any = None
+
+
+def root_layer_of_usdz(folder: Path, names: list[str]) -> Path:
+    """The first USD layer of an extracted ``.usdz`` (the package's root, by its spec)."""
+    for name in names:
+        if Path(name).suffix.lower() in (".usd", ".usda", ".usdc"):
+            return folder / name
+    raise SwatchError("the .usdz holds no USD layer", fix=_FIX_BROKEN)
+
+
+class _Reader:
+    def __init__(self, path: Path, label: Path) -> None:
+        self.Usd, self.UsdGeom, self.UsdShade = _pxr()
+        self.path, self.label = path, label
+        try:
+            self.stage = self.Usd.Stage.Open(str(path))
+        except Exception as e:  # pxr.Tf.ErrorException on parse errors
+            detail = " ".join(str(e).split())[:120]
+            raise SwatchError(
+                f"is not a readable USD file ({detail})", path=label, fix=_FIX_BROKEN
+            ) from None
+        if self.stage is None:
+            raise SwatchError("is not a readable USD file", path=label, fix=_FIX_BROKEN)
+        self.warnings: list[str] = []
+
+    def material(self) -> tuple[Any, str, int]:
+        UsdShade = self.UsdShade
+        materials = [p for p in self.stage.Traverse() if p.IsA(UsdShade.Material)]
+        for prim in self.stage.Traverse():
+            if prim.IsA(self.UsdGeom.Mesh):
+                bound, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+                if bound:
+                    return bound, str(bound.GetPath()), len(materials)
+        if not materials:
+            raise SwatchError(
+                "USD file has no material", path=self.label, fix="export the mesh with its material"
+            )
+        return UsdShade.Material(materials[0]), str(materials[0].GetPath()), len(materials)
+
+    def surface(self, material: Any) -> Any:
+        shader = material.ComputeSurfaceSource()[0]
+        if not shader:
+            raise SwatchError(
+                f"material {material.GetPath()} has no surface shader",
+                path=self.label,
+                fix=_FIX_BROKEN,
+            )
+        ident = shader.GetIdAttr().Get()
+        if ident != "UsdPreviewSurface":
+            raise SwatchError(
+                f"material {material.GetPath()} uses shader {ident}; swatch reads UsdPreviewSurface",
+                path=self.label,
+                fix="export the material as UsdPreviewSurface (or pass its .mtlx)",
+            )
+        return shader
+
+    def source(self, shader: Any, name: str) -> _Source:
+        """The texture output feeding input ``name`` (through node graphs), or its value."""
+        inp = shader.GetInput(name)
+        attrs = inp.GetValueProducingAttributes() if inp else []
+        if not attrs:
+            return _Source(value=_DEFAULTS.get(name))
+        attr = attrs[0]
+        if attr.GetName().startswith("outputs:"):
+            return _Source(self.UsdShade.Shader(attr.GetPrim()), attr.GetName().split(":", 1)[1])
+        value = attr.Get()
+        return _Source(value=_DEFAULTS.get(name) if value is None else value)
+
+    def texture(self, tex: Any, out: str, what: str, colour: bool) -> Texture:
+        ident = tex.GetIdAttr().Get()
+        if ident != "UsdUVTexture":
+            raise SwatchError(
+                f"{what} is fed by a {ident} shader; swatch reads UsdUVTexture",
+                path=self.label,
+                fix="connect the texture directly",
+            )
+        file_in = tex.GetInput("file")
+        asset = file_in.Get() if file_in else None
+        if asset is None or not asset.path:
+            raise SwatchError(
+                f"{what}: texture {tex.GetPath()} has no file", path=self.label, fix=_FIX_BROKEN
+            )
+        resolved = asset.resolvedPath or str(self.path.parent / asset.path)
+        space_in = tex.GetInput("sourceColorSpace")
+        space = str(space_in.Get()) if space_in and space_in.Get() else "auto"
+        srgb = space == "sRGB" or (space == "auto" and colour)
+        kw: dict[str, Any] = {}
+        for key in ("scale", "bias"):
+            i = tex.GetInput(key)
+            if i and i.Get() is not None:
+                kw[key] = _tuple(i.Get())[:3]
+        st = tex.GetInput("st")
+        if st:
+            for a in st.GetValueProducingAttributes():
+                s = self.UsdShade.Shader(a.GetPrim())
+                if s and s.GetIdAttr().Get() == "UsdTransform2d":
+                    self.warnings.append(f"{what}: UsdTransform2d is not applied")
+        label = asset.path[2:] if asset.path.startswith("./") else asset.path
+        return Texture(
+            Path(resolved),
+            label,
+            channel=_CHANNEL.get(out, "RGB"),
+            colorspace="sRGB" if srgb else "linear",
+            **kw,
+        )
+
+    def slot(self, shader: Any, name: str, channels: int) -> Slot:
+        src = self.source(shader, name)
+        if src.texture is not None:
+            tex = self.texture(src.texture, src.output, name, colour=channels == 3)
+            return Slot(tex, (1.0,) * channels, name)
+        vals = _tuple(src.value)
+        return Slot(None, vals[:channels] if len(vals) >= channels else vals * channels, name)
+
+    def describe(self) -> MaterialDesc:
+        material, name, count = self.material()
+        shader = self.surface(material)
+        choices = [f"material {name} (UsdPreviewSurface)"]
+        if count > 1:
+            choices.append(f"{count} materials in the stage: {name} is read")
+        spec_workflow = int(_tuple(self.source(shader, "useSpecularWorkflow").value or 0)[0]) == 1
+        color = self.slot(shader, "diffuseColor", 3)
+        rough = self.slot(shader, "roughness", 1)
+        if rough.texture is not None and rough.texture.channel == "RGB":
+            rough.texture.channel = "gray"
+        metal: Slot | None = None
+        if spec_workflow:
+            model, specular = "diffuse-specular", self.slot(shader, "specularColor", 3)
+        else:
+            model = "metal-rough"
+            metal = self.slot(shader, "metallic", 1)
+            ior = float(_tuple(self.source(shader, "ior").value or 1.5)[0])
+            f0 = f0_from_ior(ior)
+            specular = None if abs(f0 - 0.04) < 1e-6 else Slot(None, (f0,) * 3, f"ior {ior:g}")
+        normal, flip = None, False
+        src = self.source(shader, "normal")
+        if src.texture is not None:
+            normal = self.texture(src.texture, src.output, "normal", colour=False)
+            scale = normal.scale if isinstance(normal.scale, tuple) else (normal.scale,) * 3
+            flip = len(scale) >= 2 and scale[1] < 0
+            if normal.scale == 1.0:
+                self.warnings.append(
+                    "normal: the texture has no scale/bias to [−1, 1]; read as (n + 1)/2"
+                )
+            normal.scale, normal.bias, normal.channel = 1.0, 0.0, "RGB"
+            normal.colorspace = "linear"
+        ignored = []
+        for key, why in (
+            ("occlusion", "ambient occlusion is not used"),
+            ("displacement", "displacement is not used"),
+            ("emissiveColor", "emission is not used"),
+        ):
+            if self.source(shader, key).texture is not None:
+                ignored.append((key, why))
+        return MaterialDesc(
+            path=self.label,
+            layout="USD",
+            model=model,
+            color=color,
+            roughness=rough,
+            metallic=metal,
+            specular=specular,
+            normal=normal,
+            normal_stated="dx" if flip else "gl",
+            normal_stated_by="USD texture scale",
+            choices=choices,
+            warnings=self.warnings,
+            ignored=ignored,
+        )
+
+
+def describe(path: str | Path, label: str | Path | None = None) -> MaterialDesc:
+    """The :class:`~swatch.readers.assemble.MaterialDesc` of a USD layer.
+
+    Args:
+        path: the layer to open (for a ``.usdz``, its extracted root layer).
+        label: the file to name in messages and the report (the ``.usdz`` itself).
+    """
+    path = Path(path)
+    return _Reader(path, Path(label) if label is not None else path).describe()

@@ -1,0 +1,46 @@
+"""Which reader takes which input, and that the convention override reaches transfer."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from swatch.errors import SwatchError
+from swatch.export import export_material
+from swatch.materials import load_material
+from swatch.pipeline import _as_exemplars
+from swatch.readers import find_document, handles, read_material
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+
+
+def test_handles(tmp_path, tmp_material):
+    mat = tmp_material("generic")
+    assert not handles(mat.path)  # plain folder of maps: the folder loader
+    assert not handles(mat.path / mat.files["color"])  # an image: a strip
+    (mat.path / "wall.mtlx").write_text("<materialx/>")
+    assert not handles(mat.path)  # it has a colour map, which wins
+    doc_only = tmp_path / "doc_only"
+    doc_only.mkdir()
+    (doc_only / "a.usda").write_text("#usda 1.0\n")
+    (doc_only / "b.gltf").write_text("{}")
+    assert handles(doc_only) and find_document(doc_only).name == "b.gltf"
+    for name in ("x.zip", "x.glb", "x.sbsar", "x.txt"):
+        (tmp_path / name).write_bytes(b"?")
+        assert handles(tmp_path / name)
+    with pytest.raises(SwatchError, match=r"x\.sbsar: is a Substance archive"):
+        read_material(tmp_path / "x.sbsar")
+    with pytest.raises(SwatchError, match=r"x\.txt: is a \.txt file, which swatch does not read"):
+        read_material(tmp_path / "x.txt")
+    with pytest.raises(SwatchError, match="normal_convention must be"):
+        read_material(tmp_path / "x.glb", normal_convention="up")
+
+
+def test_transfer_exemplars_take_the_override(tmp_path, make_relief):
+    m = make_relief()
+    out = export_material(m, tmp_path / "ue", "unreal", name="wall")
+    (as_stated,) = _as_exemplars([out])
+    (as_gl,) = _as_exemplars([out], normal_convention="gl")
+    torch.testing.assert_close(as_stated.normal, m.normal, atol=2.1 / 255, rtol=0)
+    torch.testing.assert_close(as_gl.normal[:, 1], -as_stated.normal[:, 1])
+    assert torch.equal(load_material(out, normal_convention="dx").normal, as_stated.normal)
