@@ -233,3 +233,64 @@ def test_render_refuses_existing_output(capsys, tmp_material, tmp_path):
     assert out_png.read_bytes() == before
     rc, out, err = _run(capsys, "render", mat.path, "-o", tmp_path / "missing" / "r.png")
     _assert_one_line_error(rc, err, "r.png")
+
+
+# ---------------------------------------------------------------------- documents, archives, conventions
+def test_info_reads_documents_and_archives(capsys, tmp_path, tmp_material):
+    pytest.importorskip("pygltflib")
+    import zipfile
+
+    from swatch.export import export_material
+    from swatch.materials import load_material
+
+    mat = tmp_material("ambientcg")
+    glb = export_material(load_material(mat.path), tmp_path / "m.glb", "gltf", name="m")
+    rc, out, err = _run(capsys, "info", glb)
+    assert rc == 0, err
+    rows = _table(out)
+    assert "layout: glTF" in out and rows["normal"][0] == "m.glb#normal"
+    assert "OpenGL" in rows["normal"] and "score" in " ".join(rows["normal"])
+    archive = tmp_path / "Test_1K-PNG.zip"
+    with zipfile.ZipFile(archive, "w") as z:
+        for f in mat.path.iterdir():
+            z.write(f, f"Test_1K-PNG/{f.name}")
+    rc, out, err = _run(capsys, "info", archive, "--size", "16")
+    assert rc == 0, err
+    assert "from a zip archive" in out and _table(out)["basecolor"][0] == mat.files["color"]
+
+
+def test_info_normal_convention_option_and_hint(capsys, tmp_material):
+    mat = tmp_material("generic")  # normal.png: no GL/DX token, a 2D relief
+    rc, out, err = _run(capsys, "info", mat.path)
+    assert rc == 0, err
+    assert "(detected, score +" in out
+    rc, out, err = _run(capsys, "info", mat.path, "--normal-convention", "dx")
+    assert rc == 0, err
+    row = " ".join(_table(out)["normal"])
+    assert "DirectX (green flipped; as asked" in row
+    assert "hint: pass --normal-convention" not in out
+    # A map that varies along one axis only cannot say: a warning and the hint.
+    grooves = np.zeros((24, 32, 3), np.uint8)
+    grooves[..., 0] = (128 + 60 * np.sin(np.arange(32) / 3))[None, :]
+    grooves[..., 1] = 128
+    grooves[..., 2] = 230
+    Image.fromarray(grooves).save(mat.path / "normal.png")
+    rc, out, err = _run(capsys, "info", mat.path)
+    assert rc == 0, err
+    assert "normal convention unclear" in out and "hint: pass --normal-convention gl or dx" in out
+
+
+def test_bad_normal_convention_and_unknown_files_are_one_line(capsys, tmp_path, tmp_material):
+    mat = tmp_material("generic")
+    rc, _, err = _run(capsys, "info", mat.path, "--normal-convention", "opengl")
+    _assert_one_line_error(rc, err, "--normal-convention")
+    blend = tmp_path / "wall_1k.blend"
+    blend.write_bytes(b"BLENDER-v300")
+    rc, _, err = _run(capsys, "info", blend)
+    _assert_one_line_error(rc, err, "wall_1k.blend")
+    assert "a Blender file, which swatch does not read" in err and ".zip" in err
+    rc, _, err = _run(
+        capsys, "transfer", tmp_path / "p.jpg", "-e", mat.path, "-o", tmp_path / "o",
+        "--normal-convention", "up",
+    )  # fmt: skip
+    _assert_one_line_error(rc, err, "--normal-convention")

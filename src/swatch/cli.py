@@ -212,6 +212,21 @@ def synth(
     typer.echo(f"wrote {count} materials and contact_sheet.png to {output}")
 
 
+_NORMAL_CONVENTION_HELP = (
+    "Normal maps' green channel: auto (file name or document, else measured from the map), "
+    "gl (OpenGL, +Y up) or dx (DirectX, +Y down)."
+)
+
+
+def _normal_convention(value: str) -> str:
+    if value.lower() not in ("auto", "gl", "dx"):
+        raise SwatchError(
+            f"--normal-convention must be auto, gl or dx, got {value!r}",
+            fix="use --normal-convention gl for OpenGL maps or dx for DirectX ones",
+        )
+    return value.lower()
+
+
 @app.command()
 def info(
     material: Annotated[
@@ -221,8 +236,15 @@ def info(
         int | None,
         typer.Option(help="Resample to this many pixels on the long side while checking (faster)."),
     ] = None,
+    normal_convention: Annotated[
+        str, typer.Option(help=_NORMAL_CONVENTION_HELP, metavar="auto|gl|dx")
+    ] = "auto",
 ) -> None:
-    """Show which file became which map: sizes, bit depths, colour spaces, normal convention."""
+    """Show which file became which map: sizes, bit depths, colour spaces, normal convention.
+
+    Reads material folders, .glb/.gltf, .mtlx, .usd/.usda/.usdc/.usdz, .zip archives of any of
+    them, `swatch export` folders and Deschaintre strips.
+    """
     import logging
 
     from swatch.materials import load_exemplars_with_report
@@ -232,10 +254,14 @@ def info(
     log = logging.getLogger("swatch")
     log.addHandler(quiet)
     try:
-        _, report = load_exemplars_with_report(material, size=size)
+        _, report = load_exemplars_with_report(
+            material, size=size, normal_convention=_normal_convention(normal_convention)
+        )
     finally:
         log.removeHandler(quiet)
     typer.echo(report.format())
+    if any("normal_convention=" in w for w in report.warnings):
+        typer.echo("hint: pass --normal-convention gl or dx to override the normal convention")
 
 
 @app.command("export")
@@ -521,6 +547,13 @@ def transfer(
             "normals), on, or off.",
         ),
     ] = "auto",
+    normal_convention: Annotated[
+        str,
+        typer.Option(
+            help="Exemplars' " + _NORMAL_CONVENTION_HELP[0].lower() + _NORMAL_CONVENTION_HELP[1:],
+            metavar="auto|gl|dx",
+        ),
+    ] = "auto",
     exemplar_scale: Annotated[
         float,
         typer.Option(
@@ -588,6 +621,7 @@ def transfer(
 
     if bits not in (8, 16):
         raise SwatchError(f"--bits must be 8 or 16, got {bits}")
+    normal_convention = _normal_convention(normal_convention)
     if keep_pretrained_normals.lower() not in ("auto", "on", "off"):
         raise SwatchError(
             f"--keep-pretrained-normals must be auto, on or off, got {keep_pretrained_normals!r}"
@@ -628,6 +662,7 @@ def transfer(
             tta=tta,
             device=device,
             keep_pretrained_normals=keep_pretrained_normals,
+            normal_convention=normal_convention,
             exposure=exposure,
             init=init,
             method=method,

@@ -155,7 +155,7 @@ def load_network(
     return model, info
 
 
-def _as_exemplars(exemplars) -> list[Svbrdf]:
+def _as_exemplars(exemplars, normal_convention: str = "auto") -> list[Svbrdf]:
     from swatch.materials import load_exemplars
 
     out: list[Svbrdf] = []
@@ -163,7 +163,7 @@ def _as_exemplars(exemplars) -> list[Svbrdf]:
         if isinstance(e, Svbrdf):
             out.extend(e.index(i) for i in range(e.batch))
         else:
-            out.extend(load_exemplars(e))
+            out.extend(load_exemplars(e, normal_convention=normal_convention))
     if not out:
         raise SwatchError(
             "no exemplars given", fix="pass at least one -e EXEMPLAR (material folder or strip PNG)"
@@ -212,6 +212,7 @@ def run_transfer(
     tta: int = DEFAULT_TTA,
     device: str = "cpu",
     keep_pretrained_normals: bool | str = "auto",
+    normal_convention: str = "auto",
     exposure: str | float = "auto",
     init: str = "prior",
     method: str = "net",
@@ -251,7 +252,7 @@ def run_transfer(
     timings: dict[str, float] = {}
     t = time.perf_counter()
     linear = _as_photo(photo, gamma)
-    ex = _as_exemplars(exemplars)
+    ex = _as_exemplars(exemplars, normal_convention)
     gain = exposure_gain(exposure, linear, ex)
     linear = (linear * gain).clamp(0, 1)
     timings["load_s"] = time.perf_counter() - t
@@ -340,7 +341,9 @@ def transfer(photo, exemplars, **kwargs) -> Svbrdf:
     """Python API: ``swatch.transfer(photo, [exemplar, ...], iterations=..., seed=...) -> Svbrdf``.
 
     ``photo`` is a path or a linear ``[1, 3, H, W]`` tensor; exemplars are material folders,
-    strip PNGs or :class:`Svbrdf` objects. Fine-tuning options (``iterations``, ``seed``,
+    ``.glb``/``.gltf``/``.mtlx``/``.usd*`` files, ``.zip`` archives, strip PNGs or
+    :class:`Svbrdf` objects (``normal_convention="auto"|"gl"|"dx"`` says how their normal
+    maps are read). Fine-tuning options (``iterations``, ``seed``,
     ``augment``, ``exemplar_scale``, ``lr``) go into :class:`FinetuneConfig`; the rest are
     :func:`run_transfer`'s keywords.
     """
