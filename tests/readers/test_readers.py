@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 import torch
 
@@ -44,3 +46,27 @@ def test_transfer_exemplars_take_the_override(tmp_path, make_relief):
     torch.testing.assert_close(as_stated.normal, m.normal, atol=2.1 / 255, rtol=0)
     torch.testing.assert_close(as_gl.normal[:, 1], -as_stated.normal[:, 1])
     assert torch.equal(load_material(out, normal_convention="dx").normal, as_stated.normal)
+
+
+@pytest.mark.parametrize(
+    ("module", "suffix", "package"),
+    [
+        ("MaterialX", ".mtlx", "materialx"),
+        ("pxr", ".usda", "usd-core"),
+        ("pxr", ".usdz", "usd-core"),
+    ],
+)
+def test_missing_packages_name_the_extra(tmp_path, monkeypatch, module, suffix, package):
+    doc = tmp_path / f"m{suffix}"
+    if suffix == ".usdz":
+        import zipfile
+
+        with zipfile.ZipFile(doc, "w") as z:
+            z.writestr("m.usda", "#usda 1.0\n")
+    else:
+        doc.write_text("x")
+    monkeypatch.setitem(sys.modules, module, None)
+    with pytest.raises(
+        SwatchError, match=rf"'{package}', which is not installed — pip install 'swatch\[export\]'"
+    ):
+        read_material(doc)
