@@ -154,7 +154,7 @@ def load_network(
     return model, info
 
 
-def _as_exemplars(exemplars) -> list[Svbrdf]:
+def _as_exemplars(exemplars, normal_convention: str = "auto") -> list[Svbrdf]:
     from swatch.materials import load_exemplars
 
     out: list[Svbrdf] = []
@@ -162,7 +162,7 @@ def _as_exemplars(exemplars) -> list[Svbrdf]:
         if isinstance(e, Svbrdf):
             out.extend(e.index(i) for i in range(e.batch))
         else:
-            out.extend(load_exemplars(e))
+            out.extend(load_exemplars(e, normal_convention=normal_convention))
     if not out:
         raise ParameterError(
             "exemplars",
@@ -212,6 +212,7 @@ def run_transfer(
     tile_batch: int = 1,
     device: str = "cpu",
     keep_pretrained_normals: bool | str = "auto",
+    normal_convention: str = "auto",
     exposure: str | float = "auto",
     init: str = "prior",
     method: str = "net",
@@ -236,7 +237,7 @@ def run_transfer(
         gamma=gamma,
     )
     timings: dict[str, float] = {}
-    linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings)
+    linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings, normal_convention)
     info["method"] = method
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
     if method == "lookup":
@@ -329,12 +330,17 @@ def check_transfer_options(
 
 
 def _load_inputs(
-    photo, exemplars, exposure: str | float, gamma: float | None, timings: dict
+    photo,
+    exemplars,
+    exposure: str | float,
+    gamma: float | None,
+    timings: dict,
+    normal_convention: str = "auto",
 ) -> tuple[torch.Tensor, list[Svbrdf], dict]:
     """The linear, exposure-corrected photo, the exemplars, and their part of the info."""
     t = time.perf_counter()
     linear = _as_photo(photo, gamma)
-    ex = _as_exemplars(exemplars)
+    ex = _as_exemplars(exemplars, normal_convention)
     gain = exposure_gain(exposure, linear, ex)
     linear = (linear * gain).clamp(0, 1)
     timings["load_s"] = time.perf_counter() - t
@@ -395,7 +401,9 @@ def transfer(photo, exemplars, **kwargs) -> Svbrdf:
     """Python API: ``swatch.transfer(photo, [exemplar, ...], iterations=..., seed=...) -> Svbrdf``.
 
     ``photo`` is a path or a linear ``[1, 3, H, W]`` tensor; exemplars are material folders,
-    strip PNGs or :class:`Svbrdf` objects. Fine-tuning settings (``iterations``, ``seed``,
+    ``.glb``/``.gltf``/``.mtlx``/``.usd*`` files, ``.zip`` archives, strip PNGs or
+    :class:`Svbrdf` objects (``normal_convention="auto"|"gl"|"dx"`` says how their normal
+    maps are read). Fine-tuning settings (``iterations``, ``seed``,
     ``augment``, ``exemplar_scale``, ``lr``, any name of :meth:`FinetuneConfig.settings`) are
     applied with :meth:`FinetuneConfig.updated` on top of ``finetune_config`` (default: the
     defaults); the rest are :func:`run_transfer`'s keywords.
