@@ -146,14 +146,22 @@ def pretrain(
             f"--max-minutes must be a positive number, got {max_minutes}",
             fix="leave it out to train to the config's step count",
         )
-    result = run_pretrain(
-        cfg,
-        resume=resume,
-        # A live bar needs a terminal; in a log, the loop's own plain lines show life.
-        progress=not no_progress and sys.stderr.isatty(),
-        max_steps=max_steps,
-        max_seconds=None if max_minutes is None else 60 * max_minutes,
-    )
+    kwargs = {
+        "resume": resume,
+        "max_steps": max_steps,
+        "max_seconds": None if max_minutes is None else 60 * max_minutes,
+    }
+    # A live bar needs a terminal; in a log, the loop's own plain lines show life.
+    if no_progress or not sys.stderr.isatty():
+        result = run_pretrain(cfg, **kwargs)
+    else:
+        with _progress() as bar:
+            task = bar.add_task(f"pretrain {cfg.scene}", total=cfg.steps, extra="")
+
+            def on_step(done: int, total: int, loss: float, rate: float) -> None:
+                bar.update(task, completed=done, extra=f"loss {loss:.4f}, {rate:.2f} step/s")
+
+            result = run_pretrain(cfg, on_step=on_step, **kwargs)
     typer.echo(f"run folder: {result.run} (step {result.step})")
 
 

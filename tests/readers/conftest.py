@@ -8,9 +8,9 @@ from collections.abc import Callable
 import pytest
 import torch
 
+from swatch.color import linear_to_srgb
 from swatch.export.height import normals_from_height
 from swatch.export.prepare import prepare_maps
-from swatch.images import linear_to_srgb
 from swatch.maps import Svbrdf, encode_normal, metal_rough_to_diffuse_specular
 
 # One 8-bit step, with room for float rounding: sRGB colours, linear data, stored normals.

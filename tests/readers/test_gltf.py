@@ -10,9 +10,9 @@ import pytest
 import torch
 from PIL import Image
 
+from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.images import srgb_to_linear
 from swatch.materials import load_exemplars_with_report, load_material_with_report
 
 pygltflib = pytest.importorskip("pygltflib")

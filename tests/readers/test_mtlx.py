@@ -7,9 +7,9 @@ import pytest
 import torch
 from PIL import Image
 
+from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.images import srgb_to_linear
 from swatch.materials import load_material_with_report
 
 pytest.importorskip("MaterialX")

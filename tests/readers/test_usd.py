@@ -97,7 +97,7 @@ def test_metallic_workflow_with_channel_outputs(tmp_path):
     assert report.map("roughness").channels == "G" and report.map("metallic").channels == "B"
     torch.testing.assert_close(m.roughness[0, 0], torch.from_numpy(orm[..., 1] / 255).float())
     metal = torch.from_numpy(orm[..., 2] / 255).float()
-    from swatch.images import srgb_to_linear
+    from swatch.color import srgb_to_linear
 
     b = srgb_to_linear(torch.from_numpy(base / 255).float().permute(2, 0, 1))
     f0 = (1 / 3) ** 2

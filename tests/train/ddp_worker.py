@@ -8,7 +8,7 @@ from safetensors.torch import save_file
 from swatch.train.pretrain import PretrainConfig, pretrain
 
 cfg = PretrainConfig.from_yaml(sys.argv[1])
-result = pretrain(cfg, progress=False)
+result = pretrain(cfg)
 rank = int(os.environ.get("RANK", "0"))
 state = {k: v.contiguous() for k, v in result.model.state_dict().items()}
 save_file(state, os.path.join(sys.argv[2], f"rank{rank}.safetensors"))

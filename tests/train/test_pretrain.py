@@ -36,7 +36,7 @@ def _config(tmp_path: Path, name: str, **kw) -> PretrainConfig:
 
 def test_tiny_run_writes_everything(tmp_path):
     cfg = _config(tmp_path, "a")
-    result = pretrain(cfg, progress=False)
+    result = pretrain(cfg)
     run = result.run
     for name in (
         "config.yaml",
@@ -53,15 +53,15 @@ def test_tiny_run_writes_everything(tmp_path):
 
 
 def test_resume_is_bit_exact(tmp_path):
-    straight = pretrain(_config(tmp_path, "s"), progress=False).model.state_dict()
+    straight = pretrain(_config(tmp_path, "s")).model.state_dict()
     cfg = _config(tmp_path, "r")
-    first = pretrain(cfg, progress=False, max_steps=2)
+    first = pretrain(cfg, max_steps=2)
     assert first.step == 2
-    resumed = pretrain(cfg, resume=True, progress=False).model.state_dict()
+    resumed = pretrain(cfg, resume=True).model.state_dict()
     for k, v in straight.items():
         assert torch.equal(v, resumed[k]), k
     with pytest.raises(SwatchError, match="--resume"):
-        pretrain(cfg, progress=False)  # an existing run is never restarted without a word
+        pretrain(cfg)  # an existing run is never restarted without a word
 
 
 def test_seeds_never_reach_validation_range_and_schedule_warms_up():
@@ -103,9 +103,7 @@ def test_two_gloo_replicas_agree(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     a = load_file(str(tmp_path / "rank0.safetensors"))
     b = load_file(str(tmp_path / "rank1.safetensors"))
-    init = pretrain(
-        _config(tmp_path, "init", steps=1, val_count=0), progress=False, max_steps=0
-    ).model.state_dict()
+    init = pretrain(_config(tmp_path, "init", steps=1, val_count=0), max_steps=0).model.state_dict()
     assert any(not torch.equal(a[k], init[k]) for k in a), "replicas did not train"
     for k in a:
         assert torch.allclose(a[k], b[k], atol=1e-6), k
@@ -121,14 +119,14 @@ def test_stage_two_starts_from_init_weights_and_uses_the_map_weight(tmp_path):
     frozen = _config(
         tmp_path, "two", init_weights=str(init), lr=0.0, lr_final=0.0, steps=2, val_count=0
     )
-    second = pretrain(frozen, progress=False).model.state_dict()
+    second = pretrain(frozen).model.state_dict()
     start, _ = load_weights(init)
     for k, v in start.state_dict().items():
         assert torch.equal(second[k], v), k
     # A different map weight changes the training signal, hence the weights.
     kw = dict(init_weights=str(init), steps=2, val_count=0)
-    a = pretrain(_config(tmp_path, "mw_a", **kw), progress=False)
-    b = pretrain(_config(tmp_path, "mw_b", map_weight=5.0, **kw), progress=False)
+    a = pretrain(_config(tmp_path, "mw_a", **kw))
+    b = pretrain(_config(tmp_path, "mw_b", map_weight=5.0, **kw))
     assert any(not torch.equal(a.model.state_dict()[k], v) for k, v in b.model.state_dict().items())
 
 
@@ -201,8 +199,8 @@ def test_data_workers_give_the_same_run_as_the_loop(tmp_path):
     threads = torch.get_num_threads()
     kw = dict(steps=3, val_count=0, checkpoint_every=3, mix_probability=1.0, threads=1)
     try:
-        loop = pretrain(_config(tmp_path, "loop", **kw), progress=False).model.state_dict()
-        pool = pretrain(_config(tmp_path, "pool", data_workers=2, **kw), progress=False)
+        loop = pretrain(_config(tmp_path, "loop", **kw)).model.state_dict()
+        pool = pretrain(_config(tmp_path, "pool", data_workers=2, **kw))
     finally:
         torch.set_num_threads(threads)  # the config's threads=1 is process-wide
     for k, v in loop.items():
@@ -211,11 +209,11 @@ def test_data_workers_give_the_same_run_as_the_loop(tmp_path):
 
 def test_time_limit_stops_with_a_checkpoint_and_resumes(tmp_path):
     cfg = _config(tmp_path, "t", steps=50, val_count=0, checkpoint_every=25)
-    first = pretrain(cfg, progress=False, max_seconds=0.0)  # past the limit after step 1
+    first = pretrain(cfg, max_seconds=0.0)  # past the limit after step 1
     assert first.step == 1
     info = yaml.safe_load((Path(cfg.output_dir) / "checkpoint.json").read_text())
     assert info["step"] == 1
-    again = pretrain(cfg, resume=True, progress=False, max_steps=2)
+    again = pretrain(cfg, resume=True, max_steps=2)
     assert again.step == 3
 
 
@@ -233,10 +231,10 @@ def test_bad_device_settings_are_refused(field, value, message):
 )
 def test_asking_for_cuda_without_a_gpu_is_one_clear_error(tmp_path):
     with pytest.raises(SwatchError, match="no CUDA GPU"):
-        pretrain(_config(tmp_path, "c", device="cuda"), progress=False)
+        pretrain(_config(tmp_path, "c", device="cuda"))
 
 
 def test_auto_device_trains_on_the_cpu_here(tmp_path):
-    result = pretrain(_config(tmp_path, "auto", device="auto", steps=1), progress=False)
+    result = pretrain(_config(tmp_path, "auto", device="auto", steps=1))
     want = "cuda" if torch.cuda.is_available() else "cpu"
     assert next(result.model.parameters()).device.type == want

@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.images import ImageInfo, read_image_with_info, srgb_to_linear
+from swatch.images import ImageInfo, read_image_with_info
 from swatch.maps import DIELECTRIC_F0, Svbrdf
 from swatch.materials import (
     MapSource,

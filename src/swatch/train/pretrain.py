@@ -16,6 +16,7 @@ import math
 import multiprocessing as mp
 import os
 import time
+from collections.abc import Callable
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -532,13 +533,15 @@ class PretrainResult:
 def pretrain(
     cfg: PretrainConfig,
     resume: bool = False,
-    progress: bool = True,
+    on_step: Callable[[int, int, float, float], None] | None = None,
     max_steps: int | None = None,
     max_seconds: float | None = None,
 ) -> PretrainResult:
     """Run (or resume) pre-training; returns the run folder, the trained model and its step.
 
     Args:
+        on_step: progress callback ``(step, total steps, loss EMA, steps per second)``, called
+            after every step on rank 0; without one, a log line every ``log_every`` steps.
         max_steps: stop after this many steps *in this call* (checkpointing first), e.g. to
             split a long run into parts; the run can be resumed later.
         max_seconds: likewise, stop (with a checkpoint) after the first step that ends past
@@ -599,28 +602,6 @@ def pretrain(
     end = cfg.steps if max_steps is None else min(cfg.steps, start + max_steps)
     data = StepData(cfg, rank, start, end)
 
-    bar = None
-    if progress and rank == 0:
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeRemainingColumn,
-        )
-
-        bar = Progress(
-            TextColumn("pretrain {task.fields[scene]}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("loss {task.fields[loss]:.4f}"),
-            TextColumn("{task.fields[rate]:.2f} step/s"),
-            TimeRemainingColumn(),
-        )
-        task = bar.add_task(
-            "train", total=cfg.steps, completed=start, scene=cfg.scene, loss=float("nan"), rate=0.0
-        )
-        bar.start()
     t0 = time.time()
     step = start
     try:
@@ -651,8 +632,8 @@ def pretrain(
             if max_seconds is not None and time.time() - t0 > max_seconds:
                 end = done  # checkpoint this step below, then stop
             if rank == 0:
-                if bar is not None:
-                    bar.update(task, completed=done, loss=ema, rate=rate)
+                if on_step is not None:
+                    on_step(done, cfg.steps, ema, rate)
                 if done % cfg.log_every == 0:
                     row = {
                         "step": done,
@@ -665,7 +646,7 @@ def pretrain(
                         {f"term_{k}": v for k, v in terms.as_floats().items() if k != "total"}
                     )
                     _append_csv(run / "train.csv", row)
-                    if bar is None:
+                    if on_step is None:
                         print(f"step {done} loss_ema {ema:.4f} {rate:.2f} step/s", flush=True)
                 if val is not None and (done % cfg.val_every == 0 or done == cfg.steps):
                     scores = evaluate_prior(model, *val)
@@ -703,8 +684,6 @@ def pretrain(
         raise
     finally:
         data.close()
-        if bar is not None:
-            bar.stop()
     if rank == 0:
         meta = {
             "scene": cfg.scene,
