@@ -175,7 +175,8 @@ def test_check_output_path_read_only_folder(tmp_path, monkeypatch):
 
 
 @pytest.mark.skipif(
-    hasattr(os, "geteuid") and os.geteuid() == 0, reason="root ignores folder permissions"
+    hasattr(os, "geteuid") and os.geteuid() == 0,
+    reason="root ignores folder permissions: run the tests as a non-root user",
 )
 def test_real_read_only_folder(tmp_path):
     ro = tmp_path / "ro"

@@ -468,7 +468,8 @@ def plot_curves(run: Path) -> None:
     for a, t in zip(ax, ("loss", "validation RMSE"), strict=True):
         a.set_xlabel("step")
         a.set_title(t)
-        a.legend()
+        if a.get_legend_handles_labels()[0]:  # a run without validation has nothing to label
+            a.legend()
         a.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(run / "loss_curve.png", dpi=90)
