@@ -606,7 +606,7 @@ BAD_OPTIONS = {
     "gamma-negative": (["--gamma", "-2.2"], "--gamma", "positive"),
     "exemplar-scale": (["--exemplar-scale", "0"], "--exemplar-scale", "— use 1 when"),
     "init": (["--init", "pretrained"], "--init", "prior or random"),
-    "method": (["--method", "magic"], "--method", "net or lookup"),
+    "method": (["--method", "magic"], "--method", "net, lookup or patch"),
     "device-unknown": (
         ["--device", "gpu"],
         "--device",

@@ -401,7 +401,10 @@ def transfer(
     iterations: Annotated[
         int, typer.Option(help="Fine-tuning steps (default from the measured convergence curve).")
     ] = DEFAULT_ITERATIONS,
-    seed: Annotated[int, typer.Option(help="Seed of fine-tuning (same seed, same weights).")] = 0,
+    seed: Annotated[
+        int,
+        typer.Option(help="Seed of fine-tuning (same seed, same weights) or of --method patch."),
+    ] = 0,
     tile: Annotated[int, typer.Option(help="Tile size in pixels (multiple of 256).")] = 512,
     overlap: Annotated[int, typer.Option(help="Tile overlap in pixels.")] = 256,
     tile_batch: Annotated[int, typer.Option(help="Tiles per forward pass.")] = 1,
@@ -448,7 +451,10 @@ def transfer(
     ] = "prior",
     method: Annotated[
         str,
-        typer.Option(help="net (guided fine-tuning) or lookup (instant nearest-colour preview)."),
+        typer.Option(
+            help="net (guided fine-tuning), lookup (instant nearest-colour preview) or patch "
+            "(patch-based image analogy, no network; seconds to a minute per megapixel)."
+        ),
     ] = "net",
     weights: Annotated[
         Path | None,
@@ -486,6 +492,7 @@ def transfer(
 
     from swatch.images import check_output_path
     from swatch.materials import save_material
+    from swatch.methods.patch import PatchConfig
     from swatch.net.weights import save_weights
     from swatch.outputs import check_output_folder, staged_folder
     from swatch.pipeline import run_transfer
@@ -508,10 +515,11 @@ def transfer(
         check_output_path(save_finetuned, force)
     t0 = time.perf_counter()
     with _progress() as bar:
+        net = method == "net"
         steps = bar.add_task(
-            "fine-tune", total=0 if no_finetune or method == "lookup" else iterations, extra=""
+            "fine-tune", total=iterations if net and not no_finetune else 0, extra=""
         )
-        tiles = bar.add_task("tiles", total=None, extra="")
+        tiles = bar.add_task("tiles" if net else method, total=None, extra="")
 
         def on_step(step: int, loss: float) -> None:
             bar.update(steps, completed=step, extra=f"loss {loss:.3f}")
@@ -537,6 +545,8 @@ def transfer(
             gamma=gamma,
             on_step=on_step,
             on_tile=on_tile,
+            patch_config=PatchConfig(seed=seed),
+            on_progress=on_tile,
         )
     info = result.info
     # The arguments main() received, so `python -m swatch` and in-process calls record the
@@ -568,9 +578,15 @@ def transfer(
     for notice in info.get("notices", []):
         typer.echo(f"note: {notice}", err=True)
     t = info["timings"]
+    if method == "net":
+        work = (
+            f"fine-tune {t.get('finetune_s', 0):.0f} s, inference {t.get('inference_s', 0):.0f} s"
+        )
+    else:
+        work = f"{method} {t.get(f'{method}_s', 0):.0f} s"
     typer.echo(
         f"wrote {output} ({info['photo_size'][0]}x{info['photo_size'][1]}, exposure gain {info['exposure']['gain']:.3f}, "
-        f"fine-tune {t.get('finetune_s', 0):.0f} s, inference {t.get('inference_s', 0):.0f} s, total {t['total_s']:.0f} s)"
+        f"{work}, total {t['total_s']:.0f} s)"
     )
 
 
@@ -699,7 +715,9 @@ def evaluate(
         str,
         typer.Option(
             help="Comma-separated subset of "
-            + ",".join(("pretrained", "random_init", "no_augment", "ours", "mean", "lookup"))
+            + ",".join(
+                ("pretrained", "random_init", "no_augment", "ours", "mean", "lookup", "patch")
+            )
         ),
     ] = "pretrained,random_init,no_augment,ours,mean,lookup",
     convergence: Annotated[

@@ -24,6 +24,9 @@ from swatch.defaults import DEFAULT_TTA
 from swatch.errors import SwatchError
 from swatch.images import log_encode
 from swatch.maps import Svbrdf, luminance
+from swatch.methods import METHODS
+from swatch.methods.lookup import nearest_colour_lookup
+from swatch.methods.patch import PatchConfig, patch_transfer
 from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights
 from swatch.render.scenes import render_input
@@ -186,8 +189,14 @@ def run_transfer(
     gamma: float | None = None,
     on_step: Callable[[int, float], None] | None = None,
     on_tile: Callable[[int, int], None] | None = None,
+    patch_config: PatchConfig | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> TransferResult:
-    """Transfer the exemplars' reflectance onto the photo; see module docstring."""
+    """Transfer the exemplars' reflectance onto the photo; see module docstring.
+
+    ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
+    (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``).
+    """
     from swatch.tiling import check_tiling
 
     cfg = finetune_config or FinetuneConfig()
@@ -206,8 +215,14 @@ def run_transfer(
         raise SwatchError(
             f"--gamma must be a positive number, got {gamma}", fix="use --gamma 2.2 or leave it out"
         )
-    if method not in ("net", "lookup"):
-        raise SwatchError(f"--method must be net or lookup, got {method!r}")
+    if method not in METHODS:
+        raise SwatchError(f"--method must be net, lookup or patch, got {method!r}")
+    pcfg = patch_config or PatchConfig()
+    if method == "patch":
+        try:
+            pcfg.check()
+        except ValueError as e:
+            raise SwatchError(f"patch settings: {e}") from None
     if device != "cpu" and not (device == "cuda" or device.startswith("cuda:")):
         # torch would accept "meta" or "mps" here and fail later with a traceback.
         raise SwatchError(f"--device must be cpu or cuda, got {device!r}", fix="use --device cpu")
@@ -234,11 +249,20 @@ def run_transfer(
             f"exemplar(s) {[i + 1 for i in flat]} have flat normals: consider --keep-pretrained-normals"
         )
     if method == "lookup":
-        from swatch.eval.baselines import nearest_colour_lookup
-
         t = time.perf_counter()
         svbrdf = nearest_colour_lookup(linear, ex)
         timings["lookup_s"] = time.perf_counter() - t
+        info["timings"] = timings
+        return TransferResult(svbrdf, info, photo=linear)
+    if method == "patch":
+        t = time.perf_counter()
+        found: dict = {}
+        try:
+            svbrdf = patch_transfer(linear, ex, pcfg, on_progress=on_progress, info=found)
+        except ValueError as e:  # e.g. an exemplar smaller than the patch
+            raise SwatchError(f"--method patch: {e}") from None
+        timings["patch_s"] = time.perf_counter() - t
+        info["patch"] = {**pcfg.to_dict(), **found}
         info["timings"] = timings
         return TransferResult(svbrdf, info, photo=linear)
 

@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from swatch.eval.baselines import mean_material, nearest_colour_lookup
+from swatch.eval.baselines import mean_material
 from swatch.eval.metrics import all_metrics, map_rmse
 from swatch.maps import Svbrdf
 from swatch.synth.procedural import generate
@@ -28,14 +28,9 @@ def test_hand_computed_rmse():
     assert r["normal"] == 0.0
 
 
-def test_baselines_shapes_and_lookup_recovers_its_own_exemplar():
-    from swatch.eval.baselines import _reference_render
-
+def test_mean_material_is_the_exemplars_average_everywhere():
     m = generate(5, size=64)
     mean = mean_material([m], 32, 48)
     assert (mean.height, mean.width) == (32, 48)
     assert torch.allclose(mean.diffuse[0, :, 0, 0], m.diffuse.mean((0, 2, 3)), atol=1e-6)
-    photo = _reference_render(m)
-    out = nearest_colour_lookup(photo, [m])
-    # the photo is the exemplar's own reference render: most pixels find maps close to theirs
-    assert map_rmse(out, m)["diffuse"] < map_rmse(mean_material([m], 64, 64), m)["diffuse"]
+    assert torch.allclose(mean.diffuse[0, :, 31, 47], m.diffuse.mean((0, 2, 3)), atol=1e-6)

@@ -1,24 +1,15 @@
-"""Non-neural baselines the networks must beat (issue 4, DESIGN §9).
+"""The mean-material baseline the transfer methods must beat.
 
-* :func:`mean_material`: every pixel gets the exemplars' average maps;
-* :func:`nearest_colour_lookup`: every photo pixel copies the maps of the exemplar pixel whose
-  appearance under the input scene is nearest — log-encoded colour plus a 5×5 neighbourhood mean
-  and local luminance contrast, so texture and not only hue decides. It is instant, so users get
-  it as ``swatch transfer --method lookup``.
+:func:`mean_material` gives every pixel the exemplars' average maps. The per-pixel lookup and
+patch methods are transfer methods users run, so they live in :mod:`swatch.methods`.
 """
 
 from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from scipy.spatial import cKDTree
 
-from swatch.images import log_encode
-from swatch.maps import Svbrdf, normalize
-from swatch.render.lights import PointLight
-from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY, render_input
-
-DATABASE_SIZE = 4096
+from swatch.maps import Svbrdf
 
 
 def mean_material(exemplars: list[Svbrdf], height: int, width: int) -> Svbrdf:
@@ -34,49 +25,3 @@ def mean_material(exemplars: list[Svbrdf], height: int, width: int) -> Svbrdf:
     return Svbrdf(
         full(normal), full(means["diffuse"]), full(means["roughness"]), full(means["specular"])
     )
-
-
-def appearance_descriptor(linear: torch.Tensor) -> torch.Tensor:
-    """``[1, 7, H, W]``: log-encoded RGB, its 5×5 mean, and 5×5 luminance standard deviation."""
-    x = log_encode(linear)
-    mean = F.avg_pool2d(F.pad(x, (2, 2, 2, 2), mode="replicate"), 5, 1)
-    lum = x.mean(1, keepdim=True)
-    lum_mean = F.avg_pool2d(F.pad(lum, (2, 2, 2, 2), mode="replicate"), 5, 1)
-    lum_sq = F.avg_pool2d(F.pad(lum * lum, (2, 2, 2, 2), mode="replicate"), 5, 1)
-    std = (lum_sq - lum_mean**2).clamp_min(0).sqrt()
-    return torch.cat([x, mean, 2 * std], 1)
-
-
-def _reference_render(e: Svbrdf) -> torch.Tensor:
-    light = PointLight(
-        torch.tensor([0.0, 0.0, INPUT_LIGHT_DISTANCE]).view(1, 1, 3),
-        torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY),
-    )
-    return render_input(e, None, light=light, augment=False, noise=False)
-
-
-@torch.no_grad()
-def nearest_colour_lookup(photo: torch.Tensor, exemplars: list[Svbrdf], seed: int = 0) -> Svbrdf:
-    """Per-pixel nearest-neighbour copy of exemplar maps by appearance (see module docstring).
-
-    Args:
-        photo: linear ``[1, 3, H, W]``.
-        exemplars: batch-1 materials.
-    """
-    g = torch.Generator().manual_seed(seed)
-    feats, maps = [], []
-    per = max(1, DATABASE_SIZE // len(exemplars))
-    for e in exemplars:
-        d = appearance_descriptor(_reference_render(e))[0].flatten(1).T  # [N, 7]
-        m = torch.cat([e.normal, e.diffuse, e.roughness, e.specular], 1)[0].flatten(1).T  # [N, 10]
-        idx = torch.randperm(d.shape[0], generator=g)[:per]
-        feats.append(d[idx])
-        maps.append(m[idx])
-    db, db_maps = torch.cat(feats), torch.cat(maps)
-    h, w = photo.shape[-2:]
-    q = appearance_descriptor(photo)[0].flatten(1).T
-    # A k-d tree answers 7-D nearest-neighbour queries ≈ 50× faster than brute force here.
-    _, nearest = cKDTree(db.numpy()).query(q.numpy(), k=1, workers=-1)
-    out = db_maps[torch.from_numpy(nearest)]
-    t = out.T.reshape(1, 10, h, w)
-    return Svbrdf(normalize(t[:, 0:3]), t[:, 3:6], t[:, 6:7], t[:, 7:10])

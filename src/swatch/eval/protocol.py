@@ -19,7 +19,7 @@ from swatch.maps import Svbrdf
 from swatch.render.lights import PointLight
 from swatch.render.scenes import render_input, render_point_light, sensor
 
-CONDITIONS = ("pretrained", "random_init", "no_augment", "ours", "mean", "lookup")
+CONDITIONS = ("pretrained", "random_init", "no_augment", "ours", "mean", "lookup", "patch")
 
 
 @dataclass
@@ -111,6 +111,7 @@ def run_condition(
     """Run one condition; returns the prediction, its wall time in seconds and the
     :class:`~swatch.pipeline.TransferResult` (``None`` for the mean material)."""
     from swatch.eval.baselines import mean_material
+    from swatch.methods.patch import PatchConfig
     from swatch.pipeline import run_transfer
     from swatch.train.finetune import FinetuneConfig
 
@@ -127,8 +128,9 @@ def run_condition(
         "on_step": on_step,
     }
     overrides: dict = {}
-    if condition == "lookup":
-        kw["method"] = "lookup"
+    if condition in ("lookup", "patch"):
+        kw["method"] = condition
+        kw["patch_config"] = PatchConfig(seed=seed)
     elif condition == "pretrained":
         kw["do_finetune"] = False
     elif condition in FINETUNED:
