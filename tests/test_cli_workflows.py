@@ -269,3 +269,20 @@ def test_swatch_transfer_is_the_python_api(tiny_weights, scene):
     out = swatch.transfer(photo, [exemplar], iterations=0, weights=tiny_weights())
     assert isinstance(out, Svbrdf) and (out.height, out.width) == (SIZE, SIZE)
     out.validate()
+
+
+def test_method_patch_writes_a_material_and_records_its_settings(capsys, tmp_path, scene):
+    photo, exemplar, _ = scene
+    out = tmp_path / "o"
+    rc, out_text, err = _run(
+        capsys, "transfer", photo, "-e", exemplar, "-o", out, "--method", "patch", "--seed", "2"
+    )
+    assert rc == 0, err
+    assert "patch" in out_text and "fine-tune" not in out_text
+    loaded = load_material(out)
+    assert (loaded.height, loaded.width) == (SIZE, SIZE)
+    meta = _meta(out)
+    assert meta["method"] == "patch" and "finetune" not in meta
+    assert meta["patch"]["seed"] == 2 and meta["patch"]["patch_size"] == 7
+    assert meta["patch"]["index"] in ("faiss", "kdtree")
+    assert "weights" not in meta and meta["timings"]["patch_s"] > 0

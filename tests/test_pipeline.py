@@ -46,6 +46,27 @@ def test_lookup_and_pretrained_normals(scene, tiny_weights, single_thread):
     assert torch.allclose(r.svbrdf.normal, base.svbrdf.normal, atol=1e-6)
 
 
+def test_patch_method_uses_its_config_and_refuses_bad_settings(scene, single_thread):
+    from swatch.errors import SwatchError
+    from swatch.methods.patch import PatchConfig
+
+    gt, photo, ex = scene
+    calls = []
+    r = run_transfer(
+        photo,
+        ex,
+        method="patch",
+        patch_config=PatchConfig(seed=4, library_size=20_000),
+        on_progress=lambda d, t: calls.append((d, t)),
+    )
+    assert (r.svbrdf.height, r.svbrdf.width) == (96, 160)
+    assert r.info["method"] == "patch" and r.info["patch"]["seed"] == 4
+    assert r.info["patch"]["library_size"] == 20_000 and "fitted_light" in r.info["patch"]
+    assert calls and calls[-1][0] == calls[-1][1]
+    with pytest.raises(SwatchError, match="patch_size"):
+        run_transfer(photo, ex, method="patch", patch_config=PatchConfig(patch_size=4))
+
+
 def test_a_collapsed_fine_tune_is_reported(scene, tiny_weights, single_thread, monkeypatch):
     import swatch.pipeline as pipeline
     from swatch.train.finetune import FinetuneHistory

@@ -58,3 +58,10 @@ def test_snapshots_reject_bad_input(case, tiny_weights):
         run_snapshots(case, "lookup", [0], print, weights=tiny_weights())
     with pytest.raises(ValueError, match="≥ 0"):
         run_snapshots(case, "ours", [-1, 2], print, weights=tiny_weights())
+
+
+def test_patch_condition_runs_the_patch_method(case, single_thread):
+    pred, seconds, result = run_condition(case, "patch", iterations=0, seed=1)
+    assert (pred.height, pred.width) == (case.gt.height, case.gt.width)
+    assert result.info["method"] == "patch" and result.info["patch"]["seed"] == 1
+    assert seconds > 0

@@ -8,7 +8,7 @@ Evaluation imports these; nothing here imports :mod:`swatch.eval`.
 """
 
 from swatch.methods.lookup import appearance_descriptor, nearest_colour_lookup
-from swatch.methods.patch import PatchConfig, fit_light, patch_transfer
+from swatch.methods.patch import PatchConfig, fit_light, match_features, patch_transfer
 
 METHODS = ("net", "lookup", "patch")
 
@@ -17,6 +17,7 @@ __all__ = [
     "PatchConfig",
     "appearance_descriptor",
     "fit_light",
+    "match_features",
     "nearest_colour_lookup",
     "patch_transfer",
 ]

@@ -163,10 +163,12 @@ def fit_light(
 ) -> tuple[list[float], float]:
     """The input-scene point light that best explains the photo's low-frequency shading.
 
-    A flat material with the exemplars' mean maps is rendered over the photo's plane at
-    ``size`` pixels under candidate positions (polar angle 0–70°, three distances); the one
-    whose log luminance differs least from the photo's, up to a constant (the exposure), wins
-    and is refined on a finer grid around it.
+    Every exemplar's mean maps make a flat material, rendered over the photo's plane at
+    ``size`` pixels under candidate positions (polar angle 0–70°, three distances). Each
+    coarse photo pixel is explained by the flat material that fits it best (a photo may show
+    several materials), up to one exposure shared by the photo, pulled towards 1 by
+    ``exposure_prior`` (the pipeline has already matched the exposure to the exemplars'). The
+    best position is refined on a finer grid around it.
 
     Returns:
         ``(position [x, y, z], log exposure)``: the photo ≈ render × exp(log exposure).
@@ -178,22 +180,35 @@ def fit_light(
     valid = (target > math.log(0.002 + LOG_OFFSET)) & (target < math.log(0.98 + LOG_OFFSET))
     if int(valid.sum()) < 4:
         valid = torch.ones_like(valid)
-    mean = {}
-    for name in ("normal", "diffuse", "roughness", "specular"):
-        mean[name] = torch.stack([getattr(e, name).mean((0, 2, 3)) for e in exemplars]).mean(0)
-    flat = Svbrdf.constant(1, hs, ws)
-    flat.diffuse[:] = mean["diffuse"].view(1, 3, 1, 1)
-    flat.roughness[:] = mean["roughness"].view(1, 1, 1, 1)
-    flat.specular[:] = mean["specular"].view(1, 3, 1, 1)
+    target = target[valid]
+    flats = []
+    for e in exemplars:
+        flat = Svbrdf.constant(1, hs, ws)
+        flat.diffuse[:] = e.diffuse.mean((2, 3), keepdim=True)
+        flat.roughness[:] = e.roughness.mean((2, 3), keepdim=True)
+        flat.specular[:] = e.specular.mean((2, 3), keepdim=True)
+        flats.append(flat)
 
     def score(positions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        img = render_point_light(
-            flat, _light(positions, INPUT_LIGHT_INTENSITY), diffuse_boost=SKY_DOME_FACTOR
-        )[0]  # [K, 3, h, w]
-        r = torch.log(luminance(img) + LOG_OFFSET)[:, 0]  # unclipped: exposure is fitted
-        d = (target - r)[:, valid]
-        offset = d.mean(1)
-        return ((d - offset[:, None]) ** 2).mean(1) + exposure_prior * offset**2, offset
+        light = _light(positions, INPUT_LIGHT_INTENSITY)
+        # [E, K, n]: log luminance of each flat material under each light at the valid pixels
+        r = torch.stack(
+            [
+                torch.log(
+                    luminance(render_point_light(m, light, diffuse_boost=SKY_DOME_FACTOR)[0])
+                    + LOG_OFFSET
+                )[:, 0][:, valid]
+                for m in flats
+            ]
+        )
+        d = target - r
+        offset = torch.zeros(d.shape[1])
+        for _ in range(3):  # alternate: best material per pixel, then the shared exposure
+            best = (d - offset[None, :, None]).abs().argmin(0, keepdim=True)
+            chosen = d.gather(0, best)[0]  # [K, n]
+            offset = chosen.mean(1) / (1 + exposure_prior)
+        err = ((d - offset[None, :, None]) ** 2).min(0).values.mean(1)
+        return err + exposure_prior * offset**2, offset
 
     best = None
     for distance in (0.6 * INPUT_LIGHT_DISTANCE, INPUT_LIGHT_DISTANCE, 2.0 * INPUT_LIGHT_DISTANCE):
@@ -421,12 +436,14 @@ class _Index:
             import faiss
 
             d = data.shape[1]
-            nlist = int(max(1, min(2 * math.sqrt(len(data)), len(data) // 39)))
+            # √N lists: with a few probes a query scans ≈ as many entries as there are lists.
+            nlist = int(max(1, min(math.sqrt(len(data)), len(data) // 39)))
             quantizer = faiss.IndexFlatL2(d)
             index = faiss.IndexIVFFlat(quantizer, d, nlist)
             index.cp.seed = int(torch.randint(0, 2**31 - 1, (), generator=generator))
-            # k-means on 64 points per list: training costs seconds, not a minute.
-            index.cp.max_points_per_centroid = 64
+            # k-means on 32 points per list: training costs a second, not a minute.
+            index.cp.max_points_per_centroid = 32
+            index.cp.niter = 10
             index.train(np.ascontiguousarray(data))
             index.add(np.ascontiguousarray(data))
             index.nprobe = min(cfg.probes, nlist)
@@ -446,14 +463,6 @@ class _Index:
             if missing.any():
                 d[missing], i[missing] = float("inf"), 0
         return d, self.ids[i]
-
-
-def _shift(t: torch.Tensor, dy: int, dx: int) -> torch.Tensor:
-    """``out[i, j] = t[i + dy, j + dx]`` for a ``[h, w]`` tensor, edges replicated."""
-    h, w = t.shape
-    iy = (torch.arange(h) + dy).clamp(0, h - 1)
-    ix = (torch.arange(w) + dx).clamp(0, w - 1)
-    return t.index_select(0, iy).index_select(1, ix)
 
 
 @dataclass
@@ -485,21 +494,30 @@ def _distance(q: torch.Tensor, lib: _Library, entry: torch.Tensor) -> torch.Tens
     return ((lib.features.index_select(0, entry.flatten()) - q) ** 2).sum(1).view(entry.shape)
 
 
+def _padded(t: torch.Tensor, pad: int) -> torch.Tensor:
+    """``[h, w]`` → ``[h + 2·pad, w + 2·pad]`` with zeros around, so that shifted views are
+    slices (no copies)."""
+    return F.pad(t[None], (pad, pad, pad, pad))[0] if pad else t
+
+
+def _view(padded: torch.Tensor, pad: int, dy: int, dx: int, h: int, w: int) -> torch.Tensor:
+    """``out[i, j] = t[i + dy, j + dx]`` of the tensor ``padded`` came from (zero outside)."""
+    return padded[pad + dy : pad + dy + h, pad + dx : pad + dx + w]
+
+
 def _candidate(
-    lib: _Library, nnf: _Field, dy: int, dx: int
+    lib: _Library, padded: tuple[torch.Tensor, ...], pad: int, dy: int, dx: int, h: int, w: int
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Each pixel's candidate from the neighbour at ``(+dy, +dx)``: that neighbour's match moved
-    back by the same offset, kept inside its block; ``(b, y, x, moved)`` where ``moved`` is
-    False where the neighbour is the pixel itself (photo border) or the move left the block."""
-    b = _shift(nnf.b, dy, dx)
-    y0, x0 = _shift(nnf.y, dy, dx) - dy, _shift(nnf.x, dy, dx) - dx
-    hb, wb = lib.heights[b], lib.widths[b]
-    y, x = torch.minimum(y0.clamp(min=0), hb - 1), torch.minimum(x0.clamp(min=0), wb - 1)
-    h, w = b.shape
-    inside = ((torch.arange(h) + dy >= 0) & (torch.arange(h) + dy < h))[:, None] & (
-        (torch.arange(w) + dx >= 0) & (torch.arange(w) + dx < w)
-    )[None, :]
-    return b, y, x, inside & (y == y0) & (x == x0)
+    back by the same offset; ``(b, y, x, ok)`` where ``ok`` is False where there is no such
+    neighbour (photo border) or the move left the block."""
+    pb, py, px, pin = padded
+    b = _view(pb, pad, dy, dx, h, w)
+    y = _view(py, pad, dy, dx, h, w) - dy
+    x = _view(px, pad, dy, dx, h, w) - dx
+    ok = _view(pin, pad, dy, dx, h, w) & (y >= 0) & (x >= 0)
+    ok &= (y < lib.heights[b]) & (x < lib.widths[b])
+    return b, y.clamp(min=0), x.clamp(min=0), ok
 
 
 def _propagate(
@@ -512,10 +530,15 @@ def _propagate(
     """PatchMatch propagation in place: each pixel tries its neighbours' matches shifted back by
     the neighbour's offset (jump flooding: 2^(n−1), …, 2, 1 pixels), and keeps the best score."""
     bonus = 1.0 / (1.0 + cfg.coherence)
+    h, w = nnf.b.shape
     for step in range(cfg.propagation_steps):
         jump = 2 ** (cfg.propagation_steps - 1 - step)
+        inside = torch.ones(h, w, dtype=torch.bool)
         for dy, dx in ((0, jump), (0, -jump), (jump, 0), (-jump, 0)):
-            b, y, x, ok = _candidate(lib, nnf, dy, dx)
+            padded = tuple(_padded(t, jump) for t in (nnf.b, nnf.y, nnf.x, inside))
+            b, y, x, ok = _candidate(lib, padded, jump, dy, dx, h, w)
+            y = torch.where(ok, y, 0)
+            x = torch.where(ok, x, 0)
             d = _distance(q, lib, _entry(lib, b, y, x))
             better = ok & (d * bonus < nnf.score)
             nnf.b = torch.where(better, b, nnf.b)
@@ -573,12 +596,15 @@ def _vote(lib: _Library, nnf: _Field, cfg: PatchConfig) -> torch.Tensor:
     h, w = nnf.b.shape
     r = cfg.patch_size // 2
     v = cfg.vote_size // 2
-    ex = lib.exemplar_of[nnf.b]
-    # Every exemplar's maps in one [P, 10] table for gathering.
+    # Every exemplar's maps in one [P, 10] table; a pixel's match points at its centre's row.
     sizes = [m.shape[1] * m.shape[2] for m in lib.maps]
     mbase = torch.tensor([0, *sizes[:-1]]).cumsum(0)
-    mw = torch.tensor([m.shape[2] for m in lib.maps])
-    table = torch.cat([m.flatten(1).T for m in lib.maps]).contiguous()  # [P, 10]
+    table = torch.cat([m.flatten(1).T for m in lib.maps]).contiguous()
+    ex = lib.exemplar_of[nnf.b]
+    row = torch.tensor([m.shape[2] for m in lib.maps])[ex]
+    centre = mbase[ex] + (nnf.y + r) * row + (nnf.x + r)
+    pc, prow = _padded(centre, v), _padded(row, v)
+    pin = _padded(torch.ones(h, w), v)
     g = _gaussian(cfg.vote_size) if cfg.vote_size > 1 else torch.ones(1, 1)
     out = torch.zeros(h * w, table.shape[1])
     total = torch.zeros(h, w)
@@ -586,22 +612,64 @@ def _vote(lib: _Library, nnf: _Field, cfg: PatchConfig) -> torch.Tensor:
         for ox in range(-v, v + 1):
             # Pixel p is covered by the neighbourhood centred at p − o, whose match proposes the
             # maps at its own centre + o (inside the exemplar: |o| ≤ patch radius).
-            eb = _shift(ex, -oy, -ox)
-            cy = _shift(nnf.y, -oy, -ox) + r + oy
-            cx = _shift(nnf.x, -oy, -ox) + r + ox
-            # Where the shift replicated the photo's edge, that neighbourhood does not exist.
-            inside = ((torch.arange(h) - oy >= 0) & (torch.arange(h) - oy < h))[:, None] & (
-                (torch.arange(w) - ox >= 0) & (torch.arange(w) - ox < w)
-            )[None, :]
-            wgt = float(g[oy + v, ox + v]) * inside.float()
-            vals = table.index_select(0, (mbase[eb] + cy * mw[eb] + cx).flatten())
-            out.addcmul_(vals, wgt.view(-1, 1))
+            idx = _view(pc, v, -oy, -ox, h, w) + oy * _view(prow, v, -oy, -ox, h, w) + ox
+            wgt = float(g[oy + v, ox + v]) * _view(pin, v, -oy, -ox, h, w)
+            vals = table.index_select(0, idx.reshape(-1).clamp(0, table.shape[0] - 1))
+            out.addcmul_(vals, wgt.reshape(-1, 1))
             total += wgt
-    out = out / total.view(-1, 1).clamp_min(1e-12)
+    out = out / total.reshape(-1, 1).clamp_min(1e-12)
     return out.T.reshape(-1, h, w)
 
 
 # ---------------------------------------------------------------------------- API
+def _check_inputs(photo, exemplars: list[Svbrdf]) -> None:
+    if not isinstance(photo, torch.Tensor) or photo.ndim != 4 or photo.shape[:2] != (1, 3):
+        shape = list(photo.shape) if isinstance(photo, torch.Tensor) else type(photo).__name__
+        raise ValueError(f"photo must be a [1, 3, H, W] tensor, got {shape}")
+    if not exemplars:
+        raise ValueError("exemplars must hold at least one material")
+    for i, e in enumerate(exemplars):
+        if e.batch != 1:
+            raise ValueError(f"exemplars[{i}] has batch {e.batch}; pass batch-1 materials")
+
+
+def _query_features(
+    photo: torch.Tensor,
+    feat: _Features,
+    level_ref: float,
+    fitted: tuple[list[float], float] | None,
+    cfg: PatchConfig,
+) -> torch.Tensor:
+    """``[H·W, D']`` features of every photo pixel, as the library's (same basis and scale)."""
+    h, w = photo.shape[-2:]
+    log = _log_image(photo)
+    if fitted is not None:
+        log = log - fitted[1]
+    q = _features(log, feat, level_ref, cfg, pad=True)
+    if fitted is not None:
+        q = torch.cat([q, _plane_xy(h, w, None, (h, w)) * cfg.position_weight], 0)
+    return q.flatten(1).T.contiguous()
+
+
+@torch.no_grad()
+def match_features(
+    photo: torch.Tensor, exemplars: list[Svbrdf], config: PatchConfig | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The vectors :func:`patch_transfer` matches: ``(library [N, D'], photo [H·W, D'])``.
+
+    For measuring nearest-neighbour libraries on real data (``benchmarks/bench_patch.py``).
+    """
+    cfg = config or PatchConfig()
+    cfg.check()
+    _check_inputs(photo, exemplars)
+    photo = photo.float().cpu()
+    exemplars = [e.to("cpu", torch.float32) for e in exemplars]
+    g = torch.Generator().manual_seed(cfg.seed)
+    fitted = fit_light(photo, exemplars) if cfg.lights == "fit" else None
+    lib, feat, level_ref = _build_library(tuple(photo.shape[-2:]), exemplars, cfg, fitted, g)
+    return lib.features, _query_features(photo, feat, level_ref, fitted, cfg)
+
+
 @torch.no_grad()
 def patch_transfer(
     photo: torch.Tensor,
@@ -618,7 +686,8 @@ def patch_transfer(
             photo's pixel scale.
         config: :class:`PatchConfig` (defaults when ``None``).
         on_progress: called with ``(done, total)`` work units as matching proceeds.
-        info: if given, filled with what was found (fitted light, index kind, library size).
+        info: if given, filled with what was found (fitted light, index kind, library size,
+            seconds per stage).
 
     Returns:
         The photo-sized :class:`~swatch.maps.Svbrdf`.
@@ -626,17 +695,18 @@ def patch_transfer(
     Raises:
         ValueError: on a bad ``photo`` shape, no or too small ``exemplars``, or a bad
             ``config`` field (named).
+
+    Example:
+        >>> from swatch.synth.procedural import generate
+        >>> from swatch.render.scenes import render_input
+        >>> m = generate(0, size=48)
+        >>> out = patch_transfer(render_input(m, None, augment=False), [m])
+        >>> (out.height, out.width)
+        (48, 48)
     """
     cfg = config or PatchConfig()
     cfg.check()
-    if not isinstance(photo, torch.Tensor) or photo.ndim != 4 or photo.shape[:2] != (1, 3):
-        shape = list(photo.shape) if isinstance(photo, torch.Tensor) else type(photo).__name__
-        raise ValueError(f"photo must be a [1, 3, H, W] tensor, got {shape}")
-    if not exemplars:
-        raise ValueError("exemplars must hold at least one material")
-    for i, e in enumerate(exemplars):
-        if e.batch != 1:
-            raise ValueError(f"exemplars[{i}] has batch {e.batch}; pass batch-1 materials")
+    _check_inputs(photo, exemplars)
     photo = photo.float().cpu()
     exemplars = [e.to("cpu", torch.float32) for e in exemplars]
     h, w = photo.shape[-2:]
@@ -646,7 +716,6 @@ def patch_transfer(
     n_chunks = math.ceil(queries / chunk)
     total = 2 + n_chunks + cfg.propagation_steps + 1
     done = 0
-
     timings: dict[str, float] = {}
     clock = [time.perf_counter()]
 
@@ -655,9 +724,9 @@ def patch_transfer(
         timings[name] = timings.get(name, 0.0) + now - clock[0]
         clock[0] = now
 
-    def tick(k: int = 1) -> None:
+    def tick() -> None:
         nonlocal done
-        done += k
+        done += 1
         if on_progress is not None:
             on_progress(done, total)
 
@@ -669,13 +738,7 @@ def patch_transfer(
     index = _Index(lib, cfg, g)
     lap("index_s")
     tick()
-    log = _log_image(photo)
-    if fitted is not None:
-        log = log - fitted[1]
-    q = _features(log, feat, level_ref, cfg, pad=True)
-    if fitted is not None:
-        q = torch.cat([q, _plane_xy(h, w, None, (h, w)) * cfg.position_weight], 0)
-    q = q.flatten(1).T.contiguous()  # [HW, D']
+    q = _query_features(photo, feat, level_ref, fitted, cfg)
     lap("features_s")
     nnf = _initial_field(q, lib, index, h, w, cfg.query_stride, chunk, on_chunk=tick)
     lap("search_s")

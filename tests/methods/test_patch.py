@@ -1,0 +1,155 @@
+import pytest
+import torch
+
+from swatch.eval.baselines import mean_material
+from swatch.maps import Svbrdf
+from swatch.methods.lookup import nearest_colour_lookup
+from swatch.methods.patch import PatchConfig, fit_light, patch_transfer
+from swatch.render.lights import PointLight
+from swatch.render.scenes import INPUT_LIGHT_INTENSITY, render_input
+from swatch.synth.procedural import generate
+
+# Small, quick settings: the tests check behaviour, not the shipped defaults' speed.
+FAST = {"library_size": 20_000, "windows": 2}
+
+
+def _material(seed: int, roughness: float, specular: float, h: int, w: int) -> Svbrdf:
+    """Procedural normals and albedo with a known roughness and specular level."""
+    m = generate(seed, size=(h, w))
+    m.roughness = (roughness + 0.05 * (m.roughness - m.roughness.mean())).clamp(0, 1)
+    m.specular = torch.full_like(m.specular, specular)
+    return m
+
+
+@pytest.fixture(scope="module")
+def two_materials():
+    """A photo whose left half is a shiny smooth material and right half a rough matte one,
+    rendered from known maps, and one exemplar of each cut from elsewhere on the surfaces."""
+    shiny = _material(3, roughness=0.25, specular=0.5, h=64, w=160)
+    matte = _material(11, roughness=0.85, specular=0.03, h=64, w=160)
+    gt = Svbrdf.cat([shiny.crop(0, 0, 64, 64), matte.crop(0, 0, 64, 64)])
+    gt = Svbrdf(*(torch.cat([t[0:1], t[1:2]], dim=3) for _, t in gt.items()))
+    light = PointLight(
+        torch.tensor([[[0.4, 0.3, 2.0]]]), torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY)
+    )
+    photo = render_input(gt, torch.Generator().manual_seed(0), light=light)
+    exemplars = [shiny.crop(0, 96, 64, 64).clone(), matte.crop(0, 96, 64, 64).clone()]
+    return gt, photo, exemplars
+
+
+def _region_errors(pred: Svbrdf, gt: Svbrdf) -> dict[str, float]:
+    """Mean absolute roughness and specular error, averaged over the two halves."""
+    out = {}
+    for name in ("roughness", "specular"):
+        p, t = getattr(pred, name), getattr(gt, name)
+        left = (p[..., :64].mean() - t[..., :64].mean()).abs()
+        right = (p[..., 64:].mean() - t[..., 64:].mean()).abs()
+        out[name] = float(left + right) / 2
+    return out
+
+
+def test_patch_recovers_each_regions_roughness_and_specular(two_materials, single_thread):
+    gt, photo, exemplars = two_materials
+    pred = patch_transfer(photo, exemplars, PatchConfig(**FAST))
+    patch = _region_errors(pred, gt)
+    mean = _region_errors(mean_material(exemplars, gt.height, gt.width), gt)
+    lookup = _region_errors(nearest_colour_lookup(photo, exemplars), gt)
+    for name in ("roughness", "specular"):
+        assert patch[name] < 0.5 * mean[name], (name, patch, mean)
+        assert patch[name] < lookup[name], (name, patch, lookup)
+    # and per pixel: the smooth region is smooth, the rough region rough
+    assert float(pred.roughness[..., :64].mean()) < 0.45 < float(pred.roughness[..., 64:].mean())
+
+
+def test_output_shapes_and_ranges(two_materials, single_thread):
+    gt, photo, exemplars = two_materials
+    info: dict = {}
+    pred = patch_transfer(photo[..., :40, :72], exemplars, PatchConfig(**FAST), info=info)
+    assert (pred.batch, pred.height, pred.width) == (1, 40, 72)
+    pred.validate()
+    for name in ("diffuse", "roughness", "specular"):
+        t = getattr(pred, name)
+        assert float(t.min()) >= 0 and float(t.max()) <= 1
+    assert info["index"] in ("faiss", "kdtree")
+    assert len(info["fitted_light"]["position"]) == 3
+
+
+def test_same_seed_same_maps_and_other_seed_runs(two_materials, single_thread):
+    gt, photo, exemplars = two_materials
+    cfg = PatchConfig(**{**FAST, "library_size": 3000})  # subsampled: the seed matters
+    a = patch_transfer(photo, exemplars, cfg)
+    b = patch_transfer(photo, exemplars, cfg)
+    for (_, x), (_, y) in zip(a.items(), b.items(), strict=True):
+        assert torch.equal(x, y)
+    c = patch_transfer(photo, exemplars, PatchConfig(**{**FAST, "library_size": 3000, "seed": 1}))
+    assert not torch.equal(a.diffuse, c.diffuse)
+
+
+def test_kdtree_index_and_guessed_lights(two_materials, single_thread):
+    gt, photo, exemplars = two_materials
+    info: dict = {}
+    cfg = PatchConfig(index="kdtree", lights="guess", library_size=5000)
+    pred = patch_transfer(photo[..., :32, :48], exemplars, cfg, info=info)
+    assert info["index"] == "kdtree" and "fitted_light" not in info
+    assert (pred.height, pred.width) == (32, 48)
+
+
+def test_progress_reaches_its_total(two_materials, single_thread):
+    gt, photo, exemplars = two_materials
+    calls = []
+    patch_transfer(
+        photo[..., :32, :32],
+        exemplars,
+        PatchConfig(**FAST),
+        on_progress=lambda d, t: calls.append((d, t)),
+    )
+    done = [d for d, _ in calls]
+    assert done == sorted(done) and calls[-1][0] == calls[-1][1]
+
+
+def test_fit_light_finds_the_side_the_light_is_on():
+    m = _material(5, roughness=0.5, specular=0.04, h=96, w=96)
+    for x, y in ((0.9, 0.0), (-0.9, 0.0), (0.0, 0.9), (0.0, -0.9)):
+        light = PointLight(
+            torch.tensor([[[x, y, 2.0]]]), torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY)
+        )
+        photo = render_input(m, None, light=light, noise=False)
+        pos, _ = fit_light(photo, [m])
+        assert pos[0] * x + pos[1] * y > 0.5, (x, y, pos)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("patch_size", 4),
+        ("patch_size", 1),
+        ("pca_dims", 0),
+        ("pca_dims", 1000),
+        ("level_weight", -1.0),
+        ("coherence", float("nan")),
+        ("lights", "sun"),
+        ("windows", 0),
+        ("query_stride", 0),
+        ("propagation_steps", -1),
+        ("vote_size", 9),
+        ("vote_size", 2),
+        ("library_size", 0),
+        ("index", "annoy"),
+        ("probes", 0),
+    ],
+)
+def test_bad_settings_name_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        PatchConfig(**{field: value}).check()
+
+
+def test_bad_inputs_name_the_parameter():
+    m = generate(1, size=32)
+    with pytest.raises(ValueError, match="photo"):
+        patch_transfer(torch.rand(3, 16, 16), [m])
+    with pytest.raises(ValueError, match="exemplars"):
+        patch_transfer(torch.rand(1, 3, 16, 16), [])
+    with pytest.raises(ValueError, match=r"exemplars\[0\].*patch_size"):
+        patch_transfer(torch.rand(1, 3, 16, 16), [m.crop(0, 0, 5, 5)])
+    with pytest.raises(ValueError, match="patch_size"):
+        patch_transfer(torch.rand(1, 3, 16, 16), [m], PatchConfig(patch_size=6))
