@@ -38,13 +38,14 @@ def two_materials():
 
 
 def _region_errors(pred: Svbrdf, gt: Svbrdf) -> dict[str, float]:
-    """Mean absolute roughness and specular error, averaged over the two halves."""
+    """Per-pixel roughness and specular RMSE in each half, averaged over the two halves."""
     out = {}
     for name in ("roughness", "specular"):
         p, t = getattr(pred, name), getattr(gt, name)
-        left = (p[..., :64].mean() - t[..., :64].mean()).abs()
-        right = (p[..., 64:].mean() - t[..., 64:].mean()).abs()
-        out[name] = float(left + right) / 2
+        halves = [
+            (p[..., s] - t[..., s]).pow(2).mean().sqrt() for s in (slice(0, 64), slice(64, None))
+        ]
+        out[name] = float(sum(halves)) / 2
     return out
 
 
@@ -56,7 +57,7 @@ def test_patch_recovers_each_regions_roughness_and_specular(two_materials, singl
     lookup = _region_errors(nearest_colour_lookup(photo, exemplars), gt)
     for name in ("roughness", "specular"):
         assert patch[name] < 0.5 * mean[name], (name, patch, mean)
-        assert patch[name] < lookup[name], (name, patch, lookup)
+        assert patch[name] < 0.85 * lookup[name], (name, patch, lookup)
     # and per pixel: the smooth region is smooth, the rough region rough
     assert float(pred.roughness[..., :64].mean()) < 0.45 < float(pred.roughness[..., 64:].mean())
 
@@ -136,6 +137,7 @@ def test_fit_light_finds_the_side_the_light_is_on():
         ("library_size", 0),
         ("index", "annoy"),
         ("probes", 0),
+        ("kdtree_eps", -1.0),
     ],
 )
 def test_bad_settings_name_the_field(field, value):

@@ -6,19 +6,19 @@ rendered under a few lights; every photo neighbourhood is matched to the exempla
 that looks most alike, and the maps of the matched neighbourhoods are pasted and averaged.
 
 1. **Lights.** The photo's light is unknown. ``lights="fit"`` fits one point light (position
-   and exposure) to the photo's low-frequency shading, using a flat material with the
-   exemplars' mean maps, and renders every exemplar as if it lay at a grid of places on the
-   photo's plane (the local light and view directions of that place);
+   and exposure) to the photo's low-frequency shading (:func:`fit_light`: flat materials with
+   each exemplar's mean maps), and renders every exemplar as if it lay at a grid of places on
+   the photo's plane (the local light and view directions of that place);
    ``lights="guess"`` renders every exemplar as a whole plane under a frontal light and a ring
    of input-scene point lights.
 2. **Features.** ``patch_size²`` neighbourhoods of the log image, Gaussian-weighted, with their
    mean luminance removed (what is left — texture and chroma — does not change with exposure
    or with smooth shading), reduced by PCA; plus the removed level relative to the exposure,
    and in ``fit`` mode the place on the plane, both down-weighted.
-3. **Matching.** Approximate nearest neighbours in a FAISS inverted-file index (or an exact
-   SciPy k-d tree), then PatchMatch-style propagation: a pixel also tries its neighbours'
-   matches, shifted by the same offset, and prefers them by a coherence factor — neighbouring
-   pixels copy from neighbouring exemplar pixels, so texture comes across whole.
+3. **Matching.** Approximate nearest neighbours in a FAISS inverted-file index (or a SciPy
+   k-d tree, see ``kdtree_eps``), then PatchMatch-style propagation: a pixel also tries its
+   neighbours' matches, shifted by the same offset, and prefers them by a coherence factor —
+   neighbouring pixels copy from neighbouring exemplar pixels, so texture comes across whole.
 4. **Voting.** Every output pixel averages the maps that all the matched neighbourhoods that
    cover it propose (Gaussian weights), then normals are renormalised.
 
@@ -81,12 +81,14 @@ class PatchConfig:
     """PatchMatch propagation passes (jump lengths 2^(n−1) … 1 pixels)."""
     vote_size: int = 7
     """Side of the voting window (odd, ≤ patch_size): overlapping matches averaged per pixel."""
-    library_size: int = 300_000
+    library_size: int = 150_000
     """Most exemplar neighbourhoods in the nearest-neighbour index (seeded subsample)."""
     index: str = "auto"
-    """``faiss`` (inverted file, approximate), ``kdtree`` (SciPy, exact) or ``auto``."""
+    """``faiss`` (inverted file), ``kdtree`` (SciPy) or ``auto`` (faiss when installed)."""
     probes: int = 4
     """``faiss``: inverted lists visited per query (more: slower and closer to exact)."""
+    kdtree_eps: float = 2.0
+    """``kdtree``: a match may be (1 + this) × farther than the nearest (0: exact, very slow)."""
     seed: int = 0
     """Seed of the library subsample, PCA sample and index training."""
 
@@ -126,6 +128,8 @@ class PatchConfig:
             raise ValueError(f"index must be one of {INDEXES}, got {self.index!r}")
         if self.probes < 1:
             raise ValueError(f"probes must be ≥ 1, got {self.probes}")
+        if not (math.isfinite(self.kdtree_eps) and self.kdtree_eps >= 0):
+            raise ValueError(f"kdtree_eps must be a finite number ≥ 0, got {self.kdtree_eps}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -432,6 +436,7 @@ class _Index:
             from scipy.spatial import cKDTree
 
             self.tree = cKDTree(data)
+            self.eps = cfg.kdtree_eps
         else:
             import faiss
 
@@ -453,7 +458,7 @@ class _Index:
         """``(squared distances [N], library entries [N])`` of the nearest indexed entries."""
         x = np.ascontiguousarray(q.numpy())
         if self.kind == "kdtree":
-            d, i = self.tree.query(x, k=1, workers=-1)
+            d, i = self.tree.query(x, k=1, eps=self.eps, workers=-1)
             d = torch.from_numpy(np.asarray(d, dtype=np.float32)) ** 2
             i = torch.from_numpy(np.asarray(i, dtype=np.int64))
         else:
