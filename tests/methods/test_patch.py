@@ -155,3 +155,14 @@ def test_bad_inputs_name_the_parameter():
         patch_transfer(torch.rand(1, 3, 16, 16), [m.crop(0, 0, 5, 5)])
     with pytest.raises(ValueError, match="patch_size"):
         patch_transfer(torch.rand(1, 3, 16, 16), [m], PatchConfig(patch_size=6))
+
+
+def test_large_exemplars_get_fewer_places_on_the_plane(monkeypatch):
+    import swatch.methods.patch as patch
+
+    m = generate(2, size=32)
+    cfg = PatchConfig(windows=3)
+    assert len(patch._views((128, 128), m, cfg, [0.0, 0.0, 2.0])) == 9
+    monkeypatch.setattr(patch, "MAX_LIBRARY_ENTRIES", 4 * 32 * 32)
+    assert len(patch._views((128, 128), m, cfg, [0.0, 0.0, 2.0])) == 4
+    assert len(patch._views((128, 128), m, cfg, [0.0, 0.0, 2.0], n_exemplars=4)) == 1

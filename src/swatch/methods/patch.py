@@ -37,7 +37,7 @@ import torch
 import torch.nn.functional as F
 
 from swatch.maps import Svbrdf, luminance, normalize
-from swatch.render.geometry import PlaneWindow
+from swatch.render.geometry import PlaneWindow, plane_grid
 from swatch.render.lights import PointLight
 from swatch.render.scenes import (
     INPUT_LIGHT_DISTANCE,
@@ -49,6 +49,8 @@ from swatch.render.scenes import (
 # Offset of the log image: keeps 8-bit shadows (≈ 1/255 after sRGB decoding) from dominating.
 LOG_OFFSET = 1.0 / 128
 LIGHT_MODES = ("fit", "guess")
+# Most exemplar neighbourhoods rendered in all (their features take ≈ 80 bytes each).
+MAX_LIBRARY_ENTRIES = 4_000_000
 INDEXES = ("auto", "faiss", "kdtree")
 
 
@@ -318,36 +320,46 @@ class _Library:
 
 
 def _views(
-    photo_hw: tuple[int, int], exemplar: Svbrdf, cfg: PatchConfig, fitted: list[float] | None
-) -> list[tuple[PointLight, PlaneWindow | None, tuple[float, float] | None]]:
-    """The (light, window, plane position) renders of one exemplar."""
+    photo_hw: tuple[int, int],
+    exemplar: Svbrdf,
+    cfg: PatchConfig,
+    fitted: list[float] | None,
+    n_exemplars: int = 1,
+) -> list[tuple[PointLight, PlaneWindow | None]]:
+    """The (light, window) renders of one exemplar.
+
+    With a fitted light, a ``windows × windows`` grid of places on the photo's plane — fewer
+    for large exemplars, so that the library stays within :data:`MAX_LIBRARY_ENTRIES`.
+    """
     if fitted is None:
         pos = guessed_lights(cfg.guess_lights, cfg.guess_polar_deg)
-        return [(_light(p, INPUT_LIGHT_INTENSITY), None, None) for p in pos]
+        return [(_light(p, INPUT_LIGHT_INTENSITY), None) for p in pos]
     h, w = photo_hw
     longest = max(h, w, 2)
     pitch = 2 / (longest - 1)
     light = _light(torch.tensor(fitted), INPUT_LIGHT_INTENSITY)
+    n = cfg.windows
+    budget = MAX_LIBRARY_ENTRIES // max(1, n_exemplars)
+    while n > 1 and n * n * exemplar.height * exemplar.width > budget:
+        n -= 1
 
     def centres(n_photo: int, n_ex: int) -> list[float]:
         slack = max(n_photo - n_ex, 0) * pitch / 2
-        if cfg.windows == 1 or slack == 0:
+        if n == 1 or slack == 0:
             return [0.0]
-        return torch.linspace(-slack, slack, cfg.windows).tolist()
+        return torch.linspace(-slack, slack, n).tolist()
 
-    out = []
-    for cy in centres(h, exemplar.height):
-        for cx in centres(w, exemplar.width):
-            out.append((light, PlaneWindow(cx, cy, longest), (cx, cy)))
-    return out
+    return [
+        (light, PlaneWindow(cx, cy, longest))
+        for cy in centres(h, exemplar.height)
+        for cx in centres(w, exemplar.width)
+    ]
 
 
 def _plane_xy(
     h: int, w: int, window: PlaneWindow | None, photo_hw: tuple[int, int]
 ) -> torch.Tensor:
     """``[2, h, w]`` plane coordinates of pixel centres (photo pixels when ``window`` is None)."""
-    from swatch.render.geometry import plane_grid
-
     if window is None:
         return plane_grid(photo_hw[0], photo_hw[1])[0, :2]
     return plane_grid(h, w, window=window)[0, :2]
@@ -369,12 +381,13 @@ def _build_library(
                 f"exemplars[{i}] is {e.width}x{e.height} px, smaller than "
                 f"patch_size={cfg.patch_size}"
             )
-        for light, window, place in _views(photo_hw, e, cfg, None if fitted is None else fitted[0]):
+        views = _views(photo_hw, e, cfg, None if fitted is None else fitted[0], len(exemplars))
+        for light, window in views:
             img = render_point_light(e, light, diffuse_boost=SKY_DOME_FACTOR, window=window)[:, 0]
             if fitted is not None:
                 img = img * math.exp(fitted[1])
             renders.append(_log_image(img))
-            blocks.append((i, window, place))
+            blocks.append((i, window))
     feat = _fit_pca(renders, cfg, generator)
     # The level reference: the fitted exposure puts renders and photo on one scale already;
     # with guessed lights, the median log luminance of all renders stands for the exposure.
@@ -384,7 +397,7 @@ def _build_library(
         level_ref = float(torch.cat([x.mean(1).flatten() for x in renders]).median())
     feats, base, hs, ws, ex_of = [], [], [], [], []
     n = 0
-    for x, (i, window, _place) in zip(renders, blocks, strict=True):
+    for x, (i, window) in zip(renders, blocks, strict=True):
         f = _features(x, feat, level_ref, cfg, pad=False)  # [D+1, H-2r, W-2r]
         if fitted is not None:
             xy = _plane_xy(x.shape[2], x.shape[3], window, photo_hw)[
