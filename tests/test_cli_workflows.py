@@ -274,3 +274,20 @@ def test_plain_progress_lines_are_rate_limited(capsys, monkeypatch):
         "fine-tune: 10/10",
     ]
     assert "ETA" in lines[1] and "loss 0.900" in lines[1] and "ETA" not in lines[2]
+
+
+def test_method_patch_writes_a_material_and_records_its_settings(capsys, tmp_path, scene):
+    photo, exemplar, _ = scene
+    out = tmp_path / "o"
+    rc, out_text, err = _run(
+        capsys, "transfer", photo, "-e", exemplar, "-o", out, "--method", "patch", "--seed", "2"
+    )
+    assert rc == 0, err
+    assert "patch" in out_text and "fine-tune" not in out_text
+    loaded = load_material(out)
+    assert (loaded.height, loaded.width) == (SIZE, SIZE)
+    meta = _meta(out)
+    assert meta["method"] == "patch" and "finetune" not in meta
+    assert meta["patch"]["seed"] == 2 and meta["patch"]["patch_size"] == 7
+    assert meta["patch"]["index"] in ("faiss", "kdtree")
+    assert "weights" not in meta and meta["timings"]["patch_s"] > 0

@@ -23,6 +23,9 @@ import torch
 from swatch.color import log_encode
 from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf, luminance
+from swatch.methods import METHODS
+from swatch.methods.lookup import nearest_colour_lookup
+from swatch.methods.patch import PatchConfig, patch_transfer
 from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights
 from swatch.render.scenes import render_input
@@ -220,8 +223,13 @@ def run_transfer(
     gamma: float | None = None,
     on_step: Callable[[int, float], None] | None = None,
     on_tile: Callable[[int, int], None] | None = None,
+    patch_config: PatchConfig | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> TransferResult:
     """Transfer the exemplars' reflectance onto the photo; see module docstring.
+
+    ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
+    (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``).
 
     Raises:
         ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
@@ -236,16 +244,31 @@ def run_transfer(
         method=method,
         gamma=gamma,
     )
+    pcfg = patch_config or PatchConfig()
+    if method == "patch":
+        try:
+            pcfg.check()
+        except ValueError as e:
+            raise ParameterError("patch_config", str(e)) from None
     timings: dict[str, float] = {}
     linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings, normal_convention)
     info["method"] = method
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
     if method == "lookup":
-        from swatch.eval.baselines import nearest_colour_lookup
-
         t = time.perf_counter()
         svbrdf = nearest_colour_lookup(linear, ex)
         timings["lookup_s"] = time.perf_counter() - t
+        info["timings"] = timings
+        return TransferResult(svbrdf, info, photo=linear)
+    if method == "patch":
+        t = time.perf_counter()
+        found: dict = {}
+        try:
+            svbrdf = patch_transfer(linear, ex, pcfg, on_progress=on_progress, info=found)
+        except ValueError as e:  # e.g. an exemplar smaller than the patch
+            raise SwatchError(f"patch method: {e}") from None
+        timings["patch_s"] = time.perf_counter() - t
+        info["patch"] = {**pcfg.to_dict(), **found}
         info["timings"] = timings
         return TransferResult(svbrdf, info, photo=linear)
 
@@ -321,9 +344,9 @@ def check_transfer_options(
         raise ParameterError(
             "gamma", f"must be a positive number, got {gamma}", fix="use gamma=2.2 or leave it out"
         )
-    if method not in ("net", "lookup"):
+    if method not in METHODS:
         raise ParameterError(
-            "method", f"must be net or lookup, got {method!r}", fix="use method='net'"
+            "method", f"must be one of {', '.join(METHODS)}, got {method!r}", fix="use method='net'"
         )
     _check_init(init)
     _check_device(device)
