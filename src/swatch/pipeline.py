@@ -346,7 +346,9 @@ def check_transfer_options(
         )
     if method not in METHODS:
         raise ParameterError(
-            "method", f"must be one of {', '.join(METHODS)}, got {method!r}", fix="use method='net'"
+            "method",
+            f"must be {', '.join(METHODS[:-1])} or {METHODS[-1]}, got {method!r}",
+            fix="use method='net'",
         )
     _check_init(init)
     _check_device(device)
