@@ -2,7 +2,7 @@
 
 1. :func:`~swatch.methods.patch.patch_transfer` on a synthetic photo of a procedural material
    (ambient input scene, one 256² exemplar cut from the same material): wall and CPU seconds in
-   all and per stage, peak RSS, per photo size (``--megapixels``).
+   all and per stage, peak RSS, per photo size (``--megapixels``), after a warm-up call.
 2. ``--ann``: the search itself on that photo's real patch features — a FAISS inverted file
    (the default index) at several probe counts, FAISS HNSW, and SciPy's k-d tree (exact and
    approximate): seconds per million queries and recall@1 against brute force.
@@ -136,6 +136,12 @@ def main() -> None:
     print(format_facts(facts))
     print(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}\n")
     cfg = PatchConfig()
+    # The first call in a process also pays one-time costs (imports, thread pools, allocator):
+    # timed apart on a small photo so the rows below compare sizes, not start-up.
+    t0 = time.perf_counter()
+    time_transfer(96, cfg)
+    warmup = time.perf_counter() - t0
+    print(f"warm-up (first call in the process, 96² photo): {warmup:.1f} s\n")
     rows = []
     stages = None
     for mp in args.megapixels:
@@ -152,7 +158,8 @@ def main() -> None:
             f"| {r['peak_rss_mb']:.0f} |",
             flush=True,
         )
-    doc = {"facts": facts, "argv": sys.argv, "config": cfg.to_dict(), "rows": rows}
+    doc = {"facts": facts, "argv": sys.argv, "config": cfg.to_dict(), "warmup_s": warmup}
+    doc["rows"] = rows
     if args.ann:
         doc["ann"] = compare_indexes(args.ann_side, cfg, args.queries, exact=1000)
     write_json(args.json, doc)
