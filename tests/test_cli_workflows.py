@@ -291,3 +291,17 @@ def test_method_patch_writes_a_material_and_records_its_settings(capsys, tmp_pat
     assert meta["patch"]["seed"] == 2 and meta["patch"]["patch_size"] == 7
     assert meta["patch"]["index"] in ("faiss", "kdtree")
     assert "weights" not in meta and meta["timings"]["patch_s"] > 0
+
+
+def test_plain_progress_eta_counts_from_a_tasks_first_update(capsys, monkeypatch):
+    from swatch import cli
+
+    clock = iter([0.0, 100.0, 106.0])  # added at 0; its first tile only after 100 s of other work
+    monkeypatch.setattr("time.monotonic", lambda: next(clock))
+    bar = cli._PlainProgress(every_s=5.0)
+    task = bar.add_task("tiles", total=None, extra="")
+    bar.update(task, completed=1, total=12)
+    bar.update(task, completed=2, total=12)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].startswith("tiles: 1/12") and "ETA" not in lines[0]
+    assert lines[1].endswith("ETA 1m00s")  # 10 tiles at one per 6 s, not at one per 53 s

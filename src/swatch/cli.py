@@ -449,6 +449,9 @@ class _PlainProgress:
             t["completed"] = completed
         t["fields"].update(fields)
         now = time.monotonic()
+        # The rate is taken from the first update on: a task may wait for another to finish
+        # (tiles after the fine-tune) before its first step.
+        t.setdefault("first", (now, t["completed"]))
         done = bool(t["total"]) and t["completed"] >= t["total"]
         if t["finished"] or (not done and now - t["printed"] < self.every_s):
             return
@@ -461,9 +464,10 @@ class _PlainProgress:
         if extra:
             line += f", {extra}"
         line += f", {_duration(elapsed)} elapsed"
-        if t["total"] and 0 < t["completed"] < t["total"]:
-            eta = elapsed * (t["total"] - t["completed"]) / t["completed"]
-            line += f", ETA {_duration(eta)}"
+        first_time, first_done = t["first"]
+        if t["total"] and first_done < t["completed"] < t["total"]:
+            rate = (t["completed"] - first_done) / max(now - first_time, 1e-9)
+            line += f", ETA {_duration((t['total'] - t['completed']) / rate)}"
         print(line, file=sys.stderr, flush=True)
 
 
