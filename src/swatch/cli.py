@@ -601,11 +601,11 @@ def transfer(
     import shlex
     import time
 
-    from swatch.materials import save_material
+    from swatch.materials import save_material, save_material_rows
     from swatch.methods.patch import PatchConfig
     from swatch.net.weights import save_weights
     from swatch.outputs import check_output_path, staged_folder
-    from swatch.pipeline import run_transfer
+    from swatch.pipeline import STREAM_PIXELS, run_transfer
     from swatch.report import write_previews
     from swatch.train.finetune import FinetuneConfig
 
@@ -660,6 +660,7 @@ def transfer(
             on_tile=on_tile,
             patch_config=PatchConfig(seed=seed),
             on_progress=on_tile,
+            stream_pixels=STREAM_PIXELS,
         )
     info = result.info
     # The arguments main() received, so `python -m swatch` and in-process calls record the
@@ -669,8 +670,22 @@ def transfer(
     info["exemplar_paths"] = [str(e) for e in exemplar]
     info["seed"] = seed
     with staged_folder(output, force) as staged:
-        save_material(result.svbrdf, staged, bits=bits, metadata=info)
-        info["previews"] = write_previews(staged, result.photo, result.svbrdf)
+        if result.streamed is not None:  # a large photo: inferred while its maps are written
+            maps = result.streamed
+            with _progress() as bar:
+                tiles = bar.add_task("tiles", total=None, extra="")
+                small = save_material_rows(
+                    maps.rows(lambda d, n: bar.update(tiles, completed=d, total=n)),
+                    staged,
+                    maps.height,
+                    maps.width,
+                    bits=bits,
+                    metadata=info,
+                )
+            info["previews"] = write_previews(staged, result.photo, small)
+        else:
+            save_material(result.svbrdf, staged, bits=bits, metadata=info)
+            info["previews"] = write_previews(staged, result.photo, result.svbrdf)
         info["timings"]["total_s"] = time.perf_counter() - t0
         meta_path = staged / "material.json"
         doc = json.loads(meta_path.read_text())

@@ -445,6 +445,130 @@ def _read_exr(path: Path) -> tuple[np.ndarray, ImageInfo]:
 
 
 # ---------------------------------------------------------------------- public readers
+def read_samples(path: str | os.PathLike, memmap: bool = False) -> tuple[np.ndarray, ImageInfo]:
+    """Decode an image into its stored samples, ``H×W×C`` (C ∈ {1, 3}), oriented, unscaled.
+
+    The first half of :func:`read_image_with_info`: the same decoders, channel folding and EXIF
+    orientation, but the samples keep their type (``uint8``, ``uint16``, float), so a 16k² RGB
+    photo takes 805 MB as 8-bit samples instead of 3.2 GB as float32.
+
+    Args:
+        path: the image.
+        memmap: map an uncompressed integer TIFF from disk instead of reading it (pages are
+            read when touched, so memory stays at the rows in use).
+
+    Returns:
+        ``(samples, info)``; ``info.bits``/``info.is_float`` describe the samples.
+    """
+    path = Path(path)
+    _check_input_file(path)
+    with open(path, "rb") as fh:
+        head = fh.read(16)
+    result: tuple[np.ndarray, ImageInfo] | None = None
+    if head.startswith(_EXR_MAGIC):
+        result = _read_exr(path)
+    elif head[:4] in _TIFF_MAGICS:
+        result = (_map_tiff(path) if memmap else None) or _read_tiff(path)
+    if result is None:
+        result = _read_pillow(path)
+    arr, info = result
+    arr, had_alpha = _fold_channels(arr, path)
+    info.had_alpha = info.had_alpha or had_alpha
+    if info.orientation not in (1, 0) and 1 <= info.orientation <= 8:
+        arr = apply_orientation(arr, info.orientation)
+    info.height, info.width = arr.shape[:2]
+    info.bits = arr.dtype.itemsize * 8 if arr.dtype.kind != "b" else 1
+    info.is_float = arr.dtype.kind == "f"
+    return arr, info
+
+
+def _map_tiff(path: Path) -> tuple[np.ndarray, ImageInfo] | None:
+    """A read-only memory map of an uncompressed 8/16-bit gray or RGB TIFF, else ``None``."""
+    import tifffile
+
+    try:
+        with tifffile.TiffFile(path) as tif:
+            page = tif.pages[0]
+            ok = (
+                page.is_memmappable
+                and int(page.photometric) in (1, 2)
+                and page.dtype in (np.uint8, np.uint16)
+                and page.axes in ("YX", "YXS")
+                and len(tif.pages) == 1
+            )
+            if not ok:
+                return None
+            orient = page.tags.get("Orientation")
+            has_icc = page.tags.get(_ICC_TIFF_TAG) is not None
+            w, h = page.imagewidth, page.imagelength
+        _check_size(path, w, h)
+        arr = tifffile.memmap(path, page=0, mode="r")
+    except SwatchError:
+        raise
+    except Exception:  # noqa: BLE001 - anything unusual goes to the full reader
+        return None
+    info = ImageInfo(path, "TIFF", w, h, 1 if arr.ndim == 2 else arr.shape[-1], 8, False, "memmap")
+    info.had_icc = has_icc  # the full reader reports its description
+    info.orientation = int(orient.value) if orient is not None else 1
+    return arr, info
+
+
+class PhotoRows:
+    """A photo decoded row band by row band into the linear float32 the pipeline works on.
+
+    Holds the stored samples (8/16-bit, or a memory map of an uncompressed TIFF) and converts
+    only the rows asked for, with the same steps as :func:`load_photo` (scale, sRGB or gamma
+    decode, gray → RGB), so ``rows(np.arange(h))`` equals ``load_photo(path)`` bit for bit.
+
+    Attributes:
+        height: rows.
+        width: columns.
+        info: what :func:`read_samples` found.
+    """
+
+    def __init__(self, samples: np.ndarray, info: ImageInfo, gamma: float | None = None):
+        if samples.dtype.kind != "u":
+            raise ValueError(f"PhotoRows needs unsigned integer samples, got {samples.dtype}")
+        self.samples, self.info, self.gamma = samples, info, gamma
+        self.height, self.width = samples.shape[:2]
+        self._scale = np.float32(2 ** (samples.dtype.itemsize * 8) - 1)
+
+    def rows(self, index: np.ndarray, cols: slice | np.ndarray = slice(None)) -> torch.Tensor:
+        """Linear ``[1, 3, len(index), W]`` float32 of the rows ``index`` (and columns ``cols``)."""
+        arr = np.divide(self.samples[index][:, cols], self._scale, dtype=np.float32)
+        t = torch.from_numpy(arr).permute(2, 0, 1).unsqueeze(0)
+        if t.shape[1] == 1:
+            t = t.expand(1, 3, -1, -1)
+        return srgb_to_linear(t, self.gamma).contiguous()
+
+
+def open_photo(path: str | os.PathLike, gamma: float | None = None) -> PhotoRows | torch.Tensor:
+    """The photo for streamed inference: :class:`PhotoRows` for integer files, else (float EXR
+    or TIFF) the whole linear tensor of :func:`load_photo`.
+
+    Uncompressed TIFFs are memory-mapped; other formats are decoded whole as their stored
+    samples (1 byte per sample for 8-bit files), never as a whole float32 image.
+    """
+    samples, info = read_samples(path, memmap=True)
+    if samples.dtype.kind != "u" or samples.dtype.itemsize > 2:
+        del samples
+        return load_photo(path, gamma)
+    _photo_warnings(info)
+    return PhotoRows(samples, info, gamma)
+
+
+def _photo_warnings(info: ImageInfo) -> None:
+    if info.had_alpha:
+        logger.warning("%s: alpha channel dropped (a photo is treated as opaque)", info.path)
+    if info.had_icc and not _is_srgb_profile(info.icc_description):
+        logger.warning(
+            "%s: embedded ICC profile %r is not sRGB; the pixels are read as sRGB — convert the "
+            "photo to sRGB for exact colours",
+            info.path,
+            info.icc_description,
+        )
+
+
 def read_image_with_info(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo]:
     """Decode an image file into float32 ``H×W×C`` (C ∈ {1, 3}) plus what was found in it.
 
@@ -467,25 +591,9 @@ def read_image_with_info(path: str | os.PathLike) -> tuple[np.ndarray, ImageInfo
         >>> arr.shape, info.bits  # doctest: +SKIP
         ((3024, 4032, 3), 8)
     """
-    path = Path(path)
-    _check_input_file(path)
-    with open(path, "rb") as fh:
-        head = fh.read(16)
-    result: tuple[np.ndarray, ImageInfo] | None = None
-    if head.startswith(_EXR_MAGIC):
-        result = _read_exr(path)
-    elif head[:4] in _TIFF_MAGICS:
-        result = _read_tiff(path)
-    if result is None:
-        result = _read_pillow(path)
-    arr, info = result
-    arr, had_alpha = _fold_channels(arr, path)
-    info.had_alpha = info.had_alpha or had_alpha
+    arr, info = read_samples(path)
     arr, info.bits, info.is_float = _scale_to_unit(arr, path)
-    if info.orientation not in (1, 0) and 1 <= info.orientation <= 8:
-        arr = apply_orientation(arr, info.orientation)
     arr = np.ascontiguousarray(arr, dtype=np.float32)
-    info.height, info.width = arr.shape[:2]
     return arr, info
 
 
@@ -515,15 +623,7 @@ def load_photo(path: str | os.PathLike, gamma: float | None = None) -> torch.Ten
         torch.Size([1, 3, 3024, 4032])
     """
     arr, info = read_image_with_info(path)
-    if info.had_alpha:
-        logger.warning("%s: alpha channel dropped (a photo is treated as opaque)", info.path)
-    if info.had_icc and not _is_srgb_profile(info.icc_description):
-        logger.warning(
-            "%s: embedded ICC profile %r is not sRGB; the pixels are read as sRGB — convert the "
-            "photo to sRGB for exact colours",
-            info.path,
-            info.icc_description,
-        )
+    _photo_warnings(info)
     t = torch.from_numpy(arr).permute(2, 0, 1).unsqueeze(0)
     if t.shape[1] == 1:
         t = t.expand(1, 3, -1, -1)
@@ -604,6 +704,95 @@ def encode_png16(levels: np.ndarray) -> bytes:
     )
 
 
+class PngStripWriter:
+    """Write a PNG strip by strip, so a map of any size never has to be in memory whole.
+
+    Rows are filtered with "Sub" (as :func:`encode_png16`), compressed by one zlib stream (level
+    6) as they come and written out in IDAT chunks of about ``chunk_bytes``; memory is one strip
+    and the compressor's window. A PNG decoder reads back exactly the levels that were written,
+    the same as from :func:`encode_image` of the whole image.
+
+    Args:
+        fh: a binary file object open for writing.
+        width: image width in pixels.
+        height: image height in pixels; :meth:`close` checks that many rows were written.
+        channels: 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA.
+        bits: 8 or 16.
+        chunk_bytes: compressed bytes per IDAT chunk.
+
+    Example:
+        >>> with open("big.png", "wb") as fh:  # doctest: +SKIP
+        ...     png = PngStripWriter(fh, 16384, 16384, 3)
+        ...     for strip in strips:  # uint8 h×16384×3 arrays, top to bottom
+        ...         png.write(strip)
+        ...     png.close()
+    """
+
+    def __init__(
+        self,
+        fh: BinaryIO,
+        width: int,
+        height: int,
+        channels: int,
+        bits: int = 8,
+        chunk_bytes: int = 1 << 20,
+    ) -> None:
+        if width < 1 or height < 1:
+            raise ValueError(f"PNG size must be positive, got {width}x{height}")
+        if channels not in (1, 2, 3, 4):
+            raise ValueError(f"channels must be 1..4, got {channels}")
+        if bits not in (8, 16):
+            raise ValueError(f"bits must be 8 or 16, got {bits}")
+        self.fh, self.width, self.height = fh, width, height
+        self.channels, self.bits, self.chunk_bytes = channels, bits, chunk_bytes
+        self.rows = 0
+        self._zlib = zlib.compressobj(6)
+        self._pending: list[bytes] = []
+        self._pending_size = 0
+        color_type = {1: 0, 2: 4, 3: 2, 4: 6}[channels]
+        ihdr = struct.pack(">IIBBBBB", width, height, bits, color_type, 0, 0, 0)
+        fh.write(_PNG_SIGNATURE + _png_chunk(b"IHDR", ihdr))
+
+    def write(self, levels: np.ndarray) -> None:
+        """Append rows: ``uint8`` (8 bits) or ``uint16`` (16 bits) ``h×W×C`` levels."""
+        dtype = np.uint8 if self.bits == 8 else np.uint16
+        if levels.ndim == 2:
+            levels = levels[:, :, None]
+        if levels.dtype != dtype or levels.shape[1:] != (self.width, self.channels):
+            raise ValueError(
+                f"expected {np.dtype(dtype).name} rows of shape h x {self.width} x "
+                f"{self.channels}, got {levels.dtype} {levels.shape}"
+            )
+        h = levels.shape[0]
+        if self.rows + h > self.height:
+            raise ValueError(f"{self.rows + h} rows written to a PNG of height {self.height}")
+        if self.bits == 16:
+            levels = levels.astype(">u2")
+        raw = np.ascontiguousarray(levels).view(np.uint8).reshape(h, -1)
+        bpp = self.channels * self.bits // 8
+        filtered = np.empty((h, raw.shape[1] + 1), np.uint8)
+        filtered[:, 0] = 1  # filter type Sub: x - left (bytewise, modulo 256)
+        filtered[:, 1 : 1 + bpp] = raw[:, :bpp]
+        np.subtract(raw[:, bpp:], raw[:, :-bpp], out=filtered[:, 1 + bpp :])
+        self._emit(self._zlib.compress(filtered.tobytes()))
+        self.rows += h
+
+    def _emit(self, data: bytes, final: bool = False) -> None:
+        if data:
+            self._pending.append(data)
+            self._pending_size += len(data)
+        if self._pending_size >= self.chunk_bytes or (final and self._pending_size):
+            self.fh.write(_png_chunk(b"IDAT", b"".join(self._pending)))
+            self._pending, self._pending_size = [], 0
+
+    def close(self) -> None:
+        """Finish the stream; raises :class:`ValueError` when rows are missing."""
+        if self.rows != self.height:
+            raise ValueError(f"PNG has {self.rows} of its {self.height} rows")
+        self._emit(self._zlib.flush(), final=True)
+        self.fh.write(_png_chunk(b"IEND", b""))
+
+
 _PNG_HEADER_SIZE = 33  # signature and IHDR chunk
 # How ImageInfo.mode names a 16-bit PNG by its channels (gray as Pillow names it).
 _PNG16_MODES = {1: "I;16", 2: "LA;16", 3: "RGB;16", 4: "RGBA;16"}
@@ -678,6 +867,11 @@ def image_format(path: str | os.PathLike, bits: int = 8) -> str:
 def _levels(arr: np.ndarray, bits: int) -> np.ndarray:
     """Round [0, 1] values to integer levels, in float64 so ties round the same everywhere."""
     return np.round(arr.astype(np.float64) * (2**bits - 1))
+
+
+def image_levels(image: torch.Tensor | np.ndarray, bits: int = 8) -> np.ndarray:
+    """The integer levels :func:`encode_image` stores for a PNG: ``uint8``/``uint16`` ``H×W×C``."""
+    return _levels(_to_hwc(image), bits).astype(np.uint8 if bits == 8 else np.uint16)
 
 
 def encode_image(image: torch.Tensor | np.ndarray, fh: BinaryIO, fmt: str, bits: int = 8) -> None:

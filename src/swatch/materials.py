@@ -79,10 +79,12 @@ the target and renamed into place, so no half-written folder is ever left behind
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import re
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1047,7 +1049,8 @@ def load_exemplars(
 
 
 # ---------------------------------------------------------------------- writing
-def _sidecar_json(svbrdf: Svbrdf, bits: int, metadata: dict | None) -> dict:
+def _sidecar_json(svbrdf: Svbrdf | tuple[int, int], bits: int, metadata: dict | None) -> dict:
+    height, width = svbrdf if isinstance(svbrdf, tuple) else (svbrdf.height, svbrdf.width)
     files = {
         "normal.png": {
             "map": "normal",
@@ -1076,8 +1079,8 @@ def _sidecar_json(svbrdf: Svbrdf, bits: int, metadata: dict | None) -> dict:
     return {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
-        "width": svbrdf.width,
-        "height": svbrdf.height,
+        "width": width,
+        "height": height,
         "bits": bits,
         "normal_convention": "opengl",
         "model": "diffuse-specular: f_d = rho_d (1 - rho_s) / pi, Cook-Torrance GGX specular",
@@ -1130,15 +1133,7 @@ def save_material(
     check_output_path(path, force, what="folder")
     sv = svbrdf.detach().to("cpu", torch.float32).validate(source=str(path))
     sidecar = json.dumps(_sidecar_json(sv, bits, metadata), indent=2, default=str)
-    base, metal = diffuse_specular_to_metal_rough(sv.diffuse, sv.specular)
-    images = {
-        "normal.png": encode_normal(sv.normal)[0],
-        "diffuse.png": linear_to_srgb(sv.diffuse)[0],
-        "specular.png": linear_to_srgb(sv.specular)[0],
-        "roughness.png": sv.roughness[0],
-        "basecolor.png": linear_to_srgb(base)[0],
-        "metallic.png": metal[0],
-    }
+    images = _map_images(sv)
     with staged_folder(path, force, what="the material") as tmp:
         tmp.mkdir()
         for name, img in images.items():
@@ -1147,3 +1142,98 @@ def save_material(
         (tmp / SIDECAR).write_text(sidecar + "\n", encoding="utf-8")
     logger.info("wrote %s (%dx%d, %d-bit)", path, sv.width, sv.height, bits)
     return path
+
+
+def _map_images(sv: Svbrdf) -> dict[str, torch.Tensor]:
+    """The six stored images ``[C, H, W]`` (encoded, in [0, 1]) of a batch-1 material."""
+    base, metal = diffuse_specular_to_metal_rough(sv.diffuse, sv.specular)
+    return {
+        "normal.png": encode_normal(sv.normal)[0],
+        "diffuse.png": linear_to_srgb(sv.diffuse)[0],
+        "specular.png": linear_to_srgb(sv.specular)[0],
+        "roughness.png": sv.roughness[0],
+        "basecolor.png": linear_to_srgb(base)[0],
+        "metallic.png": metal[0],
+    }
+
+
+# A streamed material keeps a box-downsampled copy of at most this many pixels on a side, for
+# previews and renders.
+STREAM_PREVIEW_SIDE = 1024
+_MAP_CHANNELS = {"normal.png": 3, "diffuse.png": 3, "specular.png": 3, "roughness.png": 1}
+_MAP_CHANNELS |= {"basecolor.png": 3, "metallic.png": 1}
+
+
+def save_material_rows(
+    rows: Iterator[tuple[int, np.ndarray]],
+    path: str | os.PathLike,
+    height: int,
+    width: int,
+    force: bool = False,
+    bits: int = 8,
+    metadata: dict | Callable[[], dict] | None = None,
+    preview_side: int = STREAM_PREVIEW_SIDE,
+) -> Svbrdf:
+    """Write a material that arrives in row strips (:func:`swatch.tiling.blend_rows`), atomically.
+
+    The same files as :func:`save_material` (maps decode to the same levels), written strip by
+    strip through :class:`swatch.images.PngStripWriter`, so memory is one strip of each map
+    whatever the size: a 16k² material never exists whole, in memory or on disk as floats.
+
+    Args:
+        rows: ``(y0, block)`` pairs, top to bottom without gaps; ``block`` is a float32
+            ``[10, h, width]`` array (normal, diffuse, roughness, specular).
+        path: the output folder.
+        height: the material's height.
+        width: the material's width.
+        force: replace an existing folder.
+        bits: 8 or 16 bits per channel.
+        metadata: provenance for ``material.json``, or a function giving it once every row is
+            written (so it can hold the inference time).
+        preview_side: the long side of the returned copy.
+
+    Returns:
+        A box-downsampled copy of the material (long side at most ``preview_side``) for
+        previews.
+    """
+    from swatch.images import PngStripWriter, image_levels
+    from swatch.tiling import BoxDownsampler
+
+    path = Path(path)
+    image_format(path / "normal.png", bits)  # checks bits
+    check_output_path(path, force, what="folder")
+    factor = max(1, -(-max(height, width) // preview_side))
+    small = BoxDownsampler(10, height, width, factor)
+    with staged_folder(path, force, what="the material") as tmp:
+        tmp.mkdir()
+        with contextlib.ExitStack() as stack:
+            writers = {
+                name: PngStripWriter(
+                    stack.enter_context(open(tmp / name, "wb")), width, height, c, bits
+                )
+                for name, c in _MAP_CHANNELS.items()
+            }
+            expected = 0
+            for y0, block in rows:
+                if y0 != expected or block.shape[0] != 10 or block.shape[2] != width:
+                    raise ValueError(
+                        f"rows must come top to bottom as [10, h, {width}] blocks; got rows from "
+                        f"{y0} (expected {expected}), shape {list(block.shape)}"
+                    )
+                t = torch.from_numpy(block).unsqueeze(0)
+                sv = Svbrdf(t[:, 0:3], t[:, 3:6], t[:, 6:7], t[:, 7:10])
+                sv.validate(source=str(path))
+                for name, img in _map_images(sv).items():
+                    writers[name].write(image_levels(img, bits))
+                small.add(y0, block)
+                expected = y0 + block.shape[1]
+            for w in writers.values():
+                w.close()
+        meta = metadata() if callable(metadata) else metadata
+        sidecar = json.dumps(_sidecar_json((height, width), bits, meta), indent=2, default=str)
+        (tmp / SIDECAR).write_text(sidecar + "\n", encoding="utf-8")
+    logger.info("wrote %s (%dx%d, %d-bit, streamed)", path, width, height, bits)
+    t = torch.from_numpy(small.result()).unsqueeze(0)
+    out = Svbrdf(t[:, 0:3], t[:, 3:6], t[:, 6:7], t[:, 7:10])
+    out.normal = F.normalize(out.normal, dim=1)
+    return out

@@ -14,10 +14,11 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from swatch.color import log_encode
@@ -29,7 +30,7 @@ from swatch.methods.patch import PatchConfig, patch_transfer
 from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights
 from swatch.render.scenes import render_input
-from swatch.tiling import predict_tiled
+from swatch.tiling import blend_rows, predict_tiled
 from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
 
 # A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
@@ -42,15 +43,40 @@ MAX_PIXELS = 16384 * 16384
 MIN_PHOTO_SIDE = 8
 MAX_EXPOSURE_GAIN = 16.0
 MAX_EXPOSURE_EV = 16.0  # an explicit exposure EV beyond this is a typo, not a photo
+# With ``stream_pixels=STREAM_PIXELS`` (what ``swatch transfer`` passes), photos above this many
+# pixels are never held whole as floats: read as stored samples, inferred row band by row band
+# and written as strips (memory stays near that of a 2048² photo whatever the size).
+STREAM_PIXELS = 2048 * 2048
+# The long side of the photo kept for previews of a streamed transfer.
+PREVIEW_PHOTO_SIDE = 1024
+
+
+@dataclass
+class StreamedMaps:
+    """Maps too large to hold, made while they are written.
+
+    Attributes:
+        height: the maps' height.
+        width: the maps' width.
+        rows: ``rows(on_tile=None)`` runs the tiled inference and yields ``(y0, block)`` row
+            blocks (see :func:`swatch.tiling.blend_rows`), e.g. into
+            :func:`swatch.materials.save_material_rows`; it records ``inference_s`` when done.
+    """
+
+    height: int
+    width: int
+    rows: Callable[..., Iterator[tuple[int, np.ndarray]]]
 
 
 @dataclass
 class TransferResult:
-    svbrdf: Svbrdf
+    svbrdf: Svbrdf | None  # None when the maps are streamed (see ``streamed``)
     info: dict = field(default_factory=dict)
     model: SvbrdfUNet | None = None
     history: FinetuneHistory | None = None
-    photo: torch.Tensor | None = None  # the linear, exposure-corrected photo the net saw
+    # The linear, exposure-corrected photo the net saw (downsampled when streamed).
+    photo: torch.Tensor | None = None
+    streamed: StreamedMaps | None = None
 
 
 def exemplar_reference_luminance(
@@ -175,6 +201,21 @@ def _as_exemplars(exemplars, normal_convention: str = "auto") -> list[Svbrdf]:
     return out
 
 
+def _check_photo_size(height: int, width: int, path) -> None:
+    if min(height, width) < MIN_PHOTO_SIDE:
+        raise SwatchError(
+            f"photo is {width}x{height} px, too small to hold a texture",
+            path=path,
+            fix=f"pass a photo of at least {MIN_PHOTO_SIDE} px on each side",
+        )
+    if height * width > MAX_PIXELS:
+        raise SwatchError(
+            f"photo is {width}x{height} px, above the {MAX_PIXELS // 10**6} MP limit",
+            path=path,
+            fix="downscale it first",
+        )
+
+
 def _as_photo(photo, gamma: float | None) -> torch.Tensor:
     from swatch.images import load_photo
 
@@ -183,18 +224,7 @@ def _as_photo(photo, gamma: float | None) -> torch.Tensor:
         t = t.unsqueeze(0)
     if t.ndim != 4 or t.shape[:2] != (1, 3):
         raise SwatchError(f"photo must be [1, 3, H, W], got {list(t.shape)}")
-    if min(t.shape[2], t.shape[3]) < MIN_PHOTO_SIDE:
-        raise SwatchError(
-            f"photo is {t.shape[3]}x{t.shape[2]} px, too small to hold a texture",
-            path=None if isinstance(photo, torch.Tensor) else photo,
-            fix=f"pass a photo of at least {MIN_PHOTO_SIDE} px on each side",
-        )
-    if t.shape[2] * t.shape[3] > MAX_PIXELS:
-        raise SwatchError(
-            f"photo is {t.shape[3]}x{t.shape[2]} px, above the {MAX_PIXELS // 10**6} MP limit",
-            path=None if isinstance(photo, torch.Tensor) else photo,
-            fix="downscale it first",
-        )
+    _check_photo_size(t.shape[2], t.shape[3], None if isinstance(photo, torch.Tensor) else photo)
     if not torch.isfinite(t).all():
         raise SwatchError(
             "photo contains NaN or infinite values",
@@ -225,11 +255,16 @@ def run_transfer(
     on_tile: Callable[[int, int], None] | None = None,
     patch_config: PatchConfig | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    stream_pixels: int | None = None,
 ) -> TransferResult:
     """Transfer the exemplars' reflectance onto the photo; see module docstring.
 
     ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
     (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``).
+
+    With ``stream_pixels`` set, ``method="net"`` and a photo file of more pixels than that, the
+    photo is read as stored samples and the result is :attr:`TransferResult.streamed` (the
+    inference runs while the maps are written) instead of :attr:`TransferResult.svbrdf`.
 
     Raises:
         ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
@@ -251,7 +286,15 @@ def run_transfer(
         except ValueError as e:
             raise ParameterError("patch_config", str(e)) from None
     timings: dict[str, float] = {}
-    linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings, normal_convention)
+    source = _photo_rows(photo, gamma, stream_pixels) if method == "net" else None
+    if source is not None:
+        linear, ex, info = _load_streamed_inputs(
+            source, photo, exemplars, exposure, timings, normal_convention
+        )
+    else:
+        linear, ex, info = _load_inputs(
+            photo, exemplars, exposure, gamma, timings, normal_convention
+        )
     info["method"] = method
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
     if method == "lookup":
@@ -286,6 +329,16 @@ def run_transfer(
     else:
         info["finetune"] = None
     model.eval()
+    if source is not None:
+        gain = info["exposure"]["gain"]
+        streamed = _streamed_maps(
+            model, pretrained, source, gain, tile, overlap, tile_batch, device, timings
+        )
+        if pretrained is not None:
+            info["normals_from"] = "pretrained"
+        info["streamed"] = True
+        info["timings"] = timings
+        return TransferResult(None, info, model, history, linear, streamed)
     encoded = log_encode(linear).to(device)
     t = time.perf_counter()
     svbrdf = predict_tiled(model.predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
@@ -375,6 +428,70 @@ def _load_inputs(
         "exposure": {"mode": str(exposure), "gain": gain, "ev": math.log2(gain)},
     }
     return linear, ex, info
+
+
+def _photo_rows(photo, gamma: float | None, stream_pixels: int | None):
+    """The photo as :class:`~swatch.images.PhotoRows` when it is a file above ``stream_pixels``."""
+    if stream_pixels is None or isinstance(photo, torch.Tensor):
+        return None
+    from swatch.images import PhotoRows, open_photo
+
+    src = open_photo(photo, gamma=gamma)
+    if not isinstance(src, PhotoRows) or src.height * src.width <= stream_pixels:
+        return None  # float photos, and small ones, take the whole-image path
+    _check_photo_size(src.height, src.width, photo)
+    return src
+
+
+def _load_streamed_inputs(
+    source, photo, exemplars, exposure: str | float, timings: dict, normal_convention: str
+) -> tuple[torch.Tensor, list[Svbrdf], dict]:
+    """:func:`_load_inputs` for a :class:`~swatch.images.PhotoRows`: the same gain from the same
+    pixels, and a downsampled exposure-corrected photo for previews."""
+    t = time.perf_counter()
+    h, w = source.height, source.width
+    ex = _as_exemplars(exemplars, normal_convention)
+    # photo_luminance reads every (H // 512)-th row and (W // 512)-th column: read just those.
+    sy, sx = max(1, h // 512), max(1, w // 512)
+    sub = source.rows(np.arange(0, h, sy), slice(None, None, sx))
+    gain = exposure_gain(exposure, sub, ex)
+    f = max(1, -(-max(h, w) // PREVIEW_PHOTO_SIDE))
+    small = (source.rows(np.arange(0, h, f), slice(None, None, f)) * gain).clamp(0, 1)
+    timings["load_s"] = time.perf_counter() - t
+    info: dict = {
+        "photo_size": [w, h],
+        "exemplars": len(ex),
+        "exposure": {"mode": str(exposure), "gain": gain, "ev": math.log2(gain)},
+    }
+    return small, ex, info
+
+
+def _streamed_maps(
+    model, pretrained, source, gain: float, tile, overlap, tile_batch, device, timings
+) -> StreamedMaps:
+    """The deferred tiled inference of a streamed transfer (see :class:`StreamedMaps`)."""
+
+    def predict(batch: torch.Tensor) -> Svbrdf:
+        out = model.predict(batch)
+        if pretrained is not None:  # blending is per channel: swapping per tile is the same
+            out.normal = pretrained.predict(batch).normal
+        return out
+
+    if pretrained is not None:
+        pretrained.eval()
+
+    def encoded_rows(index: np.ndarray) -> torch.Tensor:
+        return log_encode((source.rows(index) * gain).clamp(0, 1)).to(device)
+
+    def rows(on_tile: Callable[[int, int], None] | None = None):
+        t = time.perf_counter()
+        h, w = source.height, source.width
+        yield from blend_rows(
+            predict, encoded_rows, h, w, tile, overlap, tile_batch, on_tile=on_tile
+        )
+        timings["inference_s"] = time.perf_counter() - t
+
+    return StreamedMaps(source.height, source.width, rows)
 
 
 def keeps_pretrained_normals(

@@ -143,17 +143,152 @@ def gaussian_window(tile: int, sigma: float = 0.2, dtype=torch.float32) -> torch
     return (g[:, None] * g[None, :]).to(dtype)
 
 
-def _accumulators(height: int, width: int, memmap_pixels: int, tmpdir: Path | None):
-    shape = (_CHANNELS + 1, height, width)
-    if height * width <= memmap_pixels:
-        return np.zeros(shape, dtype=np.float32), None
-    # Kept open for the lifetime of the maps (the memmap reads from it); closed by GC.
-    handle = tempfile.NamedTemporaryFile(dir=tmpdir, prefix="swatch-tiles-", suffix=".f32")  # noqa: SIM115
-    return np.memmap(handle, dtype=np.float32, mode="w+", shape=shape), handle
+def reflect_indices(n: int, before: int, after: int) -> np.ndarray:
+    """Source index of every padded position along one axis, as :func:`pad_image` pads it.
+
+    ``pad_image`` reflects repeatedly (each pass by at most ``n − 1``), so tiny images mirror
+    back and forth; an axis of one pixel is replicated. Gathering with these indices gives the
+    same values as padding, without ever holding the padded photo.
+    """
+    idx = np.arange(n, dtype=np.int64)
+    if n == 1:
+        return np.zeros(before + n + after, dtype=np.int64)
+    while before or after:
+        m = len(idx)
+        b, a = min(before, m - 1), min(after, m - 1)
+        idx = np.concatenate([idx[1 : b + 1][::-1], idx, idx[m - 1 - a : m - 1][::-1]])
+        before, after = before - b, after - a
+    return idx
+
+
+def grid_indices(grid: TileGrid) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column source indices of the padded photo (see :func:`reflect_indices`).
+
+    An image one pixel high or wide is replicated on both axes, as :func:`pad_image` does.
+    """
+    bottom = grid.padded_height - grid.height - grid.pad_top
+    right = grid.padded_width - grid.width - grid.pad_left
+    if grid.height == 1 or grid.width == 1:
+        rows = np.clip(np.arange(grid.padded_height) - grid.pad_top, 0, grid.height - 1)
+        cols = np.clip(np.arange(grid.padded_width) - grid.pad_left, 0, grid.width - 1)
+        return rows, cols
+    return (
+        reflect_indices(grid.height, grid.pad_top, bottom),
+        reflect_indices(grid.width, grid.pad_left, right),
+    )
+
+
+RowSource = Callable[[np.ndarray], torch.Tensor]
+"""Gives the encoded photo's rows at the given source indices as ``[1, 3, len(rows), W]``."""
+
+
+def tensor_rows(encoded: torch.Tensor) -> RowSource:
+    """A :data:`RowSource` over an encoded ``[1, 3, H, W]`` tensor already in memory."""
+    return lambda rows: encoded[:, :, torch.from_numpy(rows)]
+
+
+def _finish_rows(block: np.ndarray) -> np.ndarray:
+    """Divide by the weights, renormalise normals and clip, in place; returns the 10 channels."""
+    block[:_CHANNELS] /= np.maximum(block[_CHANNELS : _CHANNELS + 1], 1e-12)
+    n = block[0:3]
+    n /= np.maximum(np.sqrt((n * n).sum(0, keepdims=True)), 1e-12)
+    np.clip(block[3:_CHANNELS], 0, 1, out=block[3:_CHANNELS])
+    return block[:_CHANNELS]
+
+
+def blend_rows(
+    predict: Callable[[torch.Tensor], Svbrdf],
+    rows: RowSource,
+    height: int,
+    width: int,
+    tile: int = 512,
+    overlap: int = 256,
+    batch_size: int = 1,
+    sigma: float = 0.2,
+    on_tile: Callable[[int, int], None] | None = None,
+    shift: int = 0,
+) -> Iterator[tuple[int, np.ndarray]]:
+    """Run ``predict`` over the photo one row of tiles at a time and yield finished map rows.
+
+    The streaming core of :func:`predict_tiled`: only a band of ``tile`` rows of accumulators
+    (44 bytes per pixel of the band) is kept. Tiles are visited in the same order as the whole-
+    image path, so every pixel sums the same contributions in the same order and the maps are
+    identical bit for bit.
+
+    Args:
+        predict: maps a ``[N, 3, tile, tile]`` batch to an :class:`Svbrdf`.
+        rows: gives encoded photo rows by source index (:func:`tensor_rows` for a tensor).
+        height: the photo's height.
+        width: the photo's width.
+        batch_size: tiles per forward pass (results do not depend on it).
+        on_tile: progress callback ``(done, total)``.
+        shift: move the tile grid by this many pixels (see :func:`plan_grid`).
+
+    Yields:
+        ``(y0, block)``: rows ``y0 … y0 + len`` of the maps, top to bottom without gaps, as a
+        float32 ``[10, rows, width]`` array (normal, diffuse, roughness, specular; normals unit
+        length, the rest clipped to [0, 1]). A block is only valid until the next one is asked
+        for.
+    """
+    if batch_size < 1:
+        raise SwatchError(f"tile batch size must be ≥ 1, got {batch_size}")
+    grid = plan_grid(height, width, tile, overlap, shift)
+    row_idx, col_idx = grid_indices(grid)
+    cols = torch.from_numpy(col_idx)
+    window = gaussian_window(tile, sigma).numpy()
+    stride = grid.stride
+    acc = np.zeros((_CHANNELS + 1, tile, width), dtype=np.float32)
+    x_origins = [ix * stride for ix in range(grid.nx)]
+    total, done = grid.count, 0
+    emitted = 0  # image rows already yielded
+    for iy in range(grid.ny):
+        y = iy * stride  # padded row of this tile row; acc row 0 is image row y − pad_top
+        with torch.inference_mode():  # nothing here is kept for autograd
+            band = rows(row_idx[y : y + tile]).index_select(3, cols)
+        for start in range(0, grid.nx, batch_size):
+            chunk = x_origins[start : start + batch_size]
+            with torch.inference_mode():
+                batch = torch.cat([band[:, :, :, x : x + tile] for x in chunk])
+                maps = _svbrdf_channels(predict(batch)).float().cpu().numpy()
+            for x, m in zip(chunk, maps, strict=True):
+                y0, x0 = max(y, grid.pad_top), max(x, grid.pad_left)
+                y1 = min(y + tile, grid.pad_top + height)
+                x1 = min(x + tile, grid.pad_left + width)
+                if y0 >= y1 or x0 >= x1:
+                    continue
+                ty, tx = slice(y0 - y, y1 - y), slice(x0 - x, x1 - x)
+                ox = slice(x0 - grid.pad_left, x1 - grid.pad_left)
+                w = window[ty, tx]
+                acc[:_CHANNELS, ty, ox] += m[:, ty, tx] * w
+                acc[_CHANNELS, ty, ox] += w
+            done += len(chunk)
+            if on_tile is not None:
+                on_tile(done, total)
+        # Rows above the next tile row are final (the last tile row finishes all of its rows).
+        last = iy == grid.ny - 1
+        end = min(y + (tile if last else stride) - grid.pad_top, height)
+        if end > emitted:
+            a = emitted - (y - grid.pad_top)
+            yield emitted, _finish_rows(acc[:, a : a + end - emitted])
+            emitted = end
+        if not last:
+            acc[:, : tile - stride] = acc[:, stride:]
+            acc[:, tile - stride :] = 0
+    if emitted != height:  # pragma: no cover - the grid covers the image by construction
+        raise AssertionError(f"tiling emitted {emitted} of {height} rows")
 
 
 def _svbrdf_channels(s: Svbrdf) -> torch.Tensor:
     return torch.cat([s.normal, s.diffuse, s.roughness, s.specular], 1)
+
+
+def _accumulators(height: int, width: int, memmap_pixels: int, tmpdir: Path | None):
+    shape = (_CHANNELS, height, width)
+    if height * width <= memmap_pixels:
+        return np.empty(shape, dtype=np.float32), None
+    # Kept open for the lifetime of the maps (the memmap reads from it); closed by GC.
+    handle = tempfile.NamedTemporaryFile(dir=tmpdir, prefix="swatch-tiles-", suffix=".f32")  # noqa: SIM115
+    return np.memmap(handle, dtype=np.float32, mode="w+", shape=shape), handle
 
 
 @torch.no_grad()
@@ -171,6 +306,10 @@ def predict_tiled(
 ) -> Svbrdf:
     """Run ``predict`` tile by tile over a network-encoded photo and blend the maps.
 
+    Collects the rows of :func:`blend_rows` into one ``[1, 10, H, W]`` array (memory-mapped
+    above ``memmap_pixels``); writers that can take rows as they come should use
+    :func:`blend_rows` directly and never hold the whole maps.
+
     Args:
         predict: maps a ``[N, 3, tile, tile]`` batch to an :class:`Svbrdf` (e.g.
             ``model.predict`` with the model in eval mode).
@@ -187,49 +326,21 @@ def predict_tiled(
     if batch_size < 1:
         raise SwatchError(f"tile batch size must be ≥ 1, got {batch_size}")
     height, width = encoded.shape[-2:]
-    grid = plan_grid(height, width, tile, overlap, shift)
-    padded = pad_image(encoded, grid)
-    window = gaussian_window(tile, sigma).numpy()
     acc, handle = _accumulators(height, width, memmap_pixels, tmpdir)
-    origins = list(grid.origins())
-    done = 0
-    for start in range(0, len(origins), batch_size):
-        chunk = origins[start : start + batch_size]
-        batch = torch.cat([padded[:, :, y : y + tile, x : x + tile] for y, x in chunk])
-        maps = _svbrdf_channels(predict(batch)).float().cpu().numpy()
-        for (y, x), m in zip(chunk, maps, strict=True):
-            # Intersect the tile with the unpadded image.
-            y0, x0 = max(y, grid.pad_top), max(x, grid.pad_left)
-            y1 = min(y + tile, grid.pad_top + height)
-            x1 = min(x + tile, grid.pad_left + width)
-            if y0 >= y1 or x0 >= x1:
-                continue
-            ty, tx = slice(y0 - y, y1 - y), slice(x0 - x, x1 - x)
-            oy, ox = (
-                slice(y0 - grid.pad_top, y1 - grid.pad_top),
-                slice(x0 - grid.pad_left, x1 - grid.pad_left),
-            )
-            w = window[ty, tx]
-            acc[:_CHANNELS, oy, ox] += m[:, ty, tx] * w
-            acc[_CHANNELS, oy, ox] += w
-        done += len(chunk)
-        if on_tile is not None:
-            on_tile(done, len(origins))
-    # Normalise in place, row band by row band, to keep peak memory at the accumulator size.
-    band = max(1, (1 << 22) // max(1, width))
-    for y in range(0, height, band):
-        acc[:_CHANNELS, y : y + band] /= np.maximum(
-            acc[_CHANNELS : _CHANNELS + 1, y : y + band], 1e-12
-        )
-        n = acc[0:3, y : y + band]
-        n /= np.maximum(np.sqrt((n * n).sum(0, keepdims=True)), 1e-12)
-        np.clip(acc[3:_CHANNELS, y : y + band], 0, 1, out=acc[3:_CHANNELS, y : y + band])
-    t = (
-        torch.from_numpy(acc[:_CHANNELS])
-        if handle is None
-        else torch.from_numpy(np.asarray(acc[:_CHANNELS]))
-    )
-    t = t.unsqueeze(0)
+    for y0, block in blend_rows(
+        predict,
+        tensor_rows(encoded),
+        height,
+        width,
+        tile,
+        overlap,
+        batch_size,
+        sigma,
+        on_tile,
+        shift,
+    ):
+        acc[:, y0 : y0 + block.shape[1]] = block
+    t = torch.from_numpy(acc if handle is None else np.asarray(acc)).unsqueeze(0)
     out = Svbrdf(t[:, 0:3], t[:, 3:6], t[:, 6:7], t[:, 7:10])
     if handle is not None:
         out._tile_buffer = handle  # keep the temp file alive as long as the maps
@@ -289,3 +400,38 @@ def seam_ratio(
     if interior < 1e-10:  # a constant image has no seams
         return 1.0
     return float(border_mean(gx, gy) / interior)
+
+
+class BoxDownsampler:
+    """Average ``factor × factor`` pixel boxes of an image that arrives in row strips of any
+    height, keeping only the small result (the last box row and column may be partial).
+
+    Args:
+        channels: channels of the strips.
+        height: full image height.
+        width: full image width.
+        factor: box side in pixels (≥ 1).
+    """
+
+    def __init__(self, channels: int, height: int, width: int, factor: int) -> None:
+        if factor < 1:
+            raise ValueError(f"factor must be ≥ 1, got {factor}")
+        self.factor, self.height, self.width = factor, height, width
+        self.sums = np.zeros((channels, -(-height // factor), -(-width // factor)), np.float64)
+        self._col_starts = np.arange(0, width, factor)
+        col_counts = np.minimum(self._col_starts + factor, width) - self._col_starts
+        row_starts = np.arange(0, height, factor)
+        row_counts = np.minimum(row_starts + factor, height) - row_starts
+        self.counts = row_counts[:, None] * col_counts[None, :]
+
+    def add(self, y0: int, strip: np.ndarray) -> None:
+        """Add rows ``y0 … y0 + h`` of a ``[C, h, W]`` strip."""
+        h = strip.shape[1]
+        cols = np.add.reduceat(strip.astype(np.float64), self._col_starts, axis=2)
+        targets = (y0 + np.arange(h)) // self.factor
+        starts = np.flatnonzero(np.r_[True, targets[1:] != targets[:-1]])
+        self.sums[:, targets[starts]] += np.add.reduceat(cols, starts, axis=1)
+
+    def result(self) -> np.ndarray:
+        """The float32 ``[C, ceil(H / factor), ceil(W / factor)]`` box means."""
+        return (self.sums / self.counts).astype(np.float32)
