@@ -101,38 +101,80 @@ def finetune_worker(spec: dict) -> dict:
 
 
 def inference_worker(spec: dict) -> dict:
+    """The streamed inference of ``swatch transfer`` on an 8-bit photo, split into stages.
+
+    Stages, each as wall and CPU seconds (CPU: all threads of the process, so on a busy machine
+    it shows the work better than the wall clock): reading rows of the photo and converting them
+    (sRGB decode, exposure, log encoding), the network, blending (everything else in
+    :func:`swatch.tiling.blend_rows`), and encoding and writing the six PNG maps
+    (:func:`swatch.materials.save_material_rows`).
+    """
+    import tempfile
+
+    import numpy as np
     import torch
 
+    from swatch.color import log_encode
+    from swatch.images import ImageInfo, PhotoRows
+    from swatch.materials import save_material_rows
     from swatch.net.unet import PRESETS, SvbrdfUNet
-    from swatch.tiling import predict_tiled
+    from swatch.tiling import blend_rows
 
     if spec.get("threads"):
         torch.set_num_threads(spec["threads"])
     torch.manual_seed(0)
-    model = SvbrdfUNet(PRESETS[spec["preset"]]).eval()
+    if spec.get("weights"):
+        from swatch.net.weights import load_weights
+
+        model = load_weights(spec["weights"])[0].eval()
+    else:
+        model = SvbrdfUNet(PRESETS[spec["preset"]]).eval()
     tile, overlap, side = spec["tile"], spec["overlap"], spec["photo_px"]
-    photo = torch.rand(1, 3, side, side) * 2 - 1
-    calls: list[float] = []
+    rng = np.random.default_rng(0)
+    samples = rng.integers(0, 256, (side, side, 3), dtype=np.uint8)
+    photo = PhotoRows(samples, ImageInfo(None, "PNG", side, side, 3, 8, False, "RGB"))
+    clock = {k: [0.0, 0.0] for k in ("read", "network", "blend_and_read", "rows_total")}
 
-    def timed(x: torch.Tensor) -> torch.Tensor:
-        t = time.perf_counter()
-        out = model.predict(x)
-        calls.append(time.perf_counter() - t)
-        return out
+    def timed(key, fn):
+        def wrapped(*a):
+            w, c = time.perf_counter(), time.process_time()
+            out = fn(*a)
+            clock[key][0] += time.perf_counter() - w
+            clock[key][1] += time.process_time() - c
+            return out
 
-    with torch.no_grad():
-        model.predict(photo[..., :tile, :tile])  # warm-up
-        t = time.perf_counter()
-        predict_tiled(timed, photo, tile, overlap)
-        total = time.perf_counter() - t
-    net = sum(calls)
+        return wrapped
+
+    predict = timed("network", model.predict)
+    rows = timed("read", lambda idx: log_encode(photo.rows(idx).clamp(0, 1)))
+
+    def generator():
+        it = iter(blend_rows(predict, rows, side, side, tile, overlap, spec["tile_batch"]))
+        nxt = timed("rows_total", lambda: next(it, None))
+        while (item := nxt()) is not None:
+            yield item
+
+    with torch.inference_mode():
+        model.predict(torch.zeros(spec["tile_batch"], 3, tile, tile))  # warm-up
+    with tempfile.TemporaryDirectory() as tmp:
+        w0, c0 = time.perf_counter(), time.process_time()
+        save_material_rows(generator(), Path(tmp) / "m", side, side)
+        total = [time.perf_counter() - w0, time.process_time() - c0]
+    net, read, rows_total = clock["network"], clock["read"], clock["rows_total"]
+    stages = {
+        "read_convert": read,
+        "network": net,
+        "blend": [rows_total[i] - net[i] - read[i] for i in range(2)],
+        "write": [total[i] - rows_total[i] for i in range(2)],
+    }
     return {
-        "tiles": len(calls),
-        "total_s": total,
-        "network_s": net,
-        "blend_s": total - net,
-        "tile_s": statistics.median(calls),
-        "mp_per_s": side * side / 1e6 / total,
+        "stages_wall_cpu_s": stages,
+        "total_s": total[0],
+        "total_cpu_s": total[1],
+        "network_s": net[0],
+        "blend_s": stages["blend"][0],
+        "mp_per_s": side * side / 1e6 / total[0],
+        "mp_per_cpu_s": side * side / 1e6 / total[1],
     }
 
 
@@ -145,6 +187,9 @@ def main() -> None:
     p.add_argument("--photo-px", type=int, default=1024, help="side of the inference photo")
     p.add_argument("--tile", type=int, default=512)
     p.add_argument("--overlap", type=int, default=256)
+    p.add_argument("--tile-batch", type=int, default=1)
+    p.add_argument("--weights", type=Path, help="inference net (default: untrained --preset)")
+    p.add_argument("--inference-only", action="store_true", help="skip the fine-tune rows")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--timeout", type=float, default=3600)
     p.add_argument("--json", help="also write the results to this JSON file")
@@ -166,7 +211,7 @@ def main() -> None:
     print(f"fine-tune step, {args.preset} preset, median of {args.steps} steps (ms; share)\n")
     print(header)
     print("|" + "---|" * (len(STAGES) + 2))
-    for n in (1, 3):
+    for n in () if args.inference_only else (1, 3):
         spec = {
             "kind": "finetune",
             "preset": args.preset,
@@ -188,6 +233,8 @@ def main() -> None:
         print(f"| {n} | " + " | ".join(cells) + f" | {r['step_s']:.3f} |")
     spec = {
         "kind": "inference",
+        "weights": str(args.weights) if args.weights else None,
+        "tile_batch": args.tile_batch,
         "preset": args.preset,
         "tile": args.tile,
         "overlap": args.overlap,
@@ -196,17 +243,22 @@ def main() -> None:
     }
     r = {**spec, **run_worker(__file__, spec, threads, args.timeout)}
     doc["inference"] = r
-    print(f"\ninference of a {args.photo_px}² photo, tile {args.tile}, overlap {args.overlap}\n")
+    print(
+        f"\ninference of a {args.photo_px}² 8-bit photo, tile {args.tile}, overlap "
+        f"{args.overlap}, tile batch {args.tile_batch}: streamed rows in, six PNG maps out\n"
+    )
     if "error" in r:
         print(f"failed: {r['error']}")
     else:
+        print("| stage | wall s | share | CPU s | share |\n|---|---|---|---|---|")
+        for name, (w, c) in r["stages_wall_cpu_s"].items():
+            print(
+                f"| {name} | {w:.2f} | {100 * w / r['total_s']:.0f} % | {c:.2f} "
+                f"| {100 * c / r['total_cpu_s']:.0f} % |"
+            )
         print(
-            "| tiles | network s | blending s | total s | s per tile | MP/s |\n|---|---|---|---|---|---|"
-        )
-        print(
-            f"| {r['tiles']} | {r['network_s']:.2f} ({100 * r['network_s'] / r['total_s']:.0f} %) "
-            f"| {r['blend_s']:.2f} ({100 * r['blend_s'] / r['total_s']:.0f} %) | {r['total_s']:.2f} "
-            f"| {r['tile_s']:.3f} | {r['mp_per_s']:.3f} |"
+            f"| total | {r['total_s']:.2f} | | {r['total_cpu_s']:.2f} | |\n\n"
+            f"{r['mp_per_s']:.3f} MP/s wall, {r['mp_per_cpu_s']:.3f} MP per CPU-second"
         )
     write_json(args.json, doc)
 

@@ -527,6 +527,12 @@ def transfer(
     overlap: Annotated[int, typer.Option(help="Tile overlap in pixels.")] = 256,
     tile_batch: Annotated[int, typer.Option(help="Tiles per forward pass.")] = 1,
     device: Annotated[str, typer.Option(help="cpu or cuda.")] = "cpu",
+    runtime: Annotated[
+        str,
+        typer.Option(
+            help="Inference runtime: auto (ONNX Runtime on the CPU when installed), torch or onnx."
+        ),
+    ] = "auto",
     no_finetune: Annotated[
         bool,
         typer.Option("--no-finetune", help="Use the network as loaded (pre-trained or --weights)."),
@@ -661,6 +667,7 @@ def transfer(
             patch_config=PatchConfig(seed=seed),
             on_progress=on_tile,
             stream_pixels=STREAM_PIXELS,
+            runtime=runtime,
         )
     info = result.info
     # The arguments main() received, so `python -m swatch` and in-process calls record the

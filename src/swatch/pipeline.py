@@ -27,6 +27,7 @@ from swatch.maps import Svbrdf, luminance
 from swatch.methods import METHODS
 from swatch.methods.lookup import nearest_colour_lookup
 from swatch.methods.patch import PatchConfig, patch_transfer
+from swatch.net.runtime import predictor, resolve_runtime
 from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights
 from swatch.render.scenes import render_input
@@ -256,6 +257,7 @@ def run_transfer(
     patch_config: PatchConfig | None = None,
     on_progress: Callable[[int, int], None] | None = None,
     stream_pixels: int | None = None,
+    runtime: str = "auto",
 ) -> TransferResult:
     """Transfer the exemplars' reflectance onto the photo; see module docstring.
 
@@ -265,6 +267,9 @@ def run_transfer(
     With ``stream_pixels`` set, ``method="net"`` and a photo file of more pixels than that, the
     photo is read as stored samples and the result is :attr:`TransferResult.streamed` (the
     inference runs while the maps are written) instead of :attr:`TransferResult.svbrdf`.
+
+    ``runtime`` runs the tiles in ``"torch"``, ``"onnx"`` (ONNX Runtime) or ``"auto"`` (ONNX
+    Runtime when installed and ``device="cpu"``; :mod:`swatch.net.runtime`).
 
     Raises:
         ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
@@ -279,6 +284,7 @@ def run_transfer(
         method=method,
         gamma=gamma,
     )
+    runtime = resolve_runtime(runtime, device)
     pcfg = patch_config or PatchConfig()
     if method == "patch":
         try:
@@ -329,10 +335,17 @@ def run_transfer(
     else:
         info["finetune"] = None
     model.eval()
+    info["runtime"] = runtime
+    t = time.perf_counter()
+    predict = predictor(model, tile, runtime, device)
+    base_predict = (
+        None if pretrained is None else predictor(pretrained.eval(), tile, runtime, device)
+    )
+    timings["export_s"] = time.perf_counter() - t
     if source is not None:
         gain = info["exposure"]["gain"]
         streamed = _streamed_maps(
-            model, pretrained, source, gain, tile, overlap, tile_batch, device, timings
+            predict, base_predict, source, gain, tile, overlap, tile_batch, device, timings
         )
         if pretrained is not None:
             info["normals_from"] = "pretrained"
@@ -341,9 +354,9 @@ def run_transfer(
         return TransferResult(None, info, model, history, linear, streamed)
     encoded = log_encode(linear).to(device)
     t = time.perf_counter()
-    svbrdf = predict_tiled(model.predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
-    if pretrained is not None:
-        base = predict_tiled(pretrained.eval().predict, encoded, tile, overlap, tile_batch)
+    svbrdf = predict_tiled(predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
+    if base_predict is not None:
+        base = predict_tiled(base_predict, encoded, tile, overlap, tile_batch)
         svbrdf.normal = base.normal
         info["normals_from"] = "pretrained"
     timings["inference_s"] = time.perf_counter() - t
@@ -467,18 +480,15 @@ def _load_streamed_inputs(
 
 
 def _streamed_maps(
-    model, pretrained, source, gain: float, tile, overlap, tile_batch, device, timings
+    net_predict, base_predict, source, gain: float, tile, overlap, tile_batch, device, timings
 ) -> StreamedMaps:
     """The deferred tiled inference of a streamed transfer (see :class:`StreamedMaps`)."""
 
     def predict(batch: torch.Tensor) -> Svbrdf:
-        out = model.predict(batch)
-        if pretrained is not None:  # blending is per channel: swapping per tile is the same
-            out.normal = pretrained.predict(batch).normal
+        out = net_predict(batch)
+        if base_predict is not None:  # blending is per channel: swapping per tile is the same
+            out.normal = base_predict(batch).normal
         return out
-
-    if pretrained is not None:
-        pretrained.eval()
 
     def encoded_rows(index: np.ndarray) -> torch.Tensor:
         return log_encode((source.rows(index) * gain).clamp(0, 1)).to(device)

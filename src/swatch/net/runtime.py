@@ -1,0 +1,112 @@
+"""Running a trained network for inference: PyTorch, or ONNX Runtime on the CPU.
+
+On a 2-core AMD EPYC, ONNX Runtime 1.32 runs the compact U-Net on a 512² tile in about a
+quarter of PyTorch's time (``benchmarks/bench_profile.py --runtime``), with outputs within
+1e-5 of PyTorch's (maps within one 8-bit level). The network is exported at run time from the
+weights in memory (fine-tuned or not) with ``torch.onnx.export``; nothing is downloaded or
+cached. Where ``onnxruntime`` (or ``onnx``, which the exporter needs) is not installed, or the
+device is a GPU, ``runtime="auto"`` falls back to PyTorch.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import warnings
+from collections.abc import Callable
+
+import torch
+
+from swatch.errors import ParameterError
+from swatch.maps import Svbrdf
+
+logger = logging.getLogger(__name__)
+
+RUNTIMES = ("auto", "torch", "onnx")
+
+
+def onnx_available() -> bool:
+    """Whether ``onnxruntime`` and ``onnx`` (the exporter's dependency) can be imported."""
+    try:
+        import onnx  # noqa: F401
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def resolve_runtime(runtime: str, device: str = "cpu") -> str:
+    """``"torch"`` or ``"onnx"`` for ``runtime`` ``"auto"``, ``"torch"`` or ``"onnx"``.
+
+    Raises:
+        ParameterError: an unknown runtime, or ``"onnx"`` where it cannot run.
+    """
+    if runtime not in RUNTIMES:
+        raise ParameterError(
+            "runtime", f"must be auto, torch or onnx, got {runtime!r}", fix="use runtime='auto'"
+        )
+    if runtime == "torch":
+        return "torch"
+    usable = device == "cpu" and onnx_available()
+    if runtime == "onnx" and not usable:
+        raise ParameterError(
+            "runtime",
+            "onnx needs the onnxruntime and onnx packages and device='cpu'",
+            fix="pip install onnxruntime onnx, or use runtime='torch'",
+        )
+    return "onnx" if usable else "torch"
+
+
+def export_onnx(model: torch.nn.Module, tile: int) -> bytes:
+    """The model as ONNX bytes, for ``[N, 3, tile, tile]`` inputs with any ``N``."""
+    buf = io.BytesIO()
+    was_training = model.training
+    model.eval()
+    try:
+        with warnings.catch_warnings():  # the exporter's notes on instance norm and shapes
+            warnings.simplefilter("ignore")
+            torch.onnx.export(
+                model,
+                (torch.zeros(1, 3, tile, tile),),
+                buf,
+                input_names=["x"],
+                output_names=["y"],
+                dynamic_axes={"x": {0: "batch"}, "y": {0: "batch"}},
+                dynamo=False,
+                opset_version=17,
+            )
+    finally:
+        model.train(was_training)
+    return buf.getvalue()
+
+
+def onnx_predictor(model: torch.nn.Module, tile: int) -> Callable[[torch.Tensor], Svbrdf]:
+    """``predict(batch) -> Svbrdf`` running ``model`` (its current weights) in ONNX Runtime.
+
+    The session uses as many intra-op threads as PyTorch (``torch.get_num_threads()``).
+    """
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = torch.get_num_threads()
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3
+    session = ort.InferenceSession(
+        export_onnx(model, tile), options, providers=["CPUExecutionProvider"]
+    )
+
+    def predict(batch: torch.Tensor) -> Svbrdf:
+        x = batch.detach().to("cpu", torch.float32).contiguous().numpy()
+        (y,) = session.run(["y"], {"x": x})
+        return Svbrdf.from_network(torch.from_numpy(y))
+
+    return predict
+
+
+def predictor(
+    model: torch.nn.Module, tile: int, runtime: str = "auto", device: str = "cpu"
+) -> Callable[[torch.Tensor], Svbrdf]:
+    """The tile predictor for ``model`` in the chosen runtime (see :func:`resolve_runtime`)."""
+    if resolve_runtime(runtime, device) == "onnx":
+        return onnx_predictor(model, tile)
+    return model.predict
