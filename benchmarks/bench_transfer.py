@@ -8,9 +8,15 @@ subprocess with its default options (500 iterations, tile 512, overlap 256, tile
 reads the timings it records in ``material.json``; the child's peak RSS comes from ``wait4``.
 Extra rows with ``--iterations 0`` time inference alone for each ``--tile-batch``.
 
+Photos above :data:`STRIP_MP` megapixels are written as uncompressed TIFFs strip by strip
+from one rendered 1024² tile of the same wall (mirrored, so no seams), so the benchmark itself
+never holds a large photo; ``--no-finetune`` times inference alone (one row per size) and
+``--plot PNG`` draws time and peak RSS against pixels.
+
 Run::
 
     python benchmarks/bench_transfer.py                        # 1 and 4 MP, shipped weights
+    python benchmarks/bench_transfer.py --megapixels 1 4 16 64 268 --no-finetune --plot docs/img/bench_scaling.png
     python benchmarks/bench_transfer.py --quick                # seconds: 0.08 MP, 2 iterations
     python benchmarks/bench_transfer.py --megapixels 1 --tile-batches 1 2 4 --weights W.safetensors
 
@@ -73,6 +79,32 @@ def make_scene(root: Path, height: int, width: int, seed: int = 0) -> tuple[Path
     return photo_path, exemplars
 
 
+STRIP_MP = 4.5
+
+
+def make_large_scene(root: Path, height: int, width: int, seed: int = 0):
+    """:func:`make_scene` for large photos: a 1024² rendered tile, mirrored into an
+    uncompressed RGB TIFF of ``height × width`` written one band of rows at a time."""
+    import numpy as np
+    import tifffile
+    from PIL import Image
+
+    tile_photo, exemplars = make_scene(root, 1024, 1024, seed)
+    with Image.open(tile_photo) as im:
+        tile = np.asarray(im.convert("RGB"))
+    path = root / f"photo_{width}x{height}.tif"
+    out = tifffile.memmap(path, shape=(height, width, 3), dtype=np.uint8, photometric="rgb")
+    reps = -(-width // 1024)
+    row = np.concatenate([tile if i % 2 == 0 else tile[:, ::-1] for i in range(reps)], 1)
+    row = row[:, :width]
+    for y in range(0, height, 1024):
+        band = row if (y // 1024) % 2 == 0 else row[::-1]
+        out[y : y + 1024] = band[: height - y]
+        out.flush()
+    del out
+    return path, exemplars
+
+
 def default_weights(root: Path, preset: str) -> tuple[Path, str]:
     shipped = REPO / "weights" / "ambient.safetensors"
     if shipped.exists() and preset == "compact":
@@ -99,7 +131,46 @@ def run_transfer_cli(
         tail = (res["stderr"].strip().splitlines() or ["?"])[-1]
         return {"error": f"exit {res['returncode']}: {tail[:200]}", **res}
     meta = json.loads((out / "material.json").read_text())["metadata"]
-    return {**res, "timings": meta["timings"], "preset": meta.get("preset")}
+    return {
+        **res,
+        "timings": meta["timings"],
+        "preset": meta.get("preset"),
+        "runtime": meta.get("runtime", "torch"),
+        "streamed": meta.get("streamed", False),
+    }
+
+
+def plot(rows: list[dict], path: Path, facts: dict) -> None:
+    """Process wall time and peak RSS against megapixels (log–log), one line per iteration count."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in rows if "error" not in r]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
+    for it in sorted({r["iterations"] for r in ok}):
+        sel = sorted((r for r in ok if r["iterations"] == it), key=lambda r: r["mp"])
+        mp = [r["mp"] for r in sel]
+        a.plot(mp, [r["process_s"] for r in sel], "o-", label=f"{it} iterations")
+        b.plot(mp, [r["peak_rss_mb"] / 1024 for r in sel], "o-", label=f"{it} iterations")
+    for ax, label in ((a, "process wall s"), (b, "peak RSS GiB")):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("photo megapixels")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    b.axhline(4, color="grey", ls="--", lw=1)
+    a.legend()
+    fig.suptitle(
+        f"swatch transfer, {facts.get('cpu', '?')}, {facts.get('torch_threads', '?')} threads, "
+        f"load {facts.get('load_avg_1m', '?')} at start",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"plot: {path}")
 
 
 def main() -> None:
@@ -119,6 +190,11 @@ def main() -> None:
     p.add_argument("--keep", type=Path, help="keep photos and results in this folder")
     p.add_argument("--json", help="also write the results to this JSON file")
     p.add_argument("--quick", action="store_true", help="smoke run: 0.08 MP, 2 iterations")
+    p.add_argument(
+        "--no-finetune", action="store_true", help="inference only: one --iterations 0 row per size"
+    )
+    p.add_argument("--plot", type=Path, help="draw time and peak RSS against pixels to this PNG")
+    p.add_argument("--runtime", help="pass --runtime to swatch transfer (default: its own)")
     args = p.parse_args()
     if args.quick:
         quick_defaults(args, megapixels=[0.08], iterations=2, tile_batches=[1, 2])
@@ -148,12 +224,16 @@ def main() -> None:
         rows = []
         for mp in args.megapixels:
             h, w = photo_shape(mp)
-            photo, exemplars = make_scene(root, h, w)
+            scene = make_large_scene if mp > STRIP_MP else make_scene
+            photo, exemplars = scene(root, h, w)
             tiles = plan_grid(h, w, 512, 256).count
             runs = [(args.iterations, 1)] + [(0, b) for b in args.tile_batches]
+            if args.no_finetune:
+                runs = [(0, args.tile_batches[0])]
             for iterations, batch in runs:
                 out = root / f"out_{w}x{h}_it{iterations}_b{batch}"
                 extra = ["--iterations", str(iterations), "--tile-batch", str(batch)]
+                extra += ["--runtime", args.runtime] if args.runtime else []
                 r = run_transfer_cli(photo, exemplars, out, weights, extra, env, args.timeout)
                 row = {"width": w, "height": h, "mp": h * w / 1e6, "iterations": iterations}
                 row |= {"tile_batch": batch, "tiles": tiles}
@@ -176,7 +256,10 @@ def main() -> None:
                     "total_s": t["total_s"],
                     "process_s": r["wall_s"],
                     "peak_rss_mb": r["peak_rss_mb"],
+                    "cpu_s": r.get("cpu_s"),
                     "preset": r.get("preset"),
+                    "runtime": r.get("runtime"),
+                    "streamed": r.get("streamed", False),
                 }
                 rows.append(row)
                 step = f"{row['step_s']:.3f}" if iterations else "—"
@@ -196,6 +279,8 @@ def main() -> None:
                 "rows": rows,
             },
         )
+        if args.plot:
+            plot(rows, args.plot, facts)
     finally:
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)

@@ -80,6 +80,7 @@ the target and renamed into place, so no half-written folder is ever left behind
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import json
 import logging
 import os
@@ -517,8 +518,36 @@ def _colorspace(sidecar: dict, path: Path, default: str, info: ImageInfo) -> str
     return "sRGB" if cs in ("srgb", "s-rgb") else "linear"
 
 
+# Maps of more pixels than this, read for a smaller ``size``, are box-filtered while decoding,
+# so a 16k² material is never held as float32 whole (what `swatch view` and `export --size` do).
+SHRINK_ON_READ_PIXELS = 4096 * 4096
+# The ``size`` of the load in progress (None: full resolution).
+_READ_SIZE: contextvars.ContextVar[int | None] = contextvars.ContextVar("read_size", default=None)
+
+
 def _read(path: Path) -> tuple[np.ndarray, ImageInfo]:
-    return read_image_with_info(path)
+    size = _READ_SIZE.get()
+    if size is None:
+        return read_image_with_info(path)
+    from swatch.images import read_samples
+    from swatch.tiling import BoxDownsampler
+
+    samples, info = read_samples(path, memmap=True)
+    h, w = samples.shape[:2]
+    factor = max(h, w) // (2 * size)
+    if h * w <= SHRINK_ON_READ_PIXELS or factor < 2 or samples.dtype.kind != "u":
+        del samples
+        return read_image_with_info(path)
+    scale = np.float32(2 ** (samples.dtype.itemsize * 8) - 1)
+    box = BoxDownsampler(samples.shape[2], h, w, factor)
+    band = factor * max(1, (1 << 22) // (w * factor))
+    for y in range(0, h, band):
+        strip = np.divide(samples[y : y + band], scale, dtype=np.float32)
+        box.add(y, strip.transpose(2, 0, 1))
+    arr = np.ascontiguousarray(box.result().transpose(1, 2, 0))
+    info.notes.append(f"box-filtered by {factor} while reading (read for {size} px)")
+    info.height, info.width = arr.shape[:2]
+    return arr, info
 
 
 def _data_note(info: ImageInfo, report: MaterialReport, what: str) -> str:
@@ -694,6 +723,16 @@ def load_material_with_report(
         >>> r.map("normal").file.name  # doctest: +SKIP
         'Bricks102_1K-JPG_NormalGL.jpg'
     """
+    token = _READ_SIZE.set(size)
+    try:
+        return _load_material_with_report(path, size, normal_convention)
+    finally:
+        _READ_SIZE.reset(token)
+
+
+def _load_material_with_report(
+    path: str | os.PathLike, size: int | None, normal_convention: str
+) -> tuple[Svbrdf, MaterialReport]:
     folder = Path(path)
     normal_convention = check_convention(normal_convention)
     if not folder.exists():
