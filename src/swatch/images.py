@@ -518,7 +518,9 @@ class PhotoRows:
 
     Holds the stored samples (8/16-bit, or a memory map of an uncompressed TIFF) and converts
     only the rows asked for, with the same steps as :func:`load_photo` (scale, sRGB or gamma
-    decode, gray → RGB), so ``rows(np.arange(h))`` equals ``load_photo(path)`` bit for bit.
+    decode, gray → RGB): ``rows(np.arange(h))`` equals ``load_photo(path)`` bit for bit, and a
+    band of rows equals those rows of it up to the last float32 bit (torch's vectorised ``pow``
+    may round the tail of a shorter tensor differently).
 
     Attributes:
         height: rows.
@@ -533,9 +535,10 @@ class PhotoRows:
         self.height, self.width = samples.shape[:2]
         self._scale = np.float32(2 ** (samples.dtype.itemsize * 8) - 1)
 
-    def rows(self, index: np.ndarray, cols: slice | np.ndarray = slice(None)) -> torch.Tensor:
-        """Linear ``[1, 3, len(index), W]`` float32 of the rows ``index`` (and columns ``cols``)."""
-        arr = np.divide(self.samples[index][:, cols], self._scale, dtype=np.float32)
+    def rows(self, index: np.ndarray) -> torch.Tensor:
+        """Linear ``[1, 3, len(index), W]`` float32 of the rows ``index`` (whole rows: callers
+        slice columns afterwards, so each row is computed as in a full-width band)."""
+        arr = np.divide(self.samples[index], self._scale, dtype=np.float32)
         t = torch.from_numpy(arr).permute(2, 0, 1).unsqueeze(0)
         if t.shape[1] == 1:
             t = t.expand(1, 3, -1, -1)

@@ -466,10 +466,10 @@ def _load_streamed_inputs(
     ex = _as_exemplars(exemplars, normal_convention)
     # photo_luminance reads every (H // 512)-th row and (W // 512)-th column: read just those.
     sy, sx = max(1, h // 512), max(1, w // 512)
-    sub = source.rows(np.arange(0, h, sy), slice(None, None, sx))
+    sub = source.rows(np.arange(0, h, sy))[..., ::sx]
     gain = exposure_gain(exposure, sub, ex)
     f = max(1, -(-max(h, w) // PREVIEW_PHOTO_SIDE))
-    small = (source.rows(np.arange(0, h, f), slice(None, None, f)) * gain).clamp(0, 1)
+    small = (source.rows(np.arange(0, h, f))[..., ::f] * gain).clamp(0, 1)
     timings["load_s"] = time.perf_counter() - t
     info: dict = {
         "photo_size": [w, h],

@@ -1,0 +1,87 @@
+"""Transfers above the streaming threshold: the same maps, written as strips."""
+
+import numpy as np
+import pytest
+
+from swatch.images import read_image
+from swatch.materials import load_material, save_material, save_material_rows
+from swatch.outputs import write_image
+from swatch.pipeline import run_transfer
+from swatch.render.scenes import render_input
+from swatch.synth.procedural import generate
+
+MAPS = ("normal", "diffuse", "specular", "roughness", "basecolor", "metallic")
+
+
+@pytest.fixture
+def photo_file(tmp_path):
+    import torch
+
+    from swatch.color import linear_to_srgb
+
+    gt = generate(3, size=(300, 280))
+    photo = render_input(gt, torch.Generator().manual_seed(0), augment=False)
+    path = write_image(linear_to_srgb(photo[0]), tmp_path / "photo.png")
+    return path, [gt.crop(0, 0, 64, 64).clone()]
+
+
+@pytest.mark.parametrize("keep", ["off", "on"])
+def test_streamed_transfer_writes_the_in_memory_maps(
+    photo_file, tiny_weights, tmp_path, single_thread, keep
+):
+    photo, ex = photo_file
+    kw = dict(do_finetune=False, weights=tiny_weights(), tile=256, overlap=128, runtime="torch")
+    kw |= dict(keep_pretrained_normals=keep)
+    whole = run_transfer(photo, ex, stream_pixels=None, **kw)
+    streamed = run_transfer(photo, ex, stream_pixels=1000, **kw)  # threshold lowered
+    assert whole.streamed is None and streamed.svbrdf is None
+    maps = streamed.streamed
+    assert (maps.height, maps.width) == (300, 280)
+    save_material(whole.svbrdf, tmp_path / "whole")
+    small = save_material_rows(maps.rows(), tmp_path / "streamed", 300, 280, preview_side=64)
+    assert "inference_s" in streamed.info["timings"] and streamed.info["streamed"]
+    assert max(small.height, small.width) <= 64
+    for name in MAPS:
+        a = read_image(tmp_path / "whole" / f"{name}.png")
+        b = read_image(tmp_path / "streamed" / f"{name}.png")
+        # Photo bands may differ from the whole photo in the last float32 bit (see PhotoRows):
+        # at most one level, and almost never.
+        assert np.abs(a - b).max() <= 1 / 255 + 1e-6, name
+        assert (a != b).mean() < 1e-3, name
+    assert streamed.info["exposure"] == whole.info["exposure"]
+    assert load_material(tmp_path / "streamed").height == 300
+
+
+def test_onnx_runtime_gives_the_torch_maps_within_one_level(photo_file, tiny_weights):
+    pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnx")
+    photo, ex = photo_file
+    kw = dict(do_finetune=False, weights=tiny_weights(), tile=256, overlap=128)
+    a = run_transfer(photo, ex, runtime="torch", **kw)
+    b = run_transfer(photo, ex, runtime="onnx", **kw)
+    assert b.info["runtime"] == "onnx"
+    for name in ("normal", "diffuse", "roughness", "specular"):
+        diff = (getattr(a.svbrdf, name) - getattr(b.svbrdf, name)).abs().max()
+        assert float(diff) < 1 / 255, name
+
+
+def test_unknown_runtime_is_refused_naming_the_parameter(photo_file):
+    from swatch.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="runtime"):
+        run_transfer(*photo_file, do_finetune=False, runtime="tensorrt")
+
+
+def test_large_maps_read_for_a_small_size_are_box_filtered(tmp_path, monkeypatch):
+    import swatch.materials as materials
+    from swatch.maps import Svbrdf
+
+    sv = generate(5, size=(256, 192))
+    save_material(sv, tmp_path / "m")
+    full = load_material(tmp_path / "m", size=32)
+    monkeypatch.setattr(materials, "SHRINK_ON_READ_PIXELS", 1000)
+    shrunk = load_material(tmp_path / "m", size=32)
+    assert isinstance(shrunk, Svbrdf) and (shrunk.height, shrunk.width) == (full.height, full.width)
+    # Box-filtering the encoded values first differs from resampling linear values by little.
+    assert float((shrunk.diffuse - full.diffuse).abs().mean()) < 0.02
+    assert float((shrunk.roughness - full.roughness).abs().mean()) < 0.02
