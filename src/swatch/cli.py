@@ -951,10 +951,12 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Exit as e:
         return e.exit_code
     except Exception as e:  # click usage errors arrive here with standalone_mode=False
+        # typer >= 0.2x vendors click as typer._click and raises its exceptions even when a
+        # click package is installed too (dask.distributed brings one); older typers use click.
         try:
-            from click.exceptions import ClickException
-        except ImportError:  # typer >= 0.2x vendors click as typer._click (no click package)
             from typer._click.exceptions import ClickException
+        except ImportError:
+            from click.exceptions import ClickException
 
         if isinstance(e, ClickException):
             e.show()
