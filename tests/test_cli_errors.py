@@ -609,8 +609,8 @@ BAD_OPTIONS = {
     "gamma-zero": (["--gamma", "0"], "--gamma", "— use --gamma 2.2"),
     "gamma-negative": (["--gamma", "-2.2"], "--gamma", "positive"),
     "exemplar-scale": (["--exemplar-scale", "0"], "--exemplar-scale", "— use 1 when"),
-    "init": (["--init", "pretrained"], "--init", "prior or random"),
-    "method": (["--method", "magic"], "--method", "net, lookup or patch"),
+    "init": (["--init", "pretrained"], "--init", "is not one of 'prior', 'random'"),
+    "method": (["--method", "magic"], "--method", "is not one of 'net', 'lookup', 'patch'"),
     "device-unknown": (
         ["--device", "gpu"],
         "--device",
@@ -882,7 +882,7 @@ def _other_rows():
         "render-unknown-scene": (
             lambda d, m: ["render", material(d, m), "-o", d / "r.png", "--scene", "studio"],
             "--scene",
-            "use ambient or flash",
+            "is not one of 'ambient', 'flash'",
         ),
         "render-bad-light": (
             lambda d, m: ["render", material(d, m), "-o", d / "r.png", "--light", "0,2"],
@@ -907,7 +907,7 @@ def _other_rows():
         "synth-unknown-family": (
             lambda d, m: ["synth", "-o", d / "s", "--family", "plaid"],
             "--family",
-            "use one of",
+            "'plaid' is not one of 'stone',",
         ),
         "pretrain-missing-config": (
             lambda d, m: ["pretrain", d / "nope.yaml"],
@@ -947,7 +947,7 @@ def _other_rows():
         "export-unknown-format": (
             lambda d, m: ["export", material(d, m), "--format", "fbx", "-o", d / "e"],
             "fbx",
-            "— use one of",
+            "is not one of 'gltf',",
         ),
         "export-existing-output": (
             lambda d, m: (
@@ -1050,8 +1050,8 @@ CAPTURE_ROWS = {
         "--size",
         ("multiple of 256, got 300", "— use --size"),
     ),
-    "ev-nan": (_flash_photo, None, ["--ev", "nan"], "--ev", "— use --ev 0"),
-    "ev-overflow": (_flash_photo, None, ["--ev", "5000"], "--ev", "within ±16"),
+    "exposure-nan": (_flash_photo, None, ["--exposure", "nan"], "--exposure", "— use --exposure 0"),
+    "exposure-overflow": (_flash_photo, None, ["--exposure", "5000"], "--exposure", "within ±16"),
     "refine-steps-zero": (
         _flash_photo,
         None,

@@ -153,7 +153,7 @@ def test_flat_exemplar_normals_suggest_keep_pretrained_normals(
     rc, _, err = _run(capsys, *args, "--keep-pretrained-normals", "OFF")
     assert rc == 0 and "normals_from" not in _meta(tmp_path / "c")
     rc, _, err = _run(capsys, *args, "--keep-pretrained-normals", "sometimes", "--force")
-    assert rc == 2 and "must be auto, on or off" in err
+    assert rc == 2 and "'sometimes' is not one of 'auto', 'on', 'off'" in err
 
 
 def test_no_augment_fine_tunes_on_plain_crops(capsys, tiny_weights, tmp_path, scene, monkeypatch):

@@ -1,21 +1,40 @@
 """swatch: exemplar-guided SVBRDF capture and design of large planar surfaces.
 
-Conventions (tensor layout, colour spaces, normal frame) live in :mod:`swatch.maps`.
+Conventions (tensor layout, colour spaces, normal frame) live in :mod:`swatch.maps`. The Python
+API (docs/api.md): :func:`transfer`, :func:`transfer_many`, :func:`load_material`,
+:func:`save_material`, :func:`export_material`, and ``swatch.capture.capture``.
 """
 
 from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf
 
-__all__ = ["ParameterError", "Svbrdf", "SwatchError", "__version__", "transfer"]
+__all__ = [
+    "ParameterError",
+    "Svbrdf",
+    "SwatchError",
+    "__version__",
+    "export_material",
+    "load_material",
+    "save_material",
+    "transfer",
+    "transfer_many",
+]
 __version__ = "0.2.0"
+
+# Imported on first use (docs/design.md §8.5), so that ``import swatch`` (and every CLI start)
+# does not load the network, training or export code.
+_LAZY = {
+    "transfer": "swatch.pipeline",
+    "transfer_many": "swatch.pipeline",
+    "load_material": "swatch.materials",
+    "save_material": "swatch.materials",
+    "export_material": "swatch.export",
+}
 
 
 def __getattr__(name: str):
-    # ``swatch.transfer(photo, exemplars, ...) -> Svbrdf`` (docs/design.md §8.5), imported on first
-    # use so that ``import swatch`` (and every CLI start) does not load the network and training
-    # code.
-    if name == "transfer":
-        from swatch.pipeline import transfer
+    if name in _LAZY:
+        import importlib
 
-        return transfer
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'swatch' has no attribute {name!r}")

@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 
 from swatch.color import log_encode
-from swatch.errors import SwatchError
+from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf, normalize
 from swatch.net.weights import load_weights, shipped_weights
 from swatch.render.scenes import render_flash_input
@@ -132,8 +132,8 @@ def capture(
 
     t0 = time.perf_counter()
     if not abs(ev) <= MAX_EXPOSURE_EV:  # NaN or a typo: 2**ev overflows or blanks the photo
-        raise SwatchError(
-            f"--ev must be a number within ±{MAX_EXPOSURE_EV:g}, got {ev}", fix="use --ev 0"
+        raise ParameterError(
+            "ev", f"must be a number within ±{MAX_EXPOSURE_EV:g}, got {ev}", fix="use ev=0"
         )
     linear = photo if isinstance(photo, torch.Tensor) else load_photo(photo, gamma=gamma)
     if min(linear.shape[-2:]) < MIN_PHOTO_SIDE:  # upsampling a few pixels invents a material

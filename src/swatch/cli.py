@@ -14,12 +14,54 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from typer.core import TyperGroup
 
+from swatch.choices import (
+    ExemplarSource,
+    ExportFormat,
+    Family,
+    Init,
+    Lighting,
+    Method,
+    NormalConvention,
+    NormalOut,
+    Scene,
+    Switch,
+    TextureFormat,
+)
 from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.errors import ParameterError, SwatchError
 
+# `swatch --help` lists the commands in the order a user needs them, not in the order this file
+# defines them; a command missing here is listed last (tests/test_cli_help.py asks for each).
+COMMAND_ORDER = (
+    "transfer",
+    "capture",
+    "view",
+    "export",
+    "run",
+    "info",
+    "render",
+    "preview",
+    "demo",
+    "evaluate",
+    "synth",
+    "pretrain",
+)
+
+
+class _OrderedGroup(TyperGroup):
+    """The command group, listing its commands in :data:`COMMAND_ORDER`."""
+
+    def list_commands(self, ctx) -> list[str]:
+        names = list(super().list_commands(ctx))
+        rank = {name: i for i, name in enumerate(COMMAND_ORDER)}
+        return sorted(names, key=lambda n: (rank.get(n, len(rank)), names.index(n)))
+
+
 app = typer.Typer(
     name="swatch",
+    cls=_OrderedGroup,
     help="Exemplar-guided SVBRDF capture and design of large planar surfaces.",
     no_args_is_help=True,
     add_completion=False,
@@ -57,6 +99,24 @@ EXIT_INTERRUPTED = 130
 _INVOCATION: list[str] = []
 
 
+# `--size` has one meaning in every command: pixels on the long side of what the command works
+# on or writes (synth's materials and capture's crop are square, so there it is their side).
+_SIZE_HELP = "Resample the material to this many pixels on its long side."
+
+
+def _deprecated(old: str, new: str) -> None:
+    """One line on stderr for an old spelling that still works."""
+    typer.echo(f"warning: {old} is deprecated and will be removed; use {new}", err=True)
+
+
+def _material_name(material: Path) -> str:
+    """A file-name-safe name of a material: its folder's name, or a document's stem."""
+    from swatch.export.prepare import safe_name
+
+    path = material.resolve()
+    return safe_name(path.stem if path.is_file() else path.name)
+
+
 def _parse_vec3(text: str, what: str) -> tuple[float, float, float]:
     try:
         parts = tuple(float(p) for p in text.split(","))
@@ -76,8 +136,11 @@ def render(
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output PNG (sRGB).")],
     scene: Annotated[
-        str, typer.Option(help="ambient (the transfer net's input scene) or flash.")
-    ] = "ambient",
+        Scene,
+        typer.Option(
+            case_sensitive=False, help="ambient (the transfer net's input scene) or flash."
+        ),
+    ] = Scene.AMBIENT,
     light: Annotated[
         str | None,
         typer.Option(help="Point light position X,Y,Z (overrides the scene's random light)."),
@@ -85,9 +148,7 @@ def render(
     seed: Annotated[
         int, typer.Option(help="Seed of the scene's random light, noise and exposure.")
     ] = 0,
-    size: Annotated[
-        int | None, typer.Option(help="Resample the material to this many pixels on its long side.")
-    ] = None,
+    size: Annotated[int | None, typer.Option(help=_SIZE_HELP)] = None,
     force: Annotated[bool, typer.Option(help="Overwrite an existing output.")] = False,
 ) -> None:
     """Render a material under the light the networks see."""
@@ -171,10 +232,15 @@ def synth(
         Path, typer.Option("-o", "--output", help="Output folder (one sub-folder per material).")
     ],
     count: Annotated[int, typer.Option(help="Number of materials.")] = 16,
-    size: Annotated[int, typer.Option(help="Side of each material in pixels.")] = 512,
+    size: Annotated[
+        int, typer.Option(help="Long side of each material in pixels (they are square).")
+    ] = 512,
     seed: Annotated[int, typer.Option(help="Seed of the first material (then seed+1, ...).")] = 0,
     family: Annotated[
-        str | None, typer.Option(help="Only this family (default: a weighted draw per seed).")
+        Family | None,
+        typer.Option(
+            case_sensitive=False, help="Only this family (default: a weighted draw per seed)."
+        ),
     ] = None,
     tileable: Annotated[bool, typer.Option(help="Make the maps tile seamlessly.")] = False,
     force: Annotated[bool, typer.Option(help="Overwrite an existing output folder.")] = False,
@@ -191,6 +257,7 @@ def synth(
         raise SwatchError(f"--count must be >= 1 and --size >= 8, got {count} and {size}")
     if family is not None and family not in FAMILIES:
         raise SwatchError(f"unknown --family {family!r} — use one of: {', '.join(FAMILIES)}")
+    family = None if family is None else family.value  # plain text in the YAML provenance
     with staged_folder(output, force) as tmp:
         tmp.mkdir()
         thumbs = []
@@ -213,27 +280,17 @@ _NORMAL_CONVENTION_HELP = (
 )
 
 
-def _normal_convention(value: str) -> str:
-    if value.lower() not in ("auto", "gl", "dx"):
-        raise SwatchError(
-            f"--normal-convention must be auto, gl or dx, got {value!r}",
-            fix="use --normal-convention gl for OpenGL maps or dx for DirectX ones",
-        )
-    return value.lower()
-
-
 @app.command()
 def info(
     material: Annotated[
         Path, typer.Argument(help="Material folder (any layout) or Deschaintre strip image.")
     ],
     size: Annotated[
-        int | None,
-        typer.Option(help="Resample to this many pixels on the long side while checking (faster)."),
+        int | None, typer.Option(help=_SIZE_HELP + " Checking a smaller material is faster.")
     ] = None,
     normal_convention: Annotated[
-        str, typer.Option(help=_NORMAL_CONVENTION_HELP, metavar="auto|gl|dx")
-    ] = "auto",
+        NormalConvention, typer.Option(case_sensitive=False, help=_NORMAL_CONVENTION_HELP)
+    ] = NormalConvention.AUTO,
 ) -> None:
     """Show which file became which map: sizes, bit depths, colour spaces, normal convention.
 
@@ -250,7 +307,7 @@ def info(
     log.addHandler(quiet)
     try:
         _, report = load_exemplars_with_report(
-            material, size=size, normal_convention=_normal_convention(normal_convention)
+            material, size=size, normal_convention=normal_convention.value
         )
     finally:
         log.removeHandler(quiet)
@@ -265,28 +322,28 @@ def export_cmd(
         Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")
     ],
     fmt: Annotated[
-        str, typer.Option("--format", "-f", help="gltf, mtlx, usd, unreal, unity or blender.")
+        ExportFormat, typer.Option("--format", case_sensitive=False, help="Target format.")
     ],
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Output folder (gltf: a .glb file or a folder).")
     ],
     normal: Annotated[
-        str | None,
+        NormalOut | None,
         typer.Option(
-            help="Normal map convention gl or dx (default: the target's own; glTF is always gl)."
+            case_sensitive=False,
+            help="Normal map convention (default: the target's own; glTF is always gl).",
         ),
     ] = None,
-    size: Annotated[
-        int | None, typer.Option(help="Resample to this many pixels on the long side.")
-    ] = None,
+    size: Annotated[int | None, typer.Option(help=_SIZE_HELP)] = None,
     texture_format: Annotated[
-        str,
+        TextureFormat,
         typer.Option(
             "--texture-format",
             "--image-format",
-            help="Texture files: png, jpg or exr (glTF: png or jpg).",
+            case_sensitive=False,
+            help="Texture files (glTF: png or jpg).",
         ),
-    ] = "png",
+    ] = TextureFormat.PNG,
     bits: Annotated[
         int | None, typer.Option(help="Bits per channel: 8 or 16 (PNG), 8 (JPEG), 16 or 32 (EXR).")
     ] = None,
@@ -349,10 +406,15 @@ def view(
     ],
     output: Annotated[
         Path | None,
-        typer.Option("-o", "--output", help="Output page (default: MATERIAL/viewer.html)."),
+        typer.Option(
+            "-o",
+            "--output",
+            help="Output page (default: ./NAME_viewer.html in the current folder; the material "
+            "folder is left as it is).",
+        ),
     ] = None,
-    size: Annotated[int, typer.Option(help="Longest side of the textures in the page.")] = 1024,
-    exposure: Annotated[float, typer.Option(help="Initial exposure in EV.")] = 0.0,
+    size: Annotated[int, typer.Option(help="Long side of the textures in the page.")] = 1024,
+    exposure: Annotated[float, typer.Option(help="Initial display exposure in EV.")] = 0.0,
     open_browser: Annotated[
         bool, typer.Option("--open/--no-open", help="Open the page in the default browser.")
     ] = True,
@@ -361,12 +423,13 @@ def view(
     """Write a self-contained relightable WebGL viewer (viewer.html) and open it."""
     from swatch.export.viewer import write_viewer
     from swatch.materials import load_material
+    from swatch.outputs import check_output_path
 
+    target = output if output is not None else Path(f"{_material_name(material)}_viewer.html")
+    check_output_path(target, force)  # fail before reading the material
     svbrdf = load_material(material, size=size)
-    target = output if output is not None else material / "viewer.html"
-    write_viewer(
-        svbrdf, target, force=force, name=material.resolve().name, max_size=size, exposure=exposure
-    )
+    name = material.resolve().name
+    write_viewer(svbrdf, target, force=force, name=name, max_size=size, exposure=exposure)
     typer.echo(f"wrote {target} ({svbrdf.width}x{svbrdf.height})")
     if open_browser:
         import webbrowser
@@ -384,10 +447,10 @@ def preview(
         Path | None, typer.Option(help="Contact sheet PNG (default: OUTPUT with _sheet.png).")
     ] = None,
     no_sheet: Annotated[bool, typer.Option("--no-sheet", help="Skip the contact sheet.")] = False,
-    size: Annotated[int, typer.Option(help="Longest side of the frames in pixels.")] = 256,
+    size: Annotated[int, typer.Option(help="Long side of the frames in pixels.")] = 256,
     frames: Annotated[int, typer.Option(help="Frames per orbit of the light.")] = 48,
     fps: Annotated[int, typer.Option(help="Frames per second.")] = 24,
-    exposure: Annotated[float, typer.Option(help="Exposure in EV.")] = 0.0,
+    exposure: Annotated[float, typer.Option(help="Display exposure in EV.")] = 0.0,
     force: Annotated[bool, typer.Option(help="Overwrite existing outputs.")] = False,
 ) -> None:
     """Render an orbiting-light animation and a still contact sheet of a material."""
@@ -505,7 +568,12 @@ def _progress():
 @app.command()
 def transfer(
     photo: Annotated[
-        Path, typer.Argument(help="Photo of the large surface (PNG/JPEG/TIFF/EXR, any size).")
+        list[Path],
+        typer.Argument(
+            help="Photo(s) of the large surface (PNG/JPEG/TIFF/EXR, any size); several share one "
+            "fine-tune.",
+            show_default=False,
+        ),
     ],
     exemplar: Annotated[
         list[Path],
@@ -515,7 +583,14 @@ def transfer(
             help="Exemplar material folder or Deschaintre strip PNG (repeatable).",
         ),
     ],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Output material folder.")],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o",
+            "--output",
+            help="Output material folder; with several photos, the folder of their materials.",
+        ),
+    ],
     iterations: Annotated[
         int, typer.Option(help="Fine-tuning steps (default from the measured convergence curve).")
     ] = DEFAULT_ITERATIONS,
@@ -535,20 +610,21 @@ def transfer(
         bool, typer.Option("--no-augment", help="Ablation: plain exemplar crops, no mixing.")
     ] = False,
     keep_pretrained_normals: Annotated[
-        str,
+        Switch,
         typer.Option(
             "--keep-pretrained-normals",
+            case_sensitive=False,
             help="Take normals from the pre-trained net: auto (when every exemplar has flat "
             "normals), on, or off.",
         ),
-    ] = "auto",
+    ] = Switch.AUTO,
     normal_convention: Annotated[
-        str,
+        NormalConvention,
         typer.Option(
+            case_sensitive=False,
             help="Exemplars' " + _NORMAL_CONVENTION_HELP[0].lower() + _NORMAL_CONVENTION_HELP[1:],
-            metavar="auto|gl|dx",
         ),
-    ] = "auto",
+    ] = NormalConvention.AUTO,
     exemplar_scale: Annotated[
         float,
         typer.Option(
@@ -566,15 +642,19 @@ def transfer(
         str, typer.Option(help="auto (match the exemplars), none, or a number of EV.")
     ] = "auto",
     init: Annotated[
-        str, typer.Option(help="prior (shipped pre-trained net) or random (ablation).")
-    ] = "prior",
-    method: Annotated[
-        str,
+        Init,
         typer.Option(
-            help="net (guided fine-tuning), lookup (instant nearest-colour preview) or patch "
-            "(patch-based image analogy, no network; seconds to a minute per megapixel)."
+            case_sensitive=False, help="prior (shipped pre-trained net) or random (ablation)."
         ),
-    ] = "net",
+    ] = Init.PRIOR,
+    method: Annotated[
+        Method,
+        typer.Option(
+            case_sensitive=False,
+            help="net (guided fine-tuning), lookup (instant nearest-colour preview) or patch "
+            "(patch-based image analogy, no network; seconds to a minute per megapixel).",
+        ),
+    ] = Method.NET,
     weights: Annotated[
         Path | None,
         typer.Option(help="Network weights (.safetensors); default: the shipped ambient prior."),
@@ -596,26 +676,20 @@ def transfer(
         bool, typer.Option(help="Replace an existing output folder / weights file.")
     ] = False,
 ) -> None:
-    """Transfer exemplar reflectance onto a photo of a large surface: writes a material folder."""
-    import json
-    import shlex
+    """Transfer exemplar reflectance onto photos of a large surface: writes material folders.
+
+    With one photo, -o is the material folder. With several, the network is fine-tuned once and
+    each photo's material is written to OUTPUT/<photo file stem>/.
+    """
     import time
 
-    from swatch.materials import save_material
     from swatch.methods.patch import PatchConfig
-    from swatch.net.weights import save_weights
-    from swatch.outputs import check_output_path, staged_folder
-    from swatch.pipeline import run_transfer
-    from swatch.report import write_previews
+    from swatch.outputs import check_output_path
+    from swatch.pipeline import iter_transfer, save_transfer
     from swatch.train.finetune import FinetuneConfig
 
     if bits not in (8, 16):
         raise SwatchError(f"--bits must be 8 or 16, got {bits}")
-    normal_convention = _normal_convention(normal_convention)
-    if keep_pretrained_normals.lower() not in ("auto", "on", "off"):
-        raise SwatchError(
-            f"--keep-pretrained-normals must be auto, on or off, got {keep_pretrained_normals!r}"
-        )
     cfg = FinetuneConfig().updated(
         iterations=iterations,
         seed=seed,
@@ -623,24 +697,29 @@ def transfer(
         augment=not no_augment,
         exemplar_scale=exemplar_scale,
     )
-    check_output_path(output, force, what="folder")  # fail before minutes of work, not after
+    targets = _transfer_targets(photo, output, force)  # fail before minutes of work, not after
     if save_finetuned is not None:
         check_output_path(save_finetuned, force)
     t0 = time.perf_counter()
+    written: list[tuple[Path, dict]] = []
     with _progress() as bar:
-        net = method == "net"
+        net = method == Method.NET
         steps = bar.add_task(
             "fine-tune", total=iterations if net and not no_finetune else 0, extra=""
         )
-        tiles = bar.add_task("tiles" if net else method, total=None, extra="")
+        tiles_name = "tiles" if net else method.value
+        tiles = [bar.add_task(tiles_name, total=None, extra="")]
 
-        def on_step(step: int, loss: float) -> None:
-            bar.update(steps, completed=step, extra=f"loss {loss:.3f}")
+        def on_photo(index: int, count: int) -> None:
+            if index > 0:  # a fresh task per photo: a finished one prints no more lines
+                tiles.append(
+                    bar.add_task(f"{tiles_name} {photo[index].stem}", total=None, extra="")
+                )
 
         def on_tile(done: int, total: int) -> None:
-            bar.update(tiles, completed=done, total=total)
+            bar.update(tiles[-1], completed=done, total=total)
 
-        result = run_transfer(
+        results = iter_transfer(
             photo,
             exemplar,
             finetune_config=cfg,
@@ -649,58 +728,163 @@ def transfer(
             overlap=overlap,
             tile_batch=tile_batch,
             device=device,
-            keep_pretrained_normals=keep_pretrained_normals,
-            normal_convention=normal_convention,
+            keep_pretrained_normals=keep_pretrained_normals.value,
+            normal_convention=normal_convention.value,
             exposure=exposure,
-            init=init,
-            method=method,
+            init=init.value,
+            method=method.value,
             weights=weights,
             gamma=gamma,
-            on_step=on_step,
+            on_step=lambda step, loss: bar.update(steps, completed=step, extra=f"loss {loss:.3f}"),
             on_tile=on_tile,
             patch_config=PatchConfig(seed=seed),
             on_progress=on_tile,
+            on_photo=on_photo,
         )
-    info = result.info
-    # The arguments main() received, so `python -m swatch` and in-process calls record the
-    # command too (sys.argv[0] is not `swatch` there, and under pytest sys.argv is pytest's).
-    info["command"] = shlex.join(["swatch", *_INVOCATION]) if _INVOCATION else None
-    info["photo"] = str(photo)
-    info["exemplar_paths"] = [str(e) for e in exemplar]
-    info["seed"] = seed
-    with staged_folder(output, force) as staged:
-        save_material(result.svbrdf, staged, bits=bits, metadata=info)
-        info["previews"] = write_previews(staged, result.photo, result.svbrdf)
-        info["timings"]["total_s"] = time.perf_counter() - t0
-        meta_path = staged / "material.json"
-        doc = json.loads(meta_path.read_text())
-        doc["metadata"] = info
-        meta_path.write_text(json.dumps(doc, indent=2, default=str))
-    if save_finetuned is not None and result.model is not None:
-        save_weights(
-            result.model,
-            save_finetuned,
-            metadata={
-                "finetuned_on": info["exemplar_paths"],
-                "photo": str(photo),
-                "finetune": info.get("finetune"),
-            },
-        )
-    if "hint" in info:
-        typer.echo(f"hint: {flag_text(info['hint'])}", err=True)
-    for notice in info.get("notices", []):
-        typer.echo(f"note: {notice}", err=True)
-    t = info["timings"]
-    if method == "net":
-        work = (
-            f"fine-tune {t.get('finetune_s', 0):.0f} s, inference {t.get('inference_s', 0):.0f} s"
-        )
+        model = None
+        for source, target, result in zip(photo, targets, results, strict=True):
+            meta = _transfer_provenance(source, exemplar, seed)
+            save_transfer(result, target, bits=bits, force=force, metadata=meta, started=t0)
+            written.append((target, result.info))
+            model = result.model
+    if save_finetuned is not None and model is not None:
+        _save_finetuned(model, save_finetuned, photo, written[0][1])
+    _report_transfer(written, method)
+
+
+def _transfer_targets(photos: list[Path], output: Path, force: bool) -> list[Path]:
+    """The material folder of each photo: ``output`` itself for one, ``output/<stem>`` for more."""
+    from swatch.outputs import check_output_path
+
+    seen: dict[str, Path] = {}
+    for p in photos:
+        if p.stem in seen:
+            raise SwatchError(
+                f"photos {seen[p.stem]} and {p} have the same file stem {p.stem!r}, so their "
+                f"materials would both be {output / p.stem}",
+                fix="rename one, or transfer them in separate commands",
+            )
+        seen[p.stem] = p
+    targets = [output] if len(photos) == 1 else [output / p.stem for p in photos]
+    for target in targets:
+        check_output_path(target, force, what="folder")
+    return targets
+
+
+def _transfer_provenance(photo: Path, exemplars: list[Path], seed: int) -> dict:
+    """What material.json records about the command that made the material."""
+    import shlex
+
+    return {
+        # The arguments main() received, so `python -m swatch` and in-process calls record the
+        # command too (sys.argv[0] is not `swatch` there, and under pytest sys.argv is pytest's).
+        "command": shlex.join(["swatch", *_INVOCATION]) if _INVOCATION else None,
+        "photo": str(photo),
+        "exemplar_paths": [str(e) for e in exemplars],
+        "seed": seed,
+    }
+
+
+def _save_finetuned(model, path: Path, photos: list[Path], info: dict) -> None:
+    from swatch.net.weights import save_weights
+
+    meta = {"finetuned_on": info["exemplar_paths"], "finetune": info.get("finetune")}
+    if len(photos) == 1:
+        meta["photo"] = str(photos[0])
     else:
-        work = f"{method} {t.get(f'{method}_s', 0):.0f} s"
-    typer.echo(
-        f"wrote {output} ({info['photo_size'][0]}x{info['photo_size'][1]}, exposure gain {info['exposure']['gain']:.3f}, "
-        f"{work}, total {t['total_s']:.0f} s)"
-    )
+        meta["photos"] = [str(p) for p in photos]
+    save_weights(model, path, metadata=meta)
+
+
+def _report_transfer(written: list[tuple[Path, dict]], method: Method) -> None:
+    """Hints and notes once on stderr, then one ``wrote`` line per material on stdout."""
+    first = written[0][1]
+    if "hint" in first:
+        typer.echo(f"hint: {flag_text(first['hint'])}", err=True)
+    for notice in first.get("notices", []):
+        typer.echo(f"note: {notice}", err=True)
+    for output, info in written:
+        t = info["timings"]
+        if method == Method.NET:
+            work = (
+                f"fine-tune {t.get('finetune_s', 0):.0f} s, "
+                f"inference {t.get('inference_s', 0):.0f} s"
+            )
+        else:
+            work = f"{method.value} {t.get(f'{method.value}_s', 0):.0f} s"
+        w, h = info["photo_size"]
+        typer.echo(
+            f"wrote {output} ({w}x{h}, exposure gain {info['exposure']['gain']:.3f}, "
+            f"{work}, total {t['total_s']:.0f} s)"
+        )
+
+
+@app.command("run")
+def run_cmd(
+    job_file: Annotated[
+        Path,
+        typer.Argument(help="Job file (.toml or .yaml): jobs of photos, exemplars and exports."),
+    ],
+    workers: Annotated[
+        int,
+        typer.Option(
+            "-j",
+            "--workers",
+            help="Workers of the local dask cluster; 0 runs the jobs here, one after another.",
+        ),
+    ] = 1,
+    cluster: Annotated[
+        str | None,
+        typer.Option(help="Address of a running dask scheduler (tcp://HOST:8786) to run on."),
+    ] = None,
+    threads: Annotated[
+        bool,
+        typer.Option(
+            "--threads", help="Local workers are threads of this process (quicker to start)."
+        ),
+    ] = False,
+) -> None:
+    """Run the jobs of a job file on a dask cluster: one progress line, then a summary table.
+
+    A job that fails is one line in the table and the others still run; the exit code is 1 when
+    any job failed. The job file's keys are documented in docs/api.md (swatch.jobs).
+    """
+    from swatch.jobs import load_jobs, run_jobs
+
+    jobs = load_jobs(job_file)  # every key checked before anything runs
+    if workers < 0:
+        raise SwatchError(f"--workers must be ≥ 0, got {workers}", fix="use --workers 1")
+    with _progress() as bar:
+        task = bar.add_task("jobs", total=len(jobs), extra="")
+        finished = []
+
+        def on_done(result) -> None:
+            finished.append(result)
+            state = "done" if result.ok else "FAILED"
+            bar.update(task, completed=len(finished), extra=f"{result.name} {state}")
+
+        results = run_jobs(
+            jobs, workers=workers, cluster=cluster, processes=not threads, on_done=on_done
+        )
+    _print_job_summary(results)
+    failed = [r for r in results if not r.ok]
+    if failed:
+        typer.echo(f"{len(failed)} of {len(results)} jobs failed", err=True)
+        raise typer.Exit(1)
+
+
+def _print_job_summary(results) -> None:
+    """A table on stdout: each job's status, time and outputs (or its one-line error)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="swatch run")
+    for column in ("job", "status", "time", "outputs / error"):
+        table.add_column(column, overflow="fold")
+    for r in results:
+        what = "\n".join(r.outputs) if r.ok else (r.error or "")
+        table.add_row(r.name, "ok" if r.ok else "failed", f"{r.seconds:.0f} s", what)
+    Console(width=max(100, Console().width), soft_wrap=False).print(table)
 
 
 @app.command()
@@ -757,10 +941,14 @@ def capture(
     size: Annotated[
         int,
         typer.Option(
-            help="Working size (multiple of 256); the photo is centre-cropped to a square."
+            help="Long side of the working crop (multiple of 256); the photo is centre-cropped "
+            "to a square."
         ),
     ] = 256,
-    ev: Annotated[float, typer.Option(help="Exposure correction of the photo in EV.")] = 0.0,
+    exposure: Annotated[float, typer.Option(help="Exposure correction of the photo in EV.")] = 0.0,
+    ev: Annotated[
+        float | None, typer.Option("--ev", hidden=True, help="Deprecated spelling of --exposure.")
+    ] = None,
     gamma: Annotated[
         float | None, typer.Option(help="Decode with x^gamma instead of sRGB.")
     ] = None,
@@ -772,6 +960,9 @@ def capture(
     from swatch.outputs import check_output_path, staged_folder
     from swatch.report import write_previews
 
+    if ev is not None:
+        _deprecated("--ev", "--exposure")
+        exposure = ev
     check_output_path(output, force, what="folder")
     if refine and refine_steps < 1:
         raise SwatchError(
@@ -783,7 +974,7 @@ def capture(
         refine_steps=refine_steps if refine else 0,
         size=size,
         gamma=gamma,
-        ev=ev,
+        ev=exposure,
     )
     info = {**result.info, "photo": str(photo), "workflow": "capture"}
     with staged_folder(output, force) as staged:
@@ -804,20 +995,22 @@ def evaluate(
     output: Annotated[Path, typer.Option("-o", "--output", help="Report folder.")],
     photo_size: Annotated[int, typer.Option(help="Long side of the simulated large photo.")] = 1024,
     lighting: Annotated[
-        str,
+        Lighting,
         typer.Option(
+            case_sensitive=False,
             help="ambient (the training scene); unseen: mixed (area lights, sky, gradient), "
-            "raking (a grazing warm lamp) or overcast (a tilted sky alone)."
+            "raking (a grazing warm lamp) or overcast (a tilted sky alone).",
         ),
-    ] = "ambient",
+    ] = Lighting.AMBIENT,
     exemplars: Annotated[
-        str,
+        ExemplarSource,
         typer.Option(
             "--exemplar-source",
             "--exemplars",
+            case_sensitive=False,
             help="gt (ground-truth crops) or capture (flash net on a simulated flash photo).",
         ),
-    ] = "gt",
+    ] = ExemplarSource.GT,
     k: Annotated[int, typer.Option("-k", help="Exemplars per material.")] = 1,
     iterations: Annotated[
         int, typer.Option(help="Fine-tune steps of the fine-tuned conditions.")
@@ -909,7 +1102,7 @@ def evaluate(
 
 
 # Parameters whose flag is not ``--`` + the name with dashes.
-_FLAGS = {"exemplars": "--exemplar"}
+_FLAGS = {"exemplars": "--exemplar", "ev": "--exposure"}
 # ``name=value`` in a library message (``use tile_batch=1``, ``device='cpu'``).
 _ASSIGNMENT = re.compile(r"\b([a-z][a-z0-9_]*)=(['\"]?)([^\s,'\"]*)\2")
 
@@ -930,11 +1123,22 @@ def parameter_error_line(e: ParameterError) -> str:
     return f"error: {line} — {flag_text(e.fix)}" if e.fix else f"error: {line}"
 
 
+def usage_error_line(e) -> str:
+    """``error: Missing option '-o' / '--output'. — see swatch transfer -h`` for a usage error.
+
+    One line like every other error; a bad choice lists the choices (typer's message says
+    ``Value error, 'x' is not one of ...``: the ``Value error,`` is dropped).
+    """
+    message = " ".join(e.format_message().replace("Value error, ", "").split())
+    command = e.ctx.command_path if e.ctx is not None else "swatch"
+    return f"error: {message} — see {command} -h"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, mapping user errors to one line and exit code 2."""
     _INVOCATION[:] = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
     try:
-        code = app(args=argv, standalone_mode=False)
+        code = app(args=argv, prog_name="swatch", standalone_mode=False)
         # Typer turns Ctrl-C into Exit(130), which standalone_mode=False *returns* instead of
         # raising: without this check an interrupted run would exit 0.
         if code == EXIT_INTERRUPTED:
@@ -954,10 +1158,13 @@ def main(argv: list[str] | None = None) -> int:
         # typer >= 0.2x vendors click as typer._click and raises its exceptions even when a
         # click package is installed too (dask.distributed brings one); older typers use click.
         try:
-            from typer._click.exceptions import ClickException
+            from typer._click.exceptions import ClickException, UsageError
         except ImportError:
-            from click.exceptions import ClickException
+            from click.exceptions import ClickException, UsageError
 
+        if isinstance(e, UsageError):
+            print(usage_error_line(e), file=sys.stderr)
+            return e.exit_code
         if isinstance(e, ClickException):
             e.show()
             return e.exit_code

@@ -14,7 +14,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -204,8 +204,21 @@ def _as_photo(photo, gamma: float | None) -> torch.Tensor:
     return t
 
 
-def run_transfer(
-    photo,
+def run_transfer(photo, exemplars, **kwargs) -> TransferResult:
+    """Transfer the exemplars' reflectance onto the photo; see module docstring.
+
+    ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
+    (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``). The
+    keywords are those of :func:`iter_transfer`.
+
+    Raises:
+        ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
+    """
+    return next(iter_transfer([photo], exemplars, **kwargs))
+
+
+def iter_transfer(
+    photos,
     exemplars,
     *,
     finetune_config: FinetuneConfig | None = None,
@@ -225,14 +238,24 @@ def run_transfer(
     on_tile: Callable[[int, int], None] | None = None,
     patch_config: PatchConfig | None = None,
     on_progress: Callable[[int, int], None] | None = None,
-) -> TransferResult:
-    """Transfer the exemplars' reflectance onto the photo; see module docstring.
+    on_photo: Callable[[int, int], None] | None = None,
+) -> Iterator[TransferResult]:
+    """Fine-tune once on the exemplars, then yield one :class:`TransferResult` per photo.
 
-    ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
-    (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``).
+    The network is fine-tuned before the first photo's inference and reused for every photo,
+    so a batch of N photos costs one fine-tune and N inferences. Each photo gets its own
+    exposure correction. Options are checked, the first photo is read and the other photos'
+    paths are checked before any fine-tuning.
+
+    Args:
+        photos: paths or linear ``[1, 3, H, W]`` tensors.
+        exemplars: material folders, documents, strip PNGs or :class:`Svbrdf` objects.
+        on_photo: called with ``(index, count)`` before each photo's transfer.
+        finetune_config: fine-tuning settings (default: :class:`FinetuneConfig`'s defaults).
+        **others: as :func:`run_transfer`.
 
     Raises:
-        ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
+        ParameterError: a bad option or an empty ``photos``, before any work.
     """
     cfg = finetune_config or FinetuneConfig()
     check_transfer_options(
@@ -250,18 +273,91 @@ def run_transfer(
             pcfg.check()
         except ValueError as e:
             raise ParameterError("patch_config", str(e)) from None
+    photos = list(photos)
+    if not photos:
+        raise ParameterError("photos", "holds no photo", fix="pass at least one photo")
+    for p in photos[1:]:
+        if not isinstance(p, torch.Tensor) and not Path(p).is_file():
+            raise SwatchError("no such file", path=p, fix="check the path")
     timings: dict[str, float] = {}
-    linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings, normal_convention)
+    linear, ex, info = _load_inputs(
+        photos[0], exemplars, exposure, gamma, timings, normal_convention
+    )
     info["method"] = method
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
+    model = pretrained = history = None
+    if method == "net":
+        model, winfo = load_network(weights, init, cfg.seed, device)
+        info["weights"] = {
+            k: winfo.get(k) for k in ("path", "sha256", "init", "scene", "steps") if k in winfo
+        }
+        info["preset"] = next(
+            (k for k, v in PRESETS.items() if v == model.config), f"ngf{model.config.ngf}"
+        )
+        pretrained = copy.deepcopy(model) if keep else None
+        if do_finetune and cfg.iterations > 0:
+            history = _run_finetune(model, ex, cfg, device, on_step, info, timings)
+            if len(photos) > 1:
+                info["finetune"]["shared_by_photos"] = len(photos)
+        else:
+            info["finetune"] = None
+        model.eval()
+    # Copied now: a caller may add to the first result's info before the next photo is read.
+    shared = copy.deepcopy({k: v for k, v in info.items() if k not in ("photo_size", "exposure")})
+    shared_timings = {k: v for k, v in timings.items() if k != "load_s"}
+    for i, photo in enumerate(photos):
+        if i > 0:
+            timings = dict(shared_timings)
+            t = time.perf_counter()
+            linear = _as_photo(photo, gamma)
+            linear, exposure_info = _correct_exposure(linear, ex, exposure)
+            timings["load_s"] = time.perf_counter() - t
+            info = {**copy.deepcopy(shared), **exposure_info}
+        if on_photo is not None:
+            on_photo(i, len(photos))
+        svbrdf = _transfer_one(
+            linear,
+            ex,
+            method,
+            model,
+            pretrained,
+            pcfg,
+            tile,
+            overlap,
+            tile_batch,
+            device,
+            on_tile,
+            on_progress,
+            info,
+            timings,
+        )
+        info["timings"] = timings
+        yield TransferResult(svbrdf, info, model, history, linear)
+
+
+def _transfer_one(
+    linear: torch.Tensor,
+    ex: list[Svbrdf],
+    method: str,
+    model: SvbrdfUNet | None,
+    pretrained: SvbrdfUNet | None,
+    pcfg: PatchConfig,
+    tile: int,
+    overlap: int,
+    tile_batch: int,
+    device: str,
+    on_tile: Callable[[int, int], None] | None,
+    on_progress: Callable[[int, int], None] | None,
+    info: dict,
+    timings: dict,
+) -> Svbrdf:
+    """One photo's maps by ``method``; records what it did in ``info`` and ``timings``."""
+    t = time.perf_counter()
     if method == "lookup":
-        t = time.perf_counter()
         svbrdf = nearest_colour_lookup(linear, ex)
         timings["lookup_s"] = time.perf_counter() - t
-        info["timings"] = timings
-        return TransferResult(svbrdf, info, photo=linear)
+        return svbrdf
     if method == "patch":
-        t = time.perf_counter()
         found: dict = {}
         try:
             svbrdf = patch_transfer(linear, ex, pcfg, on_progress=on_progress, info=found)
@@ -269,33 +365,16 @@ def run_transfer(
             raise SwatchError(f"patch method: {e}") from None
         timings["patch_s"] = time.perf_counter() - t
         info["patch"] = {**pcfg.to_dict(), **found}
-        info["timings"] = timings
-        return TransferResult(svbrdf, info, photo=linear)
-
-    model, winfo = load_network(weights, init, cfg.seed, device)
-    info["weights"] = {
-        k: winfo.get(k) for k in ("path", "sha256", "init", "scene", "steps") if k in winfo
-    }
-    info["preset"] = next(
-        (k for k, v in PRESETS.items() if v == model.config), f"ngf{model.config.ngf}"
-    )
-    pretrained = copy.deepcopy(model) if keep else None
-    history = None
-    if do_finetune and cfg.iterations > 0:
-        history = _run_finetune(model, ex, cfg, device, on_step, info, timings)
-    else:
-        info["finetune"] = None
-    model.eval()
+        return svbrdf
+    assert model is not None
     encoded = log_encode(linear).to(device)
-    t = time.perf_counter()
     svbrdf = predict_tiled(model.predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
     if pretrained is not None:
         base = predict_tiled(pretrained.eval().predict, encoded, tile, overlap, tile_batch)
         svbrdf.normal = base.normal
         info["normals_from"] = "pretrained"
     timings["inference_s"] = time.perf_counter() - t
-    info["timings"] = timings
-    return TransferResult(svbrdf, info, model, history, linear)
+    return svbrdf
 
 
 def _check_init(init: str) -> None:
@@ -366,15 +445,21 @@ def _load_inputs(
     t = time.perf_counter()
     linear = _as_photo(photo, gamma)
     ex = _as_exemplars(exemplars, normal_convention)
-    gain = exposure_gain(exposure, linear, ex)
-    linear = (linear * gain).clamp(0, 1)
+    linear, info = _correct_exposure(linear, ex, exposure)
     timings["load_s"] = time.perf_counter() - t
-    info: dict = {
+    return linear, ex, {"exemplars": len(ex), **info}
+
+
+def _correct_exposure(
+    linear: torch.Tensor, ex: list[Svbrdf], exposure: str | float
+) -> tuple[torch.Tensor, dict]:
+    """The photo times its exposure gain, clipped to [0, 1], and the info that records it."""
+    gain = exposure_gain(exposure, linear, ex)
+    info = {
         "photo_size": [int(linear.shape[3]), int(linear.shape[2])],
-        "exemplars": len(ex),
         "exposure": {"mode": str(exposure), "gain": gain, "ev": math.log2(gain)},
     }
-    return linear, ex, info
+    return (linear * gain).clamp(0, 1), info
 
 
 def keeps_pretrained_normals(
@@ -437,3 +522,63 @@ def transfer(photo, exemplars, **kwargs) -> Svbrdf:
     settings = {k: kwargs.pop(k) for k in list(kwargs) if k in names}
     cfg = (kwargs.pop("finetune_config", None) or FinetuneConfig()).updated(**settings)
     return run_transfer(photo, exemplars, finetune_config=cfg, **kwargs).svbrdf
+
+
+def transfer_many(photos, exemplars, **kwargs) -> list[Svbrdf]:
+    """Python API: one fine-tune on the exemplars, then one material per photo.
+
+    Same keywords as :func:`transfer`; the result is in the order of ``photos``. For large
+    batches, :func:`iter_transfer` yields the results one at a time instead of holding all.
+    """
+    names = FinetuneConfig.settings()
+    settings = {k: kwargs.pop(k) for k in list(kwargs) if k in names}
+    cfg = (kwargs.pop("finetune_config", None) or FinetuneConfig()).updated(**settings)
+    return [r.svbrdf for r in iter_transfer(photos, exemplars, finetune_config=cfg, **kwargs)]
+
+
+def save_transfer(
+    result: TransferResult,
+    output: str | Path,
+    *,
+    bits: int = 8,
+    force: bool = False,
+    metadata: dict | None = None,
+    started: float | None = None,
+) -> Path:
+    """Write a transfer's material folder: the maps, previews and ``material.json``.
+
+    The folder is staged and renamed into place (:func:`swatch.outputs.staged_folder`), so a
+    failure leaves no half-written folder.
+
+    Args:
+        result: what :func:`run_transfer` or :func:`iter_transfer` returned.
+        output: the material folder to write.
+        bits: bits per channel of the maps, 8 or 16.
+        force: replace an existing folder.
+        metadata: extra provenance merged into ``result.info`` (command line, paths, seed).
+        started: a :func:`time.perf_counter` value; records ``timings.total_s`` from it.
+
+    Returns:
+        The folder.
+    """
+    import json
+
+    from swatch.materials import save_material
+    from swatch.outputs import staged_folder
+    from swatch.report import write_previews
+
+    if bits not in (8, 16):
+        raise ParameterError("bits", f"must be 8 or 16, got {bits}", fix="use bits=8")
+    info = result.info
+    info.update(metadata or {})
+    output = Path(output)
+    with staged_folder(output, force) as staged:
+        save_material(result.svbrdf, staged, bits=bits, metadata=info)
+        info["previews"] = write_previews(staged, result.photo, result.svbrdf)
+        if started is not None:
+            info["timings"]["total_s"] = time.perf_counter() - started
+        meta_path = staged / "material.json"
+        doc = json.loads(meta_path.read_text())
+        doc["metadata"] = info
+        meta_path.write_text(json.dumps(doc, indent=2, default=str))
+    return output

@@ -41,25 +41,38 @@ def test_export_every_format_loads_back(tmp_path, result_dir, fmt, capsys):
 
 def test_export_errors_are_one_line(tmp_path, result_dir, capsys):
     out = tmp_path / "u"
-    assert main(["export", str(result_dir), "-f", "unreal", "-o", str(out)]) == 0
+    assert main(["export", str(result_dir), "--format", "unreal", "-o", str(out)]) == 0
     capsys.readouterr()
-    assert main(["export", str(result_dir), "-f", "unreal", "-o", str(out)]) == 2
+    assert main(["export", str(result_dir), "--format", "unreal", "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--force" in err
     assert (
-        main(["export", str(result_dir), "-f", "unreal", "-o", str(out), "--force", "--size", "32"])
+        main(
+            [
+                "export",
+                str(result_dir),
+                "--format",
+                "unreal",
+                "-o",
+                str(out),
+                "--force",
+                "--size",
+                "32",
+            ]
+        )
         == 0
     )
     assert json.loads((out / "export.json").read_text())["size"] == [32, 23]
     assert (
-        main(["export", str(tmp_path / "nope"), "-f", "gltf", "-o", str(tmp_path / "n.glb")]) == 2
+        main(["export", str(tmp_path / "nope"), "--format", "gltf", "-o", str(tmp_path / "n.glb")])
+        == 2
     )
     assert (
         main(
             [
                 "export",
                 str(result_dir),
-                "-f",
+                "--format",
                 "gltf",
                 "-o",
                 str(tmp_path / "n.glb"),
@@ -73,12 +86,17 @@ def test_export_errors_are_one_line(tmp_path, result_dir, capsys):
     assert not (tmp_path / "n.glb").exists()
 
 
-def test_view_and_preview(tmp_path, result_dir, capsys):
+def test_view_and_preview(tmp_path, result_dir, capsys, monkeypatch):
+    (tmp_path / "cwd").mkdir()
+    monkeypatch.chdir(tmp_path / "cwd")
     page = tmp_path / "v.html"
     assert main(["view", str(result_dir), "-o", str(page), "--no-open", "--size", "32"]) == 0
     assert page.is_file() and "swatchViewer" in page.read_text()
+    before = sorted(p.name for p in result_dir.iterdir())
     assert main(["view", str(result_dir), "--no-open"]) == 0
-    assert (result_dir / "viewer.html").is_file()
+    # Without -o the page lands in the current folder; the material folder stays as it was.
+    assert (tmp_path / "cwd" / "result_viewer.html").is_file()
+    assert sorted(p.name for p in result_dir.iterdir()) == before
     assert main(["view", str(result_dir), "--no-open"]) == 2  # exists: needs --force
     gif = tmp_path / "relight.gif"
     assert main(["preview", str(result_dir), "-o", str(gif), "--frames", "4", "--size", "32"]) == 0

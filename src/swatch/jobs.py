@@ -1,0 +1,429 @@
+"""Job files: many transfers (and their exports) described in one TOML or YAML file.
+
+A job file holds a list of jobs and optional defaults that every job inherits::
+
+    # jobs.toml — paths are relative to this file's folder
+    [defaults]
+    exemplars = ["materials/Bricks102_1K-JPG", "materials/paint"]
+    iterations = 200
+    export = ["gltf"]
+
+    [[jobs]]
+    name = "facade"
+    photos = ["photos/facade.jpg"]
+    output = "out/facade"
+
+    [[jobs]]
+    photos = ["photos/door1.jpg", "photos/door2.jpg"]   # one fine-tune, two materials
+    output = "out/doors"                                 # out/doors/door1/, out/doors/door2/
+    method = "lookup"
+
+The same in YAML is a mapping with ``defaults:`` and ``jobs:``. Each job is a
+:class:`JobSpec`; :func:`load_jobs` checks every key before anything runs and names the file,
+the job and the key in its one-line error. :func:`run_jobs` hands the jobs to
+``dask.distributed`` (a local cluster of worker processes, or a running scheduler), or runs them
+here one after another; a job that fails is reported and the others still run.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from swatch.defaults import DEFAULT_ITERATIONS
+from swatch.errors import ParameterError, SwatchError
+
+# Choices of the string options, as the library spells them.
+_CHOICES = {
+    "method": ("net", "lookup", "patch"),
+    "init": ("prior", "random"),
+    "keep_pretrained_normals": ("auto", "on", "off"),
+    "normal_convention": ("auto", "gl", "dx"),
+}
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """One job of a job file: a transfer of one or more photos, then exports.
+
+    Attributes:
+        photos: photo paths; several photos share one fine-tune, and their materials are
+            written to ``output/<photo file stem>/``. A single string is one photo.
+        exemplars: exemplar paths (material folders, documents, strip PNGs).
+        output: the material folder (one photo) or the folder of the materials (several).
+        name: the job's name in the summary (default: the output folder's name).
+        export: export formats written beside each material, into
+            ``<material>_export/<format>/`` (``swatch export``'s formats).
+        iterations: fine-tuning steps.
+        seed: seed of fine-tuning (or of the patch method).
+        method: ``net``, ``lookup`` or ``patch``.
+        finetune: fine-tune the network (``false``: run it as loaded).
+        augment: mix exemplar pairs through a Perlin mask while fine-tuning.
+        crop_size: fine-tune crop in pixels (a multiple of 256).
+        exemplar_scale: known photo/exemplar pixel-scale ratio.
+        exposure: ``auto``, ``none`` or a number of EV.
+        init: ``prior`` or ``random``.
+        keep_pretrained_normals: ``auto``, ``on`` or ``off``.
+        normal_convention: exemplars' normal maps: ``auto``, ``gl`` or ``dx``.
+        tile: tile size in pixels.
+        overlap: tile overlap in pixels.
+        weights: network weights (default: the shipped ambient prior).
+        bits: bits per channel of the written maps, 8 or 16.
+        force: replace existing outputs.
+    """
+
+    photos: tuple[str, ...]
+    exemplars: tuple[str, ...]
+    output: str
+    name: str = ""
+    export: tuple[str, ...] = ()
+    iterations: int = DEFAULT_ITERATIONS
+    seed: int = 0
+    method: str = "net"
+    finetune: bool = True
+    augment: bool = True
+    crop_size: int = 256
+    exemplar_scale: float = 1.0
+    exposure: str | float = "auto"
+    init: str = "prior"
+    keep_pretrained_normals: str = "auto"
+    normal_convention: str = "auto"
+    tile: int = 512
+    overlap: int = 256
+    weights: str | None = None
+    bits: int = 8
+    force: bool = False
+
+    def material_folders(self) -> list[Path]:
+        """Where the job writes its materials, one per photo."""
+        out = Path(self.output)
+        if len(self.photos) == 1:
+            return [out]
+        return [out / Path(p).stem for p in self.photos]
+
+
+@dataclass
+class JobResult:
+    """What became of one job.
+
+    Attributes:
+        name: the job's name.
+        ok: whether every material and export was written.
+        outputs: the material folders and exports written.
+        seconds: wall time of the job.
+        error: one line saying why it failed (``None`` when ``ok``).
+    """
+
+    name: str
+    ok: bool
+    outputs: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    error: str | None = None
+
+
+_REQUIRED = ("photos", "exemplars", "output")
+_PATH_KEYS = ("photos", "exemplars", "output", "weights")
+
+
+def _type_error(key: str, value: object, kind: str) -> str:
+    return f"{key}: must be {kind}, got {value!r}"
+
+
+def _check_value(key: str, value: object) -> object:
+    """The value of ``key`` in the type :class:`JobSpec` holds, or a ``ValueError``."""
+    if key in ("photos", "exemplars", "export"):
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ValueError(_type_error(key, value, "a list of strings"))
+        if key != "export" and not value:
+            raise ValueError(f"{key}: must hold at least one path")
+        return tuple(value)
+    if key == "weights" and value is None:
+        return None
+    if key in ("output", "name", "weights") + tuple(_CHOICES):
+        if not isinstance(value, str):
+            raise ValueError(_type_error(key, value, "a string"))
+        choices = _CHOICES.get(key)
+        if choices and value.lower() not in choices:
+            raise ValueError(f"{key}: must be one of {', '.join(choices)}, got {value!r}")
+        return value.lower() if choices else value
+    if key in ("finetune", "augment", "force"):
+        if not isinstance(value, bool):
+            raise ValueError(_type_error(key, value, "true or false"))
+        return value
+    if key == "exemplar_scale":
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(_type_error(key, value, "a number"))
+        return float(value)
+    if key == "exposure":
+        if isinstance(value, bool) or not isinstance(value, str | int | float):
+            raise ValueError(_type_error(key, value, "auto, none or a number of EV"))
+        return value
+    if isinstance(value, bool) or not isinstance(value, int):  # the int fields
+        raise ValueError(_type_error(key, value, "an integer"))
+    return value
+
+
+def job_from_dict(doc: dict, base: Path | None = None) -> JobSpec:
+    """A :class:`JobSpec` from one job's mapping; relative paths are taken from ``base``.
+
+    Raises:
+        ValueError: ``key: problem`` for the first unknown, missing or mistyped key.
+    """
+    known = {f.name for f in fields(JobSpec)}
+    unknown = sorted(set(doc) - known)
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown key — use one of {', '.join(sorted(known))}")
+    missing = [k for k in _REQUIRED if k not in doc]
+    if missing:
+        raise ValueError(f"{missing[0]}: missing")
+    values = {k: _check_value(k, v) for k, v in doc.items()}
+    if base is not None:
+        for key in _PATH_KEYS:
+            if isinstance(values.get(key), tuple):
+                values[key] = tuple(str(base / p) for p in values[key])
+            elif values.get(key) is not None:
+                values[key] = str(base / values[key])
+    if values.get("export"):
+        from swatch.export import FORMATS
+
+        bad = [f for f in values["export"] if f.lower() not in FORMATS]
+        if bad:
+            raise ValueError(f"export: unknown format {bad[0]!r} — use one of {', '.join(FORMATS)}")
+        values["export"] = tuple(f.lower() for f in values["export"])
+    if not values.get("name"):
+        values["name"] = Path(values["output"]).name
+    return JobSpec(**values)
+
+
+def load_jobs(path: str | os.PathLike) -> list[JobSpec]:
+    """The jobs of a ``.toml``, ``.yaml`` or ``.yml`` job file (see the module docstring).
+
+    Raises:
+        SwatchError: naming the file, the job (``jobs[2]``) and the key.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SwatchError("no such job file", path=path, fix="check the path")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".toml":
+            doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        elif suffix in (".yaml", ".yml"):
+            import yaml
+
+            doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        else:
+            raise SwatchError("not a job file", path=path, fix="use a .toml or .yaml file")
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SwatchError(f"not valid TOML: {e}", path=path) from None
+    except SwatchError:
+        raise
+    except Exception as e:  # yaml.YAMLError and its kin
+        raise SwatchError(f"not valid YAML: {e}", path=path) from None
+    if not isinstance(doc, dict):
+        raise SwatchError("must be a mapping with a 'jobs' list", path=path)
+    unknown = sorted(set(doc) - {"defaults", "jobs"})
+    if unknown:
+        raise SwatchError(f"{unknown[0]}: unknown key", path=path, fix="use defaults and jobs")
+    defaults = doc.get("defaults") or {}
+    jobs = doc.get("jobs")
+    if not isinstance(defaults, dict):
+        raise SwatchError("defaults: must be a mapping of job keys", path=path)
+    if not isinstance(jobs, list) or not jobs:
+        raise SwatchError(
+            "jobs: missing or empty", path=path, fix="add at least one [[jobs]] table"
+        )
+    base = path.resolve().parent
+    specs = []
+    for i, job in enumerate(jobs, start=1):
+        where = f"jobs[{i}]"
+        if not isinstance(job, dict):
+            raise SwatchError(f"{where}: must be a mapping of job keys", path=path)
+        try:
+            specs.append(job_from_dict({**defaults, **job}, base))
+        except ValueError as e:
+            raise SwatchError(f"{where}.{e}", path=path) from None
+    names = [s.name for s in specs]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise SwatchError(
+            f"two jobs are named {dup!r}", path=path, fix="give each job its own name or output"
+        )
+    return specs
+
+
+def _one_line(e: BaseException) -> str:
+    if isinstance(e, ParameterError):
+        return f"{e.parameter} {e.problem}" + (f" — {e.fix}" if e.fix else "")
+    if isinstance(e, SwatchError):
+        return str(e)
+    return " ".join(f"{type(e).__name__}: {e}".split())
+
+
+def run_job(job: JobSpec, threads: int | None = None) -> JobResult:
+    """Run one job: the transfer of its photos, then its exports; never raises.
+
+    Args:
+        job: the job.
+        threads: torch threads for this job (a worker process's share of the cores).
+    """
+    t0 = time.perf_counter()
+    result = JobResult(job.name, ok=False)
+    try:
+        if threads is not None:
+            import torch
+
+            torch.set_num_threads(threads)
+        _run(job, result.outputs)
+        result.ok = True
+    except Exception as e:  # a job's failure is its own line in the summary
+        result.error = _one_line(e)
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def _run(job: JobSpec, outputs: list[str]) -> None:
+    from swatch.export import check_export_options, export_material
+    from swatch.export.prepare import safe_name
+    from swatch.outputs import check_output_path
+    from swatch.pipeline import iter_transfer, save_transfer
+    from swatch.train.finetune import FinetuneConfig
+
+    folders = job.material_folders()
+    if len({f.name for f in folders}) != len(folders):
+        raise SwatchError(
+            "two photos have the same file stem", path=job.output, fix="rename one of them"
+        )
+    for folder in folders:  # every target is checked before any work
+        check_output_path(folder, job.force, what="folder")
+        for fmt in job.export:
+            check_export_options(
+                fmt, _export_target(folder, fmt), name=safe_name(folder.name), force=job.force
+            )
+    cfg = FinetuneConfig().updated(
+        iterations=job.iterations,
+        seed=job.seed,
+        crop_size=job.crop_size,
+        augment=job.augment,
+        exemplar_scale=job.exemplar_scale,
+    )
+    results = iter_transfer(
+        list(job.photos),
+        list(job.exemplars),
+        finetune_config=cfg,
+        do_finetune=job.finetune,
+        tile=job.tile,
+        overlap=job.overlap,
+        keep_pretrained_normals=job.keep_pretrained_normals,
+        normal_convention=job.normal_convention,
+        exposure=job.exposure,
+        init=job.init,
+        method=job.method,
+        weights=job.weights,
+    )
+    started = time.perf_counter()
+    for photo, folder, result in zip(job.photos, folders, results, strict=True):
+        meta = {
+            "command": f"swatch run (job {job.name!r})",
+            "photo": photo,
+            "exemplar_paths": list(job.exemplars),
+            "seed": job.seed,
+        }
+        save_transfer(
+            result, folder, bits=job.bits, force=job.force, metadata=meta, started=started
+        )
+        outputs.append(str(folder))
+        for fmt in job.export:
+            out = export_material(
+                result.svbrdf,
+                _export_target(folder, fmt),
+                fmt,
+                name=safe_name(folder.name),
+                force=job.force,
+            )
+            outputs.append(str(out))
+
+
+def _export_target(folder: Path, fmt: str) -> Path:
+    return folder.parent / f"{folder.name}_export" / fmt
+
+
+def run_jobs(
+    jobs: list[JobSpec],
+    *,
+    workers: int = 1,
+    cluster: str | None = None,
+    processes: bool = True,
+    on_done: Callable[[JobResult], None] | None = None,
+) -> list[JobResult]:
+    """Run the jobs with ``dask.distributed``, or here; the results are in the jobs' order.
+
+    Args:
+        jobs: the jobs (:func:`load_jobs`).
+        workers: workers of the local cluster; 0 runs the jobs here, one after another.
+        cluster: address of a running ``dask.distributed`` scheduler (``tcp://host:8786``),
+            instead of a local cluster; ``workers`` is then ignored.
+        processes: the local cluster's workers are processes (each with its share of the
+            cores for torch) or threads of this process (quicker to start).
+        on_done: called with each result as its job finishes.
+
+    Raises:
+        ParameterError: ``workers`` below 0.
+        SwatchError: the scheduler at ``cluster`` cannot be reached.
+    """
+    if workers < 0:
+        raise ParameterError("workers", f"must be ≥ 0, got {workers}", fix="use workers=1")
+    done = on_done or (lambda r: None)
+    if workers == 0 and cluster is None:
+        results = []
+        for job in jobs:
+            results.append(run_job(job))
+            done(results[-1])
+        return results
+    from distributed import Client, LocalCluster, as_completed
+
+    threads = max(1, (os.cpu_count() or 1) // workers) if processes and cluster is None else None
+    local = None
+    try:
+        if cluster is None:
+            local = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=processes,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            client = Client(local)
+        else:
+            try:
+                client = Client(cluster, timeout=10)
+            except (OSError, TimeoutError) as e:
+                raise SwatchError(
+                    f"cannot reach the dask scheduler at {cluster}: {e}",
+                    fix="check the address, or leave out cluster to start a local one",
+                ) from None
+        with client:
+            futures = [
+                client.submit(run_job, job, threads, key=f"swatch-job-{i}-{job.name}", pure=False)
+                for i, job in enumerate(jobs)
+            ]
+            index = {f.key: i for i, f in enumerate(futures)}
+            results: list[JobResult | None] = [None] * len(jobs)
+            for future in as_completed(futures):
+                i = index[future.key]
+                try:
+                    results[i] = future.result()
+                except Exception as e:  # the worker died (memory, a killed process)
+                    results[i] = JobResult(jobs[i].name, ok=False, error=_one_line(e))
+                done(results[i])
+    finally:
+        if local is not None:
+            local.close()
+    return [r for r in results if r is not None]
