@@ -3,6 +3,8 @@ listed in ``--help``."""
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from swatch import choices
@@ -89,7 +91,9 @@ def test_a_bad_choice_is_one_line_listing_the_choices(tmp_path, material, capsys
 def test_help_lists_the_choices(capsys, monkeypatch, command, flag, values):
     monkeypatch.setenv("COLUMNS", "400")  # one line per option, no wrapping inside the list
     assert main([command, "--help"]) == 0
-    line = next(x for x in capsys.readouterr().out.splitlines() if f" {flag} " in x)
+    line = next(
+        x for x in capsys.readouterr().out.splitlines() if re.match(rf"^[│\s*]*{flag}[ ,]", x)
+    )
     assert "|".join(values) in line, line
 
 
