@@ -167,3 +167,19 @@ def test_run_jobs_in_process_returns_results_in_order(inputs):
     assert [r.name for r in results] == ["one", "two"] == seen
     assert results[0].ok and results[0].outputs == [str(inputs / "o1")]
     assert not results[1].ok and "nope" in results[1].error and "\n" not in results[1].error
+
+
+def test_run_jobs_on_a_running_scheduler(inputs):
+    from distributed import LocalCluster
+
+    job = JobSpec(
+        photos=(str(inputs / "photos" / "a.png"),),
+        exemplars=(str(inputs / "exemplars" / "ex"),),
+        output=str(inputs / "remote"),
+        name="remote",
+        method="lookup",
+    )
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
+        (result,) = run_jobs([job], cluster=cluster.scheduler_address)
+    assert result.ok, result.error
+    assert load_material(inputs / "remote").width == 48

@@ -75,12 +75,13 @@ def test_iter_transfer_records_each_photo_and_the_shared_fine_tune(photos, tiny_
     assert len({id(r.model) for r in results}) == 1  # the same fine-tuned net for all
 
 
-def test_a_batch_of_one_is_the_single_transfer(photos, tiny_weights):
+def test_each_material_of_a_batch_is_that_photo_s_single_transfer(photos, tiny_weights):
     paths, exemplar = photos
     kw = {"weights": tiny_weights(), "tile": 256, "overlap": 128, "iterations": 2}
-    one = swatch.transfer(paths[0], [exemplar], **kw)
-    (many,) = swatch.transfer_many(paths[:1], [exemplar], **kw)
-    assert torch.equal(one.diffuse, many.diffuse) and torch.equal(one.normal, many.normal)
+    many = swatch.transfer_many(paths, [exemplar], **kw)
+    for i in (0, 2):  # the same fine-tune (same seed), so the same maps
+        one = swatch.transfer(paths[i], [exemplar], **kw)
+        assert torch.equal(one.diffuse, many[i].diffuse) and torch.equal(one.normal, many[i].normal)
 
 
 def test_cli_batch_writes_one_folder_per_photo(tmp_path, photos, tiny_weights, finetunes, capsys):
