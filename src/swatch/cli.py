@@ -1134,6 +1134,27 @@ def usage_error_line(e) -> str:
     return f"error: {message} — see {command} -h"
 
 
+def _click_exit_code(e: Exception) -> int | None:
+    """The exit code of a click exception, after printing it; ``None`` for any other error."""
+    # typer >= 0.2x vendors click as typer._click and raises its exceptions even when a
+    # click package is installed too (dask.distributed brings one); older typers use click.
+    try:
+        from typer._click.exceptions import ClickException, UsageError
+    except ImportError:
+        from click.exceptions import ClickException, UsageError
+
+    if isinstance(e, UsageError):
+        print(usage_error_line(e), file=sys.stderr)
+        return e.exit_code
+    if isinstance(e, ClickException):
+        e.show()
+        return e.exit_code
+    if isinstance(e, typer.Abort):  # click's Abort in older typers, typer's own in newer
+        print("interrupted: no output was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, mapping user errors to one line and exit code 2."""
     _INVOCATION[:] = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
@@ -1155,23 +1176,10 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Exit as e:
         return e.exit_code
     except Exception as e:  # click usage errors arrive here with standalone_mode=False
-        # typer >= 0.2x vendors click as typer._click and raises its exceptions even when a
-        # click package is installed too (dask.distributed brings one); older typers use click.
-        try:
-            from typer._click.exceptions import ClickException, UsageError
-        except ImportError:
-            from click.exceptions import ClickException, UsageError
-
-        if isinstance(e, UsageError):
-            print(usage_error_line(e), file=sys.stderr)
-            return e.exit_code
-        if isinstance(e, ClickException):
-            e.show()
-            return e.exit_code
-        if isinstance(e, typer.Abort):  # click's Abort in older typers, typer's own in newer
-            print("interrupted: no output was written", file=sys.stderr)
-            return EXIT_INTERRUPTED
-        raise
+        code = _click_exit_code(e)
+        if code is None:
+            raise
+        return code
     # Also returned, not raised: an explicit typer.Exit(n) inside a command.
     return code if isinstance(code, int) and not isinstance(code, bool) else 0
 

@@ -130,44 +130,68 @@ _REQUIRED = ("photos", "exemplars", "output")
 _PATH_KEYS = ("photos", "exemplars", "output", "weights")
 
 
-def _type_error(key: str, value: object, kind: str) -> str:
-    return f"{key}: must be {kind}, got {value!r}"
+def _type_error(key: str, value: object, kind: str) -> ValueError:
+    return ValueError(f"{key}: must be {kind}, got {value!r}")
+
+
+def _paths(key: str, value: object) -> tuple[str, ...]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise _type_error(key, value, "a list of strings")
+    if key != "export" and not value:
+        raise ValueError(f"{key}: must hold at least one path")
+    return tuple(value)
+
+
+def _text(key: str, value: object) -> str | None:
+    if key == "weights" and value is None:
+        return None
+    if not isinstance(value, str):
+        raise _type_error(key, value, "a string")
+    choices = _CHOICES.get(key)
+    if choices and value.lower() not in choices:
+        raise ValueError(f"{key}: must be one of {', '.join(choices)}, got {value!r}")
+    return value.lower() if choices else value
+
+
+def _flag(key: str, value: object) -> bool:
+    if not isinstance(value, bool):
+        raise _type_error(key, value, "true or false")
+    return value
+
+
+def _number(key: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _type_error(key, value, "a number")
+    return float(value)
+
+
+def _exposure(key: str, value: object) -> str | float:
+    if isinstance(value, bool) or not isinstance(value, str | int | float):
+        raise _type_error(key, value, "auto, none or a number of EV")
+    return value
+
+
+def _integer(key: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _type_error(key, value, "an integer")
+    return value
+
+
+# How each key of a job is checked (the rest are integers).
+_CHECKS: dict[str, Callable[[str, object], object]] = {
+    **dict.fromkeys(("photos", "exemplars", "export"), _paths),
+    **dict.fromkeys(("output", "name", "weights", *_CHOICES), _text),
+    **dict.fromkeys(("finetune", "augment", "force"), _flag),
+    "exemplar_scale": _number,
+    "exposure": _exposure,
+}
 
 
 def _check_value(key: str, value: object) -> object:
     """The value of ``key`` in the type :class:`JobSpec` holds, or a ``ValueError``."""
-    if key in ("photos", "exemplars", "export"):
-        if isinstance(value, str):
-            value = [value]
-        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-            raise ValueError(_type_error(key, value, "a list of strings"))
-        if key != "export" and not value:
-            raise ValueError(f"{key}: must hold at least one path")
-        return tuple(value)
-    if key == "weights" and value is None:
-        return None
-    if key in ("output", "name", "weights") + tuple(_CHOICES):
-        if not isinstance(value, str):
-            raise ValueError(_type_error(key, value, "a string"))
-        choices = _CHOICES.get(key)
-        if choices and value.lower() not in choices:
-            raise ValueError(f"{key}: must be one of {', '.join(choices)}, got {value!r}")
-        return value.lower() if choices else value
-    if key in ("finetune", "augment", "force"):
-        if not isinstance(value, bool):
-            raise ValueError(_type_error(key, value, "true or false"))
-        return value
-    if key == "exemplar_scale":
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(_type_error(key, value, "a number"))
-        return float(value)
-    if key == "exposure":
-        if isinstance(value, bool) or not isinstance(value, str | int | float):
-            raise ValueError(_type_error(key, value, "auto, none or a number of EV"))
-        return value
-    if isinstance(value, bool) or not isinstance(value, int):  # the int fields
-        raise ValueError(_type_error(key, value, "an integer"))
-    return value
+    return _CHECKS.get(key, _integer)(key, value)
 
 
 def job_from_dict(doc: dict, base: Path | None = None) -> JobSpec:
@@ -209,26 +233,7 @@ def load_jobs(path: str | os.PathLike) -> list[JobSpec]:
         SwatchError: naming the file, the job (``jobs[2]``) and the key.
     """
     path = Path(path)
-    if not path.is_file():
-        raise SwatchError("no such job file", path=path, fix="check the path")
-    suffix = path.suffix.lower()
-    try:
-        if suffix == ".toml":
-            doc = tomllib.loads(path.read_text(encoding="utf-8"))
-        elif suffix in (".yaml", ".yml"):
-            import yaml
-
-            doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-        else:
-            raise SwatchError("not a job file", path=path, fix="use a .toml or .yaml file")
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise SwatchError(f"not valid TOML: {e}", path=path) from None
-    except SwatchError:
-        raise
-    except Exception as e:  # yaml.YAMLError and its kin
-        raise SwatchError(f"not valid YAML: {e}", path=path) from None
-    if not isinstance(doc, dict):
-        raise SwatchError("must be a mapping with a 'jobs' list", path=path)
+    doc = _read_document(path)
     unknown = sorted(set(doc) - {"defaults", "jobs"})
     if unknown:
         raise SwatchError(f"{unknown[0]}: unknown key", path=path, fix="use defaults and jobs")
@@ -243,13 +248,12 @@ def load_jobs(path: str | os.PathLike) -> list[JobSpec]:
     base = path.resolve().parent
     specs = []
     for i, job in enumerate(jobs, start=1):
-        where = f"jobs[{i}]"
         if not isinstance(job, dict):
-            raise SwatchError(f"{where}: must be a mapping of job keys", path=path)
+            raise SwatchError(f"jobs[{i}]: must be a mapping of job keys", path=path)
         try:
             specs.append(job_from_dict({**defaults, **job}, base))
         except ValueError as e:
-            raise SwatchError(f"{where}.{e}", path=path) from None
+            raise SwatchError(f"jobs[{i}].{e}", path=path) from None
     names = [s.name for s in specs]
     dup = next((n for n in names if names.count(n) > 1), None)
     if dup is not None:
@@ -257,6 +261,34 @@ def load_jobs(path: str | os.PathLike) -> list[JobSpec]:
             f"two jobs are named {dup!r}", path=path, fix="give each job its own name or output"
         )
     return specs
+
+
+def _read_document(path: Path) -> dict:
+    """The job file's top-level mapping."""
+    if not path.is_file():
+        raise SwatchError("no such job file", path=path, fix="check the path")
+    suffix = path.suffix.lower()
+    if suffix not in (".toml", ".yaml", ".yml"):
+        raise SwatchError("not a job file", path=path, fix="use a .toml or .yaml file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise SwatchError(f"not a text file: {e}", path=path) from None
+    if suffix == ".toml":
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise SwatchError(f"not valid TOML: {e}", path=path) from None
+    else:
+        import yaml
+
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            raise SwatchError(f"not valid YAML: {e}", path=path) from None
+    if not isinstance(doc, dict):
+        raise SwatchError("must be a mapping with a 'jobs' list", path=path)
+    return doc
 
 
 def _one_line(e: BaseException) -> str:

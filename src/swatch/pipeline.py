@@ -267,18 +267,8 @@ def iter_transfer(
         method=method,
         gamma=gamma,
     )
-    pcfg = patch_config or PatchConfig()
-    if method == "patch":
-        try:
-            pcfg.check()
-        except ValueError as e:
-            raise ParameterError("patch_config", str(e)) from None
-    photos = list(photos)
-    if not photos:
-        raise ParameterError("photos", "holds no photo", fix="pass at least one photo")
-    for p in photos[1:]:
-        if not isinstance(p, torch.Tensor) and not Path(p).is_file():
-            raise SwatchError("no such file", path=p, fix="check the path")
+    pcfg = _checked_patch_config(patch_config, method)
+    photos = _checked_photos(photos)
     timings: dict[str, float] = {}
     linear, ex, info = _load_inputs(
         photos[0], exemplars, exposure, gamma, timings, normal_convention
@@ -287,21 +277,11 @@ def iter_transfer(
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
     model = pretrained = history = None
     if method == "net":
-        model, winfo = load_network(weights, init, cfg.seed, device)
-        info["weights"] = {
-            k: winfo.get(k) for k in ("path", "sha256", "init", "scene", "steps") if k in winfo
-        }
-        info["preset"] = next(
-            (k for k, v in PRESETS.items() if v == model.config), f"ngf{model.config.ngf}"
+        model, pretrained, history = _prepare_network(
+            ex, cfg, do_finetune, weights, init, device, keep, on_step, info, timings
         )
-        pretrained = copy.deepcopy(model) if keep else None
-        if do_finetune and cfg.iterations > 0:
-            history = _run_finetune(model, ex, cfg, device, on_step, info, timings)
-            if len(photos) > 1:
-                info["finetune"]["shared_by_photos"] = len(photos)
-        else:
-            info["finetune"] = None
-        model.eval()
+        if history is not None and len(photos) > 1:
+            info["finetune"]["shared_by_photos"] = len(photos)
     # Copied now: a caller may add to the first result's info before the next photo is read.
     shared = copy.deepcopy({k: v for k, v in info.items() if k not in ("photo_size", "exposure")})
     shared_timings = {k: v for k, v in timings.items() if k != "load_s"}
@@ -333,6 +313,56 @@ def iter_transfer(
         )
         info["timings"] = timings
         yield TransferResult(svbrdf, info, model, history, linear)
+
+
+def _checked_patch_config(patch_config: PatchConfig | None, method: str) -> PatchConfig:
+    pcfg = patch_config or PatchConfig()
+    if method == "patch":
+        try:
+            pcfg.check()
+        except ValueError as e:
+            raise ParameterError("patch_config", str(e)) from None
+    return pcfg
+
+
+def _checked_photos(photos) -> list:
+    """The photos as a list; a missing file after the first fails now, not after fine-tuning."""
+    photos = list(photos)
+    if not photos:
+        raise ParameterError("photos", "holds no photo", fix="pass at least one photo")
+    for p in photos[1:]:
+        if not isinstance(p, torch.Tensor) and not Path(p).is_file():
+            raise SwatchError("no such file", path=p, fix="check the path")
+    return photos
+
+
+def _prepare_network(
+    ex: list[Svbrdf],
+    cfg: FinetuneConfig,
+    do_finetune: bool,
+    weights: str | Path | None,
+    init: str,
+    device: str,
+    keep: bool,
+    on_step: Callable[[int, float], None] | None,
+    info: dict,
+    timings: dict,
+) -> tuple[SvbrdfUNet, SvbrdfUNet | None, FinetuneHistory | None]:
+    """The network fine-tuned on the exemplars (once), and the prior when its normals are kept."""
+    model, winfo = load_network(weights, init, cfg.seed, device)
+    info["weights"] = {
+        k: winfo.get(k) for k in ("path", "sha256", "init", "scene", "steps") if k in winfo
+    }
+    info["preset"] = next(
+        (k for k, v in PRESETS.items() if v == model.config), f"ngf{model.config.ngf}"
+    )
+    pretrained = copy.deepcopy(model) if keep else None
+    history = None
+    if do_finetune and cfg.iterations > 0:
+        history = _run_finetune(model, ex, cfg, device, on_step, info, timings)
+    else:
+        info["finetune"] = None
+    return model.eval(), pretrained, history
 
 
 def _transfer_one(
