@@ -265,10 +265,20 @@ def export_cmd(
         Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")
     ],
     fmt: Annotated[
-        str, typer.Option("--format", "-f", help="gltf, mtlx, usd, unreal, unity or blender.")
+        str,
+        typer.Option(
+            "--format",
+            "-f",
+            help="gltf, mtlx, usd, usdz, unreal, unity, hdrp, blender, or all (OUT/<format>/).",
+        ),
     ],
     output: Annotated[
-        Path, typer.Option("-o", "--output", help="Output folder (gltf: a .glb file or a folder).")
+        Path,
+        typer.Option(
+            "-o",
+            "--output",
+            help="Output folder (gltf: a .glb or .gltf file or a folder; usdz: a .usdz file).",
+        ),
     ],
     normal: Annotated[
         str | None,
@@ -284,7 +294,7 @@ def export_cmd(
         typer.Option(
             "--texture-format",
             "--image-format",
-            help="Texture files: png, jpg or exr (glTF: png or jpg).",
+            help="Texture files: png, jpg or exr (glTF, USDZ: png or jpg).",
         ),
     ] = "png",
     bits: Annotated[
@@ -297,49 +307,66 @@ def export_cmd(
         ),
     ] = False,
     height: Annotated[
-        bool, typer.Option("--height/--no-height", help="Derive a height map from the normals.")
+        bool,
+        typer.Option(
+            "--height/--no-height",
+            help="Export a height map: the folder's own displacement, else derived from the normals.",
+        ),
     ] = True,
     ao: Annotated[
-        bool, typer.Option("--ao", help="Derive ambient occlusion from the height.")
+        bool,
+        typer.Option(
+            "--ao", help="Derive ambient occlusion from the height (the folder's own AO is kept)."
+        ),
     ] = False,
     name: Annotated[
         str | None,
-        typer.Option(help="Material name in files and nodes (default: the folder name)."),
+        typer.Option(
+            help="Material name; files are NAME_<Map>.<ext> (default: the material's folder or file name)."
+        ),
     ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
 ) -> None:
-    """Export a material as glTF (.glb), MaterialX, USD, or an Unreal/Unity/Blender texture set."""
-    from swatch.export import check_export_options, export_material
+    """Export a material as glTF, MaterialX, USD/USDZ, or an Unreal/Unity/HDRP/Blender texture set.
+
+    AO, displacement and opacity maps in the material folder are passed through.
+    """
+    from swatch.export import (
+        ALL,
+        check_export_options,
+        export_material,
+        export_sources,
+        format_sources,
+        read_vendor_maps,
+    )
     from swatch.export.prepare import safe_name
     from swatch.materials import load_material
 
-    label = safe_name(name or material.resolve().name)
-    check_export_options(
-        fmt,
-        output,
-        name=label,
-        normal=normal,
-        texture_format=texture_format,
-        bits=bits,
-        force=force,
-    )  # fail on bad options before reading the material
+    label = safe_name(name or (material.stem if material.is_file() else material.resolve().name))
+    options = {"normal": normal, "texture_format": texture_format, "bits": bits, "force": force}
+    check_export_options(fmt, output, name=label, **options)  # before reading the material
     svbrdf = load_material(material, size=size)
+    vendor = read_vendor_maps(material, svbrdf.height, svbrdf.width)
+    typer.echo(f"maps: {format_sources(export_sources(fmt, vendor, height=height, ao=ao))}")
     out = export_material(
         svbrdf,
         output,
         fmt,
         name=label,
-        normal=normal,
-        texture_format=texture_format,
-        bits=bits,
         tileable=tileable,
         height=height,
         ao=ao,
-        force=force,
+        vendor=vendor,
+        **options,
     )
-    typer.echo(
-        f"wrote {out} ({fmt}, {svbrdf.width}x{svbrdf.height}{', tileable' if tileable else ''})"
-    )
+    size_text = f"{svbrdf.width}x{svbrdf.height}{', tileable' if tileable else ''}"
+    if fmt == ALL:
+        from swatch.export.manifest import read_manifest
+
+        for each, rel in read_manifest(out)["targets"].items():
+            typer.echo(f"wrote {out / rel} ({each}, {size_text})")
+    else:
+        typer.echo(f"wrote {out} ({fmt}, {size_text})")
 
 
 @app.command()

@@ -21,7 +21,8 @@ metalness      ``metalness``, ``metallic``, ``metal``
 specular       ``specular``, ``spec``
 packed         ``arm``, ``orm`` (R = AO, G = roughness, B = metal), ``metallicroughness``
                (glTF: G = roughness, B = metal), ``metallicsmoothness`` (Unity: R = metal,
-               A = smoothness = 1 − roughness)
+               A = smoothness = 1 − roughness), ``maskmap`` (Unity HDRP: R = metal, G = AO,
+               B = detail mask, A = smoothness)
 not maps       ``ao``, ``ambientocclusion``, ``displacement``, ``disp``, ``height``, ``bump``,
                ``preview``, ``opacity``, ``emission`` ... (ignored)
 =============  ==============================================================================
@@ -146,6 +147,7 @@ _TOKENS: dict[str, tuple[str, str]] = {
     "glossiness": ("gloss", "generic"),
     "smoothness": ("gloss", "Unity"),
     "metallicsmoothness": ("metal_smooth", "Unity"),
+    "maskmap": ("hdrp_mask", "Unity HDRP"),
     "metallic": ("metallic", "generic"),
     "specular": ("specular", "generic"),
     "metallicroughness": ("metal_rough", "glTF"),
@@ -206,7 +208,7 @@ def classify(name: str) -> tuple[str | None, str | None, str]:
     """The role a file name gives a map: ``(role, family, reason)``.
 
     ``role`` is one of ``basecolor, diffuse, specular, normal, normal_gl, normal_dx, roughness,
-    gloss, metallic, arm, metal_rough, metal_smooth`` or None (not a map; ``reason`` says why). The last
+    gloss, metallic, arm, metal_rough, metal_smooth, hdrp_mask`` or None (not a map; ``reason`` says why). The last
     map token in the name wins.
 
     Example:
@@ -235,6 +237,47 @@ def classify(name: str) -> tuple[str | None, str | None, str]:
     if role.startswith("ignore:"):
         return None, None, role[len("ignore:") :]
     return role, family, ""
+
+
+# Files the loader does not read but an export ships as they are: token -> what they hold.
+_EXTRA_TOKENS = {
+    "ao": "ao",
+    "ambientocclusion": "ao",
+    "occlusion": "ao",
+    "displacement": "height",
+    "disp": "height",
+    "height": "height",
+    "heightmap": "height",
+    "opacity": "opacity",
+    "alpha": "opacity",
+}
+
+
+def classify_extra(name: str) -> str | None:
+    """``ao``, ``height`` or ``opacity`` for a map file the loader ignores, else None.
+
+    The same token rules as :func:`classify` (the last map-like token wins), applied to the
+    maps a material folder may hold besides the four the model uses; ``swatch export`` passes
+    them through.
+
+    Example:
+        >>> classify_extra("Bricks102_1K-JPG_AmbientOcclusion.jpg")
+        'ao'
+        >>> classify_extra("Bricks102_1K-JPG_Color.jpg") is None
+        True
+    """
+    if classify(name)[0] is not None:
+        return None
+    toks = _tokens(Path(name).stem)
+    role: str | None = None
+    for i, tok in enumerate(toks):
+        if tok == "occlusion" and i > 0 and toks[i - 1] == "ambient":
+            role = "ao"
+        elif tok in _EXTRA_TOKENS:
+            role = _EXTRA_TOKENS[tok]
+        elif tok in _IGNORE_TOKENS or tok in _TOKENS:
+            role = None
+    return role
 
 
 # ---------------------------------------------------------------------- report
@@ -609,6 +652,7 @@ _PACKED = {
     "arm": (1, 2, False, "ARM/ORM"),
     "metal_rough": (1, 2, False, "glTF metallicRoughness"),
     "metal_smooth": (3, 0, True, "Unity MetallicSmoothness"),
+    "hdrp_mask": (3, 0, True, "HDRP mask"),
 }
 
 
@@ -620,10 +664,10 @@ def _packed(cand: _Candidate, report: MaterialReport) -> tuple[np.ndarray, Image
             path=cand.path,
             fix="export it as RGB",
         )
-    if cand.role == "metal_smooth":
+    if cand.role in ("metal_smooth", "hdrp_mask"):
         if not info.had_alpha:
             raise SwatchError(
-                "a MetallicSmoothness map holds smoothness in its alpha channel, and this file "
+                f"a {_PACKED[cand.role][3]} map holds smoothness in its alpha channel, and this file "
                 "has none",
                 path=cand.path,
                 fix="export it as RGBA, or add a roughness map",
@@ -762,7 +806,9 @@ def load_material_with_report(
     report.maps.append(nsrc)
 
     # --- packed metal-rough -----------------------------------------------------------
-    packed_cands = get("arm", []) + get("metal_rough", []) + get("metal_smooth", [])
+    packed_cands = (
+        get("arm", []) + get("metal_rough", []) + get("metal_smooth", []) + get("hdrp_mask", [])
+    )
     packed = _one(folder, "packed metal-rough", packed_cands)
     packed_arr: np.ndarray | None = None
     packed_info: ImageInfo | None = None
@@ -773,7 +819,7 @@ def load_material_with_report(
         needs_metal = report.model == "metal-rough" and not metal_cands
         if needs_rough or needs_metal:
             packed_arr, packed_info = _packed(packed, report)
-            if packed.family in ("glTF", "Unity") and report.layout == "generic":
+            if packed.family in ("glTF", "Unity", "Unity HDRP") and report.layout == "generic":
                 report.layout = packed.family
         else:
             report.choose(f"explicit maps used; packed {packed.path.name} ignored")

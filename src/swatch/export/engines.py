@@ -1,16 +1,25 @@
 """Engine presets: texture sets laid out and packed the way Unreal, Unity and Blender expect.
 
-* **Unreal**: ``T_<name>_BaseColor`` (sRGB), ``T_<name>_Normal`` (DirectX, green down),
-  ``T_<name>_ORM`` (linear; R = ambient occlusion, G = roughness, B = metalness).
-* **Unity** (Built-in Standard / URP Lit, metallic workflow): ``<name>_Albedo`` (sRGB),
-  ``<name>_MetallicSmoothness`` (linear RGBA; RGB = metalness, A = smoothness = 1 − roughness),
-  ``<name>_Normal`` (OpenGL), ``<name>_Occlusion`` (if AO was asked for).
-* **Blender**: one map per file with the names the Principled BSDF's sockets use, plus a note
-  (``BLENDER.md``) of which node takes which file and in which colour space.
+Every file is named ``<name>_<Map>`` (Unreal: ``T_<name>_<Map>``, its asset naming), so two
+materials exported into one folder never collide.
 
-All three engines use α = r² for roughness (r = 1 − smoothness in Unity), like swatch, so
-roughness is copied, not remapped. Every preset also writes ``<name>_Height`` (16-bit) and
-``export.json``.
+* **Unreal**: ``T_<name>_BaseColor`` (sRGB), ``T_<name>_Normal`` (DirectX, green down),
+  ``T_<name>_ORM`` (linear; R = ambient occlusion, G = roughness, B = metalness),
+  ``T_<name>_Opacity`` where the material has one.
+* **Unity** (Built-in Standard / URP Lit, metallic workflow): ``<name>_Albedo`` (sRGB, opacity
+  in alpha where there is one), ``<name>_MetallicSmoothness`` (linear RGBA; RGB = metalness,
+  A = smoothness = 1 − roughness), ``<name>_Normal`` (OpenGL), ``<name>_Occlusion``.
+* **Unity HDRP** (Lit shader): ``<name>_BaseColor`` (sRGB, opacity in alpha),
+  ``<name>_MaskMap`` (linear RGBA: R = metallic, G = ambient occlusion, 1 where there is none,
+  B = detail mask = 1, A = smoothness = 1 − roughness), ``<name>_Normal`` (OpenGL).
+* **Blender**: one map per file, ``<name>_BaseColor``, ``_Metallic``, ``_Roughness`` ..., plus
+  a note (``BLENDER.md``) of which node takes which file and in which colour space.
+
+All engines use α = r² for roughness (r = 1 − smoothness in Unity: HDRP's perceptual
+roughness is exactly 1 − smoothness, squared to α), like swatch, so roughness is copied, not
+remapped. Every preset also writes ``<name>_Height`` (16-bit) and ``export.json``; the notes
+say which colour space to import each file in (sRGB for PNG/JPEG colour maps, linear for EXR,
+which stores colour linear).
 """
 
 from __future__ import annotations
@@ -27,6 +36,10 @@ from swatch.export.manifest import (
     write_manifest,
 )
 from swatch.export.prepare import METAL_ROUGH_TOLERANCE, ExportMaps
+
+# HDRP's detail mask (mask map B): 1 lets a detail map, once one is assigned, act everywhere,
+# which is what Unity's default white mask texture does.
+HDRP_DETAIL_MASK = 1.0
 
 
 def export_metadata(maps: ExportMaps, fmt: str, normal: str, **extra: Any) -> dict[str, Any]:
@@ -48,13 +61,36 @@ def export_metadata(maps: ExportMaps, fmt: str, normal: str, **extra: Any) -> di
             "scale_uv": round(maps.height_scale_uv, 8),
             "note": "height = min + value * range; scale_uv is the range for a texture 1 unit wide",
         }
+    meta["maps"] = dict(maps.sources)
+    if maps.opacity is not None:
+        meta["alpha_mode"] = maps.alpha_mode
     meta.update(extra)
     return meta
+
+
+def colour_import(entry: dict[str, Any], tool: str) -> str:
+    """How to import one texture's colour space in ``tool`` (``unreal``, ``unity``, ``blender``).
+
+    Colour maps are sRGB-encoded in PNG/JPEG and linear in EXR; data maps are always linear.
+    """
+    srgb = entry["colorspace"] == "srgb"
+    colour = entry["channels"] in ("basecolor", "diffuse", "specular")
+    if tool == "blender":
+        if srgb:
+            return "sRGB"
+        return "Linear Rec.709 (Blender 3.x: Linear)" if colour else "Non-Color"
+    return "on" if srgb else ("off (linear EXR)" if colour else "off")
 
 
 def _write_height(w: TextureWriter, maps: ExportMaps, stem: str) -> None:
     if maps.height is not None:
         w.write("height", stem, maps.height, color=False, channels="height", kind="height")
+
+
+def _alpha_note(maps: ExportMaps, where: str, how: dict[str, str]) -> str:
+    if maps.opacity is None:
+        return ""
+    return f"\nOpacity ({maps.alpha_mode.lower()}): {where}; {how[maps.alpha_mode]}.\n"
 
 
 def write_unreal(
@@ -80,12 +116,23 @@ def write_unreal(
         color=False,
         channels={"R": "ao", "G": "roughness", "B": "metallic"},
     )
+    if maps.opacity is not None:
+        w.write("opacity", f"{stem}Opacity", maps.opacity, color=False, channels="opacity")
     _write_height(w, maps, f"{stem}Height")
     notes = _UNREAL_NOTES.format(
         stem=stem,
+        srgb=colour_import(w.entries["basecolor"], "unreal"),
         normal="DirectX (Unreal's own)"
         if normal == "dx"
         else "OpenGL: tick *Flip Green Channel* on import",
+    )
+    notes += _alpha_note(
+        maps,
+        f"`{stem}Opacity` (Masks, sRGB off)",
+        {
+            "MASK": "Blend Mode *Masked*, into *Opacity Mask* (clip value 0.5)",
+            "BLEND": "Blend Mode *Translucent*, into *Opacity*",
+        },
     )
     _write_notes(folder, "UNREAL.md", notes, maps)
     write_manifest(folder, export_metadata(maps, "unreal", normal), w.entries)
@@ -98,7 +145,15 @@ def write_unity(
     """Unity preset (metallic workflow, smoothness in the metallic map's alpha)."""
     w = TextureWriter(folder, fmt, bits)
     stem = f"{maps.name}_"
-    w.write("basecolor", f"{stem}Albedo", maps.basecolor, color=True, channels="basecolor")
+    alpha = "opacity" if maps.opacity is not None else None
+    w.write(
+        "basecolor",
+        f"{stem}Albedo",
+        maps.basecolor_rgba(maps.basecolor),
+        color=True,
+        channels="basecolor",
+        alpha=alpha,
+    )
     ms = torch.cat([maps.metallic.expand(-1, 3, -1, -1), 1 - maps.roughness], dim=1)
     w.write(
         "metallic_smoothness",
@@ -117,14 +172,87 @@ def write_unity(
     if maps.ao is not None:
         w.write("ao", f"{stem}Occlusion", maps.ao, color=False, channels="ao")
     _write_height(w, maps, f"{stem}Height")
+    albedo = w.entries["basecolor"]["file"]
     notes = _UNITY_NOTES.format(
+        albedo=albedo,
         stem=stem,
+        srgb=colour_import(w.entries["basecolor"], "unity"),
         normal="OpenGL (Unity's own)"
         if normal == "gl"
         else "DirectX: re-export with `--normal gl` for Unity",
     )
+    notes += _alpha_note(
+        maps,
+        f"the alpha of `{albedo}`",
+        {
+            "MASK": "Rendering Mode *Cutout* (URP: Alpha Clipping), threshold 0.5",
+            "BLEND": "Rendering Mode *Transparent* (URP: Surface Type Transparent)",
+        },
+    )
     _write_notes(folder, "UNITY.md", notes, maps)
     write_manifest(folder, export_metadata(maps, "unity", normal), w.entries)
+    return sorted(e["file"] for e in w.entries.values())
+
+
+def write_hdrp(
+    maps: ExportMaps, folder: Path, fmt: str, bits: int, normal: str = "gl"
+) -> list[str]:
+    """Unity HDRP preset (Lit shader: base colour, mask map, normal map)."""
+    w = TextureWriter(folder, fmt, bits)
+    alpha = "opacity" if maps.opacity is not None else None
+    w.write(
+        "basecolor",
+        maps.stem("BaseColor"),
+        maps.basecolor_rgba(maps.basecolor),
+        color=True,
+        channels="basecolor",
+        alpha=alpha,
+    )
+    ao = maps.ao if maps.ao is not None else torch.ones_like(maps.roughness)
+    detail = torch.full_like(maps.roughness, HDRP_DETAIL_MASK)
+    mask = torch.cat([maps.metallic, ao, detail, 1 - maps.roughness], dim=1)
+    w.write(
+        "mask",
+        maps.stem("MaskMap"),
+        mask,
+        color=False,
+        channels={"R": "metallic", "G": "ao", "B": "detail_mask", "A": "smoothness"},
+    )
+    w.write(
+        "normal",
+        maps.stem("Normal"),
+        encode_normal_for(maps.normal, normal),
+        color=False,
+        channels="normal",
+    )
+    _write_height(w, maps, maps.stem("Height"))
+    files = {k: e["file"] for k, e in w.entries.items()}
+    notes = _HDRP_NOTES.format(
+        base=files["basecolor"],
+        mask=files["mask"],
+        nrm=files["normal"],
+        height=files.get("height", "(none: --no-height)"),
+        srgb=colour_import(w.entries["basecolor"], "unity"),
+        ao="ambient occlusion" if maps.ao is not None else "1 (no ambient occlusion)",
+        range_cm=f"{maps.height_scale_uv * 100:.4g}",
+        normal="OpenGL (Unity's own)"
+        if normal == "gl"
+        else "DirectX: re-export with `--normal gl` for HDRP",
+    )
+    notes += _alpha_note(
+        maps,
+        f"the alpha of `{files['basecolor']}`",
+        {
+            "MASK": "tick *Alpha Clipping*, threshold 0.5",
+            "BLEND": "Surface Type *Transparent*",
+        },
+    )
+    _write_notes(folder, "HDRP.md", notes, maps)
+    write_manifest(
+        folder,
+        export_metadata(maps, "hdrp", normal, detail_mask=HDRP_DETAIL_MASK),
+        w.entries,
+    )
     return sorted(e["file"] for e in w.entries.values())
 
 
@@ -133,21 +261,28 @@ def write_blender(
 ) -> list[str]:
     """Blender preset: separate maps and ``BLENDER.md`` with the node wiring."""
     w = TextureWriter(folder, fmt, bits)
-    w.write("basecolor", "basecolor", maps.basecolor, color=True, channels="basecolor")
-    w.write("metallic", "metallic", maps.metallic, color=False, channels="metallic")
-    w.write("roughness", "roughness", maps.roughness, color=False, channels="roughness")
+    st = maps.stem
+    w.write("basecolor", st("BaseColor"), maps.basecolor, color=True, channels="basecolor")
+    w.write("metallic", st("Metallic"), maps.metallic, color=False, channels="metallic")
+    w.write("roughness", st("Roughness"), maps.roughness, color=False, channels="roughness")
     w.write(
-        "normal", "normal", encode_normal_for(maps.normal, normal), color=False, channels="normal"
+        "normal",
+        st("Normal"),
+        encode_normal_for(maps.normal, normal),
+        color=False,
+        channels="normal",
     )
     if maps.ao is not None:
-        w.write("ao", "ao", maps.ao, color=False, channels="ao")
+        w.write("ao", st("AO"), maps.ao, color=False, channels="ao")
+    if maps.opacity is not None:
+        w.write("opacity", st("Opacity"), maps.opacity, color=False, channels="opacity")
     if not maps.fits_metal_rough:
         # The swatch model itself, for a specular-workflow node setup.
-        w.write("diffuse", "diffuse", maps.diffuse, color=True, channels="diffuse")
-        w.write("specular", "specular", maps.specular, color=True, channels="specular")
-    _write_height(w, maps, "height")
+        w.write("diffuse", st("Diffuse"), maps.diffuse, color=True, channels="diffuse")
+        w.write("specular", st("Specular"), maps.specular, color=True, channels="specular")
+    _write_height(w, maps, st("Height"))
     files = {k: e["file"] for k, e in w.entries.items()}
-    cs = {k: ("sRGB" if e["colorspace"] == "srgb" else "Non-Color") for k, e in w.entries.items()}
+    cs = {k: colour_import(e, "blender") for k, e in w.entries.items()}
     lines = [
         f"# {maps.name} in Blender (Principled BSDF)",
         "",
@@ -162,6 +297,11 @@ def write_blender(
         lines.append(
             f"| `{files['ao']}` | Image Texture → MixRGB *Multiply* with the base colour (Cycles computes AO itself; optional) | {cs['ao']} |"
         )
+    if "opacity" in files:
+        how = "Blend Mode *Alpha Clip*" if maps.alpha_mode == "MASK" else "Blend Mode *Alpha Blend*"
+        lines.append(
+            f"| `{files['opacity']}` | Image Texture → Principled BSDF *Alpha* (EEVEE: {how}) | {cs['opacity']} |"
+        )
     if "height" in files:
         lines.append(
             f"| `{files['height']}` | Image Texture → Displacement node *Height* (Midlevel 0, Scale = {maps.height_scale_uv:.5g} × object width) → Material Output *Displacement* | {cs['height']} |"
@@ -171,13 +311,18 @@ def write_blender(
         f"Normals are {'OpenGL (Blender’s own)' if normal == 'gl' else 'DirectX: add a Separate/Combine step that inverts green, or re-export with --normal gl'}.",
         "Roughness is used as is (Blender, like swatch, squares it: GGX α = r²).",
     ]
+    if w.entries["basecolor"]["colorspace"] == "linear":
+        lines.append(
+            "The colour maps are EXR and hold linear values: set their colour space to"
+            " Linear Rec.709 (Blender 3.x: Linear), not sRGB."
+        )
     if not maps.fits_metal_rough:
         lines += [
             "",
             f"This material does not fit metal-rough exactly (error {maps.fit_error:.3f} > {METAL_ROUGH_TOLERANCE:.3f});"
-            " the base colour and metalness above are the closest fit. `diffuse.png` (ρd) and `specular.png`"
-            " (F0, sRGB) hold the exact maps: Base Color ← diffuse, Metallic = 0, and F0 = specular via"
-            " *Specular Tint* with *IOR Level* chosen so that 0.08 · level = mean F0.",
+            f" the base colour and metalness above are the closest fit. `{files['diffuse']}` (ρd) and"
+            f" `{files['specular']}` (F0) hold the exact maps: Base Color ← diffuse, Metallic = 0, and F0 ="
+            " specular via *Specular Tint* with *IOR Level* chosen so that 0.08 · level = mean F0.",
         ]
     _write_notes(folder, "BLENDER.md", "\n".join(lines) + "\n", None)
     write_manifest(folder, export_metadata(maps, "blender", normal), w.entries)
@@ -199,7 +344,7 @@ _UNREAL_NOTES = """# Unreal Engine import
 
 | texture | compression | sRGB | material pin |
 |---|---|---|---|
-| `{stem}BaseColor` | Default | on | Base Color |
+| `{stem}BaseColor` | Default | {srgb} | Base Color |
 | `{stem}Normal` | Normalmap | off | Normal |
 | `{stem}ORM` | Masks (no sRGB) | off | R → Ambient Occlusion, G → Roughness, B → Metallic |
 | `{stem}Height` | Grayscale (16-bit) | off | optional: World Position Offset / Nanite displacement |
@@ -211,11 +356,30 @@ _UNITY_NOTES = """# Unity import (Built-in Standard or URP Lit, metallic workflo
 
 | texture | Texture Type | sRGB (Color Texture) | material slot |
 |---|---|---|---|
-| `{stem}Albedo` | Default | on | Albedo / Base Map |
+| `{albedo}` | Default | {srgb} | Albedo / Base Map |
 | `{stem}MetallicSmoothness` | Default | off | Metallic (Smoothness Source: Metallic Alpha) |
 | `{stem}Normal` | Normal map | off | Normal Map |
 | `{stem}Occlusion` (if present) | Default | off | Occlusion |
 | `{stem}Height` | Default | off | Height Map (parallax) |
+
+Normals: {normal}.
+"""
+
+_HDRP_NOTES = """# Unity HDRP import (Lit shader)
+
+| texture | Texture Type | sRGB (Color Texture) | Lit input |
+|---|---|---|---|
+| `{base}` | Default | {srgb} | Base Map |
+| `{mask}` | Default | off | Mask Map (R metallic, G {ao}, B detail mask = 1, A smoothness) |
+| `{nrm}` | Normal map | off | Normal Map (Tangent) |
+| `{height}` | Default | off | Height Map (Displacement Mode: Pixel or Vertex) |
+
+Smoothness = 1 − roughness, where roughness is perceptual (HDRP's own: GGX α = (1 − smoothness)²),
+so leave Smoothness Remapping at 0–1 and Metallic Remapping at 0–1. With Ambient Occlusion
+Remapping at 0–1 the mask's G is used as written. The detail mask (B) is 1: a Detail Map, if you
+add one, applies everywhere.
+
+Height: the map spans {range_cm} cm for a texture 1 m wide (Height Map *Amplitude*; Base at 0).
 
 Normals: {normal}.
 """

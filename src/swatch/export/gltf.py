@@ -1,4 +1,6 @@
-"""glTF 2.0 binary (``.glb``) export: one textured plane with a metal-rough material.
+"""glTF 2.0 export: one textured plane with a metal-rough material, as a single binary ``.glb``
+or as a ``.gltf`` JSON with its buffer (``.bin``) and textures (``<name>_BaseColor.png`` ...)
+as separate files beside it.
 
 Geometry: the plane [−w/L, w/L] × [−h/L, h/L] (L = the longer side, as in ``swatch.render``) at
 z = 0 facing +Z, so glTF's default view (looking down −Z, +Y up) shows it as swatch renders it.
@@ -14,6 +16,10 @@ glTF's roughness is perceptual (α = r²) like ours. Where the material does not
 ``specularColorFactor`` = 1/0.04, since glTF's dielectric F0 is min(0.04·color·factor, 1); its
 Fresnel term mixes the diffuse lobe by (1 − F), which matches swatch's ρd(1 − ρs) at normal
 incidence. Viewers without the extension fall back to F0 = 0.04.
+
+Opacity (a vendor map) goes into the base colour's alpha, with ``alphaMode`` ``MASK``
+(``alphaCutoff`` 0.5) for a cut-out and ``BLEND`` otherwise; that texture is PNG even when the
+others are JPEG.
 """
 
 from __future__ import annotations
@@ -56,18 +62,43 @@ def plane_geometry(width: int, height: int) -> dict[str, np.ndarray]:
     return {"POSITION": pos, "NORMAL": normal, "TANGENT": tangent, "TEXCOORD_0": uv, "index": index}
 
 
-def build_glb(
-    maps: ExportMaps, texture_format: str = "png", bits: int = 8, normal: str = "gl"
-) -> bytes:
-    """The ``.glb`` file for one material.
+def _images(maps: ExportMaps, texture_format: str, bits: int) -> list[tuple[str, str, bytes]]:
+    """``(key, file label, encoded bytes)`` per texture, with the format each one uses."""
+    fits = maps.fits_metal_rough
+    base = maps.basecolor_rgba(maps.basecolor if fits else maps.diffuse)
+    metal = maps.metallic if fits else torch.zeros_like(maps.metallic)
+    ao = maps.ao if maps.ao is not None else torch.ones_like(maps.roughness)
+    base_fmt = "png" if base.shape[1] == 4 else texture_format  # JPEG has no alpha
+    images = [
+        ("basecolor", "BaseColor", base_fmt, encode_texture(base, base_fmt, bits, "srgb")),
+        (
+            "orm",
+            "ORM",
+            texture_format,
+            encode_texture(
+                torch.cat([ao, maps.roughness, metal], 1), texture_format, bits, "linear"
+            ),
+        ),
+        (
+            "normal",
+            "Normal",
+            texture_format,
+            encode_texture(encode_normal_for(maps.normal, "gl"), texture_format, bits, "linear"),
+        ),
+    ]
+    if not fits:
+        images.append(
+            (
+                "specular",
+                "Specular",
+                texture_format,
+                encode_texture(maps.specular, texture_format, bits, "srgb"),
+            )
+        )
+    return [(key, f"{maps.stem(label)}.{fmt}", data) for key, label, fmt, data in images]
 
-    Args:
-        maps: from :func:`~swatch.export.prepare.prepare_maps`.
-        texture_format: ``png`` or ``jpg`` (the only image types core glTF allows).
-        bits: 8, or 16 for PNG.
-        normal: must be ``gl`` (glTF defines OpenGL normal maps).
-    """
-    g = require("pygltflib", "glTF export")
+
+def _check(texture_format: str, normal: str) -> None:
     if texture_format not in _MIME:
         raise SwatchError(
             f"glTF cannot embed {texture_format} textures",
@@ -77,26 +108,34 @@ def build_glb(
         raise SwatchError(
             "glTF defines normal maps as OpenGL-style (green up)", fix="drop --normal dx for glTF"
         )
-    fits = maps.fits_metal_rough
-    base = maps.basecolor if fits else maps.diffuse
-    metal = maps.metallic if fits else torch.zeros_like(maps.metallic)
-    ao = maps.ao if maps.ao is not None else torch.ones_like(maps.roughness)
-    images: list[tuple[str, bytes]] = [
-        ("basecolor", encode_texture(base, texture_format, bits, "srgb")),
-        (
-            "orm",
-            encode_texture(
-                torch.cat([ao, maps.roughness, metal], 1), texture_format, bits, "linear"
-            ),
-        ),
-        (
-            "normal",
-            encode_texture(encode_normal_for(maps.normal, "gl"), texture_format, bits, "linear"),
-        ),
-    ]
-    if not fits:
-        images.append(("specular", encode_texture(maps.specular, texture_format, bits, "srgb")))
 
+
+def build_document(
+    maps: ExportMaps,
+    texture_format: str = "png",
+    bits: int = 8,
+    normal: str = "gl",
+    *,
+    buffer_uri: str | None = None,
+) -> tuple[Any, bytes, dict[str, bytes]]:
+    """The glTF document of one material.
+
+    Args:
+        maps: from :func:`~swatch.export.prepare.prepare_maps`.
+        texture_format: ``png`` or ``jpg`` (the only image types core glTF allows).
+        bits: 8, or 16 for PNG.
+        normal: must be ``gl`` (glTF defines OpenGL normal maps).
+        buffer_uri: ``None`` for a ``.glb`` (images inside the binary buffer); else the
+            ``.bin`` file name of a ``.gltf``, whose images are then files of their own.
+
+    Returns:
+        ``(document, buffer bytes, {file name: bytes})``: the files are the textures of a
+        ``.gltf`` (empty for a ``.glb``).
+    """
+    g = require("pygltflib", "glTF export")
+    _check(texture_format, normal)
+    fits = maps.fits_metal_rough
+    images = _images(maps, texture_format, bits)
     geo = plane_geometry(maps.width, maps.height_px)
     blob = b""
     views: list[Any] = []
@@ -128,13 +167,16 @@ def build_glb(
         g.Accessor(bufferView=idx_view, componentType=g.UNSIGNED_SHORT, count=6, type=g.SCALAR)
     )
 
-    gl_images, textures = [], []
-    for i, (key, data) in enumerate(images):
-        gl_images.append(
-            g.Image(name=key, mimeType=_MIME[texture_format], bufferView=add_view(data))
-        )
+    gl_images, textures, files = [], [], {}
+    for i, (key, file, data) in enumerate(images):
+        mime = _MIME[file.rsplit(".", 1)[1]]
+        if buffer_uri is None:
+            gl_images.append(g.Image(name=key, mimeType=mime, bufferView=add_view(data)))
+        else:
+            gl_images.append(g.Image(name=key, uri=file))
+            files[file] = data
         textures.append(g.Texture(sampler=0, source=i, name=key))
-    tex = {key: i for i, (key, _) in enumerate(images)}
+    tex = {key: i for i, (key, _, _) in enumerate(images)}
     wrap = _REPEAT if maps.tileable else _CLAMP
     sampler = g.Sampler(magFilter=_LINEAR, minFilter=_LINEAR_MIPMAP_LINEAR, wrapS=wrap, wrapT=wrap)
 
@@ -148,6 +190,10 @@ def build_glb(
         ),
         normalTexture=g.NormalMaterialTexture(index=tex["normal"], scale=1.0),
     )
+    if maps.opacity is not None:
+        material.alphaMode = maps.alpha_mode
+        if maps.alpha_mode == "MASK":
+            material.alphaCutoff = 0.5
     if maps.ao is not None:
         material.occlusionTexture = g.OcclusionTextureInfo(index=tex["orm"], strength=1.0)
     extensions_used = []
@@ -166,6 +212,7 @@ def build_glb(
             "metal_rough_fit_error": round(maps.fit_error, 6),
             "tileable": maps.tileable,
             "roughness": "perceptual r, GGX alpha = r^2",
+            "maps": dict(maps.sources),
         }
     }
     from swatch import __version__
@@ -193,12 +240,50 @@ def build_glb(
         samplers=[sampler],
         accessors=accessors,
         bufferViews=views,
-        buffers=[g.Buffer(byteLength=len(blob))],
+        buffers=[g.Buffer(byteLength=len(blob), uri=buffer_uri)],
         extensionsUsed=extensions_used,
         extras=extras,
     )
+    return doc, blob, files
+
+
+def build_glb(
+    maps: ExportMaps, texture_format: str = "png", bits: int = 8, normal: str = "gl"
+) -> bytes:
+    """The ``.glb`` file for one material (see :func:`build_document`)."""
+    doc, blob, _ = build_document(maps, texture_format, bits, normal)
     doc.set_binary_blob(blob)
     return b"".join(doc.save_to_bytes())
+
+
+def gltf_files(
+    maps: ExportMaps, name: str, texture_format: str = "png", bits: int = 8, normal: str = "gl"
+) -> dict[str, bytes]:
+    """The files of a ``.gltf`` export called ``name`` (``x.gltf``): ``{file name: bytes}`` of
+    the JSON, its ``x.bin`` buffer and its textures, all to lie in one folder."""
+    stem = name[: -len(".gltf")] if name.lower().endswith(".gltf") else name
+    doc, blob, files = build_document(maps, texture_format, bits, normal, buffer_uri=f"{stem}.bin")
+    text = doc.gltf_to_json(separators=(",", ":"), indent=1)
+    return {**files, f"{stem}.bin": blob, name: text.encode()}
+
+
+def write_gltf(
+    maps: ExportMaps, path: str | Path, *, force: bool = False, **kwargs: Any
+) -> list[Path]:
+    """Write a ``.gltf`` and its ``.bin`` and textures beside it; returns the files.
+
+    Every file is checked before any is written, each is written atomically, and the
+    ``.gltf`` comes last, so it never names a file that is not there yet.
+    """
+    from swatch.outputs import check_output_path
+
+    path = Path(path)
+    files = gltf_files(maps, path.name, **kwargs)
+    targets = [path.parent / n for n in files]
+    for t in targets:
+        check_output_path(t, force)
+    order = sorted(targets, key=lambda t: t == path)
+    return [write_bytes(t, files[t.name], force=force) for t in order]
 
 
 def write_glb(maps: ExportMaps, path: str | Path, *, force: bool = False, **kwargs: Any) -> Path:

@@ -244,6 +244,19 @@ def _tile_axis(svbrdf: Svbrdf, axis: int, band: float) -> Svbrdf:
     )
 
 
+def make_map_tileable(image: torch.Tensor, band: float = 0.15) -> torch.Tensor:
+    """One scalar or colour map ``[B, C, H, W]`` made seamless as :func:`make_tileable` does
+    the albedos and roughness (same bands, same weights), so extra maps stay aligned with them."""
+    if not 0 < band < 0.5:
+        raise SwatchError(f"tileable band must lie in (0, 0.5), got {band}")
+    for axis in (-1, -2):
+        n = image.shape[axis]
+        w = _edge_weight(n, band, image.dtype)
+        w = w.view(1, 1, n, 1) if axis == -2 else w.view(1, 1, 1, n)
+        image = _blend(image, torch.roll(image, n // 2, dims=axis), w).clamp(0, 1)
+    return image
+
+
 def make_tileable(svbrdf: Svbrdf, band: float = 0.15) -> Svbrdf:
     """Make a material seamless as a repeating texture ("offset and blend").
 

@@ -3,8 +3,9 @@ reader that loads any such folder back into maps (the round-trip the tests check
 
 ``export.json`` states, for each texture file, its colour space, bit depth and which map each
 channel holds (``{"R": "ao", "G": "roughness", "B": "metallic"}`` for Unreal's ORM, ``"A":
-"smoothness"`` for Unity), plus the normal convention and the height's range — everything a
-person or a script needs to wire the textures up without guessing.
+"smoothness"`` for Unity, ``"alpha": "opacity"`` for a base colour carrying opacity), plus the
+normal convention, the height's range and where each extra map came from (vendor or derived) —
+everything a person or a script needs to wire the textures up without guessing.
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ class TextureWriter:
         color: bool,
         channels: str | dict[str, str],
         kind: str = "map",
+        alpha: str | None = None,
     ) -> str:
         """Encode and write one texture; returns its file name.
 
@@ -74,6 +76,8 @@ class TextureWriter:
             channels: the map the whole image holds, or a map name per channel letter.
             kind: ``height`` stores 16-bit PNG whatever ``bits`` says (8 bits of height make
                 visible terraces); textures with alpha are PNG even when ``fmt`` is JPEG.
+            alpha: the map a fourth channel holds where ``channels`` names the whole (RGB)
+                image, e.g. ``opacity`` in a base colour's alpha.
         """
         fmt, bits = self.fmt, self.bits
         if image.shape[1] == 4 and fmt == "jpg":
@@ -91,6 +95,8 @@ class TextureWriter:
             "bits": bits,
             "channels": channels,
         }
+        if alpha is not None:
+            self.entries[key]["alpha"] = alpha
         return name
 
 
@@ -123,7 +129,8 @@ def read_export(folder: str | Path) -> dict[str, torch.Tensor]:
 
     Returns:
         maps ``[1, C, H, W]`` by name: ``normal`` (unit, OpenGL), ``basecolor``, ``metallic``,
-        ``roughness``, ``diffuse``/``specular`` (where written), ``height``, ``ao``.
+        ``roughness``, ``diffuse``/``specular`` (where written), ``height``, ``ao``,
+        ``opacity`` and ``detail_mask`` (HDRP) where written.
     """
     folder = Path(folder)
     manifest = read_manifest(folder)
@@ -132,6 +139,8 @@ def read_export(folder: str | Path) -> dict[str, torch.Tensor]:
     for entry in manifest["textures"].values():
         t = read_texture(folder / entry["file"], entry["colorspace"])
         channels = entry["channels"]
+        if entry.get("alpha") and t.shape[1] in (2, 4):
+            maps[entry["alpha"]] = t[:, -1:]
         if isinstance(channels, str):
             maps[channels] = t[:, :3] if t.shape[1] >= 3 else t[:, :1]
             continue

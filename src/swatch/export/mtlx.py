@@ -6,6 +6,10 @@ Maps: ``base_color`` (sRGB, colorspace ``srgb_texture``), ``metalness``, ``specu
 (tangent space, OpenGL; a DirectX file is flipped back in the graph), and the height through a
 ``displacement`` node whose scale is the height range for a texture 1 unit wide.
 
+Files are named ``<name>_BaseColor``, ``<name>_Roughness`` ... An opacity map (a vendor's) feeds
+``opacity`` (colour3, from the gray file). Colour textures are ``srgb_texture`` in PNG/JPEG and
+``lin_rec709`` in EXR, which stores colour linear.
+
 Where the material does not fit metal-rough, the graph reproduces F0 = ρs exactly instead:
 ``base_color`` = ρd, ``metalness`` = 0, ``specular_IOR`` = (1 + √s̄)/(1 − √s̄) with s̄ the mean
 of ρs (an IOR whose normal-incidence Fresnel is s̄) and ``specular_color`` = ρs/s̄ (the tint).
@@ -107,6 +111,10 @@ def build_document(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: s
         connect("specular_color", "color3", output("specular_color_out", tint))
         connect("specular_IOR", "float", output("specular_ior_out", ior))
 
+    if "opacity" in files:
+        alpha = node("convert", "opacity_color", "color3", **{"in": image("opacity", "float")})
+        connect("opacity", "color3", output("opacity_out", alpha))
+
     nrm = image("normal", "vector3")
     if normal == "dx":  # (x, 1 − y, z): undo the DirectX green flip in the graph
         flip = node("multiply", "normal_flip_y", "vector3", in1=nrm, in2=mx.Vector3(1, -1, 1))
@@ -146,20 +154,27 @@ def write_mtlx(
     """Write textures, ``<name>.mtlx`` (validated) and ``export.json`` into ``folder``."""
     mx = _mx()
     w = TextureWriter(folder, fmt, bits)
+    st = maps.stem
     if maps.fits_metal_rough:
-        w.write("basecolor", "basecolor", maps.basecolor, color=True, channels="basecolor")
-        w.write("metallic", "metallic", maps.metallic, color=False, channels="metallic")
+        w.write("basecolor", st("BaseColor"), maps.basecolor, color=True, channels="basecolor")
+        w.write("metallic", st("Metallic"), maps.metallic, color=False, channels="metallic")
     else:
-        w.write("diffuse", "diffuse", maps.diffuse, color=True, channels="diffuse")
-        w.write("specular", "specular", maps.specular, color=True, channels="specular")
-    w.write("roughness", "roughness", maps.roughness, color=False, channels="roughness")
+        w.write("diffuse", st("Diffuse"), maps.diffuse, color=True, channels="diffuse")
+        w.write("specular", st("Specular"), maps.specular, color=True, channels="specular")
+    w.write("roughness", st("Roughness"), maps.roughness, color=False, channels="roughness")
     w.write(
-        "normal", "normal", encode_normal_for(maps.normal, normal), color=False, channels="normal"
+        "normal",
+        st("Normal"),
+        encode_normal_for(maps.normal, normal),
+        color=False,
+        channels="normal",
     )
     if maps.height is not None:
-        w.write("height", "height", maps.height, color=False, channels="height", kind="height")
+        w.write("height", st("Height"), maps.height, color=False, channels="height", kind="height")
     if maps.ao is not None:  # standard_surface has no AO input; shipped for other tools
-        w.write("ao", "ao", maps.ao, color=False, channels="ao")
+        w.write("ao", st("AO"), maps.ao, color=False, channels="ao")
+    if maps.opacity is not None:
+        w.write("opacity", st("Opacity"), maps.opacity, color=False, channels="opacity")
     doc = build_document(maps, w.entries, normal)
     validate_document(doc)
     mtlx_name = f"{maps.name}.mtlx"

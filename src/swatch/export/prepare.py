@@ -10,7 +10,7 @@ glTF's ``KHR_materials_specular`` (or an IOR graph in MaterialX) where it does n
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
@@ -23,11 +23,15 @@ from swatch.export.height import (
     material_is_tileable,
     normalize_height,
 )
+from swatch.export.vendor import VendorMaps
 from swatch.maps import Svbrdf, diffuse_specular_to_metal_rough, metal_rough_to_diffuse_specular
 
 # Metal-rough "fits" when re-deriving diffuse/specular from it is off by at most this (linear,
 # 99.9th percentile of all pixels and channels): about one 8-bit sRGB step in the mid-tones.
 METAL_ROUGH_TOLERANCE = 2.0 / 255.0
+# Opacity is a cut-out (glTF alphaMode MASK, alpha clipping) when at most this fraction of the
+# pixels lies between 0.02 and 0.98; otherwise it is blended.
+MASK_MAX_PARTIAL = 0.01
 
 
 @dataclass
@@ -42,7 +46,11 @@ class ExportMaps:
         fit_error: 99.9th percentile of |metal-rough → diffuse/specular − original|.
         height: height in [0, 1] (``None`` if not requested); metres are unknown, so
             ``height_range_px`` gives its range in pixels of this texture.
-        ao: ambient occlusion in [0, 1] (``None`` if not requested).
+        ao: ambient occlusion in [0, 1] (``None`` if neither requested nor shipped).
+        opacity: 1 = opaque (``None``: opaque; only a vendor map gives one).
+        alpha_mode: ``OPAQUE``, ``MASK`` (a cut-out, threshold 0.5) or ``BLEND``.
+        sources: per extra map (``ao``, ``height``, ``opacity``) where it came from:
+            ``vendor (FILE)``, ``derived`` or ``none``.
         tileable: whether all maps wrap around seamlessly (made so, or found so); writers then
             ask for repeating texture addressing.
     """
@@ -58,11 +66,26 @@ class ExportMaps:
     height: torch.Tensor | None = None
     height_range_px: float = 0.0
     ao: torch.Tensor | None = None
+    opacity: torch.Tensor | None = None
+    alpha_mode: str = "OPAQUE"
+    sources: dict[str, str] = field(default_factory=dict)
     tileable: bool = False
 
     @property
     def fits_metal_rough(self) -> bool:
+        """The one decision every target makes: metal-rough maps, or the exact specular ones."""
         return self.fit_error <= METAL_ROUGH_TOLERANCE
+
+    def stem(self, label: str) -> str:
+        """The file stem of one map: ``<name>_<Label>`` (e.g. ``Wall_BaseColor``), so two
+        materials exported into one folder never collide and readers still find each map."""
+        return f"{self.name}_{label}"
+
+    def basecolor_rgba(self, color: torch.Tensor) -> torch.Tensor:
+        """``color`` with the opacity as alpha when the material has one (engines' convention)."""
+        if self.opacity is None:
+            return color
+        return torch.cat([color, self.opacity], dim=1)
 
     @property
     def width(self) -> int:
@@ -97,6 +120,49 @@ def metal_rough_fit(svbrdf: Svbrdf) -> tuple[torch.Tensor, torch.Tensor, float]:
     return base, metal, float(torch.quantile(err[::step].double(), 0.999))
 
 
+def alpha_mode(opacity: torch.Tensor | None) -> str:
+    """``OPAQUE``, ``MASK`` or ``BLEND`` for an opacity map (see :data:`MASK_MAX_PARTIAL`)."""
+    if opacity is None or float(opacity.min()) >= 254.5 / 255:
+        return "OPAQUE"
+    partial = ((opacity > 0.02) & (opacity < 0.98)).float().mean()
+    return "MASK" if float(partial) <= MASK_MAX_PARTIAL else "BLEND"
+
+
+def map_sources(vendor: VendorMaps | None, *, height: bool, ao: bool) -> dict[str, str]:
+    """Where each extra map of an export comes from: ``vendor (FILE)``, ``derived`` or ``none``.
+
+    A vendor map always wins over a derived one; AO is derived only when asked for, height
+    unless turned off, opacity never (it cannot be).
+    """
+    files = vendor.files if vendor is not None else {}
+
+    def which(role: str, derive: bool, wanted: bool = True) -> str:
+        if wanted and role in files:
+            return f"vendor ({files[role].name})"
+        return "derived" if wanted and derive else "none"
+
+    return {
+        "ao": which("ao", ao),
+        "height": which("height", True, wanted=height),
+        "opacity": which("opacity", False),
+    }
+
+
+def format_sources(sources: dict[str, str]) -> str:
+    """One line for the user, e.g. ``ao: vendor (ao.jpg), height: derived, opacity: none``."""
+    return ", ".join(f"{role}: {src}" for role, src in sources.items())
+
+
+def vendor_height_range(vendor_height: torch.Tensor, derived_px: torch.Tensor) -> float:
+    """The range in pixels of a vendor height map, fitted to the height integrated from the
+    normals (least squares of ``derived ≈ a · vendor + b``; a vendor's map has no unit)."""
+    v = vendor_height.flatten().double()
+    d = derived_px.flatten().double()
+    v, d = v - v.mean(), d - d.mean()
+    var = float((v * v).mean())
+    return max(float((v * d).mean()) / var, 0.0) if var > 0 else 0.0
+
+
 def prepare_maps(
     svbrdf: Svbrdf,
     name: str = "material",
@@ -105,6 +171,7 @@ def prepare_maps(
     height: bool = True,
     ao: bool = False,
     ao_radius: float | None = None,
+    vendor: VendorMaps | None = None,
 ) -> ExportMaps:
     """Compute everything the writers need from one material.
 
@@ -112,15 +179,27 @@ def prepare_maps(
         svbrdf: a single material (batch 1), validated.
         name: material name (sanitised with :func:`safe_name`).
         tileable: make the material seamless first (:func:`~swatch.export.height.make_tileable`).
-        height: derive a height map from the normals.
-        ao: derive ambient occlusion from the height (implies computing the height).
+        height: export a height map: the vendor's, else derived from the normals.
+        ao: derive ambient occlusion from the height where the vendor ships none (a vendor AO
+            map is always passed through).
         ao_radius: AO search radius in pixels (default: 1/32 of the texture width, at least 4).
+        vendor: the material folder's own AO, height and opacity maps, at the material's size
+            (:func:`~swatch.export.vendor.read_vendor_maps`).
     """
     if svbrdf.batch != 1:
         raise SwatchError(f"exports take one material, got a batch of {svbrdf.batch}")
     svbrdf = svbrdf.detach().to("cpu", torch.float32)
+    vendor = vendor or VendorMaps()
+    for role in ("ao", "height", "opacity"):
+        t = vendor.get(role)
+        if t is not None and tuple(t.shape) != (1, 1, svbrdf.height, svbrdf.width):
+            raise SwatchError(
+                f"vendor {role} map is {list(t.shape)}, the material "
+                f"[1, 1, {svbrdf.height}, {svbrdf.width}]"
+            )
     if tileable:
         svbrdf = make_tileable(svbrdf)
+        vendor = vendor.tileable()
     periodic = True if tileable else is_periodic_height(svbrdf.normal)
     seamless = True if tileable else material_is_tileable(svbrdf)
     base, metal, err = metal_rough_fit(svbrdf)
@@ -134,12 +213,23 @@ def prepare_maps(
         metallic=metal,
         fit_error=err,
         tileable=seamless,
+        opacity=vendor.opacity,
+        alpha_mode=alpha_mode(vendor.opacity),
+        sources=map_sources(vendor, height=height, ao=ao),
     )
-    if height or ao:
+    if out.alpha_mode == "OPAQUE":
+        out.opacity = None  # an all-opaque map is no opacity
+    derive_ao = ao and vendor.ao is None
+    if height or derive_ao:
         h_px = height_from_normals(svbrdf.normal, periodic=periodic)
-        if height:
+        if height and vendor.height is not None:
+            out.height = vendor.height
+            out.height_range_px = vendor_height_range(vendor.height, h_px)
+        elif height:
             out.height, _, out.height_range_px = normalize_height(h_px)
-        if ao:
+        if derive_ao:
             radius = ao_radius if ao_radius is not None else max(4.0, svbrdf.width / 32)
             out.ao = ambient_occlusion(h_px, radius=radius, periodic=periodic)
+    if vendor.ao is not None:
+        out.ao = vendor.ao
     return out

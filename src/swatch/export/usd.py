@@ -1,8 +1,12 @@
 """USD (``.usda``) export: a plane mesh bound to a ``UsdPreviewSurface`` material (``usd-core``).
 
-UsdPreviewSurface has a specular workflow (``useSpecularWorkflow = 1``: ``diffuseColor`` and
-``specularColor`` = F0), so swatch's diffuse/specular maps go in as they are — no metal-rough
-fit. ``roughness`` is perceptual (α = r²) as in swatch. The normal texture is remapped to
+Workflow: where the material fits metal-rough (:attr:`ExportMaps.fits_metal_rough`, the decision
+the glTF export makes), UsdPreviewSurface's metallic workflow (``useSpecularWorkflow = 0``:
+``diffuseColor`` = base colour, ``metallic``, ``ior`` 1.5 so the dielectric F0 is 0.04), which
+every USD renderer supports; otherwise its specular workflow (``useSpecularWorkflow = 1``:
+``diffuseColor`` = ρd and ``specularColor`` = F0 as they are). ``export.json`` records which
+(``usd_workflow``). ``roughness`` is perceptual (α = r²) as in swatch. An opacity map feeds
+``opacity`` (with ``opacityThreshold`` 0.5 for a cut-out). The normal texture is remapped to
 [−1, 1] by the UsdUVTexture's ``scale``/``bias`` (with the green flip for ``--normal dx``),
 ``displacement`` takes the height in UV units.
 
@@ -58,7 +62,8 @@ def build_stage(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: str 
     material = UsdShade.Material.Define(stage, mat_path)
     surface = UsdShade.Shader.Define(stage, f"{mat_path}/PreviewSurface")
     surface.CreateIdAttr("UsdPreviewSurface")
-    surface.CreateInput("useSpecularWorkflow", Sdf.ValueTypeNames.Int).Set(1)
+    metallic = "metallic" in files
+    surface.CreateInput("useSpecularWorkflow", Sdf.ValueTypeNames.Int).Set(0 if metallic else 1)
     material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
 
     reader = UsdShade.Shader.Define(stage, f"{mat_path}/stReader")
@@ -86,8 +91,13 @@ def build_stage(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: str 
     def connect(name: str, type_, source) -> None:
         surface.CreateInput(name, type_).ConnectToSource(source)
 
-    connect("diffuseColor", Sdf.ValueTypeNames.Color3f, texture("diffuse", "rgb"))
-    connect("specularColor", Sdf.ValueTypeNames.Color3f, texture("specular", "rgb"))
+    if metallic:
+        connect("diffuseColor", Sdf.ValueTypeNames.Color3f, texture("basecolor", "rgb"))
+        connect("metallic", Sdf.ValueTypeNames.Float, texture("metallic", "r"))
+        surface.CreateInput("ior", Sdf.ValueTypeNames.Float).Set(1.5)
+    else:
+        connect("diffuseColor", Sdf.ValueTypeNames.Color3f, texture("diffuse", "rgb"))
+        connect("specularColor", Sdf.ValueTypeNames.Color3f, texture("specular", "rgb"))
     connect("roughness", Sdf.ValueTypeNames.Float, texture("roughness", "r"))
     y = -2 if normal == "dx" else 2
     n_tex = texture("normal", "rgb", scale=(2, y, 2, 1), bias=(-1, -y / 2, -1, 0))
@@ -99,6 +109,10 @@ def build_stage(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: str 
         connect("displacement", Sdf.ValueTypeNames.Float, h_tex)
     if "ao" in files:
         connect("occlusion", Sdf.ValueTypeNames.Float, texture("ao", "r"))
+    if "opacity" in files:
+        connect("opacity", Sdf.ValueTypeNames.Float, texture("opacity", "r"))
+        if maps.alpha_mode == "MASK":
+            surface.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(0.5)
 
     UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
     return stage
@@ -107,21 +121,55 @@ def build_stage(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: str 
 def write_usd(maps: ExportMaps, folder: Path, fmt: str, bits: int, normal: str = "gl") -> list[str]:
     """Write textures, ``<name>.usda`` and ``export.json`` into ``folder``."""
     w = TextureWriter(folder, fmt, bits)
-    w.write("diffuse", "diffuse", maps.diffuse, color=True, channels="diffuse")
-    w.write("specular", "specular", maps.specular, color=True, channels="specular")
-    w.write("roughness", "roughness", maps.roughness, color=False, channels="roughness")
+    st = maps.stem
+    if maps.fits_metal_rough:
+        w.write("basecolor", st("BaseColor"), maps.basecolor, color=True, channels="basecolor")
+        w.write("metallic", st("Metallic"), maps.metallic, color=False, channels="metallic")
+    else:
+        w.write("diffuse", st("Diffuse"), maps.diffuse, color=True, channels="diffuse")
+        w.write("specular", st("Specular"), maps.specular, color=True, channels="specular")
+    w.write("roughness", st("Roughness"), maps.roughness, color=False, channels="roughness")
     w.write(
-        "normal", "normal", encode_normal_for(maps.normal, normal), color=False, channels="normal"
+        "normal",
+        st("Normal"),
+        encode_normal_for(maps.normal, normal),
+        color=False,
+        channels="normal",
     )
     if maps.height is not None:
-        w.write("height", "height", maps.height, color=False, channels="height", kind="height")
+        w.write("height", st("Height"), maps.height, color=False, channels="height", kind="height")
     if maps.ao is not None:
-        w.write("ao", "ao", maps.ao, color=False, channels="ao")
+        w.write("ao", st("AO"), maps.ao, color=False, channels="ao")
+    if maps.opacity is not None:
+        w.write("opacity", st("Opacity"), maps.opacity, color=False, channels="opacity")
     stage = build_stage(maps, w.entries, normal)
     name = f"{maps.name}.usda"
     stage.GetRootLayer().Export(str(folder / name))
-    write_manifest(folder, export_metadata(maps, "usd", normal, document=name), w.entries)
+    workflow = "metallic" if maps.fits_metal_rough else "specular"
+    meta = export_metadata(maps, "usd", normal, document=name, usd_workflow=workflow)
+    write_manifest(folder, meta, w.entries)
     return sorted([name, *(e["file"] for e in w.entries.values())])
+
+
+def package_usdz(usda: Path, target: Path, *, force: bool = False) -> Path:
+    """Package a written USD export (``usda`` and the textures it names) into ``target``.
+
+    ``UsdUtils.CreateNewUsdzPackage`` collects the layer and its textures, uncompressed and
+    64-byte aligned as the USDZ specification asks; the file then replaces ``target``
+    atomically.
+    """
+    import tempfile
+
+    from pxr import UsdUtils
+
+    from swatch.errors import SwatchError
+    from swatch.outputs import write_bytes
+
+    with tempfile.TemporaryDirectory(prefix="swatch-usdz-") as tmp:
+        out = Path(tmp) / target.name
+        if not UsdUtils.CreateNewUsdzPackage(str(usda), str(out)) or not out.is_file():
+            raise SwatchError("USD could not write the .usdz package", path=target)
+        return write_bytes(target, out.read_bytes(), force=force)
 
 
 def read_usd_textures(path: str | Path) -> dict[str, dict[str, Any]]:

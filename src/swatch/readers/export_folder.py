@@ -1,8 +1,10 @@
-"""Folders written by ``swatch export`` (``mtlx``, ``usd``, ``unreal``, ``unity``, ``blender``).
+"""Folders written by ``swatch export`` (``mtlx``, ``usd``, ``unreal``, ``unity``, ``hdrp``,
+``blender``).
 
 Their ``export.json`` says, per texture file, its colour space and which map each channel
 holds (Unreal's ORM: ``{"R": "ao", "G": "roughness", "B": "metallic"}``; Unity's
-MetallicSmoothness: ``{"R": "metallic", "A": "smoothness"}``), and the normal convention
+MetallicSmoothness: ``{"R": "metallic", "A": "smoothness"}``; HDRP's mask map: ``{"R":
+"metallic", "G": "ao", "B": "detail_mask", "A": "smoothness"}``), and the normal convention
 (``directx`` for Unreal by default). That is read as stated, so every export reads back to the
 maps it was written from. Where the folder holds the exact diffuse/specular pair (USD, and
 MaterialX/Blender exports of materials that do not fit metal-rough), those are used rather than
@@ -36,6 +38,14 @@ def _manifest(folder: Path) -> dict[str, Any]:
 def describe(folder: str | Path) -> MaterialDesc:
     """The :class:`~swatch.readers.assemble.MaterialDesc` of a ``swatch export`` folder."""
     folder = Path(folder)
+    from swatch.export.manifest import read_manifest
+
+    if read_manifest(folder).get("format") == "all":
+        raise SwatchError(
+            "holds one export per target (swatch export --format all)",
+            path=folder,
+            fix=f"pass one of its folders, e.g. {folder / 'usd'}",
+        )
     doc = _manifest(folder)
     fmt = str(doc.get("format", "export"))
     # map name -> (file entry, channel letter or None for the whole image)
@@ -49,15 +59,22 @@ def describe(folder: str | Path) -> MaterialDesc:
                 fix="export the material again",
             )
         channels = entry["channels"]
+        if entry.get("alpha"):
+            ignored.append((f"{entry['file']} (A)", f"{entry['alpha']} is not used"))
         if isinstance(channels, str):
             found.setdefault(channels, (entry, None))
         else:
             for letter, what in channels.items():
                 found.setdefault(what, (entry, letter))
-    for what in ("height", "ao"):
+    unused = {
+        "height": "height is not used",
+        "ao": "ambient occlusion is not used",
+        "opacity": "opacity is not used",
+        "detail_mask": "the HDRP detail mask is not used",
+    }
+    for what, why in unused.items():
         if what in found:
             entry, letter = found.pop(what)
-            why = "height is not used" if what == "height" else "ambient occlusion is not used"
             ignored.append((entry["file"] + (f" ({letter})" if letter else ""), why))
 
     def texture(what: str, channel: str, colour: bool) -> Texture:
