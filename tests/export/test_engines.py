@@ -85,12 +85,12 @@ def test_blender_note_names_every_file_and_colour_space(tmp_path, coloured_specu
     for entry in meta["textures"].values():
         assert entry["file"] in (p.name for p in out.iterdir())
     for f in (
-        "basecolor.png",
-        "metallic.png",
-        "roughness.png",
-        "normal.png",
-        "height.png",
-        "ao.png",
+        "material_BaseColor.png",
+        "material_Metallic.png",
+        "material_Roughness.png",
+        "material_Normal.png",
+        "material_Height.png",
+        "material_AO.png",
     ):
         assert f"`{f}`" in note
     assert "| sRGB |" in note and "Non-Color" in note
@@ -113,7 +113,7 @@ def test_exr_preset_stores_linear_colour(tmp_path, material):
     out = export_material(material, tmp_path / "bl", "blender", texture_format="exr", bits=32)
     meta = json.loads((out / "export.json").read_text())
     assert meta["textures"]["basecolor"]["colorspace"] == "linear"
-    assert meta["textures"]["height"]["file"] == "height.exr"
+    assert meta["textures"]["height"]["file"] == "material_Height.exr"
     maps = read_export(out)
     ref = prepare_maps(material)
     assert float((maps["basecolor"] - ref.basecolor).abs().max()) < 1e-6
@@ -144,3 +144,78 @@ def test_tileable_export_wraps_and_is_marked(tmp_path, make_material):
 
     base = read_texture(next(tiled.glob("*_BaseColor.png")), "srgb")
     assert seam_ratio(base) < 1.5 < seam_ratio(m.diffuse)
+
+
+def test_hdrp_mask_map_channels(tmp_path, material):
+    out = export_material(material, tmp_path / "hdrp", "hdrp", name="Wall")
+    assert sorted(p.name for p in out.iterdir()) == [
+        "HDRP.md",
+        "Wall_BaseColor.png",
+        "Wall_Height.png",
+        "Wall_MaskMap.png",
+        "Wall_Normal.png",
+        "export.json",
+    ]
+    mask = read_texture(out / "Wall_MaskMap.png")
+    ref = prepare_maps(material, "Wall")
+    assert mask.shape[1] == 4
+    assert float((mask[:, 0:1] - ref.metallic).abs().max()) <= LINEAR_TOL  # R metallic
+    assert float(mask[:, 1].min()) == 1.0  # G: no AO asked for or shipped → unoccluded
+    assert float(mask[:, 2].min()) == 1.0  # B: detail mask, white as Unity's default
+    # A: smoothness = 1 − perceptual roughness (HDRP squares 1 − smoothness to GGX α).
+    assert float((mask[:, 3:4] - (1 - material.roughness)).abs().max()) <= LINEAR_TOL
+    stored = decode_normal(read_texture(out / "Wall_Normal.png"))
+    assert float((stored * material.normal).sum(1).min()) > 0.9998  # OpenGL, as stored
+    meta = json.loads((out / "export.json").read_text())
+    assert meta["format"] == "hdrp" and meta["normal_convention"] == "opengl"
+    assert meta["textures"]["mask"]["channels"] == {
+        "R": "metallic",
+        "G": "ao",
+        "B": "detail_mask",
+        "A": "smoothness",
+    }
+    note = (out / "HDRP.md").read_text()
+    assert "Wall_MaskMap.png" in note and "1 (no ambient occlusion)" in note
+    _check_round_trip(read_export(out), material)
+
+
+def test_hdrp_mask_map_carries_ao(tmp_path, material):
+    out = export_material(material, tmp_path / "hdrp", "hdrp", name="Wall", ao=True)
+    mask = read_texture(out / "Wall_MaskMap.png")
+    ref = prepare_maps(material, "Wall", ao=True)
+    assert float(ref.ao.min()) < 0.9  # the relief occludes: G must follow it
+    assert float((mask[:, 1:2] - ref.ao).abs().max()) <= LINEAR_TOL
+    assert float((read_export(out)["ao"] - ref.ao).abs().max()) <= LINEAR_TOL
+    assert "G ambient occlusion" in (out / "HDRP.md").read_text()
+
+
+def test_hdrp_folder_reads_back_without_its_manifest(tmp_path, material):
+    from swatch.materials import load_material_with_report
+
+    out = export_material(material, tmp_path / "hdrp", "hdrp", name="Wall")
+    (out / "export.json").unlink()
+    read, report = load_material_with_report(out)
+    assert report.map("roughness").channels == "1 − A"
+    assert report.map("metallic").file.name == "Wall_MaskMap.png"
+    assert float((read.roughness - material.roughness).abs().max()) <= 1.01 / 255
+
+
+_NOTE = {"unreal": "UNREAL.md", "unity": "UNITY.md", "hdrp": "HDRP.md", "blender": "BLENDER.md"}
+
+
+@pytest.mark.parametrize("texture_format", ["png", "jpg", "exr"])
+@pytest.mark.parametrize("fmt", ["unreal", "unity", "hdrp", "blender"])
+def test_notes_give_the_colour_space_of_the_texture_format(tmp_path, material, fmt, texture_format):
+    if texture_format == "exr":
+        pytest.importorskip("OpenEXR")
+    out = export_material(material, tmp_path / fmt, fmt, texture_format=texture_format)
+    note = (out / _NOTE[fmt]).read_text()
+    base = json.loads((out / "export.json").read_text())["textures"]["basecolor"]["file"]
+    row = next(line for line in note.splitlines() if f"`{base}`" in line)
+    linear = texture_format == "exr"
+    if fmt == "blender":
+        assert ("| Linear Rec.709 (Blender 3.x: Linear) |" in row) == linear, row
+        assert ("| sRGB |" in row) == (not linear), row
+    else:
+        assert ("| off (linear EXR) |" in row) == linear, row
+        assert ("| on |" in row) == (not linear), row

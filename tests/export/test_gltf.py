@@ -131,3 +131,84 @@ def test_errors(tmp_path, material):
     export_material(material, tmp_path / "m.glb", "gltf", force=True)
     # A folder gets <name>.glb inside.
     assert export_material(material, tmp_path / "dir", "gltf", name="wall 01").name == "wall_01.glb"
+
+
+@pytest.mark.parametrize("fits", [True, False])
+def test_gltf_writes_json_with_separate_textures(tmp_path, make_material, fits):
+    from swatch.materials import load_material_with_report
+
+    m = make_material(fits=fits)
+    out = export_material(m, tmp_path / "scene" / "wall.gltf", "gltf", name="Wall")
+    assert out == tmp_path / "scene" / "wall.gltf"
+    names = sorted(p.name for p in out.parent.iterdir())
+    textures = ["Wall_BaseColor.png", "Wall_Normal.png", "Wall_ORM.png"]
+    if not fits:
+        textures.append("Wall_Specular.png")
+    assert names == sorted([*textures, "wall.bin", "wall.gltf"])
+    doc = json.loads(out.read_text())  # plain JSON, no binary chunk
+    assert sorted(i["uri"] for i in doc["images"]) == sorted(textures)
+    assert doc["buffers"][0]["uri"] == "wall.bin"
+    assert doc["buffers"][0]["byteLength"] == (out.parent / "wall.bin").stat().st_size
+    # swatch's glTF reader finds the files beside the document.
+    read, report = load_material_with_report(out)
+    assert report.layout == "glTF"
+    srgb = linear_to_srgb
+    assert float((srgb(read.diffuse) - srgb(m.diffuse)).abs().max()) < 2 * SRGB_TOL
+    assert float((read.specular - m.specular).abs().max()) < 2 * SRGB_TOL
+    assert float((read.roughness - m.roughness).abs().max()) <= LINEAR_TOL
+    assert _normal_err_deg(read.normal, m.normal) < 1.0
+    # .glb stays one file.
+    glb = export_material(m, tmp_path / "one" / "wall.glb", "gltf")
+    assert [p.name for p in glb.parent.iterdir()] == ["wall.glb"]
+
+
+def test_gltf_refuses_to_overwrite_any_of_its_files(tmp_path, material):
+    out = export_material(material, tmp_path / "wall.gltf", "gltf", name="Wall")
+    (tmp_path / "wall.gltf").unlink()
+    before = (tmp_path / "Wall_ORM.png").read_bytes()
+    with pytest.raises(SwatchError, match="already exists"):
+        export_material(material, out, "gltf", name="Wall")
+    assert not (tmp_path / "wall.gltf").exists()  # nothing written when one file is in the way
+    assert (tmp_path / "Wall_ORM.png").read_bytes() == before
+    export_material(material, out, "gltf", name="Wall", force=True)
+    assert out.is_file()
+
+
+def test_khronos_validator_accepts_a_gltf_with_files(tmp_path, make_material, gltf_validator):
+    files = [
+        export_material(make_material(fits=fits), tmp_path / f"f{fits}" / "m.gltf", "gltf")
+        for fits in (True, False)
+    ]
+    proc = subprocess.run(
+        [*gltf_validator, *map(str, files)], capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    for line in proc.stdout.splitlines():
+        issues = json.loads(line)["issues"]
+        assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+
+
+def test_opacity_goes_into_base_colour_alpha(tmp_path, material):
+    from swatch.export.textures import read_texture
+    from swatch.export.vendor import VendorMaps
+
+    x = torch.linspace(0, 1, material.width).view(1, 1, 1, -1).expand(1, 1, material.height, -1)
+    for alpha, mode in (((x > 0.5).float(), "MASK"), (0.2 + 0.8 * x, "BLEND")):
+        vendor = VendorMaps(opacity=alpha.contiguous())
+        path = export_material(
+            material,
+            tmp_path / f"{mode}.gltf",
+            "gltf",
+            name=mode,
+            vendor=vendor,
+            texture_format="jpg",
+        )
+        doc = json.loads(path.read_text())
+        mat = doc["materials"][0]
+        assert mat["alphaMode"] == mode and ("alphaCutoff" in mat) == (mode == "MASK")
+        base = doc["images"][
+            doc["textures"][mat["pbrMetallicRoughness"]["baseColorTexture"]["index"]]["source"]
+        ]
+        assert base["uri"].endswith(".png")  # JPEG has no alpha: the base colour stays PNG
+        rgba = read_texture(path.parent / base["uri"])
+        assert float((rgba[:, 3:4] - alpha).abs().max()) <= LINEAR_TOL
