@@ -98,10 +98,49 @@ def _random_material(h: int = 24, w: int = 20, seed: int = 0) -> Svbrdf:
         ("crate_ORM.png", "arm"),
         ("ao.jpg", None),
         ("preview.png", None),
+        ("Wall_MaskMap.png", "hdrp_mask"),
+        ("Wall_BaseColor.png", "basecolor"),
+        ("metal_plate_Roughness.png", "roughness"),
     ],
 )
 def test_classify(name, role):
     assert classify(name)[0] == role
+
+
+@pytest.mark.parametrize(
+    ("name", "role"),
+    [
+        ("Bricks102_1K-JPG_AmbientOcclusion.jpg", "ao"),
+        ("Wall_Ambient_Occlusion.png", "ao"),
+        ("ao.jpg", "ao"),
+        ("Bricks102_1K-JPG_Displacement.jpg", "height"),
+        ("wood_disp_1k.png", "height"),
+        ("Wall_Height.png", "height"),
+        ("leaf_Opacity.png", "opacity"),
+        ("Bricks102_1K-JPG_Color.jpg", None),
+        ("Bricks102.png", None),
+        ("ao_preview.png", None),  # the last token wins: a preview render
+    ],
+)
+def test_classify_extra(name, role):
+    assert materials.classify_extra(name) == role
+
+
+def test_hdrp_mask_map_is_read_as_packed(tmp_path):
+    h, w = 8, 12
+    rng = np.random.default_rng(0)
+    rough = rng.integers(0, 256, (h, w), dtype=np.uint8)
+    metal = (rng.random((h, w)) > 0.5).astype(np.uint8) * 255
+    mask = np.stack([metal, np.full_like(metal, 200), np.full_like(metal, 255), 255 - rough], -1)
+    Image.fromarray(mask, "RGBA").save(tmp_path / "Wall_MaskMap.png")
+    Image.fromarray(np.full((h, w, 3), 128, np.uint8)).save(tmp_path / "Wall_BaseColor.png")
+    m, report = materials.load_material_with_report(tmp_path)
+    assert report.layout == "Unity HDRP"
+    assert report.map("roughness").channels == "1 − A"
+    assert torch.allclose(m.roughness[0, 0], torch.from_numpy(rough / 255).float(), atol=1e-6)
+    Image.fromarray(mask[..., :3]).save(tmp_path / "Wall_MaskMap.png")
+    with pytest.raises(SwatchError, match="HDRP mask map holds smoothness in its alpha"):
+        materials.load_material_with_report(tmp_path)
 
 
 def test_strip_layout():

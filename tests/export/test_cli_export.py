@@ -8,7 +8,7 @@ import pytest
 
 from swatch.cli import main
 from swatch.color import linear_to_srgb
-from swatch.export import read_export
+from swatch.export import FORMATS, read_export
 from swatch.export.gltf import read_glb
 from swatch.materials import load_material, save_material
 
@@ -21,22 +21,89 @@ def result_dir(tmp_path, make_material):
     return save_material(make_material(h=40, w=56, fits=False), tmp_path / "result")
 
 
-@pytest.mark.parametrize("fmt", ["gltf", "mtlx", "usd", "unreal", "unity", "blender"])
+@pytest.mark.parametrize(
+    "fmt", ["gltf", "mtlx", "usd", "usdz", "unreal", "unity", "hdrp", "blender"]
+)
 def test_export_every_format_loads_back(tmp_path, result_dir, fmt, capsys):
-    out = tmp_path / ("out.glb" if fmt == "gltf" else f"out_{fmt}")
+    out = tmp_path / {"gltf": "out.glb", "usdz": "out.usdz"}.get(fmt, f"out_{fmt}")
     assert (
         main(["export", str(result_dir), "--format", fmt, "-o", str(out), "--name", "Result"]) == 0
     )
     assert "wrote" in capsys.readouterr().out
     original = load_material(result_dir)
-    back = read_glb(out) if fmt == "gltf" else read_export(out)
+    if fmt == "usdz":
+        back_m = load_material(out)
+        back = {"roughness": back_m.roughness, "normal": back_m.normal, "diffuse": back_m.diffuse}
+    else:
+        back = read_glb(out) if fmt == "gltf" else read_export(out)
     assert float((back["roughness"] - original.roughness).abs().max()) <= 0.51 / 255
     assert float((back["normal"] * original.normal).sum(1).min()) > 0.9998
     if "diffuse" in back:
         err = (linear_to_srgb(back["diffuse"]) - linear_to_srgb(original.diffuse)).abs().max()
         assert float(err) <= 1.01 / 255
-    if fmt != "gltf":
+    if fmt not in ("gltf", "usdz"):
         assert json.loads((out / "export.json").read_text())["name"] == "Result"
+
+
+def test_export_all_writes_every_target_atomically(tmp_path, result_dir, capsys):
+    out = tmp_path / "all"
+    assert main(["export", str(result_dir), "-f", "all", "-o", str(out), "--size", "32"]) == 0
+    lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("wrote")]
+    assert len(lines) == len(FORMATS)  # one summary line per target
+    for fmt, line in zip(sorted(FORMATS), sorted(lines), strict=True):
+        assert f"({fmt}, " in line
+    # The default name is the material folder's: files are <name>_<Map>.<ext>.
+    assert (out / "gltf" / "result.glb").is_file() and (out / "usdz" / "result.usdz").is_file()
+    assert (out / "hdrp" / "result_MaskMap.png").is_file()
+    assert (out / "blender" / "result_BaseColor.png").is_file()
+    for fmt in ("mtlx", "usd", "unreal", "unity", "hdrp", "blender"):
+        back = read_export(out / fmt)
+        assert back["roughness"].shape[-1] == 32, fmt
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging left
+    # A failing target leaves nothing: EXR cannot go into glTF, so nothing is written at all.
+    code = main(
+        [
+            "export",
+            str(result_dir),
+            "-f",
+            "all",
+            "-o",
+            str(tmp_path / "x"),
+            "--texture-format",
+            "exr",
+        ]
+    )
+    assert code == 2 and "glTF" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    # Replacing needs --force, and replaces the whole set.
+    assert main(["export", str(result_dir), "-f", "all", "-o", str(out)]) == 2
+    assert (
+        main(["export", str(result_dir), "-f", "all", "-o", str(out), "--force", "--name", "B"])
+        == 0
+    )
+    assert (out / "unity" / "B_Albedo.png").is_file()
+    assert not (out / "unity" / "result_Albedo.png").exists()
+
+
+def test_export_all_is_atomic_when_a_writer_fails(tmp_path, result_dir, monkeypatch):
+    from swatch.errors import SwatchError
+    from swatch.export import engines, export_material
+
+    def broken(*args, **kwargs):
+        raise SwatchError("disk full")
+
+    monkeypatch.setattr(engines, "write_hdrp", broken)
+    with pytest.raises(SwatchError, match="disk full"):
+        export_material(load_material(result_dir), tmp_path / "all", "all")
+    assert list(tmp_path.iterdir()) == [result_dir]
+
+
+def test_gltf_json_from_the_command_line(tmp_path, result_dir, capsys):
+    out = tmp_path / "scene" / "wall.gltf"
+    assert main(["export", str(result_dir), "-f", "gltf", "-o", str(out), "--name", "Wall"]) == 0
+    assert (out.parent / "Wall_BaseColor.png").is_file() and (out.parent / "wall.bin").is_file()
+    back = load_material(out)
+    assert float((back.roughness - load_material(result_dir).roughness).abs().max()) <= 0.51 / 255
 
 
 def test_export_errors_are_one_line(tmp_path, result_dir, capsys):

@@ -41,6 +41,8 @@ def test_all_formats_round_trip(tmp_path, shared_data, expected_folder):
     m = load_material(folder, size=256)
     ref = prepare_maps(m, ao=True)
     for fmt in FORMATS:
+        if fmt == "usdz":  # the usd folder, packaged: checked by tests/export/test_usd.py
+            continue
         out = tmp_path / (f"{fmt}.glb" if fmt == "gltf" else fmt)
         export_material(m, out, fmt, name=folder.name, ao=True)
         back = read_glb(out) if fmt == "gltf" else read_export(out)
@@ -54,7 +56,8 @@ def test_all_formats_round_trip(tmp_path, shared_data, expected_folder):
             assert float(_srgb_diff(back["basecolor"], ref.basecolor).max()) <= SRGB_STEP, where
             assert float((back["metallic"] - ref.metallic).abs().max()) <= LINEAR_STEP, where
         # The swatch model, as a renderer of this format would rebuild it.
-        if fmt == "usd" or "specular_color" in back:  # ρd and ρs stored as they are
+        if "specular_color" in back or ("diffuse" in back and "basecolor" not in back):
+            # ρd and ρs stored as they are (USD's specular workflow, glTF's specular extension)
             assert float(_srgb_diff(back["diffuse"], m.diffuse).max()) <= SRGB_STEP, where
             assert float(_srgb_diff(back["specular"], m.specular).max()) <= SRGB_STEP, where
         else:

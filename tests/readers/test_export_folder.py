@@ -13,7 +13,7 @@ from swatch.materials import load_exemplars_with_report, load_material_with_repo
 pytestmark = pytest.mark.usefixtures("single_thread")
 
 
-@pytest.mark.parametrize("fmt", ["unreal", "unity", "blender", "mtlx", "usd"])
+@pytest.mark.parametrize("fmt", ["unreal", "unity", "hdrp", "blender", "mtlx", "usd"])
 @pytest.mark.parametrize("fits", [True, False])
 def test_every_folder_export_reads_back(
     tmp_path, fmt, fits, make_relief, same_maps, metal_rough_of
@@ -22,7 +22,7 @@ def test_every_folder_export_reads_back(
     out = export_material(m, tmp_path / fmt, fmt, name="wall")
     read, report = load_material_with_report(out)
     assert report.layout == f"swatch export ({fmt})"
-    # Unreal and Unity hold metal-rough only; the others keep the exact diffuse/specular.
+    # Unreal, Unity and HDRP hold metal-rough only; the others keep the exact diffuse/specular.
     exact = fmt in ("usd", "mtlx", "blender") or fits
     same_maps(read, m if exact else metal_rough_of(m))
     assert "export.json" in report.map("normal").convention
@@ -57,14 +57,16 @@ def test_unity_metallic_smoothness(tmp_path, make_relief, same_maps):
     same_maps(read, m)
 
 
-@pytest.mark.parametrize("fmt", ["unreal", "unity", "mtlx", "usd", "blender"])
+@pytest.mark.parametrize("fmt", ["unreal", "unity", "hdrp", "mtlx", "usd", "blender"])
 def test_sixteen_bit_exports_round_trip_tightly(
     tmp_path, fmt, make_relief, same_maps, metal_rough_of
 ):
     m = make_relief(fits=True)
     out = export_material(m, tmp_path / fmt, fmt, name="wall", bits=16)
     read, _ = load_material_with_report(out)
-    same_maps(read, metal_rough_of(m) if fmt in ("unreal", "unity") else m, tol=4 / 65535 + 1e-4)
+    same_maps(
+        read, metal_rough_of(m) if fmt in ("unreal", "unity", "hdrp") else m, tol=4 / 65535 + 1e-4
+    )
 
 
 @pytest.mark.parametrize("fmt", ["unreal", "mtlx"])
@@ -86,7 +88,7 @@ def test_directx_exports_of_opengl_targets(tmp_path, fmt, make_relief, same_maps
     same_maps(read, m)
 
 
-@pytest.mark.parametrize("fmt", ["unreal", "unity"])
+@pytest.mark.parametrize("fmt", ["unreal", "unity", "hdrp"])
 def test_engine_sets_without_manifest_read_by_file_name(
     tmp_path, fmt, make_relief, same_maps, metal_rough_of
 ):
@@ -100,6 +102,26 @@ def test_engine_sets_without_manifest_read_by_file_name(
     assert "detected" in conv and conv.startswith("DirectX" if fmt == "unreal" else "OpenGL")
     same_maps(read, metal_rough_of(m))
     assert report.map("roughness").file is not None
+
+
+def test_hdrp_mask_map_reads_back_within_one_step(tmp_path, make_relief, same_maps):
+    m = make_relief(fits=True)
+    out = export_material(m, tmp_path / "hdrp", "hdrp", name="wall", ao=True)
+    read, report = load_material_with_report(out)
+    assert report.layout == "swatch export (hdrp)"
+    assert report.map("roughness").channels == "1 − A" and report.map("metallic").channels == "R"
+    ignored = dict(report.ignored)
+    assert ignored["wall_MaskMap.png (G)"] == "ambient occlusion is not used"
+    assert ignored["wall_MaskMap.png (B)"] == "the HDRP detail mask is not used"
+    same_maps(read, m)  # within 1/255 in stored units
+
+
+def test_export_all_folder_names_its_targets(tmp_path, make_relief):
+    out = export_material(make_relief(), tmp_path / "all", "all", name="wall")
+    with pytest.raises(SwatchError, match="one export per target"):
+        load_material_with_report(out)
+    read, _ = load_material_with_report(out / "hdrp")
+    assert read.width == 64
 
 
 def test_exemplar_loader_takes_export_folders(tmp_path, make_relief):

@@ -21,7 +21,8 @@ def test_usda_reads_back(tmp_path, fits, normal, make_relief, same_maps):
     m = make_relief(fits=fits)
     out = export_material(m, tmp_path / "usd", "usd", name="wall", normal=normal)
     read, report = load_material_with_report(out / "wall.usda")
-    assert report.layout == "USD" and report.model == "diffuse-specular"
+    assert report.layout == "USD"
+    assert report.model == ("metal-rough" if fits else "diffuse-specular")  # the USD workflow
     conv = report.map("normal").convention
     assert (
         conv.startswith("OpenGL" if normal == "gl" else "DirectX") and "USD texture scale" in conv
@@ -50,7 +51,7 @@ def test_usdz_package_reads_back(tmp_path, make_relief, same_maps):
     mats, report = load_exemplars_with_report(usdz)
     same_maps(mats[0], m)
     assert report.path == usdz
-    assert report.map("diffuse").file.name == "diffuse.png"
+    assert report.map("diffuse").file.name == "wall_Diffuse.png"
 
 
 _METAL_WORKFLOW = """#usda 1.0
