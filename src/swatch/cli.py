@@ -936,7 +936,7 @@ def evaluate(
 
 
 # Parameters whose flag is not ``--`` + the name with dashes.
-_FLAGS = {"exemplars": "--exemplar"}
+_FLAGS = {"exemplars": "--exemplar", "fmt": "--format"}
 # ``name=value`` in a library message (``use tile_batch=1``, ``device='cpu'``).
 _ASSIGNMENT = re.compile(r"\b([a-z][a-z0-9_]*)=(['\"]?)([^\s,'\"]*)\2")
 

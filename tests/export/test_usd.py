@@ -134,7 +134,7 @@ def test_compliance_check_can_fail(tmp_path, material):
 def test_usdz_options(tmp_path, material):
     from swatch.errors import SwatchError
 
-    with pytest.raises(SwatchError, match="USDZ cannot hold exr"):
+    with pytest.raises(SwatchError, match="cannot be stored in USDZ"):
         export_material(material, tmp_path / "m.usdz", "usdz", texture_format="exr")
     assert export_material(material, tmp_path / "d", "usdz", name="w").name == "w.usdz"
     with pytest.raises(SwatchError, match="--force"):

@@ -168,3 +168,12 @@ def test_shared_material_with_ao_and_displacement(tmp_path, shared_data):
     assert meta["height"]["range_px"] > 0
     derived = prepare_maps(m, ao=True)
     assert float((derived.ao - vendor.ao).abs().mean()) > 0.01  # derived AO is another map
+
+
+def test_an_opaque_opacity_map_is_dropped(tmp_path):
+    folder, _ = _vendor_folder(tmp_path)
+    Image.fromarray(np.full((H, W), 255, np.uint8)).save(folder / "Tiles_Opacity.png")
+    m = load_material(folder)
+    maps = prepare_maps(m, vendor=read_vendor_maps(folder, m.height, m.width))
+    assert maps.opacity is None and maps.alpha_mode == "OPAQUE"
+    assert maps.sources["opacity"] == "none (Tiles_Opacity.png is opaque everywhere)"

@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from swatch.errors import SwatchError
+from swatch.errors import ParameterError
 from swatch.export.height import (
     ambient_occlusion,
     height_from_normals,
@@ -300,8 +300,9 @@ def check_export_options(
     output = Path(output)
     if fmt == ALL:
         if output.suffix.lower() in _DOCUMENT_SUFFIXES:
-            raise SwatchError(
-                "--format all writes a folder of targets", path=output, fix="give -o a folder name"
+            raise ParameterError(
+                "output",
+                f"must be a folder for fmt='all' (one folder per target), got {output}",
             )
         for each in FORMATS:
             _, _, bits_used = _check_options(each, normal, texture_format, bits)
@@ -312,19 +313,18 @@ def check_export_options(
         suffixes = _FILE_SUFFIXES[fmt]
         suffix = output.suffix.lower()
         if suffix in _DOCUMENT_SUFFIXES and suffix not in suffixes:
-            raise SwatchError(
-                f"{fmt} writes {' or '.join(suffixes)} files",
-                path=output,
-                fix=f"give -o a {suffixes[0]} file name or a folder",
+            raise ParameterError(
+                "output",
+                f"must be a {' or '.join(suffixes)} file or a folder for {fmt}, got {output}",
             )
         target = output if suffix in suffixes else output / f"{name}{suffixes[0]}"
         check_output_path(target, force)
         return fmt, normal, bits, target
     if output.suffix.lower() in _DOCUMENT_SUFFIXES:
-        raise SwatchError(
-            f"{fmt} exports are folders (textures beside the document)",
-            path=output,
-            fix="give -o a folder name",
+        raise ParameterError(
+            "output",
+            f"must be a folder: {fmt} exports are folders (textures beside the document), "
+            f"got {output}",
         )
     check_output_path(output, force, what="folder")
     return fmt, normal, bits, output
@@ -337,12 +337,16 @@ def _check_options(
     from swatch.export.textures import require
 
     if fmt not in FORMATS:
-        raise SwatchError(
-            f"unknown export format {fmt!r}", fix=f"use one of {', '.join(FORMATS)} or {ALL}"
+        raise ParameterError(
+            "fmt",
+            f"names an unknown export format {fmt!r}",
+            fix=f"use one of {', '.join(FORMATS)} or {ALL}",
         )
     normal = normal or DEFAULT_NORMAL[fmt]
     if normal not in ("gl", "dx"):
-        raise SwatchError(f"unknown normal convention {normal!r}", fix="use --normal gl or dx")
+        raise ParameterError(
+            "normal", f"names an unknown normal convention {normal!r}", fix="use gl or dx"
+        )
     if bits is None:
         bits = 16 if texture_format == "exr" else 8
     check_texture_format(texture_format, bits)
@@ -353,14 +357,17 @@ def _check_options(
     if fmt in _FILE_SUFFIXES:
         what = {"gltf": "glTF", "usdz": "USDZ"}[fmt]
         if texture_format not in ("png", "jpg"):
-            raise SwatchError(
-                f"{what} cannot hold {texture_format} textures",
-                fix=f"use --texture-format png or jpg for {what}",
+            raise ParameterError(
+                "texture_format",
+                f"{texture_format!r} cannot be stored in {what} (PNG or JPEG textures only)",
+                fix="use texture_format=png or texture_format=jpg",
             )
         if normal != "gl":
-            raise SwatchError(
-                f"{what} defines normal maps as OpenGL-style (green up)",
-                fix=f"drop --normal dx for {what}",
+            raise ParameterError(
+                "normal",
+                f"'dx' cannot apply to {what}, which defines normal maps as OpenGL-style "
+                "(green up)",
+                fix="leave normal unset or use normal=gl",
             )
     return fmt, normal, bits
 

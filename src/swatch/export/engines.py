@@ -119,8 +119,12 @@ def write_unreal(
     if maps.opacity is not None:
         w.write("opacity", f"{stem}Opacity", maps.opacity, color=False, channels="opacity")
     _write_height(w, maps, f"{stem}Height")
+    files = {k: e["file"] for k, e in w.entries.items()}
     notes = _UNREAL_NOTES.format(
-        stem=stem,
+        base=files["basecolor"],
+        nrm=files["normal"],
+        orm=files["orm"],
+        height=files.get("height", "(none: exported without height)"),
         srgb=colour_import(w.entries["basecolor"], "unreal"),
         normal="DirectX (Unreal's own)"
         if normal == "dx"
@@ -128,7 +132,7 @@ def write_unreal(
     )
     notes += _alpha_note(
         maps,
-        f"`{stem}Opacity` (Masks, sRGB off)",
+        f"`{files.get('opacity')}` (Masks, sRGB off)",
         {
             "MASK": "Blend Mode *Masked*, into *Opacity Mask* (clip value 0.5)",
             "BLEND": "Blend Mode *Translucent*, into *Opacity*",
@@ -231,7 +235,7 @@ def write_hdrp(
         base=files["basecolor"],
         mask=files["mask"],
         nrm=files["normal"],
-        height=files.get("height", "(none: --no-height)"),
+        height=files.get("height", "(none: exported without height)"),
         srgb=colour_import(w.entries["basecolor"], "unity"),
         ao="ambient occlusion" if maps.ao is not None else "1 (no ambient occlusion)",
         range_cm=f"{maps.height_scale_uv * 100:.4g}",
@@ -344,10 +348,10 @@ _UNREAL_NOTES = """# Unreal Engine import
 
 | texture | compression | sRGB | material pin |
 |---|---|---|---|
-| `{stem}BaseColor` | Default | {srgb} | Base Color |
-| `{stem}Normal` | Normalmap | off | Normal |
-| `{stem}ORM` | Masks (no sRGB) | off | R → Ambient Occlusion, G → Roughness, B → Metallic |
-| `{stem}Height` | Grayscale (16-bit) | off | optional: World Position Offset / Nanite displacement |
+| `{base}` | Default | {srgb} | Base Color |
+| `{nrm}` | Normalmap | off | Normal |
+| `{orm}` | Masks (no sRGB) | off | R → Ambient Occlusion, G → Roughness, B → Metallic |
+| `{height}` | Grayscale (16-bit) | off | optional: World Position Offset / Nanite displacement |
 
 Normals: {normal}.
 """

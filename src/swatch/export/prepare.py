@@ -132,7 +132,8 @@ def map_sources(vendor: VendorMaps | None, *, height: bool, ao: bool) -> dict[st
     """Where each extra map of an export comes from: ``vendor (FILE)``, ``derived`` or ``none``.
 
     A vendor map always wins over a derived one; AO is derived only when asked for, height
-    unless turned off, opacity never (it cannot be).
+    unless turned off, opacity never (it cannot be); an opacity map that is opaque everywhere
+    is no opacity.
     """
     files = vendor.files if vendor is not None else {}
 
@@ -141,11 +142,14 @@ def map_sources(vendor: VendorMaps | None, *, height: bool, ao: bool) -> dict[st
             return f"vendor ({files[role].name})"
         return "derived" if wanted and derive else "none"
 
-    return {
+    sources = {
         "ao": which("ao", ao),
         "height": which("height", True, wanted=height),
         "opacity": which("opacity", False),
     }
+    if "opacity" in files and alpha_mode(vendor.opacity) == "OPAQUE":
+        sources["opacity"] = f"none ({files['opacity'].name} is opaque everywhere)"
+    return sources
 
 
 def format_sources(sources: dict[str, str]) -> str:
