@@ -175,17 +175,33 @@ def test_gltf_refuses_to_overwrite_any_of_its_files(tmp_path, material):
 
 
 def test_khronos_validator_accepts_a_gltf_with_files(tmp_path, make_material, gltf_validator):
+    from swatch.export.vendor import VendorMaps
+
     files = [
         export_material(make_material(fits=fits), tmp_path / f"f{fits}" / "m.gltf", "gltf")
         for fits in (True, False)
     ]
+    m = make_material()
+    x = torch.linspace(0, 1, m.width).view(1, 1, 1, -1).expand(1, 1, m.height, -1)
+    for mode, alpha in (("mask", (x > 0.5).float()), ("blend", 0.2 + 0.8 * x)):
+        vendor = VendorMaps(opacity=alpha.contiguous())
+        files.append(export_material(m, tmp_path / f"{mode}.glb", "gltf", vendor=vendor))
+        files.append(export_material(m, tmp_path / mode / "m.gltf", "gltf", vendor=vendor))
     proc = subprocess.run(
         [*gltf_validator, *map(str, files)], capture_output=True, text=True, timeout=60
     )
     assert proc.returncode == 0, proc.stderr
-    for line in proc.stdout.splitlines():
-        issues = json.loads(line)["issues"]
+    reports = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert len(reports) == len(files)
+    for report in reports:
+        issues = report["issues"]
         assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+    # The harness reads the files beside a .gltf: without one of them it must fail.
+    (files[0].parent / "material_Normal.png").unlink()
+    proc = subprocess.run(
+        [*gltf_validator, str(files[0])], capture_output=True, text=True, timeout=60
+    )
+    assert json.loads(proc.stdout)["issues"]["numErrors"] > 0
 
 
 def test_opacity_goes_into_base_colour_alpha(tmp_path, material):
