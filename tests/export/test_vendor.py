@@ -177,3 +177,26 @@ def test_an_opaque_opacity_map_is_dropped(tmp_path):
     maps = prepare_maps(m, vendor=read_vendor_maps(folder, m.height, m.width))
     assert maps.opacity is None and maps.alpha_mode == "OPAQUE"
     assert maps.sources["opacity"] == "none (Tiles_Opacity.png is opaque everywhere)"
+
+
+def test_tileable_export_tiles_the_vendor_maps_too(tmp_path):
+    from swatch.export.height import seam_ratio
+
+    folder, expected = _vendor_folder(tmp_path)
+    m = load_material(folder)
+    vendor = read_vendor_maps(folder, m.height, m.width)
+    assert seam_ratio(vendor.ao) > 3  # AO is a ramp top to bottom: far from seamless
+    maps = prepare_maps(m, tileable=True, vendor=vendor)
+    assert seam_ratio(maps.ao) < 1.5 and maps.tileable
+    # The middle of the map is kept as the vendor made it.
+    mid = (slice(None), slice(None), slice(H // 2 - 2, H // 2 + 2), slice(W // 2 - 2, W // 2 + 2))
+    assert float((maps.ao[mid] - expected["ao"][mid]).abs().max()) < 1e-6
+
+
+def test_vendor_height_range_is_fitted_to_the_normals():
+    from swatch.export.prepare import vendor_height_range
+
+    v = torch.rand(1, 1, 16, 16, generator=torch.Generator().manual_seed(0))
+    assert vendor_height_range(v, 3.0 * v - 1.5) == pytest.approx(3.0, rel=1e-6)
+    assert vendor_height_range(v, -v) == 0.0  # inverted relief: no positive scale fits
+    assert vendor_height_range(torch.ones(1, 1, 4, 4), torch.rand(1, 1, 4, 4)) == 0.0

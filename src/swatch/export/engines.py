@@ -383,7 +383,8 @@ so leave Smoothness Remapping at 0–1 and Metallic Remapping at 0–1. With Amb
 Remapping at 0–1 the mask's G is used as written. The detail mask (B) is 1: a Detail Map, if you
 add one, applies everywhere.
 
-Height: the map spans {range_cm} cm for a texture 1 m wide (Height Map *Amplitude*; Base at 0).
+Height: its values 0–1 span {range_cm} cm on a texture shown 1 m wide (0 = lowest); set the Height
+Map's amplitude (or Min/Max) to match when using displacement.
 
 Normals: {normal}.
 """
