@@ -76,10 +76,8 @@ def test_stage_opens_and_maps_round_trip(tmp_path, make_material, fits):
     assert not _validation_errors(out / "pattern.usda")
     # swatch's own USD reader rebuilds the material either way.
     read = load_material(out / "pattern.usda")
-    assert (
-        float((linear_to_srgb(read.diffuse) - linear_to_srgb(m.diffuse)).abs().max()) < 2.02 / 255
-    )
-    assert float((read.specular - m.specular).abs().max()) < 2.02 / 255
+    for got, want in ((read.diffuse, m.diffuse), (read.specular, m.specular)):
+        assert float((linear_to_srgb(got) - linear_to_srgb(want)).abs().max()) <= SRGB_TOL
 
 
 def _compliance_errors(path) -> list[str]:
@@ -112,10 +110,9 @@ def test_usdz_package_is_compliant_and_reads_back(tmp_path, make_material, fits)
     assert not _compliance_errors(out)
     read, report = load_material_with_report(out)
     assert report.path == out
-    tol = 1.01 / 255 if not fits else 2.02 / 255  # metal-rough is rebuilt from 8-bit files
-    srgb = linear_to_srgb
-    assert float((srgb(read.diffuse) - srgb(m.diffuse)).abs().max()) <= tol
-    assert float((read.specular - m.specular).abs().max()) <= tol
+    srgb = linear_to_srgb  # within one 8-bit step, in the sRGB encoding the files use
+    assert float((srgb(read.diffuse) - srgb(m.diffuse)).abs().max()) <= SRGB_TOL
+    assert float((srgb(read.specular) - srgb(m.specular)).abs().max()) <= SRGB_TOL
     assert float((read.roughness - m.roughness).abs().max()) <= 0.51 / 255
     assert float((read.normal * m.normal).sum(1).min()) > 0.9998
 
