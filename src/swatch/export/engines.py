@@ -82,6 +82,11 @@ def colour_import(entry: dict[str, Any], tool: str) -> str:
     return "on" if srgb else ("off (linear EXR)" if colour else "off")
 
 
+def _row(files: dict[str, str], key: str, rest: str) -> str:
+    """A note's table row for an optional texture, or nothing where it was not written."""
+    return f"| `{files[key]}` | {rest} |\n" if key in files else ""
+
+
 def _write_height(w: TextureWriter, maps: ExportMaps, stem: str) -> None:
     if maps.height is not None:
         w.write("height", stem, maps.height, color=False, channels="height", kind="height")
@@ -124,7 +129,11 @@ def write_unreal(
         base=files["basecolor"],
         nrm=files["normal"],
         orm=files["orm"],
-        height=files.get("height", "(none: exported without height)"),
+        height_row=_row(
+            files,
+            "height",
+            "Grayscale (16-bit) | off | optional: World Position Offset / Nanite displacement",
+        ),
         srgb=colour_import(w.entries["basecolor"], "unreal"),
         normal="DirectX (Unreal's own)"
         if normal == "dx"
@@ -176,10 +185,14 @@ def write_unity(
     if maps.ao is not None:
         w.write("ao", f"{stem}Occlusion", maps.ao, color=False, channels="ao")
     _write_height(w, maps, f"{stem}Height")
-    albedo = w.entries["basecolor"]["file"]
+    files = {k: e["file"] for k, e in w.entries.items()}
+    albedo = files["basecolor"]
     notes = _UNITY_NOTES.format(
         albedo=albedo,
-        stem=stem,
+        ms=files["metallic_smoothness"],
+        nrm=files["normal"],
+        ao_row=_row(files, "ao", "Default | off | Occlusion"),
+        height_row=_row(files, "height", "Default | off | Height Map (parallax)"),
         srgb=colour_import(w.entries["basecolor"], "unity"),
         normal="OpenGL (Unity's own)"
         if normal == "gl"
@@ -235,10 +248,18 @@ def write_hdrp(
         base=files["basecolor"],
         mask=files["mask"],
         nrm=files["normal"],
-        height=files.get("height", "(none: exported without height)"),
+        height_row=_row(
+            files, "height", "Default | off | Height Map (Displacement Mode: Pixel or Vertex)"
+        ),
         srgb=colour_import(w.entries["basecolor"], "unity"),
         ao="ambient occlusion" if maps.ao is not None else "1 (no ambient occlusion)",
-        range_cm=f"{maps.height_scale_uv * 100:.4g}",
+        height_note=(
+            f"Height: its values 0–1 span {maps.height_scale_uv * 100:.4g} cm on a texture shown"
+            " 1 m wide (0 = lowest); set the Height Map's amplitude (or Min/Max) to match when"
+            " using displacement.\n\n"
+            if maps.height is not None
+            else ""
+        ),
         normal="OpenGL (Unity's own)"
         if normal == "gl"
         else "DirectX: re-export with `--normal gl` for HDRP",
@@ -351,8 +372,7 @@ _UNREAL_NOTES = """# Unreal Engine import
 | `{base}` | Default | {srgb} | Base Color |
 | `{nrm}` | Normalmap | off | Normal |
 | `{orm}` | Masks (no sRGB) | off | R → Ambient Occlusion, G → Roughness, B → Metallic |
-| `{height}` | Grayscale (16-bit) | off | optional: World Position Offset / Nanite displacement |
-
+{height_row}
 Normals: {normal}.
 """
 
@@ -361,11 +381,9 @@ _UNITY_NOTES = """# Unity import (Built-in Standard or URP Lit, metallic workflo
 | texture | Texture Type | sRGB (Color Texture) | material slot |
 |---|---|---|---|
 | `{albedo}` | Default | {srgb} | Albedo / Base Map |
-| `{stem}MetallicSmoothness` | Default | off | Metallic (Smoothness Source: Metallic Alpha) |
-| `{stem}Normal` | Normal map | off | Normal Map |
-| `{stem}Occlusion` (if present) | Default | off | Occlusion |
-| `{stem}Height` | Default | off | Height Map (parallax) |
-
+| `{ms}` | Default | off | Metallic (Smoothness Source: Metallic Alpha) |
+| `{nrm}` | Normal map | off | Normal Map |
+{ao_row}{height_row}
 Normals: {normal}.
 """
 
@@ -376,15 +394,11 @@ _HDRP_NOTES = """# Unity HDRP import (Lit shader)
 | `{base}` | Default | {srgb} | Base Map |
 | `{mask}` | Default | off | Mask Map (R metallic, G {ao}, B detail mask = 1, A smoothness) |
 | `{nrm}` | Normal map | off | Normal Map (Tangent) |
-| `{height}` | Default | off | Height Map (Displacement Mode: Pixel or Vertex) |
-
+{height_row}
 Smoothness = 1 − roughness, where roughness is perceptual (HDRP's own: GGX α = (1 − smoothness)²),
 so leave Smoothness Remapping at 0–1 and Metallic Remapping at 0–1. With Ambient Occlusion
 Remapping at 0–1 the mask's G is used as written. The detail mask (B) is 1: a Detail Map, if you
 add one, applies everywhere.
 
-Height: its values 0–1 span {range_cm} cm on a texture shown 1 m wide (0 = lowest); set the Height
-Map's amplitude (or Min/Max) to match when using displacement.
-
-Normals: {normal}.
+{height_note}Normals: {normal}.
 """
