@@ -88,7 +88,7 @@ def test_directx_exports_of_opengl_targets(tmp_path, fmt, make_relief, same_maps
     same_maps(read, m)
 
 
-@pytest.mark.parametrize("fmt", ["unreal", "unity", "hdrp"])
+@pytest.mark.parametrize("fmt", ["unreal", "unity", "hdrp", "blender", "mtlx"])
 def test_engine_sets_without_manifest_read_by_file_name(
     tmp_path, fmt, make_relief, same_maps, metal_rough_of
 ):
