@@ -115,3 +115,20 @@ def test_invalid_documents_are_rejected(material):
 def test_folder_target_is_required(tmp_path, material):
     with pytest.raises(SwatchError, match="folder"):
         export_material(material, tmp_path / "m.mtlx", "mtlx")
+
+
+@pytest.mark.parametrize("texture_format", ["png", "jpg", "exr"])
+@pytest.mark.parametrize("fits", [True, False])
+def test_colour_space_follows_the_texture_format(tmp_path, make_material, texture_format, fits):
+    """EXR stores colour linear, so its colour inputs must say lin_rec709, PNG/JPEG sRGB."""
+    if texture_format == "exr":
+        pytest.importorskip("OpenEXR")
+    out = export_material(
+        make_material(fits=fits), tmp_path / "mx", "mtlx", name="m", texture_format=texture_format
+    )
+    tex = read_mtlx_textures(out / "m.mtlx")
+    expected = "lin_rec709" if texture_format == "exr" else "srgb_texture"
+    assert tex["base_color"]["colorspace"] == expected
+    if not fits:
+        assert tex["specular_color"]["colorspace"] == expected
+    assert tex["base_color"]["file"] == f"m_{'BaseColor' if fits else 'Diffuse'}.{texture_format}"
