@@ -10,7 +10,7 @@ import pytest
 from swatch import choices
 from swatch.cli import main
 from swatch.eval.protocol import LIGHTINGS
-from swatch.export import FORMATS
+from swatch.export import ALL, FORMATS
 from swatch.export.textures import TEXTURE_FORMATS
 from swatch.materials import save_material
 from swatch.methods import METHODS
@@ -20,7 +20,7 @@ from swatch.synth.procedural import FAMILIES, generate
 @pytest.mark.parametrize(
     ("enum", "library"),
     [
-        (choices.ExportFormat, FORMATS),
+        (choices.ExportFormat, (*FORMATS, ALL)),
         (choices.TextureFormat, TEXTURE_FORMATS),
         (choices.Method, METHODS),
         (choices.Lighting, LIGHTINGS),
@@ -75,7 +75,11 @@ def test_a_bad_choice_is_one_line_listing_the_choices(tmp_path, material, capsys
 @pytest.mark.parametrize(
     ("command", "flag", "values"),
     [
-        ("export", "--format", ["gltf", "mtlx", "usd", "unreal", "unity", "blender"]),
+        (
+            "export",
+            "--format",
+            ["gltf", "mtlx", "usd", "usdz", "unreal", "unity", "hdrp", "blender", "all"],
+        ),
         ("export", "--texture-format", ["png", "jpg", "exr"]),
         ("export", "--normal", ["gl", "dx"]),
         ("transfer", "--method", ["net", "lookup", "patch"]),

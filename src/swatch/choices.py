@@ -16,14 +16,17 @@ from enum import StrEnum
 
 
 class ExportFormat(StrEnum):
-    """Targets of ``swatch export`` (:data:`swatch.export.FORMATS`); one line per format."""
+    """Targets of ``swatch export`` (:data:`swatch.export.FORMATS`, then ``all``); one line each."""
 
     GLTF = "gltf"
     MTLX = "mtlx"
     USD = "usd"
+    USDZ = "usdz"
     UNREAL = "unreal"
     UNITY = "unity"
+    HDRP = "hdrp"
     BLENDER = "blender"
+    ALL = "all"
 
 
 class TextureFormat(StrEnum):

@@ -215,11 +215,12 @@ def job_from_dict(doc: dict, base: Path | None = None) -> JobSpec:
             elif values.get(key) is not None:
                 values[key] = str(base / values[key])
     if values.get("export"):
-        from swatch.export import FORMATS
+        from swatch.export import ALL, FORMATS
 
-        bad = [f for f in values["export"] if f.lower() not in FORMATS]
+        targets = (*FORMATS, ALL)
+        bad = [f for f in values["export"] if f.lower() not in targets]
         if bad:
-            raise ValueError(f"export: unknown format {bad[0]!r} — use one of {', '.join(FORMATS)}")
+            raise ValueError(f"export: unknown format {bad[0]!r} — use one of {', '.join(targets)}")
         values["export"] = tuple(f.lower() for f in values["export"])
     if not values.get("name"):
         values["name"] = Path(values["output"]).name
