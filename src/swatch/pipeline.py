@@ -62,6 +62,7 @@ class StreamedMaps:
         rows: ``rows(on_tile=None)`` runs the tiled inference and yields ``(y0, block)`` row
             blocks (see :func:`swatch.tiling.blend_rows`), e.g. into
             :func:`swatch.materials.save_material_rows`; it records ``inference_s`` when done.
+            Without ``on_tile`` it reports to the ``on_tile`` given to :func:`iter_transfer`.
     """
 
     height: int
@@ -235,8 +236,21 @@ def _as_photo(photo, gamma: float | None) -> torch.Tensor:
     return t
 
 
-def run_transfer(
-    photo,
+def run_transfer(photo, exemplars, **kwargs) -> TransferResult:
+    """Transfer the exemplars' reflectance onto the photo; see module docstring.
+
+    ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
+    (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``). The
+    keywords are those of :func:`iter_transfer`.
+
+    Raises:
+        ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
+    """
+    return next(iter_transfer([photo], exemplars, **kwargs))
+
+
+def iter_transfer(
+    photos,
     exemplars,
     *,
     finetune_config: FinetuneConfig | None = None,
@@ -256,23 +270,32 @@ def run_transfer(
     on_tile: Callable[[int, int], None] | None = None,
     patch_config: PatchConfig | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    on_photo: Callable[[int, int], None] | None = None,
     stream_pixels: int | None = None,
     runtime: str = "auto",
-) -> TransferResult:
-    """Transfer the exemplars' reflectance onto the photo; see module docstring.
+) -> Iterator[TransferResult]:
+    """Fine-tune once on the exemplars, then yield one :class:`TransferResult` per photo.
 
-    ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
-    (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``).
+    The network is fine-tuned before the first photo's inference and reused for every photo,
+    so a batch of N photos costs one fine-tune and N inferences. Each photo gets its own
+    exposure correction. Options are checked, the first photo is read and the other photos'
+    paths are checked before any fine-tuning.
 
-    With ``stream_pixels`` set, ``method="net"`` and a photo file of more pixels than that, the
-    photo is read as stored samples and the result is :attr:`TransferResult.streamed` (the
-    inference runs while the maps are written) instead of :attr:`TransferResult.svbrdf`.
-
-    ``runtime`` runs the tiles in ``"torch"``, ``"onnx"`` (ONNX Runtime) or ``"auto"`` (ONNX
-    Runtime when installed and ``device="cpu"``; :mod:`swatch.net.runtime`).
+    Args:
+        photos: paths or linear ``[1, 3, H, W]`` tensors.
+        exemplars: material folders, documents, strip PNGs or :class:`Svbrdf` objects.
+        on_photo: called with ``(index, count)`` before each photo's transfer.
+        finetune_config: fine-tuning settings (default: :class:`FinetuneConfig`'s defaults).
+        stream_pixels: with ``method="net"``, a photo file of more pixels than this is read as
+            stored samples and its result is :attr:`TransferResult.streamed` (the inference
+            runs while the maps are written, :func:`save_transfer`) instead of
+            :attr:`TransferResult.svbrdf`; None never streams.
+        runtime: run the tiles in ``"torch"``, ``"onnx"`` (ONNX Runtime) or ``"auto"`` (ONNX
+            Runtime when installed and ``device="cpu"``; :mod:`swatch.net.runtime`).
+        **others: as :func:`run_transfer`.
 
     Raises:
-        ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
+        ParameterError: a bad option or an empty ``photos``, before any work.
     """
     cfg = finetune_config or FinetuneConfig()
     check_transfer_options(
@@ -285,42 +308,113 @@ def run_transfer(
         gamma=gamma,
     )
     runtime = resolve_runtime(runtime, device)
+    pcfg = _checked_patch_config(patch_config, method)
+    photos = _checked_photos(photos)
+    timings: dict[str, float] = {}
+    stream = stream_pixels if method == "net" else None
+    source = _photo_rows(photos[0], gamma, stream)
+    linear, ex, info = _load_inputs(
+        photos[0] if source is None else source,
+        exemplars,
+        exposure,
+        gamma,
+        timings,
+        normal_convention,
+    )
+    info["method"] = method
+    keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
+    model = pretrained = history = None  # model: _Predictors of the net (method "net")
+    if method == "net":
+        model, pretrained, history = _prepare_network(
+            ex, cfg, do_finetune, weights, init, device, keep, on_step, info, timings
+        )
+        if history is not None and len(photos) > 1:
+            info["finetune"]["shared_by_photos"] = len(photos)
+        info["runtime"] = runtime
+        t = time.perf_counter()
+        model = _Predictors(
+            model,
+            predictor(model, tile, runtime, device),
+            None if pretrained is None else predictor(pretrained.eval(), tile, runtime, device),
+        )
+        timings["export_s"] = time.perf_counter() - t
+    # Copied now: a caller may add to the first result's info before the next photo is read.
+    shared = copy.deepcopy(
+        {k: v for k, v in info.items() if k not in ("photo_size", "exposure", "streamed")}
+    )
+    shared_timings = {k: v for k, v in timings.items() if k != "load_s"}
+    for i, photo in enumerate(photos):
+        if i > 0:
+            timings = dict(shared_timings)
+            t = time.perf_counter()
+            source = _photo_rows(photo, gamma, stream)
+            linear = _as_photo(photo, gamma) if source is None else source
+            linear, exposure_info = _correct_exposure(linear, ex, exposure)
+            timings["load_s"] = time.perf_counter() - t
+            info = {**copy.deepcopy(shared), **exposure_info}
+        if on_photo is not None:
+            on_photo(i, len(photos))
+        if source is not None:
+            streamed = _streamed_maps(
+                model, source, info, tile, overlap, tile_batch, device, on_tile, timings
+            )
+            info["timings"] = timings
+            yield TransferResult(None, info, model.net, history, linear, streamed)
+            continue
+        svbrdf = _transfer_one(
+            linear,
+            ex,
+            method,
+            model,
+            pretrained,
+            pcfg,
+            tile,
+            overlap,
+            tile_batch,
+            device,
+            on_tile,
+            on_progress,
+            info,
+            timings,
+        )
+        info["timings"] = timings
+        yield TransferResult(svbrdf, info, None if model is None else model.net, history, linear)
+
+
+def _checked_patch_config(patch_config: PatchConfig | None, method: str) -> PatchConfig:
     pcfg = patch_config or PatchConfig()
     if method == "patch":
         try:
             pcfg.check()
         except ValueError as e:
             raise ParameterError("patch_config", str(e)) from None
-    timings: dict[str, float] = {}
-    source = _photo_rows(photo, gamma, stream_pixels) if method == "net" else None
-    if source is not None:
-        linear, ex, info = _load_streamed_inputs(
-            source, photo, exemplars, exposure, timings, normal_convention
-        )
-    else:
-        linear, ex, info = _load_inputs(
-            photo, exemplars, exposure, gamma, timings, normal_convention
-        )
-    info["method"] = method
-    keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
-    if method == "lookup":
-        t = time.perf_counter()
-        svbrdf = nearest_colour_lookup(linear, ex)
-        timings["lookup_s"] = time.perf_counter() - t
-        info["timings"] = timings
-        return TransferResult(svbrdf, info, photo=linear)
-    if method == "patch":
-        t = time.perf_counter()
-        found: dict = {}
-        try:
-            svbrdf = patch_transfer(linear, ex, pcfg, on_progress=on_progress, info=found)
-        except ValueError as e:  # e.g. an exemplar smaller than the patch
-            raise SwatchError(f"patch method: {e}") from None
-        timings["patch_s"] = time.perf_counter() - t
-        info["patch"] = {**pcfg.to_dict(), **found}
-        info["timings"] = timings
-        return TransferResult(svbrdf, info, photo=linear)
+    return pcfg
 
+
+def _checked_photos(photos) -> list:
+    """The photos as a list; a missing file after the first fails now, not after fine-tuning."""
+    photos = list(photos)
+    if not photos:
+        raise ParameterError("photos", "holds no photo", fix="pass at least one photo")
+    for p in photos[1:]:
+        if not isinstance(p, torch.Tensor) and not Path(p).is_file():
+            raise SwatchError("no such file", path=p, fix="check the path")
+    return photos
+
+
+def _prepare_network(
+    ex: list[Svbrdf],
+    cfg: FinetuneConfig,
+    do_finetune: bool,
+    weights: str | Path | None,
+    init: str,
+    device: str,
+    keep: bool,
+    on_step: Callable[[int, float], None] | None,
+    info: dict,
+    timings: dict,
+) -> tuple[SvbrdfUNet, SvbrdfUNet | None, FinetuneHistory | None]:
+    """The network fine-tuned on the exemplars (once), and the prior when its normals are kept."""
     model, winfo = load_network(weights, init, cfg.seed, device)
     info["weights"] = {
         k: winfo.get(k) for k in ("path", "sha256", "init", "scene", "steps") if k in winfo
@@ -334,34 +428,59 @@ def run_transfer(
         history = _run_finetune(model, ex, cfg, device, on_step, info, timings)
     else:
         info["finetune"] = None
-    model.eval()
-    info["runtime"] = runtime
+    return model.eval(), pretrained, history
+
+
+@dataclass
+class _Predictors:
+    """The fine-tuned net, and tile predictors of it and of the prior (when its normals are kept)
+    in the chosen runtime."""
+
+    net: SvbrdfUNet
+    predict: Callable[[torch.Tensor], Svbrdf]
+    base_predict: Callable[[torch.Tensor], Svbrdf] | None
+
+
+def _transfer_one(
+    linear: torch.Tensor,
+    ex: list[Svbrdf],
+    method: str,
+    model: _Predictors | None,
+    pretrained: SvbrdfUNet | None,
+    pcfg: PatchConfig,
+    tile: int,
+    overlap: int,
+    tile_batch: int,
+    device: str,
+    on_tile: Callable[[int, int], None] | None,
+    on_progress: Callable[[int, int], None] | None,
+    info: dict,
+    timings: dict,
+) -> Svbrdf:
+    """One photo's maps by ``method``; records what it did in ``info`` and ``timings``."""
     t = time.perf_counter()
-    predict = predictor(model, tile, runtime, device)
-    base_predict = (
-        None if pretrained is None else predictor(pretrained.eval(), tile, runtime, device)
-    )
-    timings["export_s"] = time.perf_counter() - t
-    if source is not None:
-        gain = info["exposure"]["gain"]
-        streamed = _streamed_maps(
-            predict, base_predict, source, gain, tile, overlap, tile_batch, device, timings
-        )
-        if pretrained is not None:
-            info["normals_from"] = "pretrained"
-        info["streamed"] = True
-        info["timings"] = timings
-        return TransferResult(None, info, model, history, linear, streamed)
+    if method == "lookup":
+        svbrdf = nearest_colour_lookup(linear, ex)
+        timings["lookup_s"] = time.perf_counter() - t
+        return svbrdf
+    if method == "patch":
+        found: dict = {}
+        try:
+            svbrdf = patch_transfer(linear, ex, pcfg, on_progress=on_progress, info=found)
+        except ValueError as e:  # e.g. an exemplar smaller than the patch
+            raise SwatchError(f"patch method: {e}") from None
+        timings["patch_s"] = time.perf_counter() - t
+        info["patch"] = {**pcfg.to_dict(), **found}
+        return svbrdf
+    assert model is not None
     encoded = log_encode(linear).to(device)
-    t = time.perf_counter()
-    svbrdf = predict_tiled(predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
-    if base_predict is not None:
-        base = predict_tiled(base_predict, encoded, tile, overlap, tile_batch)
+    svbrdf = predict_tiled(model.predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
+    if model.base_predict is not None:
+        base = predict_tiled(model.base_predict, encoded, tile, overlap, tile_batch)
         svbrdf.normal = base.normal
         info["normals_from"] = "pretrained"
     timings["inference_s"] = time.perf_counter() - t
-    info["timings"] = timings
-    return TransferResult(svbrdf, info, model, history, linear)
+    return svbrdf
 
 
 def _check_init(init: str) -> None:
@@ -429,18 +548,33 @@ def _load_inputs(
     normal_convention: str = "auto",
 ) -> tuple[torch.Tensor, list[Svbrdf], dict]:
     """The linear, exposure-corrected photo, the exemplars, and their part of the info."""
+    from swatch.images import PhotoRows
+
     t = time.perf_counter()
-    linear = _as_photo(photo, gamma)
+    linear = photo if isinstance(photo, PhotoRows) else _as_photo(photo, gamma)
     ex = _as_exemplars(exemplars, normal_convention)
-    gain = exposure_gain(exposure, linear, ex)
-    linear = (linear * gain).clamp(0, 1)
+    linear, info = _correct_exposure(linear, ex, exposure)
     timings["load_s"] = time.perf_counter() - t
-    info: dict = {
+    return linear, ex, {"exemplars": len(ex), **info}
+
+
+def _correct_exposure(linear, ex: list[Svbrdf], exposure: str | float) -> tuple[torch.Tensor, dict]:
+    """The photo times its exposure gain, clipped to [0, 1], and the info that records it.
+
+    A :class:`~swatch.images.PhotoRows` (a streamed photo) keeps its rows on file: the gain
+    comes from the same pixels as for the whole photo, and what is returned is a downsampled
+    corrected photo for the previews (the tiles are corrected as they are read).
+    """
+    from swatch.images import PhotoRows
+
+    if isinstance(linear, PhotoRows):
+        return _correct_streamed_exposure(linear, ex, exposure)
+    gain = exposure_gain(exposure, linear, ex)
+    info = {
         "photo_size": [int(linear.shape[3]), int(linear.shape[2])],
-        "exemplars": len(ex),
         "exposure": {"mode": str(exposure), "gain": gain, "ev": math.log2(gain)},
     }
-    return linear, ex, info
+    return (linear * gain).clamp(0, 1), info
 
 
 def _photo_rows(photo, gamma: float | None, stream_pixels: int | None):
@@ -456,48 +590,43 @@ def _photo_rows(photo, gamma: float | None, stream_pixels: int | None):
     return src
 
 
-def _load_streamed_inputs(
-    source, photo, exemplars, exposure: str | float, timings: dict, normal_convention: str
-) -> tuple[torch.Tensor, list[Svbrdf], dict]:
-    """:func:`_load_inputs` for a :class:`~swatch.images.PhotoRows`: the same gain from the same
-    pixels, and a downsampled exposure-corrected photo for previews."""
-    t = time.perf_counter()
+def _correct_streamed_exposure(source, ex: list[Svbrdf], exposure) -> tuple[torch.Tensor, dict]:
     h, w = source.height, source.width
-    ex = _as_exemplars(exemplars, normal_convention)
     # photo_luminance reads every (H // 512)-th row and (W // 512)-th column: read just those.
     sy, sx = max(1, h // 512), max(1, w // 512)
-    sub = source.rows(np.arange(0, h, sy))[..., ::sx]
-    gain = exposure_gain(exposure, sub, ex)
+    gain = exposure_gain(exposure, source.rows(np.arange(0, h, sy))[..., ::sx], ex)
     f = max(1, -(-max(h, w) // PREVIEW_PHOTO_SIDE))
     small = (source.rows(np.arange(0, h, f))[..., ::f] * gain).clamp(0, 1)
-    timings["load_s"] = time.perf_counter() - t
-    info: dict = {
+    info = {
         "photo_size": [w, h],
-        "exemplars": len(ex),
         "exposure": {"mode": str(exposure), "gain": gain, "ev": math.log2(gain)},
+        "streamed": True,
     }
-    return small, ex, info
+    return small, info
 
 
 def _streamed_maps(
-    net_predict, base_predict, source, gain: float, tile, overlap, tile_batch, device, timings
+    model: _Predictors, source, info, tile, overlap, tile_batch, device, on_tile, timings
 ) -> StreamedMaps:
     """The deferred tiled inference of a streamed transfer (see :class:`StreamedMaps`)."""
+    gain = info["exposure"]["gain"]
+    if model.base_predict is not None:
+        info["normals_from"] = "pretrained"
 
     def predict(batch: torch.Tensor) -> Svbrdf:
-        out = net_predict(batch)
-        if base_predict is not None:  # blending is per channel: swapping per tile is the same
-            out.normal = base_predict(batch).normal
+        out = model.predict(batch)
+        if model.base_predict is not None:  # blending is per channel: swapping per tile is same
+            out.normal = model.base_predict(batch).normal
         return out
 
     def encoded_rows(index: np.ndarray) -> torch.Tensor:
         return log_encode((source.rows(index) * gain).clamp(0, 1)).to(device)
 
-    def rows(on_tile: Callable[[int, int], None] | None = None):
+    def rows(progress: Callable[[int, int], None] | None = None):
         t = time.perf_counter()
         h, w = source.height, source.width
         yield from blend_rows(
-            predict, encoded_rows, h, w, tile, overlap, tile_batch, on_tile=on_tile
+            predict, encoded_rows, h, w, tile, overlap, tile_batch, on_tile=progress or on_tile
         )
         timings["inference_s"] = time.perf_counter() - t
 
@@ -564,3 +693,70 @@ def transfer(photo, exemplars, **kwargs) -> Svbrdf:
     settings = {k: kwargs.pop(k) for k in list(kwargs) if k in names}
     cfg = (kwargs.pop("finetune_config", None) or FinetuneConfig()).updated(**settings)
     return run_transfer(photo, exemplars, finetune_config=cfg, **kwargs).svbrdf
+
+
+def transfer_many(photos, exemplars, **kwargs) -> list[Svbrdf]:
+    """Python API: one fine-tune on the exemplars, then one material per photo.
+
+    Same keywords as :func:`transfer`; the result is in the order of ``photos``. For large
+    batches, :func:`iter_transfer` yields the results one at a time instead of holding all.
+    """
+    names = FinetuneConfig.settings()
+    settings = {k: kwargs.pop(k) for k in list(kwargs) if k in names}
+    cfg = (kwargs.pop("finetune_config", None) or FinetuneConfig()).updated(**settings)
+    return [r.svbrdf for r in iter_transfer(photos, exemplars, finetune_config=cfg, **kwargs)]
+
+
+def save_transfer(
+    result: TransferResult,
+    output: str | Path,
+    *,
+    bits: int = 8,
+    force: bool = False,
+    metadata: dict | None = None,
+    started: float | None = None,
+) -> Path:
+    """Write a transfer's material folder: the maps, previews and ``material.json``.
+
+    The folder is staged and renamed into place (:func:`swatch.outputs.staged_folder`), so a
+    failure leaves no half-written folder.
+
+    Args:
+        result: what :func:`run_transfer` or :func:`iter_transfer` returned.
+        output: the material folder to write.
+        bits: bits per channel of the maps, 8 or 16.
+        force: replace an existing folder.
+        metadata: extra provenance merged into ``result.info`` (command line, paths, seed).
+        started: a :func:`time.perf_counter` value; records ``timings.total_s`` from it.
+
+    Returns:
+        The folder.
+    """
+    import json
+
+    from swatch.materials import save_material, save_material_rows
+    from swatch.outputs import staged_folder
+    from swatch.report import write_previews
+
+    if bits not in (8, 16):
+        raise ParameterError("bits", f"must be 8 or 16, got {bits}", fix="use bits=8")
+    info = result.info
+    info.update(metadata or {})
+    output = Path(output)
+    with staged_folder(output, force) as staged:
+        if result.streamed is not None:  # a large photo: inferred while its maps are written
+            m = result.streamed
+            small = save_material_rows(
+                m.rows(), staged, m.height, m.width, bits=bits, metadata=info
+            )
+            info["previews"] = write_previews(staged, result.photo, small)
+        else:
+            save_material(result.svbrdf, staged, bits=bits, metadata=info)
+            info["previews"] = write_previews(staged, result.photo, result.svbrdf)
+        if started is not None:
+            info["timings"]["total_s"] = time.perf_counter() - started
+        meta_path = staged / "material.json"
+        doc = json.loads(meta_path.read_text())
+        doc["metadata"] = info
+        meta_path.write_text(json.dumps(doc, indent=2, default=str))
+    return output
