@@ -47,8 +47,11 @@ COMMANDS = {
     "--compile both --json docs/results/bench/finetune.json",
     "synth": "python benchmarks/bench_synth.py --json docs/results/bench/synth.json",
     "ops": "python benchmarks/bench_ops.py --json docs/results/bench/ops.json",
+    "scaling": "python benchmarks/bench_transfer.py --megapixels 1 16 --no-finetune --preset tiny "
+    "--threads 2 --json docs/results/bench/scaling.json --plot docs/img/bench_scaling.png",
 }
-NAMES = ("net", "finetune", "transfer", "memory", "synth", "ops")
+NAMES = ("net", "finetune", "transfer", "memory", "synth", "ops", "scaling")
+SCALING_PLOT = "img/bench_scaling.png"  # relative to docs/
 
 REFERENCE_PRESET = "compact"  # ratios are "<other>/compact"
 # Speed targets of a default transfer: (megapixels, limit on the total seconds, how to name it).
@@ -872,6 +875,56 @@ def speedups_section(results: dict[str, dict | None]) -> list[str]:
 
 
 # ---------------------------------------------------------------------- the page
+def scaling_section(doc: dict | None) -> list[str]:
+    """``bench_transfer.py --no-finetune`` over photo sizes: wall time and peak RSS per size."""
+    title = "Any size: time and memory against pixels"
+    if doc is None:
+        return missing_section(title, "scaling")
+    lines = [f"## {title}", "", *bash_block(command("scaling", doc)), *smoke_note(doc)]
+    lines.append(
+        para(
+            "`swatch transfer --iterations 0` per photo size, each in its own process; photos "
+            "above 4.5 MP are uncompressed TIFFs the benchmark writes strip by strip. Above "
+            "2048² (`swatch.pipeline.STREAM_PIXELS`) the transfer is streamed: the photo is read "
+            "as 8-bit samples, tiles are blended one row of tiles at a time and the six maps are "
+            "written as PNG strips, so no whole-image float array exists. *CPU s* is user + "
+            f"system time of the process. Weights: {doc.get('weights', '?')}."
+        )
+    )
+    rows = []
+    for r in doc["rows"]:
+        cells = [f"{r['width']}×{r['height']}", f"{r['mp']:.1f}"]
+        if "error" in r:
+            rows.append(failed_row(cells, 10, r["error"]))
+            continue
+        rows.append(
+            [
+                *cells,
+                "yes" if r.get("streamed") else "no",
+                str(r.get("runtime") or "torch"),
+                str(r["tiles"]),
+                f"{r['inference_s']:.1f}",
+                f"{r['process_s']:.1f}",
+                fmt(r.get("cpu_s"), ".1f"),
+                f"{r['inference_mp_per_s']:.3f}",
+                f"{r['peak_rss_mb']:.0f}",
+            ]
+        )
+    header = ["photo", "MP", "streamed", "runtime", "tiles", "inference s", "process s"]
+    header += ["CPU s", "MP/s (inference)", "peak RSS MB"]
+    lines += [*table(header, rows), ""]
+    ok = [r for r in doc["rows"] if "error" not in r]
+    if len(ok) >= 2:
+        a, b = min(ok, key=lambda r: r["mp"]), max(ok, key=lambda r: r["mp"])
+        lines.append(
+            f"- peak RSS {b['mp']:.1f} MP / {a['mp']:.1f} MP = "
+            f"{ratio(b['peak_rss_mb'], a['peak_rss_mb'])} for {b['mp'] / a['mp']:.0f}× the pixels"
+        )
+        lines.append("")
+    lines += [f"![time and memory against pixels]({SCALING_PLOT})", ""]
+    return lines
+
+
 def build_doc(results: dict[str, dict | None], bench_dir: str) -> str:
     """The whole markdown page from the loaded results."""
     lines = [
@@ -895,6 +948,7 @@ def build_doc(results: dict[str, dict | None], bench_dir: str) -> str:
         *transfer_section(results.get("transfer")),
         *memory_section(results.get("memory")),
         *synth_section(results.get("synth")),
+        *scaling_section(results.get("scaling")),
         *speedups_section(results),
     ]
     while lines and lines[-1] == "":
