@@ -85,3 +85,25 @@ def test_large_maps_read_for_a_small_size_are_box_filtered(tmp_path, monkeypatch
     # Box-filtering the encoded values first differs from resampling linear values by little.
     assert float((shrunk.diffuse - full.diffuse).abs().mean()) < 0.02
     assert float((shrunk.roughness - full.roughness).abs().mean()) < 0.02
+
+
+def test_cli_streams_above_the_threshold(photo_file, tiny_weights, tmp_path, monkeypatch):
+    import json
+
+    import swatch.pipeline as pipeline
+    from swatch.cli import main
+
+    photo, ex = photo_file
+    save_material(ex[0], tmp_path / "ex")
+    monkeypatch.setattr(pipeline, "STREAM_PIXELS", 1000)  # the CLI reads it at each call
+    out = tmp_path / "out"
+    args = ["transfer", str(photo), "-e", str(tmp_path / "ex"), "-o", str(out)]
+    args += ["--iterations", "0", "--weights", str(tiny_weights()), "--tile", "256"]
+    args += ["--overlap", "128", "--runtime", "torch"]
+    assert main(args) == 0
+    meta = json.loads((out / "material.json").read_text())
+    assert meta["width"] == 280 and meta["height"] == 300
+    assert meta["metadata"]["streamed"] is True and "inference_s" in meta["metadata"]["timings"]
+    for name in (*MAPS, "preview.png", "render_top.png"):
+        assert (out / (name if name.endswith(".png") else f"{name}.png")).is_file(), name
+    assert read_image(out / "diffuse.png").shape == (300, 280, 3)
