@@ -107,3 +107,14 @@ def test_cli_streams_above_the_threshold(photo_file, tiny_weights, tmp_path, mon
     for name in (*MAPS, "preview.png", "render_top.png"):
         assert (out / (name if name.endswith(".png") else f"{name}.png")).is_file(), name
     assert read_image(out / "diffuse.png").shape == (300, 280, 3)
+
+
+def test_full_size_export_that_cannot_fit_asks_for_a_size(tmp_path, monkeypatch, capsys):
+    import swatch.cli as cli
+
+    save_material(generate(1, size=(32, 32)), tmp_path / "m")
+    monkeypatch.setattr(cli, "_EXPORT_BYTES_PER_PX", 10**15)  # as if the material were huge
+    args = ["export", str(tmp_path / "m"), "--format", "gltf", "-o", str(tmp_path / "m.glb")]
+    assert cli.main(args) == 2
+    assert "--size" in capsys.readouterr().err
+    assert not (tmp_path / "m.glb").exists()

@@ -316,6 +316,35 @@ def info(
         typer.echo("hint: pass --normal-convention gl or dx to override the normal convention")
 
 
+# A full-size export holds every map as float32 plus the exporter's copies: about this many
+# bytes per pixel (measured peaks of 8K exports are below it).
+_EXPORT_BYTES_PER_PX = 120
+
+
+def _check_full_size_export(material: Path, size: int | None) -> None:
+    """Refuse a full-size export of a swatch material that cannot fit in the free memory."""
+    import json
+
+    sidecar = material / "material.json"
+    if size is not None or not sidecar.is_file():
+        return
+    try:
+        doc = json.loads(sidecar.read_text())
+        w, h = int(doc["width"]), int(doc["height"])
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            avail = next(int(x.split()[1]) * 1024 for x in fh if x.startswith("MemAvailable:"))
+    except (OSError, ValueError, KeyError, TypeError, StopIteration):
+        return
+    need = w * h * _EXPORT_BYTES_PER_PX
+    if need > avail:
+        raise SwatchError(
+            f"is {w}x{h} px: a full-size export needs about {need / 2**30:.0f} GiB of memory, "
+            f"{avail / 2**30:.0f} GiB are free",
+            path=material,
+            fix="pass --size 8192 (or smaller) to export a resampled copy",
+        )
+
+
 @app.command("export")
 def export_cmd(
     material: Annotated[
@@ -402,6 +431,7 @@ def export_cmd(
     label = safe_name(name or (material.stem if material.is_file() else material.resolve().name))
     options = {"normal": normal, "texture_format": texture_format, "bits": bits, "force": force}
     check_export_options(fmt, output, name=label, **options)  # before reading the material
+    _check_full_size_export(material, size)
     svbrdf = load_material(material, size=size)
     vendor = read_vendor_maps(material, svbrdf.height, svbrdf.width)
     typer.echo(f"maps: {format_sources(export_sources(fmt, vendor, height=height, ao=ao))}")
