@@ -710,8 +710,8 @@ def encode_png16(levels: np.ndarray) -> bytes:
 class PngStripWriter:
     """Write a PNG strip by strip, so a map of any size never has to be in memory whole.
 
-    Rows are filtered with "Sub" (as :func:`encode_png16`), compressed by one zlib stream (level
-    6) as they come and written out in IDAT chunks of about ``chunk_bytes``; memory is one strip
+    Rows are filtered with "Sub" (as :func:`encode_png16`), compressed by one zlib stream as they
+    come and written out in IDAT chunks of about ``chunk_bytes``; memory is one strip
     and the compressor's window. A PNG decoder reads back exactly the levels that were written,
     the same as from :func:`encode_image` of the whole image.
 
@@ -722,6 +722,8 @@ class PngStripWriter:
         channels: 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA.
         bits: 8 or 16.
         chunk_bytes: compressed bytes per IDAT chunk.
+        level: zlib level. 6 (the default, as Pillow's) compressed filtered map rows at 9–16
+            MB/s of CPU on a busy 2-core EPYC, level 1 at 55–90 MB/s into files 25–60 % larger.
 
     Example:
         >>> with open("big.png", "wb") as fh:  # doctest: +SKIP
@@ -739,6 +741,7 @@ class PngStripWriter:
         channels: int,
         bits: int = 8,
         chunk_bytes: int = 1 << 20,
+        level: int = 6,
     ) -> None:
         if width < 1 or height < 1:
             raise ValueError(f"PNG size must be positive, got {width}x{height}")
@@ -749,7 +752,7 @@ class PngStripWriter:
         self.fh, self.width, self.height = fh, width, height
         self.channels, self.bits, self.chunk_bytes = channels, bits, chunk_bytes
         self.rows = 0
-        self._zlib = zlib.compressobj(6)
+        self._zlib = zlib.compressobj(level)
         self._pending: list[bytes] = []
         self._pending_size = 0
         color_type = {1: 0, 2: 4, 3: 2, 4: 6}[channels]
