@@ -880,7 +880,7 @@ def scaling_section(doc: dict | None) -> list[str]:
     title = "Any size: time and memory against pixels"
     if doc is None:
         return missing_section(title, "scaling")
-    lines = [f"## {title}", "", *bash_block(command("scaling", doc)), *smoke_note(doc)]
+    lines = [f"## {title}", "", *bash_block(command("scaling", doc)), "", *smoke_note(doc)]
     lines.append(
         para(
             "`swatch transfer --iterations 0` per photo size, each in its own process; photos "
@@ -888,9 +888,14 @@ def scaling_section(doc: dict | None) -> list[str]:
             "2048² (`swatch.pipeline.STREAM_PIXELS`) the transfer is streamed: the photo is read "
             "as 8-bit samples, tiles are blended one row of tiles at a time and the six maps are "
             "written as PNG strips, so no whole-image float array exists. *CPU s* is user + "
-            f"system time of the process. Weights: {doc.get('weights', '?')}."
+            f"system time of the process. Weights: {doc.get('weights', '?')}. The memory "
+            "columns are what this table is for: the whole-image path before it kept 179 "
+            "bytes/px (*Memory* above: 3.3 GB at 4096², 11.9 GB at 8192²). Times are only "
+            "comparable within one run and say little when the load average at start (see "
+            "*Machine*) was high."
         )
     )
+    lines.append("")
     rows = []
     for r in doc["rows"]:
         cells = [f"{r['width']}×{r['height']}", f"{r['mp']:.1f}"]
