@@ -145,7 +145,9 @@ def inference_worker(spec: dict) -> dict:
 
         return wrapped
 
-    predict = timed("network", model.predict)
+    from swatch.net.runtime import predictor
+
+    predict = timed("network", predictor(model, tile, spec.get("runtime") or "auto"))
     rows = timed("read", lambda idx: log_encode(photo.rows(idx).clamp(0, 1)))
 
     def generator():
@@ -190,6 +192,7 @@ def main() -> None:
     p.add_argument("--tile-batch", type=int, default=1)
     p.add_argument("--weights", type=Path, help="inference net (default: untrained --preset)")
     p.add_argument("--inference-only", action="store_true", help="skip the fine-tune rows")
+    p.add_argument("--runtime", default="auto", help="inference runtime: auto, torch or onnx")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--timeout", type=float, default=3600)
     p.add_argument("--json", help="also write the results to this JSON file")
@@ -234,6 +237,7 @@ def main() -> None:
     spec = {
         "kind": "inference",
         "weights": str(args.weights) if args.weights else None,
+        "runtime": args.runtime,
         "tile_batch": args.tile_batch,
         "preset": args.preset,
         "tile": args.tile,
@@ -245,7 +249,8 @@ def main() -> None:
     doc["inference"] = r
     print(
         f"\ninference of a {args.photo_px}² 8-bit photo, tile {args.tile}, overlap "
-        f"{args.overlap}, tile batch {args.tile_batch}: streamed rows in, six PNG maps out\n"
+        f"{args.overlap}, tile batch {args.tile_batch}, runtime {args.runtime}: streamed rows "
+        "in, six PNG maps out\n"
     )
     if "error" in r:
         print(f"failed: {r['error']}")
