@@ -606,7 +606,7 @@ def transfer(
     from swatch.net.weights import save_weights
     from swatch.outputs import check_output_path, staged_folder
     from swatch.pipeline import run_transfer
-    from swatch.report import write_previews
+    from swatch.result_previews import write_previews
     from swatch.train.finetune import FinetuneConfig
 
     if bits not in (8, 16):
@@ -770,7 +770,7 @@ def capture(
     from swatch.capture import capture as run_capture
     from swatch.materials import save_material
     from swatch.outputs import check_output_path, staged_folder
-    from swatch.report import write_previews
+    from swatch.result_previews import write_previews
 
     check_output_path(output, force, what="folder")
     if refine and refine_steps < 1:

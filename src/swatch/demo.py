@@ -78,7 +78,7 @@ def run_demo(
     """Build the scene, run pre-trained-only and fine-tuned transfer, write everything."""
     from swatch.materials import save_material
     from swatch.pipeline import run_transfer
-    from swatch.report import write_previews
+    from swatch.result_previews import write_previews
     from swatch.train.finetune import FinetuneConfig
 
     cfg = FinetuneConfig(iterations=iterations, seed=seed)  # bad values fail now, not later
