@@ -21,8 +21,9 @@ from pathlib import Path
 
 import torch
 
+from swatch.eval.cases import convergence_curve
+from swatch.eval.config import EvalConfig
 from swatch.eval.protocol import make_case
-from swatch.eval.report import EvalConfig, convergence_curve
 from swatch.materials import load_material
 
 KEYS = ("normal", "diffuse", "roughness", "specular", "render_rmse")

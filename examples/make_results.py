@@ -187,7 +187,7 @@ def materials_dir(st: Settings) -> Path:
 
 
 def build_sections(st: Settings) -> dict[str, Section]:
-    from swatch.train.pretrain import VALIDATION_SEED_BASE
+    from swatch.train.pretrain.data import VALIDATION_SEED_BASE
 
     q = st.quick
     it = "2" if q else str(DEFAULT_ITERATIONS)
@@ -472,7 +472,7 @@ def _leaves(settings: dict) -> dict:
 
 def finetune_note(doc: dict) -> str:
     """Whether the run used today's fine-tune defaults; names the fields that differ."""
-    from swatch.eval.report import finetune_defaults
+    from swatch.eval.cache import finetune_defaults
 
     now = _leaves(finetune_defaults())
     used = _leaves(doc.get("finetune_defaults", {**now, **LEGACY_FINETUNE_DEFAULTS}))
@@ -492,7 +492,7 @@ def finetune_note(doc: dict) -> str:
 
 
 def evaluate_block(st: Settings, section: Section, md_dir: Path, doc: dict) -> list[str]:
-    from swatch.eval.report import curve_table, markdown_table, prior_vs_random_markdown
+    from swatch.eval.markdown import curve_table, markdown_table, prior_vs_random_markdown
 
     folder = st.out / section.name
     cfg = doc["config"]
@@ -664,7 +664,7 @@ def worse_than_mean(q: dict) -> list[str]:
 
 
 def convergence_lines(doc: dict) -> list[str]:
-    from swatch.eval.report import curves_by_init, mean_curve
+    from swatch.eval.curves import curves_by_init, mean_curve
 
     curves = curves_by_init(doc.get("convergence", {}))
     m = mean_curve(curves, "prior", "render_rmse")
@@ -690,7 +690,7 @@ def convergence_lines(doc: dict) -> list[str]:
 
 
 def prior_vs_random_lines(doc: dict) -> list[str]:
-    from swatch.eval.report import curves_by_init, mean_curve
+    from swatch.eval.curves import curves_by_init, mean_curve
 
     curves = curves_by_init(doc.get("convergence", {}))
     curves = {n: c for n, c in curves.items() if "prior" in c and "random" in c}

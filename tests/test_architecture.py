@@ -157,7 +157,7 @@ def test_a_deliberate_violation_fails_the_check(tmp_path, module, source, rule):
 
 def test_allowed_imports_pass(tmp_path):
     for module, source in [
-        ("cli.py", "import typer\nfrom swatch.eval import report\n"),
+        ("cli.py", "import typer\nfrom swatch.eval import runner\n"),
         ("demo.py", "from swatch.eval.metrics import all_metrics\n"),
         ("render/scenes.py", "from swatch.color import linear_to_srgb\nimport torch\n"),
     ]:

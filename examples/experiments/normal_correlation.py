@@ -18,7 +18,7 @@ import torch
 from swatch.eval.prior import REPORT_SEED_OFFSET
 from swatch.net.weights import load_weights
 from swatch.synth.procedural import generate
-from swatch.train.pretrain import VALIDATION_SEED_BASE, render_scene
+from swatch.train.pretrain.data import VALIDATION_SEED_BASE, render_scene
 
 
 def corr(a: torch.Tensor, b: torch.Tensor) -> float:

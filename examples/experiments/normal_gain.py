@@ -25,7 +25,8 @@ import torch
 
 from swatch.eval.metrics import all_metrics
 from swatch.net.weights import load_weights, save_weights
-from swatch.train.pretrain import MaterialStream, PretrainConfig, render_scene
+from swatch.train.pretrain.config import PretrainConfig
+from swatch.train.pretrain.data import MaterialStream, render_scene
 
 
 def main() -> None:

@@ -20,7 +20,7 @@ import torch
 import swatch.synth.procedural as procedural
 from swatch.eval.prior import REPORT_SEED_OFFSET
 from swatch.net.weights import load_weights
-from swatch.train.pretrain import VALIDATION_SEED_BASE, render_scene
+from swatch.train.pretrain.data import VALIDATION_SEED_BASE, render_scene
 
 
 def main() -> None:

@@ -137,8 +137,8 @@ def pretrain(
     ] = False,
 ) -> None:
     """Pre-train the ambient (transfer) or flash (capture) prior; works under torchrun."""
-    from swatch.train.pretrain import PretrainConfig
-    from swatch.train.pretrain import pretrain as run_pretrain
+    from swatch.train.pretrain.config import PretrainConfig
+    from swatch.train.pretrain.loop import pretrain as run_pretrain
 
     cfg = PretrainConfig.from_yaml(config)
     if max_minutes is not None and not (math.isfinite(max_minutes) and max_minutes > 0):
@@ -862,9 +862,9 @@ def evaluate(
 
     A killed run resumes: run the same command again (finished cases wait in .OUTPUT.cases/).
     """
+    from swatch.eval.config import EvalConfig
     from swatch.eval.protocol import CONDITIONS
-    from swatch.eval.report import EvalConfig
-    from swatch.eval.report import evaluate as run_evaluate
+    from swatch.eval.runner import evaluate as run_evaluate
     from swatch.outputs import check_output_path
 
     def ints(text: str, what: str) -> list[int]:

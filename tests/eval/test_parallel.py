@@ -9,7 +9,8 @@ import pytest
 from PIL import Image
 
 from swatch.cli import main
-from swatch.eval.report import EvalConfig, evaluate
+from swatch.eval.config import EvalConfig
+from swatch.eval.runner import evaluate
 
 CONDITIONS = ["ours", "random_init", "mean"]
 
@@ -164,7 +165,7 @@ def test_results_page_flags_sections_run_with_other_fine_tune_defaults(monkeypat
     import sys
     from pathlib import Path
 
-    from swatch.eval.report import finetune_defaults
+    from swatch.eval.cache import finetune_defaults
 
     path = Path(__file__).resolve().parents[2] / "examples" / "make_results.py"
     spec = importlib.util.spec_from_file_location("make_results", path)

@@ -6,7 +6,7 @@ import pytest
 
 from swatch.eval.prior import REPORT_SEED_OFFSET, evaluate_prior, main, markdown_by_family
 from swatch.synth.procedural import sample_family
-from swatch.train.pretrain import VALIDATION_SEED_BASE
+from swatch.train.pretrain.data import VALIDATION_SEED_BASE
 
 
 def test_by_family_splits_the_overall_figures(tiny_weights, single_thread):

@@ -6,8 +6,17 @@ import json
 
 import pytest
 
-import swatch.eval.report as report
-from swatch.eval.report import EvalConfig, case_key, evaluate
+import swatch.eval.runner as runner
+from swatch.eval.cache import (
+    cache_paths,
+    case_key,
+    case_name,
+    finetune_defaults,
+    source_sha256,
+    weights_hashes,
+)
+from swatch.eval.config import EvalConfig
+from swatch.eval.runner import evaluate
 
 
 @pytest.fixture
@@ -55,16 +64,16 @@ def test_killed_run_resumes_with_the_report_of_an_uninterrupted_one(
     assert clean["resumed_cases"] == 0
     assert not (tmp_path / ".clean.cases").exists()  # removed once the report is written
 
-    run = report.evaluate_case
+    run = runner.evaluate_case
     calls: list[str] = []
 
     def dies_on_b(material, seed, *args, **kwargs):
-        calls.append(report.case_name(material, seed))
+        calls.append(case_name(material, seed))
         if calls[-1] == "b_s0":
             raise KeyboardInterrupt  # the process is stopped mid-run (Ctrl-C)
         return run(material, seed, *args, **kwargs)
 
-    monkeypatch.setattr(report, "evaluate_case", dies_on_b)
+    monkeypatch.setattr(runner, "evaluate_case", dies_on_b)
     lines: list[str] = []
     with pytest.raises(KeyboardInterrupt):
         evaluate(two_materials, tmp_path / "out", cfg, log=lines.append)
@@ -73,14 +82,14 @@ def test_killed_run_resumes_with_the_report_of_an_uninterrupted_one(
     assert len(kept) == 2 and kept[0].startswith("a_s0-") and kept[0].endswith(".json")
     assert any("run the same command again to resume" in line for line in lines)
 
-    monkeypatch.setattr(report, "evaluate_case", run)
+    monkeypatch.setattr(runner, "evaluate_case", run)
     calls.clear()
 
     def counts(material, seed, *args, **kwargs):
-        calls.append(report.case_name(material, seed))
+        calls.append(case_name(material, seed))
         return run(material, seed, *args, **kwargs)
 
-    monkeypatch.setattr(report, "evaluate_case", counts)
+    monkeypatch.setattr(runner, "evaluate_case", counts)
     lines.clear()
     resumed = evaluate(two_materials, tmp_path / "out", cfg, log=lines.append)
     assert calls == ["b_s0"]  # a_s0 was not fine-tuned again
@@ -110,11 +119,11 @@ def test_an_unreadable_cached_case_is_run_again(tmp_path, monkeypatch, cfg, two_
     first = evaluate(two_materials[:1], tmp_path / "out", cfg, log=lambda m: None)
     # Plant a truncated result where the next run looks for it (as if killed while writing).
     context = {
-        "weights_sha256": report._weights_hashes(cfg),
-        "finetune_defaults": report.finetune_defaults(),
-        "source_sha256": report._source_sha256(),
+        "weights_sha256": weights_hashes(cfg),
+        "finetune_defaults": finetune_defaults(),
+        "source_sha256": source_sha256(),
     }
-    result, grid = report._cache_paths(
+    result, grid = cache_paths(
         tmp_path / ".out2.cases", two_materials[0], 0, case_key(two_materials[0], 0, cfg, context)
     )
     result.parent.mkdir()

@@ -27,7 +27,7 @@ import torch
 from swatch.eval.metrics import all_metrics
 from swatch.maps import Svbrdf
 from swatch.net.weights import load_weights
-from swatch.train.pretrain import VALIDATION_SEED_BASE, render_scene
+from swatch.train.pretrain.data import VALIDATION_SEED_BASE, render_scene
 
 KEYS = ("normal", "diffuse", "roughness", "specular", "render_rmse")
 # Validation materials for this report start past the pre-training run's own validation seeds.

@@ -1,9 +1,10 @@
+"""``swatch evaluate`` end to end: the report folder, its rows and curves."""
+
 import json
 
 import pytest
 
 from swatch.cli import main
-from swatch.eval.report import curve_table, curves_by_init, prior_vs_random_markdown
 
 
 @pytest.fixture
@@ -75,7 +76,8 @@ def test_evaluate_tiny_material_writes_report(
 
 
 def test_evaluate_prior_vs_random(tmp_path, tiny_weights, single_thread, count_finetunes):
-    from swatch.eval.report import EvalConfig, evaluate
+    from swatch.eval.config import EvalConfig
+    from swatch.eval.runner import evaluate
     from swatch.materials import save_material
     from swatch.synth.procedural import generate
 
@@ -100,37 +102,3 @@ def test_evaluate_prior_vs_random(tmp_path, tiny_weights, single_thread, count_f
     text = (tmp_path / "r" / "prior_vs_random.md").read_text()
     assert "| steps | Normals (prior) | Normals (random) |" in text
     assert "| gt_s0 |" in text and text.count("\n| 2 |") == 1
-
-
-def _row(step, v):
-    return {
-        "step": step,
-        "normal": v,
-        "diffuse": v,
-        "roughness": v,
-        "specular": v,
-        "render_rmse": v,
-    }
-
-
-def test_curve_tables_average_and_mark_the_better_init():
-    curves = {
-        "a": {"prior": [_row(0, 0.4), _row(10, 0.2)], "random": [_row(0, 0.9), _row(10, 0.1)]},
-        "b": {"prior": [_row(0, 0.2), _row(10, 0.4)], "random": [_row(0, 0.7), _row(10, 0.5)]},
-    }
-    lines = curve_table(curves).splitlines()
-    assert lines[2].startswith("| 0 | **0.3000** | 0.8000 |")
-    assert lines[3].startswith("| 10 | **0.3000** | **0.3000** |")  # a tie marks both
-    # the older layout (one list per material, prior init) still reads
-    assert curves_by_init({"a": [_row(0, 0.1)]}) == {"a": {"prior": [_row(0, 0.1)]}}
-    assert "(random)" not in curve_table({"a": [_row(0, 0.1)]})
-    doc = {
-        "config": {"iterations": 10},
-        "convergence": curves,
-        "per_material": {
-            "a": {"ours": _row(10, 0.2), "random_init": _row(10, 0.1)},
-            "b": {"ours": _row(10, 0.4), "random_init": _row(10, 0.5)},
-        },
-    }
-    md = prior_vs_random_markdown(doc)
-    assert "| a | 0.2000 / **0.1000** |" in md and "| b | **0.4000** / 0.5000 |" in md

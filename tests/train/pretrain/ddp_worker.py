@@ -1,11 +1,12 @@
-"""Run by tests/train/test_pretrain.py under torchrun: pre-train a few steps, dump this rank's weights."""
+"""Run by tests/train/pretrain/test_loop.py under torchrun: pre-train a few steps, dump this rank's weights."""
 
 import os
 import sys
 
 from safetensors.torch import save_file
 
-from swatch.train.pretrain import PretrainConfig, pretrain
+from swatch.train.pretrain.config import PretrainConfig
+from swatch.train.pretrain.loop import pretrain
 
 cfg = PretrainConfig.from_yaml(sys.argv[1])
 result = pretrain(cfg)

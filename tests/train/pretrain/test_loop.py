@@ -1,3 +1,5 @@
+"""The pre-training loop: runs, resume, replicas, time limits, devices."""
+
 import os
 import subprocess
 import sys
@@ -9,33 +11,13 @@ import yaml
 from safetensors.torch import load_file
 
 from swatch.errors import SwatchError
-from swatch.train.pretrain import (
-    VALIDATION_SEED_BASE,
-    PretrainConfig,
-    learning_rate,
-    pretrain,
-    training_seed,
-)
+from swatch.train.pretrain.config import PretrainConfig
+from swatch.train.pretrain.data import VALIDATION_SEED_BASE, training_seed
+from swatch.train.pretrain.loop import learning_rate, pretrain
 
 
-def _config(tmp_path: Path, name: str, **kw) -> PretrainConfig:
-    base = dict(
-        output_dir=str(tmp_path / name),
-        preset="tiny",
-        steps=4,
-        val_count=2,
-        val_every=2,
-        checkpoint_every=2,
-        log_every=1,
-        compile_loss=False,
-        warmup_steps=2,
-    )
-    base.update(kw)
-    return PretrainConfig(**base)
-
-
-def test_tiny_run_writes_everything(tmp_path):
-    cfg = _config(tmp_path, "a")
+def test_tiny_run_writes_everything(config):
+    cfg = config("a")
     result = pretrain(cfg)
     run = result.run
     for name in (
@@ -52,9 +34,9 @@ def test_tiny_run_writes_everything(tmp_path):
     assert len((run / "val.csv").read_text().splitlines()) == 3  # header + steps 2 and 4
 
 
-def test_resume_is_bit_exact(tmp_path):
-    straight = pretrain(_config(tmp_path, "s")).model.state_dict()
-    cfg = _config(tmp_path, "r")
+def test_resume_is_bit_exact(config):
+    straight = pretrain(config("s")).model.state_dict()
+    cfg = config("r")
     first = pretrain(cfg, max_steps=2)
     assert first.step == 2
     resumed = pretrain(cfg, resume=True).model.state_dict()
@@ -72,18 +54,8 @@ def test_seeds_never_reach_validation_range_and_schedule_warms_up():
     assert learning_rate(cfg, cfg.steps) == pytest.approx(cfg.lr_final)
 
 
-def test_bad_config_is_one_line(tmp_path):
-    p = tmp_path / "c.yaml"
-    p.write_text("scene: sunny\n")
-    with pytest.raises(SwatchError, match="scene must be ambient or flash"):
-        PretrainConfig.from_yaml(p)
-    p.write_text("lerning_rate: 1\n")
-    with pytest.raises(SwatchError, match="unknown config keys"):
-        PretrainConfig.from_yaml(p)
-
-
-def test_two_gloo_replicas_agree(tmp_path):
-    cfg = _config(tmp_path, "ddp", steps=3, val_count=0, checkpoint_every=3)
+def test_two_gloo_replicas_agree(tmp_path, config):
+    cfg = config("ddp", steps=3, val_count=0, checkpoint_every=3)
     cfg_path = tmp_path / "ddp.yaml"
     cfg_path.write_text(cfg.to_yaml())
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -103,59 +75,32 @@ def test_two_gloo_replicas_agree(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     a = load_file(str(tmp_path / "rank0.safetensors"))
     b = load_file(str(tmp_path / "rank1.safetensors"))
-    init = pretrain(_config(tmp_path, "init", steps=1, val_count=0), max_steps=0).model.state_dict()
+    init = pretrain(config("init", steps=1, val_count=0), max_steps=0).model.state_dict()
     assert any(not torch.equal(a[k], init[k]) for k in a), "replicas did not train"
     for k in a:
         assert torch.allclose(a[k], b[k], atol=1e-6), k
 
 
-def test_stage_two_starts_from_init_weights_and_uses_the_map_weight(tmp_path):
+def test_stage_two_starts_from_init_weights_and_uses_the_map_weight(tmp_path, config):
     from swatch.net.unet import PRESETS, SvbrdfUNet
     from swatch.net.weights import load_weights, save_weights
 
     torch.manual_seed(5)
     init = save_weights(SvbrdfUNet(PRESETS["tiny"]), tmp_path / "init.safetensors")
     # lr 0: a run that starts from init_weights must end with exactly those weights.
-    frozen = _config(
-        tmp_path, "two", init_weights=str(init), lr=0.0, lr_final=0.0, steps=2, val_count=0
-    )
+    frozen = config("two", init_weights=str(init), lr=0.0, lr_final=0.0, steps=2, val_count=0)
     second = pretrain(frozen).model.state_dict()
     start, _ = load_weights(init)
     for k, v in start.state_dict().items():
         assert torch.equal(second[k], v), k
     # A different map weight changes the training signal, hence the weights.
     kw = dict(init_weights=str(init), steps=2, val_count=0)
-    a = pretrain(_config(tmp_path, "mw_a", **kw))
-    b = pretrain(_config(tmp_path, "mw_b", map_weight=5.0, **kw))
+    a = pretrain(config("mw_a", **kw))
+    b = pretrain(config("mw_b", map_weight=5.0, **kw))
     assert any(not torch.equal(a.model.state_dict()[k], v) for k, v in b.model.state_dict().items())
 
 
-def test_real_material_folders_are_streamed(tmp_path):
-    """A material_dirs entry may be one material folder or a folder of them; with
-    real_fraction 1 every training sample is a crop of those materials."""
-    from swatch.materials import save_material
-    from swatch.synth.procedural import generate
-    from swatch.train.pretrain import MaterialStream
-
-    save_material(generate(5, size=256), tmp_path / "one")
-    (tmp_path / "many").mkdir()
-    save_material(generate(6, size=256), tmp_path / "many" / "a")
-    save_material(generate(7, size=256), tmp_path / "many" / "b")
-    dirs = [str(tmp_path / "one"), str(tmp_path / "many")]
-    cfg = _config(tmp_path, "real", material_dirs=dirs, real_fraction=1.0, roughness_remap=False)
-    stream = MaterialStream(cfg)
-    assert len(stream.real) == 3
-    sample = stream.batch(0)
-    assert sample.height == sample.width == cfg.crop_size
-    # A crop of a real material, not a procedural draw for this step.
-    assert not torch.allclose(
-        sample.diffuse, MaterialStream(_config(tmp_path, "p")).batch(0).diffuse
-    )
-    with pytest.raises(SwatchError, match="not a folder"):
-        _config(tmp_path, "bad", material_dirs=[str(tmp_path / "nope")], real_fraction=0.5).check()
-
-
-def test_normal_weight_scales_only_the_normal_term():
+def test_normal_weight_scales_only_the_normal_term(config):
     from swatch.maps import Svbrdf
     from swatch.train.losses import map_loss
 
@@ -171,9 +116,9 @@ def test_normal_weight_scales_only_the_normal_term():
     squared = (a.normal - b.normal).square().mean()
     assert map_loss(a, b, 1.0, 5.0) - map_loss(a, b) == pytest.approx(float(5 * squared), rel=1e-5)
     with pytest.raises(SwatchError, match="normal_weight"):
-        _config(Path("."), "x", normal_weight=-1.0).check()
+        config("x", normal_weight=-1.0).check()
     with pytest.raises(SwatchError, match="normal_l2_weight"):
-        _config(Path("."), "x", normal_l2_weight=-1.0).check()
+        config("x", normal_l2_weight=-1.0).check()
 
 
 def test_squared_normal_term_pulls_an_ambiguous_relief_to_its_mean():
@@ -193,22 +138,22 @@ def test_squared_normal_term_pulls_an_ambiguous_relief_to_its_mean():
     assert expected(0.0, 10.0) < expected(0.2, 10.0) < expected(0.4, 10.0)
 
 
-def test_data_workers_give_the_same_run_as_the_loop(tmp_path):
+def test_data_workers_give_the_same_run_as_the_loop(config):
     # Each batch depends only on (seed, step, rank) and the thread count, so building it in
     # workers ahead of the loop changes nothing; a sharing or ordering bug would change weights.
     threads = torch.get_num_threads()
     kw = dict(steps=3, val_count=0, checkpoint_every=3, mix_probability=1.0, threads=1)
     try:
-        loop = pretrain(_config(tmp_path, "loop", **kw)).model.state_dict()
-        pool = pretrain(_config(tmp_path, "pool", data_workers=2, **kw))
+        loop = pretrain(config("loop", **kw)).model.state_dict()
+        pool = pretrain(config("pool", data_workers=2, **kw))
     finally:
         torch.set_num_threads(threads)  # the config's threads=1 is process-wide
     for k, v in loop.items():
         assert torch.equal(v, pool.model.state_dict()[k]), k
 
 
-def test_time_limit_stops_with_a_checkpoint_and_resumes(tmp_path):
-    cfg = _config(tmp_path, "t", steps=50, val_count=0, checkpoint_every=25)
+def test_time_limit_stops_with_a_checkpoint_and_resumes(config):
+    cfg = config("t", steps=50, val_count=0, checkpoint_every=25)
     first = pretrain(cfg, max_seconds=0.0)  # past the limit after step 1
     assert first.step == 1
     info = yaml.safe_load((Path(cfg.output_dir) / "checkpoint.json").read_text())
@@ -217,24 +162,15 @@ def test_time_limit_stops_with_a_checkpoint_and_resumes(tmp_path):
     assert again.step == 3
 
 
-@pytest.mark.parametrize(
-    ("field", "value", "message"),
-    [("device", "tpu", "device must be cpu, cuda or auto"), ("data_workers", -1, "data_workers")],
-)
-def test_bad_device_settings_are_refused(field, value, message):
-    with pytest.raises(SwatchError, match=message):
-        PretrainConfig(**{field: value}).check()
-
-
 @pytest.mark.skipif(
     torch.cuda.is_available(), reason="checks the message on a machine without CUDA"
 )
-def test_asking_for_cuda_without_a_gpu_is_one_clear_error(tmp_path):
+def test_asking_for_cuda_without_a_gpu_is_one_clear_error(config):
     with pytest.raises(SwatchError, match="no CUDA GPU"):
-        pretrain(_config(tmp_path, "c", device="cuda"))
+        pretrain(config("c", device="cuda"))
 
 
-def test_auto_device_trains_on_the_cpu_here(tmp_path):
-    result = pretrain(_config(tmp_path, "auto", device="auto", steps=1))
+def test_auto_device_trains_on_the_cpu_here(config):
+    result = pretrain(config("auto", device="auto", steps=1))
     want = "cuda" if torch.cuda.is_available() else "cpu"
     assert next(result.model.parameters()).device.type == want
