@@ -79,6 +79,56 @@ def available_mb() -> float | None:
     return None
 
 
+def _guard(rows: list[dict], preset: str, side: int) -> dict | None:
+    """A skipped row when the fit so far predicts more than 90% of the free memory for ``side``
+    (an OOM kill could take other jobs down with it); None to run it."""
+    done = [r for r in rows if r["preset"] == preset and "peak_rss_mb" in r]
+    f = fit([r["pixels"] for r in done], [r["peak_rss_mb"] for r in done])
+    free = available_mb()
+    if f is None or free is None:
+        return None
+    predicted = f[0] + f[1] * side * side
+    if predicted <= 0.9 * free:
+        return None
+    return {
+        "preset": preset,
+        "side": side,
+        "pixels": side * side,
+        "error": f"skipped: predicted {predicted / 1024:.1f} GB > 90% of "
+        f"the {free / 1024:.1f} GB available (--no-memory-guard to run)",
+    }
+
+
+def _table_row(r: dict, f: tuple[float, float] | None, baseline_mb: float) -> str:
+    """One Markdown row; adds the row's figures above the fit to ``r`` (for the JSON file)."""
+    label = f"{r['side']}²"
+    if "error" in r:
+        return f"| {r['preset']} | {label} | {r['pixels'] / 1e6:.1f} | failed: {r['error']} |"
+    above = (r["peak_rss_mb"] - f[0]) * 2**20 / r["pixels"] if f is not None else None
+    resid = r["peak_rss_mb"] - (f[0] + f[1] * r["pixels"]) if f is not None else None
+    r |= {"bytes_per_px_above_fixed": above, "fit_residual_mb": resid}
+    return (
+        f"| {r['preset']} | {label} | {r['pixels'] / 1e6:.1f} | {r['peak_rss_mb']:.0f} "
+        f"| {r['peak_rss_mb'] - baseline_mb:.0f} "
+        f"| {'—' if above is None else f'{above:.0f}'} "
+        f"| {'—' if resid is None else f'{resid:+.0f}'} | {r['process_s']:.1f} |"
+    )
+
+
+def _print_fits(fits: dict, presets: list[str]) -> None:
+    print("\nfit peak RSS = fixed + slope × pixels:")
+    for preset, f in fits.items():
+        if f is not None:
+            print(f"- {preset}: fixed {f[0]:.0f} MB, slope {f[1] * 2**20:.1f} bytes/pixel")
+    done = [pr for pr in presets if fits.get(pr) is not None]
+    if len(done) > 1:
+        a, b = fits[done[0]], fits[done[-1]]
+        print(
+            f"- side by side: {done[-1]}/{done[0]} fixed part {b[0] / a[0]:.2f}×, "
+            f"slope {b[1] / a[1]:.2f}×"
+        )
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", type=int, nargs="+", default=[1024, 2048, 4096, 8192])
@@ -128,22 +178,10 @@ def main() -> None:
             torch.manual_seed(0)
             weights = save_weights(SvbrdfUNet(PRESETS[preset]), root / f"{preset}.safetensors")
             for side in args.sizes:
-                done = [r for r in rows if r["preset"] == preset and "peak_rss_mb" in r]
-                f = fit([r["pixels"] for r in done], [r["peak_rss_mb"] for r in done])
-                free = available_mb()
-                if f is not None and free is not None and not args.no_memory_guard:
-                    predicted = f[0] + f[1] * side * side
-                    if predicted > 0.9 * free:  # an OOM kill could take other jobs down with it
-                        rows.append(
-                            {
-                                "preset": preset,
-                                "side": side,
-                                "pixels": side * side,
-                                "error": f"skipped: predicted {predicted / 1024:.1f} GB > 90% of "
-                                f"the {free / 1024:.1f} GB available (--no-memory-guard to run)",
-                            }
-                        )
-                        continue
+                skip = None if args.no_memory_guard else _guard(rows, preset, side)
+                if skip is not None:
+                    rows.append(skip)
+                    continue
                 out = root / f"out_{preset}_{side}"
                 if side not in photos:
                     photos[side] = write_photo(base, side, root / f"photo_{side}.png")
@@ -166,33 +204,8 @@ def main() -> None:
         print(header)
         print(separator(header))
         for r in rows:
-            label = f"{r['side']}²"
-            if "error" in r:
-                print(
-                    f"| {r['preset']} | {label} | {r['pixels'] / 1e6:.1f} | failed: {r['error']} |"
-                )
-                continue
-            f = fits[r["preset"]]
-            above = (r["peak_rss_mb"] - f[0]) * 2**20 / r["pixels"] if f is not None else None
-            resid = r["peak_rss_mb"] - (f[0] + f[1] * r["pixels"]) if f is not None else None
-            r |= {"bytes_per_px_above_fixed": above, "fit_residual_mb": resid}
-            print(
-                f"| {r['preset']} | {label} | {r['pixels'] / 1e6:.1f} | {r['peak_rss_mb']:.0f} "
-                f"| {r['peak_rss_mb'] - idle['peak_rss_mb']:.0f} "
-                f"| {'—' if above is None else f'{above:.0f}'} "
-                f"| {'—' if resid is None else f'{resid:+.0f}'} | {r['process_s']:.1f} |"
-            )
-        print("\nfit peak RSS = fixed + slope × pixels:")
-        for preset, f in fits.items():
-            if f is not None:
-                print(f"- {preset}: fixed {f[0]:.0f} MB, slope {f[1] * 2**20:.1f} bytes/pixel")
-        done = [pr for pr in args.presets if fits.get(pr) is not None]
-        if len(done) > 1:
-            a, b = fits[done[0]], fits[done[-1]]
-            print(
-                f"- side by side: {done[-1]}/{done[0]} fixed part {b[0] / a[0]:.2f}×, "
-                f"slope {b[1] / a[1]:.2f}×"
-            )
+            print(_table_row(r, fits[r["preset"]], idle["peak_rss_mb"]))
+        _print_fits(fits, args.presets)
         write_json(
             args.json,
             {

@@ -853,9 +853,72 @@ def network_facts() -> str:
         return f"the shipped weights could not be read ({type(e).__name__})"
 
 
-def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> None:
+def section_block(
+    st: Settings,
+    sec: Section,
+    md_dir: Path,
+    docs: dict[str, dict | None],
+    priors: dict[str, dict],
+    exposure: dict | None,
+) -> list[str]:
+    """One section's lines below its heading."""
     from swatch.eval.prior import markdown as prior_markdown
 
+    name = sec.name
+    if not sec.done():
+        return not_run(sec)
+    parts: list[str] = []
+    if name in docs:
+        parts += evaluate_block(st, sec, md_dir, docs[name])
+        if name == "mixed" and docs["quality"] is not None:
+            parts += ambient_vs_block(
+                docs["quality"],
+                docs[name],
+                "ambient",
+                "mixed",
+                ["pretrained", "ours", "mean", "lookup"],
+            )
+        if name == "capture" and docs["quality"] is not None:
+            parts += ambient_vs_block(
+                docs["quality"],
+                docs[name],
+                "GT exemplar",
+                "capture",
+                ["ours", "mean", "lookup"],
+            )
+    elif name == "prior":
+        parts += command_block(st, sec)
+        for d in priors.values():
+            parts += [prior_markdown(d), ""]
+    elif name == "exposure":
+        parts += command_block(st, sec)
+        parts += exposure_table(exposure)
+    return parts
+
+
+def findings(
+    docs: dict[str, dict | None], priors: dict[str, dict], exposure: dict | None
+) -> list[str]:
+    """The discussion's findings, computed from the sections that exist."""
+    q = docs["quality"]
+    notes: list[str] = []
+    if q is not None and "mean" in q["summary"]:
+        notes += worse_than_mean(q)
+    if q is not None:
+        notes += prior_vs_random_lines(q)
+    if docs["long"] is not None:
+        notes += convergence_lines(docs["long"])
+    if docs["ablation"] is not None:
+        notes += ablation_lines(docs["ablation"])
+    if docs["procedural"] is not None:
+        notes += procedural_lines(docs["procedural"], q)
+    notes += prior_lines(priors)
+    if exposure is not None:
+        notes += exposure_lines(exposure)
+    return notes
+
+
+def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> None:
     md_dir = path.parent
     docs = {
         n: load(st.out / n / "metrics.json")
@@ -880,34 +943,7 @@ def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> No
     for i, name in enumerate(SECTIONS[:-1], 1):
         sec = sections[name]
         parts += [f"## {i}. {sec.title}", ""]
-        if not sec.done():
-            parts += not_run(sec)
-            continue
-        if name in docs:
-            parts += evaluate_block(st, sec, md_dir, docs[name])
-            if name == "mixed" and docs["quality"] is not None:
-                parts += ambient_vs_block(
-                    docs["quality"],
-                    docs[name],
-                    "ambient",
-                    "mixed",
-                    ["pretrained", "ours", "mean", "lookup"],
-                )
-            if name == "capture" and docs["quality"] is not None:
-                parts += ambient_vs_block(
-                    docs["quality"],
-                    docs[name],
-                    "GT exemplar",
-                    "capture",
-                    ["ours", "mean", "lookup"],
-                )
-        elif name == "prior":
-            parts += command_block(st, sec)
-            for d in priors.values():
-                parts += [prior_markdown(d), ""]
-        elif name == "exposure":
-            parts += command_block(st, sec)
-            parts += exposure_table(exposure)
+        parts += section_block(st, sec, md_dir, docs, priors, exposure)
     q = docs["quality"]
     parts += ["## Discussion", "", "Computed from the sections above.", ""]
     parts += ["**Quality bar** (quality section):", "", *quality_bar(q), ""]
@@ -920,20 +956,7 @@ def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> No
         *paper_comparison(q, docs["capture"]),
         "",
     ]
-    notes: list[str] = []
-    if q is not None and "mean" in q["summary"]:
-        notes += worse_than_mean(q)
-    if q is not None:
-        notes += prior_vs_random_lines(q)
-    if docs["long"] is not None:
-        notes += convergence_lines(docs["long"])
-    if docs["ablation"] is not None:
-        notes += ablation_lines(docs["ablation"])
-    if docs["procedural"] is not None:
-        notes += procedural_lines(docs["procedural"], q)
-    notes += prior_lines(priors)
-    if exposure is not None:
-        notes += exposure_lines(exposure)
+    notes = findings(docs, priors, exposure)
     if notes:
         parts += ["**Findings:**", "", *notes, ""]
     parts += [

@@ -216,32 +216,23 @@ def _rawmode(im) -> str:
     return args[0] if args and isinstance(args[0], str) else ""
 
 
-def _pillow_pixels(im, path: Path, info: ImageInfo, rawmode: str) -> np.ndarray:
-    """Decode a Pillow image into an integer or float array, filling ``info``."""
+def _pillow_int32(im, path: Path, rawmode: str) -> np.ndarray:
+    """Pillow's 32-bit integer mode ``I``: 16-bit samples where they fit, else unsigned 32-bit."""
+    arr = np.asarray(im)
+    if "16" in rawmode or (
+        arr.size and arr.min() >= 0 and arr.max() <= 65535 and im.format == "PNG"
+    ):
+        return arr.astype(np.uint16)
+    if arr.size and arr.min() < 0:
+        raise SwatchError(
+            "has signed 32-bit samples", path=path, fix="re-save it as 16-bit or float"
+        )
+    return arr.astype(np.uint32)
+
+
+def _pillow_converted(im, path: Path, info: ImageInfo) -> np.ndarray:
+    """A Pillow mode that is not read as stored, converted to RGB(A) or L(A)."""
     mode = im.mode
-    info.mode = mode
-    if im.format == "PNG" and _png_header(_file_head(path, _PNG_HEADER_SIZE))[2] == 16:
-        arr = decode_png16(path.read_bytes())
-        if arr is not None:
-            info.mode = _PNG16_MODES[arr.shape[2]]
-            return arr
-    if mode in ("I;16", "I;16B", "I;16L", "I;16N"):
-        return np.asarray(im).astype(np.uint16)
-    if mode == "I":
-        arr = np.asarray(im)
-        if "16" in rawmode or (
-            arr.size and arr.min() >= 0 and arr.max() <= 65535 and im.format == "PNG"
-        ):
-            return arr.astype(np.uint16)
-        if arr.size and arr.min() < 0:
-            raise SwatchError(
-                "has signed 32-bit samples", path=path, fix="re-save it as 16-bit or float"
-            )
-        return arr.astype(np.uint32)
-    if mode == "F":
-        return np.asarray(im).astype(np.float32)
-    if mode in ("L", "RGB", "LA", "RGBA"):
-        return np.asarray(im)
     if mode == "1":
         return np.asarray(im.convert("L"))
     if mode in ("P", "PA"):
@@ -268,6 +259,26 @@ def _pillow_pixels(im, path: Path, info: ImageInfo, rawmode: str) -> np.ndarray:
         ) from e
     info.notes.append(f"pixel mode {mode} converted to RGB")
     return np.asarray(converted)
+
+
+def _pillow_pixels(im, path: Path, info: ImageInfo, rawmode: str) -> np.ndarray:
+    """Decode a Pillow image into an integer or float array, filling ``info``."""
+    mode = im.mode
+    info.mode = mode
+    if im.format == "PNG" and _png_header(_file_head(path, _PNG_HEADER_SIZE))[2] == 16:
+        arr = decode_png16(path.read_bytes())
+        if arr is not None:
+            info.mode = _PNG16_MODES[arr.shape[2]]
+            return arr
+    if mode in ("I;16", "I;16B", "I;16L", "I;16N"):
+        return np.asarray(im).astype(np.uint16)
+    if mode == "I":
+        return _pillow_int32(im, path, rawmode)
+    if mode == "F":
+        return np.asarray(im).astype(np.float32)
+    if mode in ("L", "RGB", "LA", "RGBA"):
+        return np.asarray(im)
+    return _pillow_converted(im, path, info)
 
 
 def _icc_description(icc: bytes) -> str | None:

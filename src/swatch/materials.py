@@ -664,6 +664,234 @@ class _Fit:
         return resample(t, *self.target).contiguous()
 
 
+_Roles = dict[str, list[_Candidate]]
+
+
+@dataclass
+class _PackedMap:
+    """The packed metal-rough file, and its pixels when a map is read from it."""
+
+    cand: _Candidate | None = None
+    arr: np.ndarray | None = None
+    info: ImageInfo | None = None
+
+    @property
+    def read(self) -> bool:
+        return self.arr is not None and self.info is not None
+
+
+def _pick_colour(
+    folder: Path, roles: _Roles, report: MaterialReport
+) -> tuple[_Candidate, _Candidate | None]:
+    """The colour map and the specular map (None: metal-rough); sets ``report.model``."""
+    get = roles.get
+    spec = _one(folder, "specular", get("specular", []))
+    diffuse_named, base_named = get("diffuse", []), get("basecolor", [])
+    if spec is not None:
+        report.model = "diffuse-specular"
+        if diffuse_named:
+            colour = _one(folder, "diffuse", diffuse_named)
+            if base_named:
+                report.choose(
+                    f"specular map present: using {colour.path.name} as diffuse, base colour ignored"
+                )
+                _ignore(report, base_named, "base colour not used: diffuse + specular present")
+        else:
+            colour = _one(folder, "diffuse", base_named)
+        _ignore(report, get("metallic", []), "metalness not used: diffuse + specular present")
+    else:
+        colour = _one(folder, "colour", diffuse_named + base_named)
+    if colour is None:
+        images = [n for n, r in report.ignored if r != "not an image"]
+        seen = f" (found: {', '.join(images[:6])})" if images else " (no image files found)"
+        raise SwatchError(
+            f"no colour map{seen}",
+            path=folder,
+            fix=f"add a colour map named like {_EXPECTED}",
+        )
+    return colour, spec
+
+
+def _pick_normal(
+    folder: Path,
+    roles: _Roles,
+    sidecar: dict,
+    report: MaterialReport,
+    fit: _Fit,
+    normal_convention: str,
+) -> tuple[torch.Tensor, MapSource]:
+    """The normal map (an OpenGL one before a DirectX one), or flat normals."""
+    gl_like = roles.get("normal_gl", []) + roles.get("normal", [])
+    dx = roles.get("normal_dx", [])
+    if gl_like and dx:
+        report.choose(f"both OpenGL and DirectX normal maps: using {gl_like[0].path.name}")
+        _ignore(report, dx, "DirectX normal map not used: an OpenGL one is present")
+        dx = []
+    ncand = _one(folder, "normal", gl_like) or _one(folder, "normal", dx)
+    if ncand is not None:
+        return _normal_map(ncand, sidecar, report, fit, normal_convention)
+    report.warn("no normal map: using a flat normal")
+    return Svbrdf.constant(1, *fit.target).normal, MapSource(
+        "normal", None, "-", "-", note="flat (0, 0, 1)"
+    )
+
+
+def _pick_packed(folder: Path, roles: _Roles, report: MaterialReport) -> _PackedMap:
+    """The packed metal-rough map, read only when an explicit map is missing."""
+    get = roles.get
+    packed_cands = get("arm", []) + get("metal_rough", []) + get("metal_smooth", [])
+    packed = _PackedMap(_one(folder, "packed metal-rough", packed_cands))
+    if packed.cand is None:
+        return packed
+    needs_rough = not get("roughness", []) and not get("gloss", [])
+    needs_metal = report.model == "metal-rough" and not get("metallic", [])
+    if needs_rough or needs_metal:
+        packed.arr, packed.info = _packed(packed.cand, report)
+        if packed.cand.family in ("glTF", "Unity") and report.layout == "generic":
+            report.layout = packed.cand.family
+    else:
+        report.choose(f"explicit maps used; packed {packed.cand.path.name} ignored")
+        report.ignored.append((packed.cand.path.name, "packed map not used: explicit maps present"))
+    return packed
+
+
+def _roughness_file(
+    rcand: _Candidate, sidecar: dict, report: MaterialReport, packed: _PackedMap
+) -> tuple[torch.Tensor, MapSource]:
+    arr, info = _read(rcand.path)
+    r_arr, channels, warning = roughness_channel(arr)
+    if warning:
+        report.warn(f"{rcand.path.name}: {warning}")
+    rough = _to_tensor(r_arr)
+    rough_cs = _colorspace(sidecar, rcand.path, "linear", info)
+    if rough_cs == "sRGB":
+        rough = srgb_to_linear(rough)
+    rough = _clip01(rough, report, "roughness", rcand.path)
+    rsrc = MapSource(
+        "roughness",
+        rcand.path,
+        channels,
+        rough_cs,
+        (info.width, info.height),
+        info.bits,
+        note=_data_note(info, report, "roughness"),
+    )
+    if packed.arr is not None:
+        report.choose(f"roughness from {rcand.path.name}; G of {packed.cand.path.name} ignored")
+    return rough, rsrc
+
+
+def _roughness_gloss(gcand: _Candidate, report: MaterialReport) -> tuple[torch.Tensor, MapSource]:
+    arr, info = _read(gcand.path)
+    g_arr, channels = _gray(arr)
+    rough = 1 - _clip01(_to_tensor(g_arr), report, "gloss", gcand.path)
+    rsrc = MapSource(
+        "roughness",
+        gcand.path,
+        f"1 − {channels}",
+        "linear",
+        (info.width, info.height),
+        info.bits,
+        note="from glossiness",
+    )
+    return rough, rsrc
+
+
+def _roughness_packed(packed: _PackedMap) -> tuple[torch.Tensor, MapSource]:
+    cand, info = packed.cand, packed.info
+    r_ch, _, invert, role = _PACKED[cand.role]
+    rough = _to_tensor(packed.arr[..., r_ch : r_ch + 1])
+    rough = 1 - rough if invert else rough
+    rsrc = MapSource(
+        "roughness",
+        cand.path,
+        f"1 − {'RGBA'[r_ch]}" if invert else "RGBA"[r_ch],
+        "linear",
+        (info.width, info.height),
+        info.bits,
+        note=f"{role}: smoothness = 1 − roughness"
+        if invert
+        else f"{role}: R = {'AO' if cand.role == 'arm' else 'unused'} ignored",
+    )
+    return rough, rsrc
+
+
+def _pick_roughness(
+    folder: Path,
+    roles: _Roles,
+    sidecar: dict,
+    report: MaterialReport,
+    fit: _Fit,
+    packed: _PackedMap,
+) -> tuple[torch.Tensor, MapSource]:
+    """Roughness from its own map, else from gloss, else from the packed map, else constant."""
+    rough_cands, gloss_cands = roles.get("roughness", []), roles.get("gloss", [])
+    rcand = _one(folder, "roughness", rough_cands)
+    gcand = _one(folder, "gloss", gloss_cands) if rcand is None else None
+    if rcand is not None and gloss_cands:
+        _ignore(report, gloss_cands, "gloss not used: a roughness map is present")
+    if rcand is not None:
+        rough, rsrc = _roughness_file(rcand, sidecar, report, packed)
+    elif gcand is not None:
+        rough, rsrc = _roughness_gloss(gcand, report)
+    elif packed.read:
+        rough, rsrc = _roughness_packed(packed)
+    else:
+        rough = torch.full((1, 1, *fit.target), DEFAULT_ROUGHNESS)
+        rsrc = MapSource("roughness", None, "-", "-", note=f"constant {DEFAULT_ROUGHNESS}")
+        report.warn(f"no roughness map: using a constant {DEFAULT_ROUGHNESS}")
+    if rsrc.file is not None:
+        rough = fit(rough, rsrc)
+    return rough, rsrc
+
+
+def _metalness_file(
+    mcand: _Candidate, report: MaterialReport, packed: _PackedMap
+) -> tuple[torch.Tensor, MapSource]:
+    arr, info = _read(mcand.path)
+    m_arr, channels = _gray(arr)
+    metal = _clip01(_to_tensor(m_arr), report, "metalness", mcand.path)
+    msrc = MapSource(
+        "metallic",
+        mcand.path,
+        channels,
+        "linear",
+        (info.width, info.height),
+        info.bits,
+        note=_data_note(info, report, "metalness"),
+    )
+    if packed.arr is not None:
+        report.choose(f"metalness from {mcand.path.name}; B of {packed.cand.path.name} ignored")
+    return metal, msrc
+
+
+def _pick_metalness(
+    folder: Path, roles: _Roles, report: MaterialReport, fit: _Fit, packed: _PackedMap
+) -> tuple[torch.Tensor, MapSource]:
+    """Metalness from its own map, else from the packed map, else 0 (a dielectric)."""
+    mcand = _one(folder, "metalness", roles.get("metallic", []))
+    if mcand is not None:
+        metal, msrc = _metalness_file(mcand, report, packed)
+    elif packed.read:
+        m_ch = _PACKED[packed.cand.role][1]
+        metal = _to_tensor(packed.arr[..., m_ch : m_ch + 1])
+        msrc = MapSource(
+            "metallic",
+            packed.cand.path,
+            "RGBA"[m_ch],
+            "linear",
+            (packed.info.width, packed.info.height),
+            packed.info.bits,
+        )
+    else:
+        metal = torch.zeros(1, 1, *fit.target)
+        msrc = MapSource("metallic", None, "-", "-", note="constant 0 (dielectric)")
+        report.choose("no metalness map: metallic = 0 (dielectric)")
+    if msrc.file is not None:
+        metal = fit(metal, msrc)
+    return metal, msrc
+
+
 # ---------------------------------------------------------------------- public loaders
 def load_material_with_report(
     path: str | os.PathLike, size: int | None = None, normal_convention: str = "auto"
@@ -709,33 +937,8 @@ def load_material_with_report(
     sidecar = _read_sidecar(folder)
     report = MaterialReport(folder, layout="generic", model="metal-rough")
     roles = _scan(folder, report)
-    get = roles.get
 
-    # --- colour and model ------------------------------------------------------------
-    spec = _one(folder, "specular", get("specular", []))
-    diffuse_named, base_named = get("diffuse", []), get("basecolor", [])
-    if spec is not None:
-        report.model = "diffuse-specular"
-        if diffuse_named:
-            colour = _one(folder, "diffuse", diffuse_named)
-            if base_named:
-                report.choose(
-                    f"specular map present: using {colour.path.name} as diffuse, base colour ignored"
-                )
-                _ignore(report, base_named, "base colour not used: diffuse + specular present")
-        else:
-            colour = _one(folder, "diffuse", base_named)
-        _ignore(report, get("metallic", []), "metalness not used: diffuse + specular present")
-    else:
-        colour = _one(folder, "colour", diffuse_named + base_named)
-    if colour is None:
-        images = [n for n, r in report.ignored if r != "not an image"]
-        seen = f" (found: {', '.join(images[:6])})" if images else " (no image files found)"
-        raise SwatchError(
-            f"no colour map{seen}",
-            path=folder,
-            fix=f"add a colour map named like {_EXPECTED}",
-        )
+    colour, spec = _pick_colour(folder, roles, report)
     report.layout = "swatch" if sidecar.get("format") == FORMAT_NAME else colour.family
     colour_name = "diffuse" if report.model == "diffuse-specular" else "basecolor"
     colour_t, colour_src = _colour_map(colour, colour_name, sidecar, report)
@@ -745,142 +948,17 @@ def load_material_with_report(
     colour_t = resample(colour_t, *target)
     report.maps.append(colour_src)
 
-    # --- normal ---------------------------------------------------------------------
-    gl_like = get("normal_gl", []) + get("normal", [])
-    dx = get("normal_dx", [])
-    if gl_like and dx:
-        report.choose(f"both OpenGL and DirectX normal maps: using {gl_like[0].path.name}")
-        _ignore(report, dx, "DirectX normal map not used: an OpenGL one is present")
-        dx = []
-    ncand = _one(folder, "normal", gl_like) or _one(folder, "normal", dx)
-    if ncand is not None:
-        normal, nsrc = _normal_map(ncand, sidecar, report, fit, normal_convention)
-    else:
-        normal = Svbrdf.constant(1, *target).normal
-        nsrc = MapSource("normal", None, "-", "-", note="flat (0, 0, 1)")
-        report.warn("no normal map: using a flat normal")
+    normal, nsrc = _pick_normal(folder, roles, sidecar, report, fit, normal_convention)
     report.maps.append(nsrc)
-
-    # --- packed metal-rough -----------------------------------------------------------
-    packed_cands = get("arm", []) + get("metal_rough", []) + get("metal_smooth", [])
-    packed = _one(folder, "packed metal-rough", packed_cands)
-    packed_arr: np.ndarray | None = None
-    packed_info: ImageInfo | None = None
-    rough_cands, gloss_cands = get("roughness", []), get("gloss", [])
-    metal_cands = get("metallic", []) if report.model == "metal-rough" else []
-    if packed is not None:
-        needs_rough = not rough_cands and not gloss_cands
-        needs_metal = report.model == "metal-rough" and not metal_cands
-        if needs_rough or needs_metal:
-            packed_arr, packed_info = _packed(packed, report)
-            if packed.family in ("glTF", "Unity") and report.layout == "generic":
-                report.layout = packed.family
-        else:
-            report.choose(f"explicit maps used; packed {packed.path.name} ignored")
-            report.ignored.append((packed.path.name, "packed map not used: explicit maps present"))
-
-    # --- roughness --------------------------------------------------------------------
-    rcand = _one(folder, "roughness", rough_cands)
-    gcand = _one(folder, "gloss", gloss_cands) if rcand is None else None
-    if rcand is not None and gloss_cands:
-        _ignore(report, gloss_cands, "gloss not used: a roughness map is present")
-    if rcand is not None:
-        arr, info = _read(rcand.path)
-        r_arr, channels, warning = roughness_channel(arr)
-        if warning:
-            report.warn(f"{rcand.path.name}: {warning}")
-        rough = _to_tensor(r_arr)
-        rough_cs = _colorspace(sidecar, rcand.path, "linear", info)
-        if rough_cs == "sRGB":
-            rough = srgb_to_linear(rough)
-        rough = _clip01(rough, report, "roughness", rcand.path)
-        rsrc = MapSource(
-            "roughness",
-            rcand.path,
-            channels,
-            rough_cs,
-            (info.width, info.height),
-            info.bits,
-            note=_data_note(info, report, "roughness"),
-        )
-        if packed_arr is not None:
-            report.choose(f"roughness from {rcand.path.name}; G of {packed.path.name} ignored")
-    elif gcand is not None:
-        arr, info = _read(gcand.path)
-        g_arr, channels = _gray(arr)
-        rough = 1 - _clip01(_to_tensor(g_arr), report, "gloss", gcand.path)
-        rsrc = MapSource(
-            "roughness",
-            gcand.path,
-            f"1 − {channels}",
-            "linear",
-            (info.width, info.height),
-            info.bits,
-            note="from glossiness",
-        )
-    elif packed_arr is not None and packed_info is not None:
-        r_ch, _, invert, role = _PACKED[packed.role]
-        rough = _to_tensor(packed_arr[..., r_ch : r_ch + 1])
-        rough = 1 - rough if invert else rough
-        rsrc = MapSource(
-            "roughness",
-            packed.path,
-            f"1 − {'RGBA'[r_ch]}" if invert else "RGBA"[r_ch],
-            "linear",
-            (packed_info.width, packed_info.height),
-            packed_info.bits,
-            note=f"{role}: smoothness = 1 − roughness"
-            if invert
-            else f"{role}: R = {'AO' if packed.role == 'arm' else 'unused'} ignored",
-        )
-    else:
-        rough = torch.full((1, 1, *target), DEFAULT_ROUGHNESS)
-        rsrc = MapSource("roughness", None, "-", "-", note=f"constant {DEFAULT_ROUGHNESS}")
-        report.warn(f"no roughness map: using a constant {DEFAULT_ROUGHNESS}")
-    if rsrc.file is not None:
-        rough = fit(rough, rsrc)
-
-    # --- specular / metalness -----------------------------------------------------------
-    if report.model == "diffuse-specular":
-        assert spec is not None
+    packed = _pick_packed(folder, roles, report)
+    rough, rsrc = _pick_roughness(folder, roles, sidecar, report, fit, packed)
+    if spec is not None:  # diffuse-specular
         spec_t, ssrc = _colour_map(spec, "specular", sidecar, report)
-        spec_t = fit(spec_t, ssrc)
-        diffuse, specular = colour_t, spec_t
+        specular = fit(spec_t, ssrc)
+        diffuse = colour_t
         report.maps.extend([rsrc, ssrc])
     else:
-        mcand = _one(folder, "metalness", metal_cands)
-        if mcand is not None:
-            arr, info = _read(mcand.path)
-            m_arr, channels = _gray(arr)
-            metal = _clip01(_to_tensor(m_arr), report, "metalness", mcand.path)
-            msrc = MapSource(
-                "metallic",
-                mcand.path,
-                channels,
-                "linear",
-                (info.width, info.height),
-                info.bits,
-                note=_data_note(info, report, "metalness"),
-            )
-            if packed_arr is not None:
-                report.choose(f"metalness from {mcand.path.name}; B of {packed.path.name} ignored")
-        elif packed_arr is not None and packed_info is not None:
-            m_ch = _PACKED[packed.role][1]
-            metal = _to_tensor(packed_arr[..., m_ch : m_ch + 1])
-            msrc = MapSource(
-                "metallic",
-                packed.path,
-                "RGBA"[m_ch],
-                "linear",
-                (packed_info.width, packed_info.height),
-                packed_info.bits,
-            )
-        else:
-            metal = torch.zeros(1, 1, *target)
-            msrc = MapSource("metallic", None, "-", "-", note="constant 0 (dielectric)")
-            report.choose("no metalness map: metallic = 0 (dielectric)")
-        if msrc.file is not None:
-            metal = fit(metal, msrc)
+        metal, msrc = _pick_metalness(folder, roles, report, fit, packed)
         diffuse, specular = metal_rough_to_diffuse_specular(colour_t, metal)
         report.maps.extend([rsrc, msrc])
 

@@ -96,6 +96,12 @@ class PatchConfig:
 
     def check(self) -> None:
         """Raise :class:`ValueError` naming the first bad field."""
+        self._check_features()
+        self._check_lights()
+        self._check_search()
+
+    def _check_features(self) -> None:
+        """The patches, their PCA and the weights of the distance."""
         if self.patch_size < 3 or self.patch_size % 2 == 0:
             raise ValueError(f"patch_size must be odd and ≥ 3, got {self.patch_size}")
         if not 1 <= self.pca_dims <= 3 * self.patch_size**2:
@@ -107,6 +113,9 @@ class PatchConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite number ≥ 0, got {v}")
+
+    def _check_lights(self) -> None:
+        """How the photo's light is found."""
         if self.lights not in LIGHT_MODES:
             raise ValueError(f"lights must be one of {LIGHT_MODES}, got {self.lights!r}")
         if self.windows < 1:
@@ -115,6 +124,9 @@ class PatchConfig:
             raise ValueError(f"guess_lights must be ≥ 0, got {self.guess_lights}")
         if not 0 <= self.guess_polar_deg < 90:
             raise ValueError(f"guess_polar_deg must be in [0, 90), got {self.guess_polar_deg}")
+
+    def _check_search(self) -> None:
+        """The nearest-neighbour search and the vote."""
         if self.query_stride < 1:
             raise ValueError(f"query_stride must be ≥ 1, got {self.query_stride}")
         if self.propagation_steps < 0:

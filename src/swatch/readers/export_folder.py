@@ -33,14 +33,13 @@ def _manifest(folder: Path) -> dict[str, Any]:
     return doc
 
 
-def describe(folder: str | Path) -> MaterialDesc:
-    """The :class:`~swatch.readers.assemble.MaterialDesc` of a ``swatch export`` folder."""
-    folder = Path(folder)
-    doc = _manifest(folder)
-    fmt = str(doc.get("format", "export"))
-    # map name -> (file entry, channel letter or None for the whole image)
-    found: dict[str, tuple[dict[str, Any], str | None]] = {}
-    ignored: list[tuple[str, str]] = []
+# map name -> (file entry, channel letter or None for the whole image)
+_Found = dict[str, tuple[dict[str, Any], str | None]]
+
+
+def _maps_of_textures(folder: Path, doc: dict[str, Any]) -> _Found:
+    """Which texture file (and channel) holds each map, the first entry winning."""
+    found: _Found = {}
     for entry in doc["textures"].values():
         if not isinstance(entry, dict) or "file" not in entry or "channels" not in entry:
             raise SwatchError(
@@ -54,57 +53,75 @@ def describe(folder: str | Path) -> MaterialDesc:
         else:
             for letter, what in channels.items():
                 found.setdefault(what, (entry, letter))
-    for what in ("height", "ao"):
-        if what in found:
-            entry, letter = found.pop(what)
-            why = "height is not used" if what == "height" else "ambient occlusion is not used"
-            ignored.append((entry["file"] + (f" ({letter})" if letter else ""), why))
+    return found
 
-    def texture(what: str, channel: str, colour: bool) -> Texture:
-        entry, letter = found[what]
-        cs = "sRGB" if str(entry.get("colorspace", "linear")).lower() == "srgb" else "linear"
-        ch = letter if letter is not None else channel
-        if what == "smoothness":
-            ch = letter or "gray"
-        return Texture(
-            folder / entry["file"],
-            entry["file"],
-            channel=ch if ch != "RGB" or colour else "gray",
-            colorspace=cs,
-            invert=what == "smoothness",
-        )
 
-    choices: list[str] = [f"read as its export.json states ({fmt} export)"]
+def _texture(folder: Path, found: _Found, what: str, channel: str, colour: bool) -> Texture:
+    entry, letter = found[what]
+    cs = "sRGB" if str(entry.get("colorspace", "linear")).lower() == "srgb" else "linear"
+    ch = letter if letter is not None else channel
+    if what == "smoothness":
+        ch = letter or "gray"
+    return Texture(
+        folder / entry["file"],
+        entry["file"],
+        channel=ch if ch != "RGB" or colour else "gray",
+        colorspace=cs,
+        invert=what == "smoothness",
+    )
+
+
+def _roughness(folder: Path, found: _Found) -> Slot:
     if "roughness" in found:
-        rough = Slot(texture("roughness", "gray", False), (1.0,))
-    elif "smoothness" in found:
-        rough = Slot(texture("smoothness", "gray", False), (1.0,))
-    else:
-        raise SwatchError(
-            "export.json names no roughness texture", path=folder / MANIFEST, fix="export again"
-        )
+        return Slot(_texture(folder, found, "roughness", "gray", False), (1.0,))
+    if "smoothness" in found:
+        return Slot(_texture(folder, found, "smoothness", "gray", False), (1.0,))
+    raise SwatchError(
+        "export.json names no roughness texture", path=folder / MANIFEST, fix="export again"
+    )
+
+
+def _colour(
+    folder: Path, found: _Found, choices: list[str], ignored: list[tuple[str, str]]
+) -> tuple[str, Slot, Slot | None, Slot | None]:
+    """``(model, colour, metallic, specular)``: the exact diffuse/specular pair where present."""
     if "diffuse" in found and "specular" in found:
-        model = "diffuse-specular"
-        color = Slot(texture("diffuse", "RGB", True), (1.0, 1.0, 1.0))
-        metal, spec = None, Slot(texture("specular", "RGB", True), (1.0, 1.0, 1.0))
+        color = Slot(_texture(folder, found, "diffuse", "RGB", True), (1.0, 1.0, 1.0))
+        spec = Slot(_texture(folder, found, "specular", "RGB", True), (1.0, 1.0, 1.0))
         if "basecolor" in found:
             choices.append("exact diffuse + specular used; the metal-rough fit is ignored")
             for what in ("basecolor", "metallic"):
                 if what in found:
                     ignored.append((found[what][0]["file"], "metal-rough fit not used"))
-    elif "basecolor" in found:
-        model = "metal-rough"
-        color = Slot(texture("basecolor", "RGB", True), (1.0, 1.0, 1.0))
+        return "diffuse-specular", color, None, spec
+    if "basecolor" in found:
+        color = Slot(_texture(folder, found, "basecolor", "RGB", True), (1.0, 1.0, 1.0))
         metal = (
-            Slot(texture("metallic", "gray", False), (1.0,))
+            Slot(_texture(folder, found, "metallic", "gray", False), (1.0,))
             if "metallic" in found
             else Slot(None, (0.0,), "no metalness texture")
         )
-        spec = None
-    else:
-        raise SwatchError(
-            "export.json names no colour texture", path=folder / MANIFEST, fix="export again"
-        )
+        return "metal-rough", color, metal, None
+    raise SwatchError(
+        "export.json names no colour texture", path=folder / MANIFEST, fix="export again"
+    )
+
+
+def describe(folder: str | Path) -> MaterialDesc:
+    """The :class:`~swatch.readers.assemble.MaterialDesc` of a ``swatch export`` folder."""
+    folder = Path(folder)
+    doc = _manifest(folder)
+    fmt = str(doc.get("format", "export"))
+    found = _maps_of_textures(folder, doc)
+    ignored: list[tuple[str, str]] = []
+    for what in ("height", "ao"):
+        if what in found:
+            entry, letter = found.pop(what)
+            why = "height is not used" if what == "height" else "ambient occlusion is not used"
+            ignored.append((entry["file"] + (f" ({letter})" if letter else ""), why))
+    choices: list[str] = [f"read as its export.json states ({fmt} export)"]
+    rough = _roughness(folder, found)
+    model, color, metal, spec = _colour(folder, found, choices, ignored)
     stated = _CONVENTIONS.get(str(doc.get("normal_convention", "opengl")).lower())
     if stated is None:
         raise SwatchError(
@@ -112,7 +129,7 @@ def describe(folder: str | Path) -> MaterialDesc:
             path=folder / MANIFEST,
             fix="use opengl or directx",
         )
-    normal = texture("normal", "RGB", False) if "normal" in found else None
+    normal = _texture(folder, found, "normal", "RGB", False) if "normal" in found else None
     if normal is not None:
         normal.channel = "RGB"
     return MaterialDesc(

@@ -34,6 +34,8 @@ from swatch.readers.gltf import f0_from_ior
 _FIX_BROKEN = "re-export or re-download it"
 _MAX_DEPTH = 64
 _SRGB = {"srgb_texture", "srgb_rec709", "g22_rec709", "g18_rec709", "srgb_displayp3"}
+# One-letter swizzle channels (vector or colour names) → the image channel they pick.
+_SWIZZLE = {"r": "R", "g": "G", "b": "B", "a": "A", "x": "R", "y": "G", "z": "B"}
 _PICK = {"outr": "R", "outg": "G", "outb": "B", "outa": "A", "outx": "R", "outy": "G", "outz": "B"}
 
 
@@ -160,34 +162,29 @@ class _Reader:
             if out_name in ("r", "g", "b", "a"):  # UsdUVTexture's outputs
                 t.channel = out_name.upper()
             return t
-        if cat == "extract":
-            t = self.trace(node.getInput("in"), depth + 1)
-            if t is not None:
-                idx = node.getInput("index")
-                t.channel = "RGBA"[int(idx.getValue()) if idx is not None else 0]
-                t.categories.append(cat)
-            return t
-        if cat in ("separate2", "separate3", "separate4"):
-            t = self.trace(node.getInput("in"), depth + 1)
-            if t is not None:
-                t.channel = _PICK.get(out_name, "R")
-                t.categories.append(cat)
-            return t
+        if cat in ("extract", "separate2", "separate3", "separate4", "swizzle"):
+            return self._walk_channel(node, cat, out_name, depth)
+        return self._walk_through(node, cat, depth)
+
+    def _walk_channel(self, node: Any, cat: str, out_name: str, depth: int) -> _Trace | None:
+        """A node that picks one channel of its input."""
+        t = self.trace(node.getInput("in"), depth + 1)
         if cat == "swizzle":
-            t = self.trace(node.getInput("in"), depth + 1)
             ch = node.getInput("channels")
             if t is not None and ch is not None and len(str(ch.getValue())) == 1:
-                t.channel = {
-                    "r": "R",
-                    "g": "G",
-                    "b": "B",
-                    "a": "A",
-                    "x": "R",
-                    "y": "G",
-                    "z": "B",
-                }.get(str(ch.getValue()), t.channel)
+                t.channel = _SWIZZLE.get(str(ch.getValue()), t.channel)
             return t
-        # Any other node: follow the first input that leads to an image.
+        if t is not None:
+            if cat == "extract":
+                idx = node.getInput("index")
+                t.channel = "RGBA"[int(idx.getValue()) if idx is not None else 0]
+            else:
+                t.channel = _PICK.get(out_name, "R")
+            t.categories.append(cat)
+        return t
+
+    def _walk_through(self, node: Any, cat: str, depth: int) -> _Trace | None:
+        """Any other node: follow the first input that leads to an image."""
         names = ["in", "in1", "in2", "bg", "fg", "mix"]
         inputs = sorted(
             node.getInputs(), key=lambda i: names.index(i.getName()) if i.getName() in names else 99
