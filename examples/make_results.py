@@ -21,7 +21,7 @@ over several days if need be; the page is rebuilt from whatever exists after eve
   D18 exemplar");
 * ``procedural``: four procedural materials from a seed range that neither pre-training nor its
   validation draws (``swatch synth``), evaluated like ``quality`` at 512 px;
-* ``prior``: both priors against trivial predictors (``python -m swatch.eval.prior``);
+* ``prior``: both priors against trivial predictors (``python -m tools.prior_report``);
 * ``exposure``: ``examples/exposure_check.py`` (``--exposure auto`` at −1, 0, +1 EV);
 * ``markdown``: only the page (no computation).
 
@@ -291,7 +291,7 @@ def build_sections(st: Settings) -> dict[str, Section]:
         "prior",
         "The priors against trivial predictors",
         [
-            ["python", "-m", "swatch.eval.prior"]
+            ["python", "-m", "tools.prior_report"]
             + ["--weights", rel(ROOT / "weights" / f"{scene}.safetensors"), "--scene", scene]
             + ["--count", "2" if q else "64", "--json", rel(st.out / f"prior_{scene}.json")]
             for scene in ("ambient", "flash")

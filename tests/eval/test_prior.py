@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from swatch.eval.prior import REPORT_SEED_OFFSET, evaluate_prior, main, markdown_by_family
+from swatch.eval.prior import REPORT_SEED_OFFSET, evaluate_prior, markdown_by_family
 from swatch.synth.procedural import sample_family
 from swatch.train.pretrain.data import VALIDATION_SEED_BASE
 
@@ -26,21 +26,3 @@ def test_by_family_splits_the_overall_figures(tiny_weights, single_thread):
     shares = [float(row.split(" | ")[3]) for row in table.splitlines()[2:]]
     gap = result["metrics"]["network"]["normal"] - result["metrics"]["mean"]["normal"]
     assert sum(shares) == pytest.approx(gap, abs=5e-4 * len(shares))
-
-
-def test_cli_prints_the_family_table(tiny_weights, single_thread, capsys):
-    main(
-        [
-            "--weights",
-            str(tiny_weights()),
-            "--scene",
-            "ambient",
-            "--count",
-            "2",
-            "--size",
-            "256",
-            "--by-family",
-        ]
-    )
-    out = capsys.readouterr().out
-    assert "| network |" in out and "| family | n | normal net / mean |" in out

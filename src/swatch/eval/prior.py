@@ -11,16 +11,10 @@ The result also breaks the network and the ``mean`` predictor down by procedural
 (:func:`~swatch.synth.procedural.sample_family` of each seed), which shows where a prior loses
 to flat normals.
 
-Usage::
-
-    python -m swatch.eval.prior --weights weights/ambient.safetensors --scene ambient --count 64
-    python -m swatch.eval.prior ... --by-family   # also print the per-family table
+``python -m tools.prior_report`` (from the repository root) prints these tables.
 """
 
 from __future__ import annotations
-
-import argparse
-import json
 
 import torch
 
@@ -112,26 +106,3 @@ def markdown_by_family(result: dict, keys: tuple[str, ...] = ("normal", "render_
             cells.append(f"{fam['count'] * (net - mean) / count:+.4f}")
         lines.append(f"| {name} | {fam['count']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--weights", required=True)
-    ap.add_argument("--scene", choices=("ambient", "flash"), required=True)
-    ap.add_argument("--count", type=int, default=64)
-    ap.add_argument("--size", type=int, default=256)
-    ap.add_argument("--json", help="also write the result here")
-    ap.add_argument("--by-family", action="store_true", help="also print the per-family table")
-    args = ap.parse_args(argv)
-    result = evaluate_prior(args.weights, args.scene, args.count, args.size)
-    print(markdown(result))
-    if args.by_family:
-        print()
-        print(markdown_by_family(result))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
-
-
-if __name__ == "__main__":
-    main()
