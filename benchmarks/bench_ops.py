@@ -23,14 +23,12 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
+from bench_net import format_facts, machine_facts, quick_defaults, write_json
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_net import format_facts, machine_facts, quick_defaults, write_json  # noqa: E402
-
-from swatch.maps import Svbrdf, normalize  # noqa: E402
-from swatch.render.scenes import sample_loss_views  # noqa: E402
-from swatch.synth.procedural import generate  # noqa: E402
-from swatch.train.losses import make_loss, svbrdf_loss  # noqa: E402
+from swatch.maps import Svbrdf, normalize
+from swatch.render.scenes import sample_loss_views
+from swatch.synth.procedural import generate
+from swatch.train.losses import make_loss, svbrdf_loss
 
 
 def timed(fn, reps: int, warmup: int = 2) -> float:

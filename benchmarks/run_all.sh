@@ -11,5 +11,5 @@ python benchmarks/bench_net.py --presets compact paper --sizes 256 512 --compile
 python benchmarks/bench_finetune.py --presets compact paper --steps 10 --compile both --json docs/results/bench/finetune.json > runs/bench_finetune.out 2>&1
 python benchmarks/bench_synth.py --json docs/results/bench/synth.json > runs/bench_synth.out 2>&1
 python benchmarks/bench_ops.py --json docs/results/bench/ops.json > runs/bench_ops.out 2>&1
-python benchmarks/write_doc.py --force > runs/bench_doc.out 2>&1
+python -m tools.write_benchmarks_doc --force > runs/bench_doc.out 2>&1
 echo done > runs/bench.done

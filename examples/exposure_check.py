@@ -6,7 +6,7 @@
 The photo is the material rendered under the ambient scene; it is then scaled by 2^EV (and
 clipped, as a camera would). For each EV: the gain ``auto`` applies, and the diffuse RMSE of the
 transfer with ``--exposure auto`` and ``--exposure none`` (pre-trained net unless --iterations).
-``--json`` also writes the rows (read by examples/make_results.py).
+``--json`` also writes the rows (read by tools/make_results.py).
 """
 
 import argparse

@@ -1,4 +1,4 @@
-"""benchmarks/write_doc.py builds docs/benchmarks.md from the benchmark JSON files.
+"""tools/write_benchmarks_doc.py builds docs/benchmarks.md from the benchmark JSON files.
 
 Small synthetic JSON files of each kind, with numbers chosen so that every figure the page
 derives (ratios, gains, extrapolations, the memory fit, PASS/FAIL) has one known right value
@@ -8,7 +8,6 @@ and a recognisably different wrong one (an inverted ratio, a swapped verdict).
 from __future__ import annotations
 
 import copy
-import importlib.util
 import json
 import re
 from pathlib import Path
@@ -17,15 +16,12 @@ import pytest
 
 from swatch.defaults import DEFAULT_ITERATIONS as DEFAULT
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "write_doc.py"
-
 
 @pytest.fixture(scope="module")
 def wd():
-    spec = importlib.util.spec_from_file_location("write_doc", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    from tools import write_benchmarks_doc
+
+    return write_benchmarks_doc
 
 
 def facts(load: float = 0.02, cpu: str = "Test CPU 9000", threads: int = 2) -> dict:

@@ -1,0 +1,66 @@
+"""tools/make_results.py: the commands of each section and the page's notes on them."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import tools.make_results as mr
+
+from swatch.eval.cache import finetune_defaults
+
+
+def test_make_results_passes_jobs_and_ignores_it_in_records(tmp_path):
+    old = mr.build_sections(mr.Settings(tmp_path, quick=True, jobs=1))
+    new = mr.build_sections(mr.Settings(tmp_path, quick=True, jobs=3))
+    evaluates = [c for sec in new.values() for c in sec.commands if c[:2] == ["swatch", "evaluate"]]
+    assert len(evaluates) == 6 and all(c[c.index("--jobs") + 1] == "3" for c in evaluates)
+    # A section recorded with another job count is not reported as made by another command,
+    st = mr.Settings(tmp_path, quick=True, jobs=3)
+    record = mr.record_path(st, "quality")
+    record.parent.mkdir(parents=True)
+    record.write_text(json.dumps({"commands": old["quality"].commands}))
+    assert not any("would run" in line for line in mr.command_block(st, new["quality"]))
+    # ... but any other change of the command still is.
+    changed = [[*c[:-1], "--seeds", "1", c[-1]] for c in old["quality"].commands]
+    record.write_text(json.dumps({"commands": changed}))
+    assert any("would run" in line for line in mr.command_block(st, new["quality"]))
+
+
+def test_results_page_flags_sections_run_with_other_fine_tune_defaults():
+    now = finetune_defaults()
+    assert mr.finetune_note({"finetune_defaults": now}) == ""
+    other = {**now, "optim": {**now["optim"], "lr": now["optim"]["lr"] * 2}}
+    assert "lr" in mr.finetune_note({"finetune_defaults": other})
+    # Records from before the settings were grouped stored them flat; they still compare.
+    flat = {"lr": now["optim"]["lr"], "lr_final_ratio": 1.0, "map_weight": 0.1}
+    assert "map_weight 0.1 (now 1.0)" in mr.finetune_note({"finetune_defaults": flat})
+    assert "lr" not in mr.finetune_note({"finetune_defaults": {"lr": now["optim"]["lr"]}})
+    # Records from before the defaults were stored are compared with the legacy defaults.
+    legacy = {**now, **mr.LEGACY_FINETUNE_DEFAULTS}
+    legacy_note = mr.finetune_note({"finetune_defaults": legacy})
+    # ... plus a line on how those older runs differ (the MS-SSIM blur they were made with).
+    assert mr.finetune_note({}).startswith(legacy_note) and "blur" in mr.finetune_note({})
+
+
+def test_quality_bar_is_on_the_mean_over_seeds_and_shows_each_seed():
+    def row(pre, ours):
+        keys = ("diffuse", "roughness", "render_rmse", "seam_ratio")
+        return {"pretrained": dict.fromkeys(keys, pre), "ours": dict.fromkeys(keys, ours)}
+
+    # Seed 0 cuts 1.5x, seed 1 3x: the mean over all cases (0.09 -> 0.04) is 2.25x.
+    per = {"a_s0": row(0.06, 0.04), "b_s0": row(0.06, 0.04), "a_s1": row(0.12, 0.04)}
+    per["b_s1"] = row(0.12, 0.04)
+    summary = {
+        c: {k: sum(r[c][k] for r in per.values()) / 4 for k in per["a_s0"][c]} for c in per["a_s0"]
+    }
+    q = {"config": {"seeds": [0, 1]}, "summary": summary, "per_material": per}
+    assert mr.per_seed_cut(q, "diffuse", 0) == pytest.approx(1.5)
+    assert mr.per_seed_cut(q, "diffuse", 1) == pytest.approx(3.0)
+    assert mr.per_seed_cut(q, "diffuse", 2) is None
+    line = next(x for x in mr.quality_bar(q) if " diffuse RMSE" in x)
+    assert (
+        line.startswith("- **PASS**") and "= 2.25× (2 seeds; per seed s0 1.50×, s1 3.00×)" in line
+    )
+    q["config"]["seeds"] = [0]  # one seed: no breakdown
+    assert "per seed" not in next(x for x in mr.quality_bar(q) if " diffuse RMSE" in x)
