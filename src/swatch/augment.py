@@ -9,7 +9,6 @@ transformed light equals transforming the render (tests/test_augment.py).
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 
 from swatch.maps import Svbrdf
 
@@ -75,16 +74,6 @@ def random_transform(
         if bool(torch.rand((), generator=generator) < 0.5):
             out = flip(out, horizontal=True)
     return out
-
-
-def resize_to_multiple(image: torch.Tensor, multiple: int) -> torch.Tensor:
-    """Reflect-pad ``[B, C, H, W]`` up to the next multiple (used for small inputs)."""
-    h, w = image.shape[-2:]
-    ph, pw = (-h) % multiple, (-w) % multiple
-    if ph == 0 and pw == 0:
-        return image
-    mode = "reflect" if ph < h and pw < w else "replicate"
-    return F.pad(image, (0, pw, 0, ph), mode=mode)
 
 
 def exemplar_sample(

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -91,7 +90,3 @@ def write_previews(folder: Path, photo_linear: torch.Tensor | None, svbrdf: Svbr
     write_image(preview_sheet(photo_linear, svbrdf), folder / "preview.png")
     names.append("preview.png")
     return names
-
-
-def to_uint8(img: torch.Tensor) -> np.ndarray:
-    return (img.clamp(0, 1).permute(1, 2, 0).numpy() * 255 + 0.5).astype(np.uint8)
