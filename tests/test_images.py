@@ -367,8 +367,16 @@ def test_decompression_bomb_guard_side(tmp_path):
     _one_line_naming(e, path)
 
 
+def test_the_pixel_limit_is_the_largest_photo_swatch_accepts(tmp_path):
+    # 16384 × 16385: under the side limit, one row over 16384² px.
+    path = _png_header_only(tmp_path / "tall.png", 16384, 16385)
+    with pytest.raises(SwatchError, match=r"16384² px \(268 MP\) in all") as e:
+        read_image(path)
+    _one_line_naming(e, path)
+
+
 def test_decompression_bomb_guard_pillow(tmp_path):
-    # 30000² = 900 MP: over Pillow's bomb limit (raised to 2 × our 400 MP), which is caught.
+    # 30000² = 900 MP: over Pillow's bomb limit (raised to 2 × our 268 MP), which is caught.
     path = _png_header_only(tmp_path / "big.png", 30000, 30000)
     with pytest.raises(SwatchError, match="too large") as e:
         read_image(path)

@@ -224,3 +224,15 @@ def test_keep_pretrained_normals_modes():
         keep("maybe", 0, 1)
     with pytest.raises(ValueError, match="keep_pretrained_normals"):
         keep(1, 0, 1)
+
+
+def test_a_photo_above_the_pixel_limit_is_refused_as_image_files_are():
+    """The photo limit and the image-file guard are one constant, stated alike."""
+    from swatch.defaults import MAX_PIXELS_LABEL
+    from swatch.errors import SwatchError
+    from swatch.pipeline import _as_photo
+
+    over = torch.zeros(1, 3, 1, 1).expand(1, 3, 16385, 16384)  # a view: no memory
+    with pytest.raises(SwatchError, match="16384x16385 px, above the limit of 16384² px"):
+        _as_photo(over, None)
+    assert MAX_PIXELS_LABEL == "16384² px (268 MP)"

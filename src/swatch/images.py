@@ -23,8 +23,8 @@ Decisions worth knowing:
 * CMYK files (print JPEGs) are converted to RGB with Pillow's uncalibrated formula and a
   logged warning: better an approximate photo than a refusal, and the warning says why the
   colours may be off.
-* Images larger than :data:`MAX_SIDE` px on a side or :data:`MAX_PIXELS` in total are refused
-  before decoding (decompression bombs); Pillow's own bomb guard (≈179 MP) applies to the
+* Images larger than :data:`MAX_SIDE` px on a side or :data:`swatch.defaults.MAX_PIXELS` in
+  total (the largest photo swatch accepts) are refused before decoding (decompression bombs); Pillow's own bomb guard (≈179 MP) applies to the
   formats Pillow decodes and is reported the same way.
 * Warnings go through :mod:`logging` (logger ``swatch.images``), so the CLI and tests can
   route or capture them.
@@ -46,12 +46,12 @@ import numpy as np
 import torch
 
 from swatch.color import srgb_to_linear
+from swatch.defaults import MAX_PIXELS, MAX_PIXELS_LABEL
 from swatch.errors import SwatchError
 
 logger = logging.getLogger(__name__)
 
 MAX_SIDE = 20000
-MAX_PIXELS = 400_000_000
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".webp", ".bmp", ".tga")
 _NOT_AN_IMAGE = "file is truncated or not an image"
 _NOT_AN_IMAGE_FIX = "re-export or re-download it"
@@ -119,7 +119,7 @@ def _check_size(path: Path, width: int, height: int) -> None:
     if max(width, height) > MAX_SIDE or width * height > MAX_PIXELS:
         raise SwatchError(
             f"image is {width}x{height} px, larger than the limit of {MAX_SIDE} px per side "
-            f"and {MAX_PIXELS // 1_000_000} MP (decompression-bomb guard)",
+            f"and {MAX_PIXELS_LABEL} in all (decompression-bomb guard)",
             path=path,
             fix="downscale or crop it first",
         )

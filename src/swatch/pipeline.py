@@ -21,6 +21,7 @@ from pathlib import Path
 import torch
 
 from swatch.color import log_encode
+from swatch.defaults import MAX_PIXELS, MAX_PIXELS_LABEL
 from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf, luminance
 from swatch.methods import METHODS
@@ -35,8 +36,6 @@ from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
 # A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
 # the fine-tuned net output flat normals; use the pre-trained net's normals instead).
 FLAT_NORMAL_DEGREES = 1.5
-# Photos above this many pixels are refused (16k × 16k); memory is flat but time is not.
-MAX_PIXELS = 16384 * 16384
 # Below this many pixels on a side a "photo" holds no texture to transfer (a 1x1 file is a
 # placeholder or a mistake, not a surface); refuse it instead of writing a 1-pixel material.
 MIN_PHOTO_SIDE = 8
@@ -191,7 +190,7 @@ def _as_photo(photo, gamma: float | None) -> torch.Tensor:
         )
     if t.shape[2] * t.shape[3] > MAX_PIXELS:
         raise SwatchError(
-            f"photo is {t.shape[3]}x{t.shape[2]} px, above the {MAX_PIXELS // 10**6} MP limit",
+            f"photo is {t.shape[3]}x{t.shape[2]} px, above the limit of {MAX_PIXELS_LABEL}",
             path=None if isinstance(photo, torch.Tensor) else photo,
             fix="downscale it first",
         )
