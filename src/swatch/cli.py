@@ -96,24 +96,15 @@ def render(
     from swatch.color import linear_to_srgb
     from swatch.materials import load_material
     from swatch.outputs import write_image
-    from swatch.render import PointLight, render_flash_input, render_input, render_point_light
-    from swatch.render.scenes import INPUT_LIGHT_INTENSITY, SKY_DOME_FACTOR, sensor
+    from swatch.render.scenes import render_scene_photo
 
     if scene not in ("ambient", "flash"):
         raise SwatchError(f"unknown --scene {scene!r} — use ambient or flash")
     svbrdf = load_material(material, size=size)
+    position = None if light is None else _parse_vec3(light, "--light")
     generator = torch.Generator().manual_seed(seed)
     with torch.no_grad():
-        if light is not None:
-            pos = torch.tensor(_parse_vec3(light, "--light")).view(1, 1, 3)
-            point = PointLight(pos, torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY))
-            # The ambient scene adds the sky-dome term ρd + 0.15·ρs; a flash scene has none.
-            boost = SKY_DOME_FACTOR if scene == "ambient" else 0.0
-            image = sensor(render_point_light(svbrdf, point, diffuse_boost=boost)[:, 0], generator)
-        elif scene == "ambient":
-            image = render_input(svbrdf, generator)
-        else:
-            image = render_flash_input(svbrdf, generator)
+        image = render_scene_photo(svbrdf, scene, generator, light_position=position)
     write_image(linear_to_srgb(image[0]), output, force=force)
     typer.echo(f"wrote {output} ({svbrdf.width}x{svbrdf.height}, scene {scene}, seed {seed})")
 

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import torch
@@ -12,22 +11,13 @@ import torch.nn.functional as F
 from swatch.color import linear_to_srgb
 from swatch.maps import Svbrdf, encode_normal
 from swatch.outputs import write_image
-from swatch.render.lights import PointLight
-from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY, render_point_light
+from swatch.render.scenes import light_from, render_under
 
 PREVIEW_LIGHTS = {  # name: (polar°, azimuth°)
     "top": (0.0, 0.0),
     "left": (40.0, 180.0),
     "top_right": (40.0, 45.0),
 }
-
-
-def _light(theta: float, phi: float) -> PointLight:
-    t, p = math.radians(theta), math.radians(phi)
-    pos = INPUT_LIGHT_DISTANCE * torch.tensor(
-        [math.sin(t) * math.cos(p), math.sin(t) * math.sin(p), math.cos(t)]
-    )
-    return PointLight(pos.view(1, 1, 3), torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY))
 
 
 def _fit(svbrdf: Svbrdf, max_size: int) -> Svbrdf:
@@ -42,7 +32,7 @@ def preview_renders(svbrdf: Svbrdf, max_size: int = 1024) -> dict[str, torch.Ten
     """sRGB renders ``[3, h, w]`` under the preview lights."""
     s = _fit(svbrdf, max_size)
     return {
-        name: linear_to_srgb(render_point_light(s, _light(*tp))[0, 0].clamp(0, 1))
+        name: linear_to_srgb(render_under(s, light_from(*tp))[0].clamp(0, 1))
         for name, tp in PREVIEW_LIGHTS.items()
     }
 
@@ -72,7 +62,7 @@ def preview_sheet(
         linear_to_srgb(s.specular)[0],
     ]
     panels.append(
-        linear_to_srgb(render_point_light(s, _light(*PREVIEW_LIGHTS["top"]))[0, 0].clamp(0, 1))
+        linear_to_srgb(render_under(s, light_from(*PREVIEW_LIGHTS["top"]))[0].clamp(0, 1))
     )
     gap = torch.ones(3, height, 4)
     row = []

@@ -521,3 +521,60 @@ def test_sensor_noise_level():
     sigma = float((noisy - flat).std())
     # σ = exp(N(ln 0.005, 0.3)): within ±4 standard deviations of the log-normal.
     assert 0.005 * math.exp(-1.2) < sigma < 0.005 * math.exp(1.2)
+
+
+def _plane_material(h: int, w: int) -> Svbrdf:
+    g = torch.Generator().manual_seed(0)
+    tilt = torch.rand(1, 2, h, w, generator=g) * 0.4 - 0.2
+    normal = torch.nn.functional.normalize(torch.cat([tilt, torch.ones(1, 1, h, w)], 1), dim=1)
+    return Svbrdf(
+        normal,
+        torch.rand(1, 3, h, w, generator=g) * 0.8,
+        torch.rand(1, 1, h, w, generator=g) * 0.8 + 0.1,
+        torch.full((1, 3, h, w), 0.04),
+    )
+
+
+def test_light_from_angles_sits_at_the_input_distance():
+    from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY, light_from
+
+    top = light_from(0.0, 0.0)
+    assert top.position.shape == (1, 1, 3) and float(top.intensity) == INPUT_LIGHT_INTENSITY
+    assert torch.allclose(top.position[0, 0], torch.tensor([0.0, 0.0, INPUT_LIGHT_DISTANCE]))
+    left = light_from(40.0, 180.0, distance=2.0, intensity=3.0)
+    assert float(left.position.norm()) == pytest.approx(2.0) and float(left.position[0, 0, 0]) < 0
+    assert float(left.intensity) == 3.0
+
+
+def test_render_under_is_the_point_light_render_of_one_light():
+    from swatch.errors import ParameterError
+    from swatch.render.scenes import light_from, render_under
+
+    m = _plane_material(16, 16)
+    light = light_from(30.0, 45.0)
+    out = render_under(m, light)
+    assert out.shape == (1, 3, 16, 16)
+    assert torch.equal(out, render_point_light(m, light)[:, 0])
+    two = PointLight(light.position.expand(1, 2, 3), light.intensity.expand(1, 2, 1))
+    with pytest.raises(ParameterError, match="one light per batch element"):
+        render_under(m, two)
+
+
+def test_scene_photo_with_a_fixed_light_keeps_the_scene_s_sky_term_and_sensor():
+    from swatch.errors import ParameterError
+    from swatch.render.scenes import render_scene_photo
+
+    m = _plane_material(16, 16)
+    pos = (0.3, -0.2, 2.0)
+    ambient = render_scene_photo(m, "ambient", torch.Generator().manual_seed(0), pos)
+    flash = render_scene_photo(m, "flash", torch.Generator().manual_seed(0), pos)
+    # The same light and noise draw: only the ambient scene's sky term differs.
+    assert ambient.shape == flash.shape == (1, 3, 16, 16)
+    assert float(ambient.mean()) > float(flash.mean())
+    # Without a light: the scene's own input render, draw for draw.
+    assert torch.equal(
+        render_scene_photo(m, "flash", torch.Generator().manual_seed(1)),
+        render_flash_input(m, torch.Generator().manual_seed(1)),
+    )
+    with pytest.raises(ParameterError, match="scene must be ambient or flash"):
+        render_scene_photo(m, "studio")

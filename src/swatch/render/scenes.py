@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import torch
 
 from swatch.color import linear_to_srgb, quantize, srgb_to_linear
+from swatch.errors import ParameterError
 from swatch.maps import Svbrdf
 from swatch.render.brdf import shade
 from swatch.render.geometry import (
@@ -159,6 +160,59 @@ def render_flash_input(
     light = PointLight(camera.unsqueeze(1), intensity.unsqueeze(1))
     radiance = render_point_light(svbrdf, light, camera.unsqueeze(1))[:, 0]
     return sensor(radiance, generator, noise=noise, bits=bits, gamma=gamma)
+
+
+SCENES = ("ambient", "flash")
+
+
+def light_from(
+    polar_deg: float,
+    azimuth_deg: float,
+    distance: float = INPUT_LIGHT_DISTANCE,
+    intensity: float = INPUT_LIGHT_INTENSITY,
+) -> PointLight:
+    """One point light ``[1, 1, 3]`` in the direction (polar, azimuth) from the plane's centre,
+    by default at the ambient input scene's distance and intensity."""
+    t, p = math.radians(polar_deg), math.radians(azimuth_deg)
+    pos = distance * torch.tensor(
+        [math.sin(t) * math.cos(p), math.sin(t) * math.sin(p), math.cos(t)]
+    )
+    return PointLight(pos.view(1, 1, 3), torch.full((1, 1, 1), intensity))
+
+
+def render_under(svbrdf: Svbrdf, light: PointLight) -> torch.Tensor:
+    """Linear radiance ``[B, 3, H, W]`` under one point light seen by the standard camera: no
+    sky term and no sensor (a clean relighting, as previews show it)."""
+    if light.position.shape[1] != 1:
+        raise ParameterError(
+            "light", f"must hold one light per batch element, got {light.position.shape[1]}"
+        )
+    return render_point_light(svbrdf, light)[:, 0]
+
+
+def render_scene_photo(
+    svbrdf: Svbrdf,
+    scene: str = "ambient",
+    generator: torch.Generator | None = None,
+    light_position: tuple[float, float, float] | None = None,
+) -> torch.Tensor:
+    """A synthetic photo of ``scene`` (``ambient`` or ``flash``), linear ``[B, 3, H, W]``.
+
+    ``light_position`` replaces the scene's light by a point light at that position with the
+    ambient scene's intensity; the ambient scene keeps its sky-dome term and both keep the
+    sensor model (noise, clipping, 8-bit quantisation).
+    """
+    if scene not in SCENES:
+        raise ParameterError("scene", f"must be ambient or flash, got {scene!r}")
+    if light_position is None:
+        render = render_input if scene == "ambient" else render_flash_input
+        return render(svbrdf, generator)
+    b = svbrdf.batch
+    pos = torch.tensor(light_position).view(1, 1, 3).expand(b, 1, 3)
+    point = PointLight(pos, torch.full((b, 1, 1), INPUT_LIGHT_INTENSITY))
+    # The ambient scene adds the sky-dome term ρd + 0.15·ρs; a flash scene has none.
+    boost = SKY_DOME_FACTOR if scene == "ambient" else 0.0
+    return sensor(render_point_light(svbrdf, point, diffuse_boost=boost)[:, 0], generator)
 
 
 @dataclass
