@@ -1,8 +1,10 @@
-"""Shared fixtures: the real test materials in ``../shared/data`` and synthetic material folders."""
+"""Shared fixtures: the real test materials in ``../shared/data``, synthetic material folders and
+an in-memory material with relief."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import struct
 import zlib
@@ -373,3 +375,32 @@ def tiny_weights(tmp_path_factory) -> Callable[[str], Path]:
         return path
 
     return make
+
+
+def relief_material(h: int = 48, w: int = 64, *, fits: bool = True, seed: int = 0):
+    """Relief that varies along both axes (so its normal convention is measurable), colour and
+    roughness gradients, a metal half (``fits``) or a coloured specular that metal-rough cannot
+    reproduce (``fits=False``: the glTF specular extension / MaterialX IOR graph path)."""
+    from swatch.export.height import normals_from_height
+    from swatch.maps import Svbrdf, metal_rough_to_diffuse_specular
+
+    g = torch.Generator().manual_seed(seed)
+    y, x = torch.meshgrid(torch.linspace(0, 1, h), torch.linspace(0, 1, w), indexing="ij")
+    bumps = 2.5 * torch.sin(2 * math.pi * 3 * x) * torch.cos(2 * math.pi * 2 * y)
+    bumps = bumps + 0.3 * torch.randn(h, w, generator=g)
+    normal = normals_from_height(bumps[None, None], periodic=False)
+    base = torch.stack([0.2 + 0.6 * x, 0.3 + 0.3 * y, 0.6 - 0.4 * x])[None]
+    rough = (0.15 + 0.7 * y)[None, None]
+    if fits:
+        metal = (x > 0.5).float()[None, None]
+        diffuse, specular = metal_rough_to_diffuse_specular(base, metal)
+    else:
+        diffuse = base
+        specular = torch.stack([0.08 + 0.2 * y, 0.06 + 0.1 * x, 0.05 + 0 * x])[None]
+    return Svbrdf(normal, diffuse, rough, specular).validate()
+
+
+@pytest.fixture
+def make_relief() -> Callable:
+    """Factory: :func:`relief_material` (``h``, ``w``, ``fits``, ``seed``)."""
+    return relief_material

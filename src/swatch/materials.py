@@ -106,7 +106,7 @@ from swatch.maps import (
     metal_rough_to_diffuse_specular,
 )
 from swatch.outputs import check_output_path, staged_folder
-from swatch.readers.convention import check_convention, choose_convention
+from swatch.readers.convention import ConventionChoice, check_convention, choose_convention
 
 logger = logging.getLogger(__name__)
 
@@ -266,6 +266,22 @@ class MapSource:
     note: str = ""
     convention_score: float | None = None
 
+    @classmethod
+    def of_file(
+        cls,
+        name: str,
+        file: Path,
+        channels: str,
+        colorspace: str,
+        info: ImageInfo,
+        note: str = "",
+        convention: str | None = None,
+    ) -> MapSource:
+        """The source of a map read from ``file``, with its size and bits from ``info``."""
+        return cls(
+            name, file, channels, colorspace, (info.width, info.height), info.bits, convention, note
+        )
+
 
 @dataclass
 class MaterialReport:
@@ -392,6 +408,26 @@ def normal_from_encoded(encoded: torch.Tensor, directx: bool = False) -> tuple[t
     if frac > 0:
         n = torch.cat([n[:, :2], n[:, 2:3].clamp_min(0)], 1)
     return _normalize(n), frac
+
+
+def normal_source(
+    file: Path, info: ImageInfo, choice: ConventionChoice, note: str = ""
+) -> MapSource:
+    """The report line of a normal map: RGB, linear, the convention chosen and its score."""
+    src = MapSource.of_file("normal", file, "RGB", "linear", info, note, choice.text)
+    if choice.evidence is not None:
+        src.convention_score = round(choice.evidence.score, 4)
+    return src
+
+
+def decode_normals(
+    encoded: torch.Tensor, directx: bool, label: str, report: MaterialReport
+) -> torch.Tensor:
+    """:func:`normal_from_encoded`, warning in ``report`` when normals had to be folded."""
+    n, inward = normal_from_encoded(encoded, directx=directx)
+    if inward > _BACKFACING_WARN:
+        report.warn(f"{label}: {inward:.1%} of the normals point into the surface; folded onto it")
+    return n
 
 
 def roughness_channel(arr: np.ndarray) -> tuple[np.ndarray, str, str | None]:
@@ -554,7 +590,7 @@ def _colour_map(
         t = t.expand(1, 3, -1, -1)
         channels = "gray"
     t = srgb_to_linear(t) if cs == "sRGB" else _clip01(t, report, name, cand.path)
-    src = MapSource(name, cand.path, channels, cs, (info.width, info.height), info.bits, note=note)
+    src = MapSource.of_file(name, cand.path, channels, cs, info, note)
     return t.contiguous(), src
 
 
@@ -582,26 +618,9 @@ def _normal_map(
     )
     for w in choice.warnings:
         report.warn(w)
-    note = _data_note(info, report, "normal")
-    src = MapSource(
-        "normal",
-        cand.path,
-        "RGB",
-        "linear",
-        (info.width, info.height),
-        info.bits,
-        choice.text,
-        note,
-    )
-    if choice.evidence is not None:
-        src.convention_score = round(choice.evidence.score, 4)
+    src = normal_source(cand.path, info, choice, _data_note(info, report, "normal"))
     # Averaging the stored (n+1)/2 is averaging the vectors; decoding renormalises afterwards.
-    n, inward = normal_from_encoded(fit(encoded, src), directx=choice.directx)
-    if inward > _BACKFACING_WARN:
-        report.warn(
-            f"{cand.path.name}: {inward:.1%} of the normals point into the surface; folded onto it"
-        )
-    return n, src
+    return decode_normals(fit(encoded, src), choice.directx, cand.path.name, report), src
 
 
 # role -> (roughness channel, metalness channel, roughness = 1 - channel, report label)
@@ -767,15 +786,8 @@ def _roughness_file(
     if rough_cs == "sRGB":
         rough = srgb_to_linear(rough)
     rough = _clip01(rough, report, "roughness", rcand.path)
-    rsrc = MapSource(
-        "roughness",
-        rcand.path,
-        channels,
-        rough_cs,
-        (info.width, info.height),
-        info.bits,
-        note=_data_note(info, report, "roughness"),
-    )
+    note = _data_note(info, report, "roughness")
+    rsrc = MapSource.of_file("roughness", rcand.path, channels, rough_cs, info, note)
     if packed.arr is not None:
         report.choose(f"roughness from {rcand.path.name}; G of {packed.cand.path.name} ignored")
     return rough, rsrc
@@ -785,14 +797,8 @@ def _roughness_gloss(gcand: _Candidate, report: MaterialReport) -> tuple[torch.T
     arr, info = _read(gcand.path)
     g_arr, channels = _gray(arr)
     rough = 1 - _clip01(_to_tensor(g_arr), report, "gloss", gcand.path)
-    rsrc = MapSource(
-        "roughness",
-        gcand.path,
-        f"1 − {channels}",
-        "linear",
-        (info.width, info.height),
-        info.bits,
-        note="from glossiness",
+    rsrc = MapSource.of_file(
+        "roughness", gcand.path, f"1 − {channels}", "linear", info, "from glossiness"
     )
     return rough, rsrc
 
@@ -802,17 +808,12 @@ def _roughness_packed(packed: _PackedMap) -> tuple[torch.Tensor, MapSource]:
     r_ch, _, invert, role = _PACKED[cand.role]
     rough = _to_tensor(packed.arr[..., r_ch : r_ch + 1])
     rough = 1 - rough if invert else rough
-    rsrc = MapSource(
-        "roughness",
-        cand.path,
-        f"1 − {'RGBA'[r_ch]}" if invert else "RGBA"[r_ch],
-        "linear",
-        (info.width, info.height),
-        info.bits,
-        note=f"{role}: smoothness = 1 − roughness"
-        if invert
-        else f"{role}: R = {'AO' if cand.role == 'arm' else 'unused'} ignored",
-    )
+    channel = f"1 − {'RGBA'[r_ch]}" if invert else "RGBA"[r_ch]
+    if invert:
+        note = f"{role}: smoothness = 1 − roughness"
+    else:
+        note = f"{role}: R = {'AO' if cand.role == 'arm' else 'unused'} ignored"
+    rsrc = MapSource.of_file("roughness", cand.path, channel, "linear", info, note)
     return rough, rsrc
 
 
@@ -851,15 +852,8 @@ def _metalness_file(
     arr, info = _read(mcand.path)
     m_arr, channels = _gray(arr)
     metal = _clip01(_to_tensor(m_arr), report, "metalness", mcand.path)
-    msrc = MapSource(
-        "metallic",
-        mcand.path,
-        channels,
-        "linear",
-        (info.width, info.height),
-        info.bits,
-        note=_data_note(info, report, "metalness"),
-    )
+    note = _data_note(info, report, "metalness")
+    msrc = MapSource.of_file("metallic", mcand.path, channels, "linear", info, note)
     if packed.arr is not None:
         report.choose(f"metalness from {mcand.path.name}; B of {packed.cand.path.name} ignored")
     return metal, msrc
@@ -875,14 +869,7 @@ def _pick_metalness(
     elif packed.read:
         m_ch = _PACKED[packed.cand.role][1]
         metal = _to_tensor(packed.arr[..., m_ch : m_ch + 1])
-        msrc = MapSource(
-            "metallic",
-            packed.cand.path,
-            "RGBA"[m_ch],
-            "linear",
-            (packed.info.width, packed.info.height),
-            packed.info.bits,
-        )
+        msrc = MapSource.of_file("metallic", packed.cand.path, "RGBA"[m_ch], "linear", packed.info)
     else:
         metal = torch.zeros(1, 1, *fit.target)
         msrc = MapSource("metallic", None, "-", "-", note="constant 0 (dielectric)")

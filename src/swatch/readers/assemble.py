@@ -33,8 +33,9 @@ from swatch.maps import DIELECTRIC_F0, Svbrdf
 from swatch.materials import (
     MapSource,
     MaterialReport,
+    decode_normals,
     long_side_size,
-    normal_from_encoded,
+    normal_source,
     resample,
 )
 from swatch.readers.convention import choose_convention
@@ -69,6 +70,13 @@ class Texture:
     bias: tuple[float, ...] | float = 0.0
     invert: bool = False
     shown: Path | None = None
+
+    def as_normal_map(self) -> Texture:
+        """Read as a normal map: all three channels, linear, stored (n + 1)/2 as they are (a
+        document's scale and bias to [−1, 1] are that same decoding)."""
+        self.channel, self.colorspace = "RGB", "linear"
+        self.scale, self.bias = 1.0, 0.0
+        return self
 
     def __post_init__(self) -> None:
         if self.channel not in _CHANNELS:
@@ -236,14 +244,8 @@ class _Assembler:
         t = t.clamp(0, 1)
         if info.had_icc and tex.colorspace == "linear":
             notes.append("ICC ignored")
-        src = MapSource(
-            name,
-            tex.shown or tex.path,
-            desc,
-            tex.colorspace,
-            (info.width, info.height),
-            info.bits,
-            note=", ".join(notes),
+        src = MapSource.of_file(
+            name, tex.shown or tex.path, desc, tex.colorspace, info, ", ".join(notes)
         )
         return self.fit(t.contiguous(), tex.label, name), src
 
@@ -274,29 +276,13 @@ class _Assembler:
         note = ""
         if self.desc.normal_scale != 1.0:
             note = f"normal scale {self.desc.normal_scale:g}"
-        src = MapSource(
-            "normal",
-            tex.shown or tex.path,
-            "RGB",
-            "linear",
-            (info.width, info.height),
-            info.bits,
-            choice.text,
-            note,
-        )
-        if choice.evidence is not None:
-            src.convention_score = round(choice.evidence.score, 4)
+        src = normal_source(tex.shown or tex.path, info, choice, note)
         enc = self.fit(encoded.float().contiguous(), tex.label, "normal")
         if self.desc.normal_scale != 1.0:
             s = self.desc.normal_scale
             enc = (enc * 2 - 1) * torch.tensor([s, s, 1.0]).view(1, 3, 1, 1)
             enc = (enc + 1) / 2
-        n, inward = normal_from_encoded(enc, directx=choice.directx)
-        if inward > 1e-3:
-            self.report.warn(
-                f"{tex.label}: {inward:.1%} of the normals point into the surface; folded onto it"
-            )
-        return n, src
+        return decode_normals(enc, choice.directx, tex.label, self.report), src
 
 
 def _first_texture(desc: MaterialDesc) -> Texture | None:

@@ -320,9 +320,7 @@ class _Reader:
         ninp = shader.getInput(spec.normal)
         nt = self.trace(ninp) if ninp is not None else None
         if nt is not None:
-            normal = self.texture(nt, spec.normal, "RGB", False)
-            normal.channel, normal.colorspace = "RGB", "linear"
-            normal.scale, normal.bias = 1.0, 0.0
+            normal = self.texture(nt, spec.normal, "RGB", False).as_normal_map()
             flip, nscale = nt.flip_y, nt.normal_scale
             if nt.image.getCategory() == "UsdUVTexture":
                 flip = self._usd_texture_flips(nt.image) != flip

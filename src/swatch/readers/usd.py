@@ -209,8 +209,7 @@ class _Reader:
                 self.warnings.append(
                     "normal: the texture has no scale/bias to [−1, 1]; read as (n + 1)/2"
                 )
-            normal.scale, normal.bias, normal.channel = 1.0, 0.0, "RGB"
-            normal.colorspace = "linear"
+            normal.as_normal_map()
         ignored = []
         for key, why in (
             ("occlusion", "ambient occlusion is not used"),
