@@ -78,6 +78,11 @@ RULES = (
         ("swatch.cli",),
         allowed=("swatch.cli", "swatch.__main__"),
     ),
+    Rule(
+        "the package does not import the repository's scripts",
+        ("swatch",),
+        ("tools", "benchmarks", "examples", "tests"),
+    ),
 )
 
 
@@ -145,6 +150,7 @@ def test_the_package_keeps_its_import_rules():
         ),
         ("pipeline.py", "from swatch import eval\n", "lean on the evaluation"),
         ("train/loop.py", "from ..cli import main\n", "imports it"),
+        ("eval/prior.py", "from tools.prior_report import main\n", "repository's scripts"),
     ],
 )
 def test_a_deliberate_violation_fails_the_check(tmp_path, module, source, rule):
