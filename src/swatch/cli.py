@@ -265,7 +265,8 @@ def export_cmd(
         Path, typer.Argument(help="Material folder (any layout `swatch info` reads).")
     ],
     fmt: Annotated[
-        str, typer.Option("--format", "-f", help="gltf, mtlx, usd, unreal, unity or blender.")
+        str,
+        typer.Option("--format", "-f", help="gltf, mtlx, usd, unreal, unity, blender or blend."),
     ],
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Output folder (gltf: a .glb file or a folder).")
@@ -308,7 +309,7 @@ def export_cmd(
     ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
 ) -> None:
-    """Export a material as glTF (.glb), MaterialX, USD, or an Unreal/Unity/Blender texture set."""
+    """Export a material as glTF (.glb), MaterialX, USD, .blend or an Unreal/Unity/Blender texture set."""
     from swatch.export import check_export_options, export_material
     from swatch.export.prepare import safe_name
     from swatch.materials import load_material

@@ -8,9 +8,10 @@ One entry point per job, each a thin layer over pure functions:
 * :func:`swatch.export.previews.write_animation` and :func:`~swatch.export.previews.write_contact_sheet`
   — ``swatch preview``.
 
-The heavy dependencies (``materialx``, ``usd-core``, ``pygltflib``) are imported only when a
-format needs them; without them the export raises a :class:`~swatch.errors.SwatchError` telling
-the user to ``pip install 'swatch[export]'``.
+The heavy dependencies (``materialx``, ``usd-core``, ``pygltflib``; ``bpy`` for ``.blend``) are
+imported only when a format needs them; without them the export raises a
+:class:`~swatch.errors.SwatchError` telling the user to ``pip install 'swatch[export]'`` (or
+``'swatch[blender]'``).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from swatch.export.textures import atomic_dir, check_texture_format
 from swatch.maps import Svbrdf
 from swatch.outputs import check_output_path, write_bytes
 
-FORMATS = ("gltf", "mtlx", "usd", "unreal", "unity", "blender")
+FORMATS = ("gltf", "mtlx", "usd", "unreal", "unity", "blender", "blend")
 DEFAULT_NORMAL = {
     "gltf": "gl",
     "mtlx": "gl",
@@ -40,6 +41,7 @@ DEFAULT_NORMAL = {
     "unreal": "dx",
     "unity": "gl",
     "blender": "gl",
+    "blend": "gl",
 }
 
 __all__ = [
@@ -79,7 +81,8 @@ def export_material(
         svbrdf: the material (batch 1).
         output: a folder for every format; for ``gltf`` also a ``.glb`` file name (a folder
             gets ``<name>.glb`` inside).
-        fmt: one of :data:`FORMATS`.
+        fmt: one of :data:`FORMATS`; ``blend`` is the ``blender`` texture set plus a
+            ``<name>.blend`` with the Principled BSDF wired (needs ``bpy``).
         name: material name used in file and node names.
         normal: ``gl`` or ``dx``; default per format (:data:`DEFAULT_NORMAL`; glTF is always gl).
         texture_format: ``png``, ``jpg`` or ``exr`` (glTF: png or jpg).
@@ -119,6 +122,10 @@ def export_material(
             from swatch.export.usd import write_usd
 
             write_usd(maps, tmp, texture_format, bits, normal)
+        elif fmt == "blend":
+            from swatch.export.blend import write_blend
+
+            write_blend(maps, tmp, texture_format, bits, normal)
         else:
             from swatch.export import engines
 
@@ -177,7 +184,7 @@ def check_export_options(
         target = output if output.suffix.lower() == ".glb" else output / f"{name}.glb"
         check_output_path(target, force)
         return fmt, normal, bits, target
-    if output.suffix.lower() in (".glb", ".mtlx", ".usda", ".usd", ".usdz"):
+    if output.suffix.lower() in (".glb", ".mtlx", ".usda", ".usd", ".usdz", ".blend"):
         raise SwatchError(
             f"{fmt} exports are folders (textures beside the document)",
             path=output,
@@ -187,5 +194,9 @@ def check_export_options(
         require("MaterialX", "MaterialX export")
     elif fmt == "usd":
         require("pxr", "USD export")
+    elif fmt == "blend":
+        from swatch.export.blend import require_bpy
+
+        require_bpy()
     check_output_path(output, force, what="folder")
     return fmt, normal, bits, output

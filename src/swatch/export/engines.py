@@ -132,6 +132,16 @@ def write_blender(
     maps: ExportMaps, folder: Path, fmt: str, bits: int, normal: str = "gl"
 ) -> list[str]:
     """Blender preset: separate maps and ``BLENDER.md`` with the node wiring."""
+    w = write_blender_textures(maps, folder, fmt, bits, normal)
+    _write_notes(folder, "BLENDER.md", blender_note(maps, w.entries, normal), None)
+    write_manifest(folder, export_metadata(maps, "blender", normal), w.entries)
+    return sorted(e["file"] for e in w.entries.values())
+
+
+def write_blender_textures(
+    maps: ExportMaps, folder: Path, fmt: str, bits: int, normal: str = "gl"
+) -> TextureWriter:
+    """The Blender preset's textures (shared with the ``.blend`` export); returns the writer."""
     w = TextureWriter(folder, fmt, bits)
     w.write("basecolor", "basecolor", maps.basecolor, color=True, channels="basecolor")
     w.write("metallic", "metallic", maps.metallic, color=False, channels="metallic")
@@ -146,8 +156,13 @@ def write_blender(
         w.write("diffuse", "diffuse", maps.diffuse, color=True, channels="diffuse")
         w.write("specular", "specular", maps.specular, color=True, channels="specular")
     _write_height(w, maps, "height")
-    files = {k: e["file"] for k, e in w.entries.items()}
-    cs = {k: ("sRGB" if e["colorspace"] == "srgb" else "Non-Color") for k, e in w.entries.items()}
+    return w
+
+
+def blender_note(maps: ExportMaps, entries: dict[str, dict[str, Any]], normal: str) -> str:
+    """``BLENDER.md``: which file goes to which node and socket, in which colour space."""
+    files = {k: e["file"] for k, e in entries.items()}
+    cs = {k: blender_colorspace(k, e) for k, e in entries.items()}
     lines = [
         f"# {maps.name} in Blender (Principled BSDF)",
         "",
@@ -179,9 +194,21 @@ def write_blender(
             " (F0, sRGB) hold the exact maps: Base Color ← diffuse, Metallic = 0, and F0 = specular via"
             " *Specular Tint* with *IOR Level* chosen so that 0.08 · level = mean F0.",
         ]
-    _write_notes(folder, "BLENDER.md", "\n".join(lines) + "\n", None)
-    write_manifest(folder, export_metadata(maps, "blender", normal), w.entries)
-    return sorted(e["file"] for e in w.entries.values())
+    return "\n".join(lines) + "\n"
+
+
+# Maps that are colours (the rest is data: Blender's "Non-Color").
+_COLOUR_MAPS = ("basecolor", "diffuse", "specular")
+
+
+def blender_colorspace(key: str, entry: dict[str, Any]) -> str:
+    """The Image Texture colour space Blender must read a written texture in.
+
+    Colour maps are sRGB in PNG/JPEG and linear Rec.709 in EXR; data maps are ``Non-Color``.
+    """
+    if key not in _COLOUR_MAPS:
+        return "Non-Color"
+    return "sRGB" if entry["colorspace"] == "srgb" else "Linear Rec.709"
 
 
 def _write_notes(folder: Path, name: str, text: str, maps: ExportMaps | None) -> None:
