@@ -192,7 +192,8 @@ def blender_note(maps: ExportMaps, entries: dict[str, dict[str, Any]], normal: s
             f"This material does not fit metal-rough exactly (error {maps.fit_error:.3f} > {METAL_ROUGH_TOLERANCE:.3f});"
             " the base colour and metalness above are the closest fit. `diffuse.png` (ρd) and `specular.png`"
             " (F0, sRGB) hold the exact maps: Base Color ← diffuse, Metallic = 0, and F0 = specular via"
-            " *Specular Tint* with *IOR Level* chosen so that 0.08 · level = mean F0.",
+            " *IOR* = (1 + √s)/(1 − √s) with s the mean of specular (Math nodes) and *Specular Tint*"
+            " = specular / s.",
         ]
     return "\n".join(lines) + "\n"
 
