@@ -31,7 +31,11 @@ Building the file replaces bpy's current file (as *File ▸ New* does) and reset
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import os
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -97,7 +101,8 @@ def write_blend(
             # Blender writes its own temporary file and renames it; the empty placeholder would
             # otherwise be kept as a "<file>1" backup.
             tmp.unlink()
-            bpy.ops.wm.save_as_mainfile(filepath=str(tmp), relative_remap=True, compress=True)
+            with _quiet_stdout():  # Blender prints "Info: Saved as <the hidden temporary name>"
+                bpy.ops.wm.save_as_mainfile(filepath=str(tmp), relative_remap=True, compress=True)
             if not tmp.is_file():
                 raise SwatchError("Blender did not write the .blend file", path=folder / document)
     finally:
@@ -254,6 +259,21 @@ def build_material(
         links.new(disp.outputs["Displacement"], out.inputs["Displacement"])
         _true_displacement(material)
     return material
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Send what C code writes to file descriptor 1 to /dev/null for a moment."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _true_displacement(material) -> None:
