@@ -40,7 +40,8 @@ def test_all_formats_round_trip(tmp_path, shared_data, expected_folder):
         )
     m = load_material(folder, size=256)
     ref = prepare_maps(m, ao=True)
-    for fmt in FORMATS:
+    # blend writes the blender textures plus a .blend (bpy; tests/export/test_blend.py).
+    for fmt in (f for f in FORMATS if f != "blend"):
         out = tmp_path / (f"{fmt}.glb" if fmt == "gltf" else fmt)
         export_material(m, out, fmt, name=folder.name, ao=True)
         back = read_glb(out) if fmt == "gltf" else read_export(out)
