@@ -16,7 +16,7 @@ import pytest
 from swatch.cli import main
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.materials import save_material
+from swatch.materials import load_material, save_material
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -168,6 +168,8 @@ def test_cli_writes_the_blend_beside_the_textures(bpy, tmp_path, make_material, 
     names = {p.name for p in out.iterdir()}
     assert {"Door.blend", "BLENDER.md", "export.json", "diffuse.png", "normal.png"} <= names
     assert "Door.blend" in (out / "BLENDER.md").read_text()
+    back = load_material(out)  # the folder is an exemplar like any export
+    assert float((back.diffuse - load_material(src).diffuse).abs().max()) < 0.02
 
 
 def test_missing_bpy_is_one_clear_error(tmp_path, material, monkeypatch, capsys):
