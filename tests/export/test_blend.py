@@ -120,6 +120,7 @@ def test_metal_rough_material_uses_basecolor_and_metallic(bpy, tmp_path, materia
     assert not output.inputs["Displacement"].is_linked and not obj.modifiers
     spaces = {img.filepath: img.colorspace_settings.name for img in bpy.data.images}
     assert spaces["//basecolor.png"] == "sRGB" and spaces["//metallic.png"] == "Non-Color"
+    assert "turned back to OpenGL" in (out / "BLENDER.md").read_text()
 
 
 def test_cycles_renders_the_textured_plane(bpy, tmp_path, coloured_specular):

@@ -107,7 +107,10 @@ def write_blend(
                 raise SwatchError("Blender did not write the .blend file", path=folder / document)
     finally:
         bpy.ops.wm.read_factory_settings(use_empty=True)
-    note = blender_note(maps, w.entries, normal) + _BLEND_NOTE.format(document=document)
+    note = blender_note(maps, w.entries, normal) + _BLEND_NOTE.format(
+        document=document,
+        dx=" The DirectX normal map is turned back to OpenGL there." if normal == "dx" else "",
+    )
     write_bytes(folder / "BLENDER.md", note.encode(), force=True)
     meta = export_metadata(maps, "blend", normal, document=document)
     write_manifest(folder, meta, w.entries)
@@ -117,7 +120,7 @@ def write_blend(
 _BLEND_NOTE = """
 `{document}` has all of this wired up on a plane (Principled BSDF, Normal Map and Displacement
 nodes). Its images are linked relative to the file (`//basecolor.png` …): keep the textures
-beside it, or pack them into it with *File ▸ External Data ▸ Pack Resources*.
+beside it, or pack them into it with *File ▸ External Data ▸ Pack Resources*.{dx}
 """
 
 
