@@ -64,8 +64,8 @@ def test_coloured_specular_is_wired_through_ior_and_tint(bpy, tmp_path, coloured
     material, obj = _open(bpy, out)
     assert obj.active_material == material and material.use_fake_user
     bsdf = _principled(material)
-    assert _image_name(_source(bsdf.inputs["Base Color"])) == "//diffuse.png"
-    assert _image_name(_source(bsdf.inputs["Roughness"])) == "//roughness.png"
+    assert _image_name(_source(bsdf.inputs["Base Color"])) == "//Wall_Diffuse.png"
+    assert _image_name(_source(bsdf.inputs["Roughness"])) == "//Wall_Roughness.png"
     assert not bsdf.inputs["Metallic"].is_linked
     assert bsdf.inputs["Metallic"].default_value == 0.0
     # F0 = ρs: IOR from the mean of specular.png, Specular Tint = specular / mean.
@@ -73,28 +73,28 @@ def test_coloured_specular_is_wired_through_ior_and_tint(bpy, tmp_path, coloured
     assert (ior.bl_idname, ior.operation) == ("ShaderNodeMath", "DIVIDE")
     tint = _source(bsdf.inputs["Specular Tint"])
     assert (tint.bl_idname, tint.operation) == ("ShaderNodeVectorMath", "DIVIDE")
-    assert _image_name(_source(tint.inputs[0])) == "//specular.png"
+    assert _image_name(_source(tint.inputs[0])) == "//Wall_Specular.png"
     assert bsdf.inputs["Specular IOR Level"].default_value == pytest.approx(0.5)
     nmap = _source(bsdf.inputs["Normal"])
     assert nmap.bl_idname == "ShaderNodeNormalMap" and nmap.space == "TANGENT"
     assert nmap.uv_map in obj.data.uv_layers
-    assert _image_name(_source(nmap.inputs["Color"])) == "//normal.png"
+    assert _image_name(_source(nmap.inputs["Color"])) == "//Wall_Normal.png"
     (output,) = [n for n in material.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial"]
     assert _source(output.inputs["Surface"]) == bsdf
     disp = _source(output.inputs["Displacement"])
     assert disp.bl_idname == "ShaderNodeDisplacement"
-    assert _image_name(_source(disp.inputs["Height"])) == "//height.png"
+    assert _image_name(_source(disp.inputs["Height"])) == "//Wall_Height.png"
     assert disp.inputs["Midlevel"].default_value == 0.0
     meta = json.loads((out / "export.json").read_text())
     assert disp.inputs["Scale"].default_value == pytest.approx(meta["height"]["scale_uv"] * 2)
     assert material.displacement_method == "DISPLACEMENT"
     spaces = {img.filepath: img.colorspace_settings.name for img in bpy.data.images}
     assert spaces == {
-        "//diffuse.png": "sRGB",
-        "//specular.png": "sRGB",
-        "//roughness.png": "Non-Color",
-        "//normal.png": "Non-Color",
-        "//height.png": "Non-Color",
+        "//Wall_Diffuse.png": "sRGB",
+        "//Wall_Specular.png": "sRGB",
+        "//Wall_Roughness.png": "Non-Color",
+        "//Wall_Normal.png": "Non-Color",
+        "//Wall_Height.png": "Non-Color",
     }
     for img in bpy.data.images:  # the relative links resolve: the pixels load
         assert tuple(img.size) == (coloured_specular.width, coloured_specular.height)
@@ -104,8 +104,8 @@ def test_metal_rough_material_uses_basecolor_and_metallic(bpy, tmp_path, materia
     out = export_material(material, tmp_path / "bl", "blend", height=False, normal="dx")
     mat, obj = _open(bpy, out)
     bsdf = _principled(mat)
-    assert _image_name(_source(bsdf.inputs["Base Color"])) == "//basecolor.png"
-    assert _image_name(_source(bsdf.inputs["Metallic"])) == "//metallic.png"
+    assert _image_name(_source(bsdf.inputs["Base Color"])) == "//material_BaseColor.png"
+    assert _image_name(_source(bsdf.inputs["Metallic"])) == "//material_Metallic.png"
     assert not bsdf.inputs["Specular Tint"].is_linked and not bsdf.inputs["IOR"].is_linked
     assert bsdf.inputs["IOR"].default_value == pytest.approx(1.5)
     # DirectX file: green is inverted in the graph before the Normal Map node.
@@ -115,12 +115,35 @@ def test_metal_rough_material_uses_basecolor_and_metallic(bpy, tmp_path, materia
     flip = _source(combine.inputs["Green"])
     assert (flip.operation, flip.inputs[0].default_value) == ("SUBTRACT", 1.0)
     separate = _source(flip.inputs[1])
-    assert _image_name(_source(separate.inputs["Color"])) == "//normal.png"
+    assert _image_name(_source(separate.inputs["Color"])) == "//material_Normal.png"
     (output,) = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial"]
     assert not output.inputs["Displacement"].is_linked and not obj.modifiers
     spaces = {img.filepath: img.colorspace_settings.name for img in bpy.data.images}
-    assert spaces["//basecolor.png"] == "sRGB" and spaces["//metallic.png"] == "Non-Color"
+    assert (
+        spaces["//material_BaseColor.png"] == "sRGB"
+        and spaces["//material_Metallic.png"] == "Non-Color"
+    )
     assert "turned back to OpenGL" in (out / "BLENDER.md").read_text()
+
+
+@pytest.mark.parametrize(("mode", "method"), [("MASK", "DITHERED"), ("BLEND", "BLENDED")])
+def test_opacity_goes_to_alpha(bpy, tmp_path, material, mode, method):
+    import torch
+
+    from swatch.export.vendor import VendorMaps
+
+    x = torch.linspace(0, 1, material.width).expand(1, 1, material.height, -1)
+    alpha = (x > 0.5).float() if mode == "MASK" else 0.2 + 0.8 * x
+    out = export_material(material, tmp_path / "bl", "blend", vendor=VendorMaps(opacity=alpha))
+    assert json.loads((out / "export.json").read_text())["alpha_mode"] == mode
+    mat, _ = _open(bpy, out)
+    src = _source(_principled(mat).inputs["Alpha"])
+    if mode == "MASK":
+        assert (src.bl_idname, src.operation) == ("ShaderNodeMath", "GREATER_THAN")
+        src = _source(src.inputs[0])
+    assert _image_name(src) == "//material_Opacity.png"
+    assert src.image.colorspace_settings.name == "Non-Color"
+    assert mat.surface_render_method == method
 
 
 def test_cycles_renders_the_textured_plane(bpy, tmp_path, coloured_specular):
@@ -167,7 +190,13 @@ def test_cli_writes_the_blend_beside_the_textures(bpy, tmp_path, make_material, 
     assert main(["export", str(src), "--format", "blend", "-o", str(out), "--name", "Door"]) == 0
     assert "wrote" in capsys.readouterr().out
     names = {p.name for p in out.iterdir()}
-    assert {"Door.blend", "BLENDER.md", "export.json", "diffuse.png", "normal.png"} <= names
+    assert {
+        "Door.blend",
+        "BLENDER.md",
+        "export.json",
+        "Door_Diffuse.png",
+        "Door_Normal.png",
+    } <= names
     assert "Door.blend" in (out / "BLENDER.md").read_text()
     back = load_material(out)  # the folder is an exemplar like any export
     assert float((back.diffuse - load_material(src).diffuse).abs().max()) < 0.02

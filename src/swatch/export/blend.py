@@ -12,18 +12,21 @@ target, and ``<name>.blend`` with:
 * a material ``<name>`` (kept with a fake user, so it survives deleting the plane) whose
   Principled BSDF takes *Base Color* (sRGB image), *Roughness* (Non-Color; Blender squares it,
   α = r², as swatch does), *Metallic* (Non-Color) and *Normal* through a Normal Map node
-  (tangent space, OpenGL; ``--normal dx`` files get green inverted in the graph first);
+  (tangent space, OpenGL; ``normal="dx"`` files get green inverted in the graph first);
 * where the material does not fit metal-rough, F0 = ρs exactly, by the same split as the
   MaterialX export: Base Color = ρd, Metallic = 0, *IOR* = (1 + √s̄)/(1 − √s̄) with s̄ the mean
   of ρs (the IOR whose normal-incidence Fresnel is s̄) and *Specular Tint* = ρs/s̄, computed by
-  Math nodes from ``specular.png``; otherwise IOR 1.5, the dielectric F0 = 0.04 of metal-rough;
+  Math nodes from the specular map; otherwise IOR 1.5, the dielectric F0 = 0.04 of metal-rough;
+* an opacity map (where the material has one) into *Alpha*, through a 0.5 threshold for a
+  cut-out (``alpha_mode`` ``MASK``), with EEVEE's render method dithered or, for ``BLEND``,
+  blended;
 * a height map through a Displacement node (Midlevel 0, Scale = the height range times the
   plane's width) into the Material Output's *Displacement*, with the material's displacement
   method set to true displacement (not bump: the normal map already carries the same relief,
   bump would count it twice) and a Simple subdivision modifier (render level 6) to displace.
 
-Images are linked by paths relative to the ``.blend`` (``//basecolor.png``), not packed: the
-file stays small and the textures stay editable; *File ▸ External Data ▸ Pack Resources* in
+Images are linked by paths relative to the ``.blend`` (``//<name>_BaseColor.png``), not packed:
+the file stays small and the textures stay editable; *File ▸ External Data ▸ Pack Resources* in
 Blender makes it self-contained.
 
 Building the file replaces bpy's current file (as *File ▸ New* does) and resets it afterwards.
@@ -40,12 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from swatch.errors import SwatchError
-from swatch.export.engines import (
-    blender_colorspace,
-    blender_note,
-    export_metadata,
-    write_blender_textures,
-)
+from swatch.export.engines import blender_note, export_metadata, write_blender_textures
 from swatch.export.manifest import write_manifest
 from swatch.export.prepare import ExportMaps
 from swatch.outputs import staged_file, write_bytes
@@ -74,6 +72,16 @@ def require_bpy():
             fix=BLENDER_EXTRA,
         ) from None
     return bpy
+
+
+def blender_colorspace(entry: dict[str, Any]) -> str:
+    """The Image Texture colour space for one written texture (a manifest entry).
+
+    Colour maps are sRGB in PNG/JPEG and linear Rec.709 in EXR; data maps are ``Non-Color``.
+    """
+    if entry["channels"] not in ("basecolor", "diffuse", "specular"):
+        return "Non-Color"
+    return "sRGB" if entry["colorspace"] == "srgb" else "Linear Rec.709"
 
 
 def write_blend(
@@ -109,6 +117,7 @@ def write_blend(
         bpy.ops.wm.read_factory_settings(use_empty=True)
     note = blender_note(maps, w.entries, normal) + _BLEND_NOTE.format(
         document=document,
+        base=w.entries["basecolor"]["file"],
         dx=" The DirectX normal map is turned back to OpenGL there." if normal == "dx" else "",
     )
     write_bytes(folder / "BLENDER.md", note.encode(), force=True)
@@ -119,7 +128,7 @@ def write_blend(
 
 _BLEND_NOTE = """
 `{document}` has all of this wired up on a plane (Principled BSDF, Normal Map and Displacement
-nodes). Its images are linked relative to the file (`//basecolor.png` …): keep the textures
+nodes). Its images are linked relative to the file (`//{base}` …): keep the textures
 beside it, or pack them into it with *File ▸ External Data ▸ Pack Resources*.{dx}
 """
 
@@ -192,7 +201,7 @@ def build_material(
     def image(key: str, row: int):
         entry = entries[key]
         img = bpy.data.images.load(str(folder / entry["file"]), check_existing=True)
-        img.colorspace_settings.name = blender_colorspace(key, entry)
+        img.colorspace_settings.name = blender_colorspace(entry)
         node = nodes.new("ShaderNodeTexImage")
         node.name = node.label = key
         node.image = img
@@ -253,6 +262,13 @@ def build_material(
     links.new(nrm, nmap.inputs["Color"])
     links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
 
+    if "opacity" in entries:
+        alpha = image("opacity", 5).outputs["Color"]
+        if maps.alpha_mode == "MASK":  # a cut-out at 0.5, as glTF's alphaCutoff
+            alpha = math("GREATER_THAN", alpha, 0.5, -400, -1150)
+        links.new(alpha, bsdf.inputs["Alpha"])
+        _render_method(material, "BLENDED" if maps.alpha_mode == "BLEND" else "DITHERED")
+
     if "height" in entries:
         disp = nodes.new("ShaderNodeDisplacement")
         disp.location = (200, -400)
@@ -277,6 +293,14 @@ def _quiet_stdout() -> Iterator[None]:
         sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
+
+
+def _render_method(material, method: str) -> None:
+    """EEVEE's transparency: ``DITHERED`` (cut-outs) or ``BLENDED`` (the property of 4.2+)."""
+    if hasattr(material, "surface_render_method"):
+        material.surface_render_method = method
+    else:  # Blender < 4.2
+        material.blend_method = "BLEND" if method == "BLENDED" else "HASHED"
 
 
 def _true_displacement(material) -> None:
