@@ -326,7 +326,8 @@ def export_cmd(
         typer.Option(
             "--format",
             case_sensitive=False,
-            help="Target format; all writes every format into OUT/<format>/.",
+            help="Target format; blend: the blender set plus a .blend (needs the blender extra);"
+            " all writes every format but blend into OUT/<format>/.",
         ),
     ],
     output: Annotated[
@@ -384,7 +385,7 @@ def export_cmd(
     ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
 ) -> None:
-    """Export a material as glTF, MaterialX, USD/USDZ, or an Unreal/Unity/HDRP/Blender texture set.
+    """Export a material as glTF, MaterialX, USD/USDZ, .blend, or an Unreal/Unity/HDRP/Blender texture set.
 
     AO, displacement and opacity maps in the material folder are passed through.
     """

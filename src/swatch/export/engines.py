@@ -285,6 +285,16 @@ def write_blender(
     maps: ExportMaps, folder: Path, fmt: str, bits: int, normal: str = "gl"
 ) -> list[str]:
     """Blender preset: separate maps and ``BLENDER.md`` with the node wiring."""
+    w = write_blender_textures(maps, folder, fmt, bits, normal)
+    _write_notes(folder, "BLENDER.md", blender_note(maps, w.entries, normal), None)
+    write_manifest(folder, export_metadata(maps, "blender", normal), w.entries)
+    return sorted(e["file"] for e in w.entries.values())
+
+
+def write_blender_textures(
+    maps: ExportMaps, folder: Path, fmt: str, bits: int, normal: str = "gl"
+) -> TextureWriter:
+    """The Blender preset's textures (shared with the ``.blend`` export); returns the writer."""
     w = TextureWriter(folder, fmt, bits)
     st = maps.stem
     w.write("basecolor", st("BaseColor"), maps.basecolor, color=True, channels="basecolor")
@@ -306,8 +316,13 @@ def write_blender(
         w.write("diffuse", st("Diffuse"), maps.diffuse, color=True, channels="diffuse")
         w.write("specular", st("Specular"), maps.specular, color=True, channels="specular")
     _write_height(w, maps, st("Height"))
-    files = {k: e["file"] for k, e in w.entries.items()}
-    cs = {k: colour_import(e, "blender") for k, e in w.entries.items()}
+    return w
+
+
+def blender_note(maps: ExportMaps, entries: dict[str, dict[str, Any]], normal: str) -> str:
+    """``BLENDER.md``: which file goes to which node and socket, in which colour space."""
+    files = {k: e["file"] for k, e in entries.items()}
+    cs = {k: colour_import(e, "blender") for k, e in entries.items()}
     lines = [
         f"# {maps.name} in Blender (Principled BSDF)",
         "",
@@ -336,7 +351,7 @@ def write_blender(
         f"Normals are {'OpenGL (Blender’s own)' if normal == 'gl' else 'DirectX: add a Separate/Combine step that inverts green, or re-export with --normal gl'}.",
         "Roughness is used as is (Blender, like swatch, squares it: GGX α = r²).",
     ]
-    if w.entries["basecolor"]["colorspace"] == "linear":
+    if entries["basecolor"]["colorspace"] == "linear":
         lines.append(
             "The colour maps are EXR and hold linear values: set their colour space to"
             " Linear Rec.709 (Blender 3.x: Linear), not sRGB."
@@ -347,11 +362,10 @@ def write_blender(
             f"This material does not fit metal-rough exactly (error {maps.fit_error:.3f} > {METAL_ROUGH_TOLERANCE:.3f});"
             f" the base colour and metalness above are the closest fit. `{files['diffuse']}` (ρd) and"
             f" `{files['specular']}` (F0) hold the exact maps: Base Color ← diffuse, Metallic = 0, and F0 ="
-            " specular via *Specular Tint* with *IOR Level* chosen so that 0.08 · level = mean F0.",
+            " specular via *IOR* = (1 + √s)/(1 − √s) with s the mean of specular (Math nodes) and"
+            " *Specular Tint* = specular / s.",
         ]
-    _write_notes(folder, "BLENDER.md", "\n".join(lines) + "\n", None)
-    write_manifest(folder, export_metadata(maps, "blender", normal), w.entries)
-    return sorted(e["file"] for e in w.entries.values())
+    return "\n".join(lines) + "\n"
 
 
 def _write_notes(folder: Path, name: str, text: str, maps: ExportMaps | None) -> None:
