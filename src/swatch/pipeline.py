@@ -30,13 +30,7 @@ from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights
 from swatch.render.scenes import render_input
 from swatch.tiling import predict_tiled
-from swatch.train.finetune import (
-    FinetuneConfig,
-    FinetuneHistory,
-    PhotoLabels,
-    finetune,
-    match_confidence,
-)
+from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
 
 # A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
 # the fine-tuned net output flat normals; use the pre-trained net's normals instead).
@@ -365,8 +359,7 @@ def _prepare_network(
     pretrained = copy.deepcopy(model) if keep else None
     history = None
     if do_finetune and cfg.iterations > 0:
-        labels = _photo_labels(linear, ex, cfg, pcfg, info, timings)
-        history = _run_finetune(model, ex, cfg, device, on_step, info, timings, labels)
+        history = _run_finetune(model, ex, cfg, device, on_step, info, timings)
     else:
         info["finetune"] = None
     return model.eval(), pretrained, history
@@ -517,30 +510,6 @@ def keeps_pretrained_normals(
     return keep
 
 
-def _photo_labels(
-    linear: torch.Tensor,
-    ex: list[Svbrdf],
-    cfg: FinetuneConfig,
-    pcfg: PatchConfig,
-    info: dict,
-    timings: dict,
-) -> PhotoLabels | None:
-    """Patch-analogy maps of the photo as pseudo-labels for the fine-tune, or ``None`` when
-    ``cfg.labels.label_share`` is 0 (or the photo is smaller than a training crop)."""
-    if cfg.labels.label_share == 0 or min(linear.shape[-2:]) < pcfg.patch_size:
-        return None
-    t = time.perf_counter()
-    match: dict = {}
-    try:
-        maps = patch_transfer(linear, ex, pcfg, match=match)
-    except ValueError as e:
-        raise SwatchError(f"patch pseudo-labels: {e}") from None
-    timings["labels_s"] = time.perf_counter() - t
-    weight = match_confidence(match["distance"])
-    info["labels"] = {"mean_confidence": float(weight.mean())}
-    return PhotoLabels(log_encode(linear), maps, weight)
-
-
 def _run_finetune(
     model: SvbrdfUNet,
     ex: list[Svbrdf],
@@ -549,15 +518,10 @@ def _run_finetune(
     on_step: Callable[[int, float], None] | None,
     info: dict,
     timings: dict,
-    labels: PhotoLabels | None = None,
 ) -> FinetuneHistory:
     """Fine-tune ``model`` in place and record the run in ``info["finetune"]``."""
     t = time.perf_counter()
-    if labels is not None and device != "cpu":
-        labels = PhotoLabels(
-            labels.inputs.to(device), labels.target.to(device), labels.weight.to(device)
-        )
-    history = finetune(model, [e.to(device) for e in ex], cfg, on_step=on_step, labels=labels)
+    history = finetune(model, [e.to(device) for e in ex], cfg, on_step=on_step)
     timings["finetune_s"] = time.perf_counter() - t
     info["finetune"] = {
         **cfg.to_dict(),

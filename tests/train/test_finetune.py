@@ -17,27 +17,16 @@ from swatch.train.finetune import (
     GuardConfig,
     LossConfig,
     OptimConfig,
-    PhotoLabels,
     SamplingConfig,
     _DivergenceGuard,
     _finite_gradients,
     finetune,
-    match_confidence,
 )
 
 
 def test_settings_are_grouped_and_saved_as_nested_json():
     doc = json.loads(json.dumps(FinetuneConfig().to_dict()))
-    assert set(doc) == {
-        "iterations",
-        "seed",
-        "optim",
-        "sampling",
-        "lighting",
-        "loss",
-        "guard",
-        "labels",
-    }
+    assert set(doc) == {"iterations", "seed", "optim", "sampling", "lighting", "loss", "guard"}
     assert doc["optim"] == {"lr": 3e-4, "beta1": 0.5}
     assert doc["sampling"]["scale_range"] == [0.5, 2.0] and doc["sampling"]["augment"] is True
     assert set(doc["loss"]) == {"map_weight", "n_diffuse", "n_specular", "ssim_views"}
@@ -212,71 +201,3 @@ def test_photo_lighting_is_a_setting_and_is_checked():
     assert cfg.lighting.photo_lighting == 0.5 and cfg.to_dict()["lighting"]["photo_lighting"] == 0.5
     with pytest.raises(ParameterError, match="photo_lighting"):
         FinetuneConfig().updated(photo_lighting=1.5)
-
-
-def _labelled_photo(size: int = 256) -> PhotoLabels:
-    from swatch.color import log_encode
-    from swatch.render.scenes import render_input
-
-    truth = generate(7, size)
-    photo = render_input(truth, torch.Generator().manual_seed(0), augment=False)
-    return PhotoLabels(log_encode(photo), truth, torch.ones(1, 1, size, size))
-
-
-def _tiny_finetune(cfg: FinetuneConfig, labels: PhotoLabels | None) -> SvbrdfUNet:
-    torch.manual_seed(0)
-    model = SvbrdfUNet(NetConfig(ngf=4))
-    finetune(model, [generate(1, 64)], cfg, labels=labels)
-    return model
-
-
-def test_pseudo_labels_are_unused_when_their_share_is_zero():
-    cfg = FinetuneConfig(iterations=2)
-    plain, labelled = _tiny_finetune(cfg, None), _tiny_finetune(cfg, _labelled_photo())
-    assert all(torch.equal(v, labelled.state_dict()[k]) for k, v in plain.state_dict().items())
-
-
-def test_pseudo_label_steps_pull_the_prediction_towards_the_labels():
-    labels = _labelled_photo()
-
-    def distance(model: SvbrdfUNet) -> float:
-        from swatch.maps import Svbrdf
-
-        with torch.no_grad():
-            pred = Svbrdf.from_network(model.eval()(labels.inputs))
-        return float((pred.diffuse - labels.target.diffuse).abs().mean())
-
-    untrained = _tiny_finetune(FinetuneConfig(iterations=0), labels)
-    trained = _tiny_finetune(
-        FinetuneConfig(iterations=30).updated(label_share=1.0, lr=3e-3), labels
-    )
-    assert distance(trained) < 0.8 * distance(untrained)
-
-
-def test_pseudo_labels_without_confidence_add_no_loss():
-    # Zero trust everywhere: the target is the network's own prediction, so the loss vanishes.
-    labels = _labelled_photo()
-    labels.weight.zero_()
-    torch.manual_seed(0)
-    model = SvbrdfUNet(NetConfig(ngf=4))
-    cfg = FinetuneConfig(iterations=3).updated(label_share=1.0)
-    history = finetune(model, [generate(1, 64)], cfg, labels=labels)
-    assert max(history.losses) < 1e-3
-    labels.weight.fill_(1.0)
-    history = finetune(model, [generate(1, 64)], cfg, labels=labels)
-    assert min(history.losses) > 0.05
-
-
-def test_match_confidence_is_one_half_at_the_median_and_zero_for_no_match():
-    d = torch.tensor([0.0, 1.0, 2.0, 3.0, 4.0, float("inf")])
-    c = match_confidence(d)
-    assert c[0] == 1 and c[5] == 0 and abs(float(c[2]) - 0.5) < 1e-6
-    assert bool((c[:-1].diff() < 0).all())
-
-
-def test_photo_labels_must_match_the_photo_in_size():
-    good = _labelled_photo(64)
-    with pytest.raises(ParameterError, match="^target"):
-        PhotoLabels(good.inputs, good.target.crop(0, 0, 32, 32), good.weight)
-    with pytest.raises(ParameterError, match="^label_share must lie in"):
-        FinetuneConfig().updated(label_share=1.5)

@@ -695,7 +695,6 @@ def patch_transfer(
     config: PatchConfig | None = None,
     on_progress: Callable[[int, int], None] | None = None,
     info: dict | None = None,
-    match: dict | None = None,
 ) -> Svbrdf:
     """Transfer the exemplars' maps onto the photo by patch-based image analogy.
 
@@ -707,9 +706,6 @@ def patch_transfer(
         on_progress: called with ``(done, total)`` work units as matching proceeds.
         info: if given, filled with what was found (fitted light, index kind, library size,
             seconds per stage).
-        match: if given, filled with per-pixel tensors of the final match: ``"distance"``
-            ``[1, 1, H, W]`` (squared feature distance; lower is a closer match) and
-            ``"exemplar"`` ``[1, 1, H, W]`` (index of the matched exemplar).
 
     Returns:
         The photo-sized :class:`~swatch.maps.Svbrdf`.
@@ -769,9 +765,6 @@ def patch_transfer(
     maps = _vote(lib, nnf, cfg)
     lap("vote_s")
     tick()
-    if match is not None:
-        match["distance"] = nnf.dist.clone()[None, None]
-        match["exemplar"] = lib.exemplar_of[nnf.b][None, None]
     if info is not None:
         info.update(
             {

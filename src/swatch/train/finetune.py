@@ -187,29 +187,12 @@ class LightingConfig:
             )
 
 
-@dataclass(frozen=True)
-class LabelConfig:
-    """Steps on the photo itself, against patch-analogy maps of it (:class:`PhotoLabels`)."""
-
-    label_share: float = 0.0  # share of steps on a photo crop instead of an exemplar render
-    label_confidence: bool = True  # weight each pseudo-label pixel by its match's closeness
-
-    def __post_init__(self) -> None:
-        if not (_finite(self.label_share) and 0 <= self.label_share <= 1):
-            raise ParameterError(
-                "label_share",
-                f"must lie in [0, 1], got {self.label_share}",
-                fix="use label_share=0 to train on exemplar renders only",
-            )
-
-
 _GROUPS = {
     "optim": OptimConfig,
     "sampling": SamplingConfig,
     "lighting": LightingConfig,
     "loss": LossConfig,
     "guard": GuardConfig,
-    "labels": LabelConfig,
 }
 
 
@@ -228,7 +211,6 @@ class FinetuneConfig:
     loss: LossConfig = field(default_factory=LossConfig)  # the loss of each step
     guard: GuardConfig = field(default_factory=GuardConfig)  # the divergence guard
     lighting: LightingConfig = field(default_factory=LightingConfig)  # the training renders' light
-    labels: LabelConfig = field(default_factory=LabelConfig)  # steps on the photo's pseudo-labels
 
     def __post_init__(self) -> None:
         if not (_whole(self.iterations) and self.iterations >= 0):
@@ -295,42 +277,6 @@ class FinetuneHistory:
     seconds: float = 0.0
     skipped_steps: int = 0  # steps with a non-finite gradient, not applied
     rollbacks: list[int] = field(default_factory=list)  # steps at which a collapse was undone
-
-
-@dataclass
-class PhotoLabels:
-    """The photo as the network sees it, with maps guessed for it by another method.
-
-    A pseudo-label step crops all three at one place; where ``weight`` is below 1 the target
-    leans towards the network's own (detached) prediction, so that pixel pulls less.
-    """
-
-    inputs: torch.Tensor  # [1, 3, H, W] log-encoded photo
-    target: Svbrdf  # [1, …, H, W] maps guessed for the photo
-    weight: torch.Tensor  # [1, 1, H, W] trust in each target pixel, in [0, 1]
-
-    def __post_init__(self) -> None:
-        h, w = self.inputs.shape[-2:]
-        if self.inputs.ndim != 4 or self.inputs.shape[:2] != (1, 3):
-            raise ParameterError("inputs", f"must be [1, 3, H, W], got {list(self.inputs.shape)}")
-        if (self.target.height, self.target.width) != (h, w) or self.weight.shape != (1, 1, h, w):
-            raise ParameterError("target", f"and weight must be {h}x{w} like the inputs")
-
-
-def match_confidence(distance: torch.Tensor) -> torch.Tensor:
-    """Trust in a patch match from its feature distance: ``1 / (1 + (d / median d)²)`` — the
-    median match gets ½, a perfect one 1, an unmatched (infinite) one 0."""
-    finite = distance[torch.isfinite(distance)]
-    ref = finite.median().clamp_min(1e-12) if finite.numel() else torch.tensor(1.0)
-    out = 1.0 / (1.0 + (distance / ref) ** 2)
-    return torch.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
-
-
-def _lerp_svbrdf(a: Svbrdf, b: Svbrdf, w: torch.Tensor) -> Svbrdf:
-    """``w·a + (1 − w)·b`` map by map (normals renormalised)."""
-    mix = [torch.lerp(y, x, w) for (_, x), (_, y) in zip(a.items(), b.items(), strict=True)]
-    n = mix[0]
-    return Svbrdf(n / n.norm(dim=1, keepdim=True).clamp_min(1e-6), *mix[1:])
 
 
 def prepare_exemplars(exemplars: list[Svbrdf], crop_size: int) -> list[Svbrdf]:
@@ -424,36 +370,14 @@ def _train_step(
     cfg: FinetuneConfig,
     generator: torch.Generator,
     history: FinetuneHistory,
-    labels: PhotoLabels | None = None,
 ) -> float:
-    """Draw a target, render it, take one Adam step; returns the step's loss.
-
-    With ``labels`` and ``cfg.labels.label_share`` > 0 a share of the steps trains on a crop of
-    the photo against its pseudo-labels instead.
-    """
+    """Draw a target, render it, take one Adam step; returns the step's loss."""
     s, lc = cfg.sampling, cfg.loss
-    share = cfg.labels.label_share
-    if labels is not None and share > 0 and float(torch.rand((), generator=generator)) < share:
-        size = min(s.crop_size, labels.inputs.shape[-2], labels.inputs.shape[-1])
-        y = int(torch.randint(0, labels.inputs.shape[-2] - size + 1, (), generator=generator))
-        x = int(torch.randint(0, labels.inputs.shape[-1] - size + 1, (), generator=generator))
-        crop = (..., slice(y, y + size), slice(x, x + size))
-        pred = Svbrdf.from_network(model(labels.inputs[crop]))
-        target = labels.target.crop(y, x, size, size)
-        if cfg.labels.label_confidence:
-            target = _lerp_svbrdf(target, pred.detach(), labels.weight[crop])
-    else:
-        target = exemplar_sample(
-            exemplars,
-            s.crop_size,
-            generator,
-            s.augment,
-            s.scale_bounds,
-            s.rotate,
-            s.single_probability,
-        )
-        inputs = log_encode(render_training_input(target, cfg.lighting, generator))
-        pred = Svbrdf.from_network(model(inputs))
+    target = exemplar_sample(
+        exemplars, s.crop_size, generator, s.augment, s.scale_bounds, s.rotate, s.single_probability
+    )
+    inputs = log_encode(render_training_input(target, cfg.lighting, generator))
+    pred = Svbrdf.from_network(model(inputs))
     views = sample_loss_views(1, generator, lc.n_diffuse, lc.n_specular)
     terms = loss_fn(pred, target, views, True, lc.ssim_views, lc.map_weight)
     opt.zero_grad(set_to_none=True)
@@ -470,7 +394,6 @@ def finetune(
     on_step: Callable[[int, float], None] | None = None,
     checkpoints: tuple[int, ...] = (),
     on_checkpoint: Callable[[int, SvbrdfUNet], None] | None = None,
-    labels: PhotoLabels | None = None,
 ) -> FinetuneHistory:
     """Fine-tune ``model`` in place; returns the loss of every step.
 
@@ -478,7 +401,6 @@ def finetune(
         on_step: progress callback ``(step, loss)``.
         checkpoints: steps after which ``on_checkpoint(step, model)`` is called (convergence
             curves; the model is in eval mode during the call).
-        labels: the photo with pseudo-labels, for ``cfg.labels.label_share`` of the steps.
     """
     exemplars = prepare_exemplars(exemplars, cfg.sampling.crop_size)
     history = FinetuneHistory()
@@ -494,7 +416,7 @@ def finetune(
         model.train()
         for step in range(1, cfg.iterations + 1):
             opt.param_groups[0]["lr"] = cfg.optim.lr * guard.lr_scale
-            value = _train_step(model, opt, loss_fn, exemplars, cfg, g, history, labels)
+            value = _train_step(model, opt, loss_fn, exemplars, cfg, g, history)
             history.losses.append(value)
             if guard.after_step(step, value):
                 history.rollbacks.append(step)
