@@ -47,7 +47,7 @@ def test_export_every_format_loads_back(tmp_path, result_dir, fmt, capsys):
 
 def test_export_all_writes_every_target_atomically(tmp_path, result_dir, capsys):
     out = tmp_path / "all"
-    assert main(["export", str(result_dir), "-f", "all", "-o", str(out), "--size", "32"]) == 0
+    assert main(["export", str(result_dir), "--format", "all", "-o", str(out), "--size", "32"]) == 0
     lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("wrote")]
     assert len(lines) == len(FORMATS)  # one summary line per target
     for fmt, line in zip(sorted(FORMATS), sorted(lines), strict=True):
@@ -65,7 +65,7 @@ def test_export_all_writes_every_target_atomically(tmp_path, result_dir, capsys)
         [
             "export",
             str(result_dir),
-            "-f",
+            "--format",
             "all",
             "-o",
             str(tmp_path / "x"),
@@ -76,9 +76,11 @@ def test_export_all_writes_every_target_atomically(tmp_path, result_dir, capsys)
     assert code == 2 and "glTF" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
     # Replacing needs --force, and replaces the whole set.
-    assert main(["export", str(result_dir), "-f", "all", "-o", str(out)]) == 2
+    assert main(["export", str(result_dir), "--format", "all", "-o", str(out)]) == 2
     assert (
-        main(["export", str(result_dir), "-f", "all", "-o", str(out), "--force", "--name", "B"])
+        main(
+            ["export", str(result_dir), "--format", "all", "-o", str(out), "--force", "--name", "B"]
+        )
         == 0
     )
     assert (out / "unity" / "B_Albedo.png").is_file()
@@ -100,7 +102,9 @@ def test_export_all_is_atomic_when_a_writer_fails(tmp_path, result_dir, monkeypa
 
 def test_gltf_json_from_the_command_line(tmp_path, result_dir, capsys):
     out = tmp_path / "scene" / "wall.gltf"
-    assert main(["export", str(result_dir), "-f", "gltf", "-o", str(out), "--name", "Wall"]) == 0
+    assert (
+        main(["export", str(result_dir), "--format", "gltf", "-o", str(out), "--name", "Wall"]) == 0
+    )
     assert (out.parent / "Wall_BaseColor.png").is_file() and (out.parent / "wall.bin").is_file()
     back = load_material(out)
     assert float((back.roughness - load_material(result_dir).roughness).abs().max()) <= 0.51 / 255
@@ -108,25 +112,38 @@ def test_gltf_json_from_the_command_line(tmp_path, result_dir, capsys):
 
 def test_export_errors_are_one_line(tmp_path, result_dir, capsys):
     out = tmp_path / "u"
-    assert main(["export", str(result_dir), "-f", "unreal", "-o", str(out)]) == 0
+    assert main(["export", str(result_dir), "--format", "unreal", "-o", str(out)]) == 0
     capsys.readouterr()
-    assert main(["export", str(result_dir), "-f", "unreal", "-o", str(out)]) == 2
+    assert main(["export", str(result_dir), "--format", "unreal", "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--force" in err
     assert (
-        main(["export", str(result_dir), "-f", "unreal", "-o", str(out), "--force", "--size", "32"])
+        main(
+            [
+                "export",
+                str(result_dir),
+                "--format",
+                "unreal",
+                "-o",
+                str(out),
+                "--force",
+                "--size",
+                "32",
+            ]
+        )
         == 0
     )
     assert json.loads((out / "export.json").read_text())["size"] == [32, 23]
     assert (
-        main(["export", str(tmp_path / "nope"), "-f", "gltf", "-o", str(tmp_path / "n.glb")]) == 2
+        main(["export", str(tmp_path / "nope"), "--format", "gltf", "-o", str(tmp_path / "n.glb")])
+        == 2
     )
     assert (
         main(
             [
                 "export",
                 str(result_dir),
-                "-f",
+                "--format",
                 "gltf",
                 "-o",
                 str(tmp_path / "n.glb"),
@@ -140,12 +157,17 @@ def test_export_errors_are_one_line(tmp_path, result_dir, capsys):
     assert not (tmp_path / "n.glb").exists()
 
 
-def test_view_and_preview(tmp_path, result_dir, capsys):
+def test_view_and_preview(tmp_path, result_dir, capsys, monkeypatch):
+    (tmp_path / "cwd").mkdir()
+    monkeypatch.chdir(tmp_path / "cwd")
     page = tmp_path / "v.html"
     assert main(["view", str(result_dir), "-o", str(page), "--no-open", "--size", "32"]) == 0
     assert page.is_file() and "swatchViewer" in page.read_text()
+    before = sorted(p.name for p in result_dir.iterdir())
     assert main(["view", str(result_dir), "--no-open"]) == 0
-    assert (result_dir / "viewer.html").is_file()
+    # Without -o the page lands in the current folder; the material folder stays as it was.
+    assert (tmp_path / "cwd" / "result_viewer.html").is_file()
+    assert sorted(p.name for p in result_dir.iterdir()) == before
     assert main(["view", str(result_dir), "--no-open"]) == 2  # exists: needs --force
     gif = tmp_path / "relight.gif"
     assert main(["preview", str(result_dir), "-o", str(gif), "--frames", "4", "--size", "32"]) == 0

@@ -137,7 +137,7 @@ def test_mtlx_and_usd_connect_opacity(tmp_path):
 
 def test_cli_says_which_maps_are_vendor_and_which_derived(tmp_path, capsys):
     folder, _ = _vendor_folder(tmp_path)
-    assert main(["export", str(folder), "-f", "unreal", "-o", str(tmp_path / "ue")]) == 0
+    assert main(["export", str(folder), "--format", "unreal", "-o", str(tmp_path / "ue")]) == 0
     out = capsys.readouterr().out
     line = next(x for x in out.splitlines() if x.startswith("maps:"))
     assert "ao: vendor (Tiles_AmbientOcclusion.png)" in line
@@ -146,7 +146,10 @@ def test_cli_says_which_maps_are_vendor_and_which_derived(tmp_path, capsys):
     assert (tmp_path / "ue" / "T_Tiles_Opacity.png").is_file()
     for name in ("Tiles_AmbientOcclusion.png", "Tiles_Displacement.png", "Tiles_Opacity.png"):
         (folder / name).unlink()
-    assert main(["export", str(folder), "-f", "unreal", "-o", str(tmp_path / "ue2"), "--ao"]) == 0
+    assert (
+        main(["export", str(folder), "--format", "unreal", "-o", str(tmp_path / "ue2"), "--ao"])
+        == 0
+    )
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("maps:"))
     assert line == "maps: ao: derived, height: derived, opacity: none"
 
