@@ -16,7 +16,7 @@ from enum import StrEnum
 
 
 class ExportFormat(StrEnum):
-    """Targets of ``swatch export`` (:data:`swatch.export.FORMATS`, then ``all``); one line each."""
+    """Targets of ``swatch export`` (:data:`swatch.export.FORMATS`, :data:`~swatch.export.OPTIONAL_FORMATS`, then ``all``); one line each."""
 
     GLTF = "gltf"
     MTLX = "mtlx"
@@ -26,6 +26,7 @@ class ExportFormat(StrEnum):
     UNITY = "unity"
     HDRP = "hdrp"
     BLENDER = "blender"
+    BLEND = "blend"
     ALL = "all"
 
 

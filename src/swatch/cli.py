@@ -157,24 +157,15 @@ def render(
     from swatch.color import linear_to_srgb
     from swatch.materials import load_material
     from swatch.outputs import write_image
-    from swatch.render import PointLight, render_flash_input, render_input, render_point_light
-    from swatch.render.scenes import INPUT_LIGHT_INTENSITY, SKY_DOME_FACTOR, sensor
+    from swatch.render.scenes import render_scene_photo
 
     if scene not in ("ambient", "flash"):
         raise SwatchError(f"unknown --scene {scene!r} — use ambient or flash")
     svbrdf = load_material(material, size=size)
+    position = None if light is None else _parse_vec3(light, "--light")
     generator = torch.Generator().manual_seed(seed)
     with torch.no_grad():
-        if light is not None:
-            pos = torch.tensor(_parse_vec3(light, "--light")).view(1, 1, 3)
-            point = PointLight(pos, torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY))
-            # The ambient scene adds the sky-dome term ρd + 0.15·ρs; a flash scene has none.
-            boost = SKY_DOME_FACTOR if scene == "ambient" else 0.0
-            image = sensor(render_point_light(svbrdf, point, diffuse_boost=boost)[:, 0], generator)
-        elif scene == "ambient":
-            image = render_input(svbrdf, generator)
-        else:
-            image = render_flash_input(svbrdf, generator)
+        image = render_scene_photo(svbrdf, scene, generator, light_position=position)
     write_image(linear_to_srgb(image[0]), output, force=force)
     typer.echo(f"wrote {output} ({svbrdf.width}x{svbrdf.height}, scene {scene}, seed {seed})")
 
@@ -198,8 +189,8 @@ def pretrain(
     ] = False,
 ) -> None:
     """Pre-train the ambient (transfer) or flash (capture) prior; works under torchrun."""
-    from swatch.train.pretrain import PretrainConfig
-    from swatch.train.pretrain import pretrain as run_pretrain
+    from swatch.train.pretrain.config import PretrainConfig
+    from swatch.train.pretrain.loop import pretrain as run_pretrain
 
     cfg = PretrainConfig.from_yaml(config)
     if max_minutes is not None and not (math.isfinite(max_minutes) and max_minutes > 0):
@@ -355,7 +346,8 @@ def export_cmd(
         typer.Option(
             "--format",
             case_sensitive=False,
-            help="Target format; all writes every format into OUT/<format>/.",
+            help="Target format; blend: the blender set plus a .blend (needs the blender extra);"
+            " all writes every format but blend into OUT/<format>/.",
         ),
     ],
     output: Annotated[
@@ -413,7 +405,7 @@ def export_cmd(
     ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
 ) -> None:
-    """Export a material as glTF, MaterialX, USD/USDZ, or an Unreal/Unity/HDRP/Blender texture set.
+    """Export a material as glTF, MaterialX, USD/USDZ, .blend, or an Unreal/Unity/HDRP/Blender texture set.
 
     AO, displacement and opacity maps in the material folder are passed through.
     """
@@ -1023,7 +1015,7 @@ def capture(
     from swatch.capture import capture as run_capture
     from swatch.materials import save_material
     from swatch.outputs import check_output_path, staged_folder
-    from swatch.report import write_previews
+    from swatch.result_previews import write_previews
 
     if ev is not None:
         _deprecated("--ev", "--exposure")
@@ -1120,9 +1112,9 @@ def evaluate(
 
     A killed run resumes: run the same command again (finished cases wait in .OUTPUT.cases/).
     """
+    from swatch.eval.config import EvalConfig
     from swatch.eval.protocol import CONDITIONS
-    from swatch.eval.report import EvalConfig
-    from swatch.eval.report import evaluate as run_evaluate
+    from swatch.eval.runner import evaluate as run_evaluate
     from swatch.outputs import check_output_path
 
     def ints(text: str, what: str) -> list[int]:

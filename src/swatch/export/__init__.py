@@ -9,9 +9,10 @@ One entry point per job, each a thin layer over pure functions:
 * :func:`swatch.export.previews.write_animation` and :func:`~swatch.export.previews.write_contact_sheet`
   — ``swatch preview``.
 
-The heavy dependencies (``materialx``, ``usd-core``, ``pygltflib``) are imported only when a
-format needs them; without them the export raises a :class:`~swatch.errors.SwatchError` telling
-the user to ``pip install 'swatch[export]'``.
+The heavy dependencies (``materialx``, ``usd-core``, ``pygltflib``; ``bpy`` for ``.blend``) are
+imported only when a format needs them; without them the export raises a
+:class:`~swatch.errors.SwatchError` telling the user to ``pip install 'swatch[export]'`` (or
+``'swatch[blender]'``).
 """
 
 from __future__ import annotations
@@ -44,6 +45,9 @@ from swatch.outputs import check_output_path, write_bytes
 FORMATS = ("gltf", "mtlx", "usd", "usdz", "unreal", "unity", "hdrp", "blender")
 # ``--format all`` writes every one of FORMATS into OUT/<format>/.
 ALL = "all"
+# Targets outside FORMATS, and so outside ``all``: each needs an extra of its own. ``blend`` is
+# the ``blender`` folder plus a .blend, built with bpy (``swatch[blender]``), which needs NumPy < 2.
+OPTIONAL_FORMATS = ("blend",)
 DEFAULT_NORMAL = {
     "gltf": "gl",
     "mtlx": "gl",
@@ -53,6 +57,7 @@ DEFAULT_NORMAL = {
     "unity": "gl",
     "hdrp": "gl",
     "blender": "gl",
+    "blend": "gl",
 }
 # Targets written as one file (or, for .gltf, a few files) rather than a folder.
 _FILE_SUFFIXES = {"gltf": (".glb", ".gltf"), "usdz": (".usdz",)}
@@ -61,6 +66,7 @@ __all__ = [
     "ALL",
     "DEFAULT_NORMAL",
     "FORMATS",
+    "OPTIONAL_FORMATS",
     "ExportMaps",
     "VendorMaps",
     "ambient_occlusion",
@@ -104,7 +110,9 @@ def export_material(
             a ``.gltf`` one (the JSON with its ``.bin`` and textures beside it), for ``usdz`` a
             ``.usdz`` file name (a folder gets ``<name>.glb`` / ``<name>.usdz`` inside); for
             ``all`` the folder that gets one ``<format>/`` folder per target.
-        fmt: one of :data:`FORMATS`, or ``all``.
+        fmt: one of :data:`FORMATS` or :data:`OPTIONAL_FORMATS`, or ``all`` (every one of
+            :data:`FORMATS`); ``blend`` is the ``blender`` folder plus ``<name>.blend`` with the
+            Principled BSDF wired (needs ``bpy``).
         name: material name used in file and node names (files are ``<name>_<Map>.<ext>``).
         normal: ``gl`` or ``dx``; default per format (:data:`DEFAULT_NORMAL`; glTF is always gl).
         texture_format: ``png``, ``jpg`` or ``exr`` (glTF and USDZ: png or jpg).
@@ -197,6 +205,10 @@ def _write_folder(
         from swatch.export.usd import write_usd
 
         write_usd(maps, folder, texture_format, bits, normal)
+    elif fmt == "blend":
+        from swatch.export.blend import write_blend
+
+        write_blend(maps, folder, texture_format, bits, normal)
     else:
         from swatch.export import engines
 
@@ -336,11 +348,11 @@ def _check_options(
     """The checks of :func:`check_export_options` that do not depend on the output path."""
     from swatch.export.textures import require
 
-    if fmt not in FORMATS:
+    if fmt not in FORMATS and fmt not in OPTIONAL_FORMATS:
         raise ParameterError(
             "fmt",
             f"names an unknown export format {fmt!r}",
-            fix=f"use one of {', '.join(FORMATS)} or {ALL}",
+            fix=f"use one of {', '.join(FORMATS + OPTIONAL_FORMATS)} or {ALL}",
         )
     normal = normal or DEFAULT_NORMAL[fmt]
     if normal not in ("gl", "dx"):
@@ -354,6 +366,10 @@ def _check_options(
     if fmt in package:
         what = {"gltf": "glTF", "mtlx": "MaterialX", "usd": "USD", "usdz": "USDZ"}[fmt]
         require(package[fmt], f"{what} export")
+    elif fmt == "blend":
+        from swatch.export.blend import require_bpy
+
+        require_bpy()
     if fmt in _FILE_SUFFIXES:
         what = {"gltf": "glTF", "usdz": "USDZ"}[fmt]
         if texture_format not in ("png", "jpg"):
@@ -372,4 +388,4 @@ def _check_options(
     return fmt, normal, bits
 
 
-_DOCUMENT_SUFFIXES = (".glb", ".gltf", ".mtlx", ".usda", ".usd", ".usdz")
+_DOCUMENT_SUFFIXES = (".glb", ".gltf", ".mtlx", ".usda", ".usd", ".usdz", ".blend")

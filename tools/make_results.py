@@ -1,12 +1,12 @@
 """Regenerate docs/results.md end to end: every table, figure and number in it comes from here.
 
-    python examples/make_results.py                   # run every missing section, then the page
-    python examples/make_results.py --only quality    # one section (several: quality,long)
-    python examples/make_results.py --rerun quality   # run it again although its output exists
-    python examples/make_results.py --only markdown   # just rebuild docs/results.md
-    python examples/make_results.py --dry-run         # list sections, commands, cached or not
-    python examples/make_results.py --quick --out /tmp/r --threads 1   # minutes-long smoke run
-    python examples/make_results.py --jobs 4          # 4 worker processes per swatch evaluate
+    python -m tools.make_results                   # run every missing section, then the page
+    python -m tools.make_results --only quality    # one section (several: quality,long)
+    python -m tools.make_results --rerun quality   # run it again although its output exists
+    python -m tools.make_results --only markdown   # just rebuild docs/results.md
+    python -m tools.make_results --dry-run         # list sections, commands, cached or not
+    python -m tools.make_results --quick --out /tmp/r --threads 1   # minutes-long smoke run
+    python -m tools.make_results --jobs 4          # 4 worker processes per swatch evaluate
 
 Sections (each writes under ``--out``, default docs/results, and is *cached*: a section whose
 output exists is not run again unless named in ``--rerun``, so they can be run one at a time,
@@ -21,7 +21,7 @@ over several days if need be; the page is rebuilt from whatever exists after eve
   D18 exemplar");
 * ``procedural``: four procedural materials from a seed range that neither pre-training nor its
   validation draws (``swatch synth``), evaluated like ``quality`` at 512 px;
-* ``prior``: both priors against trivial predictors (``python -m swatch.eval.prior``);
+* ``prior``: both priors against trivial predictors (``python -m tools.prior_report``);
 * ``exposure``: ``examples/exposure_check.py`` (``--exposure auto`` at −1, 0, +1 EV);
 * ``markdown``: only the page (no computation).
 
@@ -187,7 +187,7 @@ def materials_dir(st: Settings) -> Path:
 
 
 def build_sections(st: Settings) -> dict[str, Section]:
-    from swatch.train.pretrain import VALIDATION_SEED_BASE
+    from swatch.train.pretrain.data import VALIDATION_SEED_BASE
 
     q = st.quick
     it = "2" if q else str(DEFAULT_ITERATIONS)
@@ -291,7 +291,7 @@ def build_sections(st: Settings) -> dict[str, Section]:
         "prior",
         "The priors against trivial predictors",
         [
-            ["python", "-m", "swatch.eval.prior"]
+            ["python", "-m", "tools.prior_report"]
             + ["--weights", rel(ROOT / "weights" / f"{scene}.safetensors"), "--scene", scene]
             + ["--count", "2" if q else "64", "--json", rel(st.out / f"prior_{scene}.json")]
             for scene in ("ambient", "flash")
@@ -419,7 +419,7 @@ def command_block(st: Settings, section: Section) -> list[str]:
             *(show(c) for c in section.commands),
             "```",
             "",
-            f"_(`python examples/make_results.py --rerun {section.name}` to refresh.)_",
+            f"_(`python -m tools.make_results --rerun {section.name}` to refresh.)_",
             "",
         ]
     return lines
@@ -428,7 +428,7 @@ def command_block(st: Settings, section: Section) -> list[str]:
 def not_run(section: Section) -> list[str]:
     return [
         f"_Not run in this version._ Run it with "
-        f"`python examples/make_results.py --only {section.name}`, which runs:",
+        f"`python -m tools.make_results --only {section.name}`, which runs:",
         "",
         "```",
         *(show(c) for c in section.commands),
@@ -472,7 +472,7 @@ def _leaves(settings: dict) -> dict:
 
 def finetune_note(doc: dict) -> str:
     """Whether the run used today's fine-tune defaults; names the fields that differ."""
-    from swatch.eval.report import finetune_defaults
+    from swatch.eval.cache import finetune_defaults
 
     now = _leaves(finetune_defaults())
     used = _leaves(doc.get("finetune_defaults", {**now, **LEGACY_FINETUNE_DEFAULTS}))
@@ -492,7 +492,7 @@ def finetune_note(doc: dict) -> str:
 
 
 def evaluate_block(st: Settings, section: Section, md_dir: Path, doc: dict) -> list[str]:
-    from swatch.eval.report import curve_table, markdown_table, prior_vs_random_markdown
+    from swatch.eval.markdown import curve_table, markdown_table, prior_vs_random_markdown
 
     folder = st.out / section.name
     cfg = doc["config"]
@@ -664,7 +664,7 @@ def worse_than_mean(q: dict) -> list[str]:
 
 
 def convergence_lines(doc: dict) -> list[str]:
-    from swatch.eval.report import curves_by_init, mean_curve
+    from swatch.eval.curves import curves_by_init, mean_curve
 
     curves = curves_by_init(doc.get("convergence", {}))
     m = mean_curve(curves, "prior", "render_rmse")
@@ -690,7 +690,7 @@ def convergence_lines(doc: dict) -> list[str]:
 
 
 def prior_vs_random_lines(doc: dict) -> list[str]:
-    from swatch.eval.report import curves_by_init, mean_curve
+    from swatch.eval.curves import curves_by_init, mean_curve
 
     curves = curves_by_init(doc.get("convergence", {}))
     curves = {n: c for n, c in curves.items() if "prior" in c and "random" in c}
@@ -853,73 +853,54 @@ def network_facts() -> str:
         return f"the shipped weights could not be read ({type(e).__name__})"
 
 
-def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> None:
+def section_block(
+    st: Settings,
+    sec: Section,
+    md_dir: Path,
+    docs: dict[str, dict | None],
+    priors: dict[str, dict],
+    exposure: dict | None,
+) -> list[str]:
+    """One section's lines below its heading."""
     from swatch.eval.prior import markdown as prior_markdown
 
-    md_dir = path.parent
-    docs = {
-        n: load(st.out / n / "metrics.json")
-        for n in ("quality", "long", "ablation", "mixed", "capture", "procedural")
-    }
-    priors = {
-        s: d for s in ("ambient", "flash") if (d := load(st.out / f"prior_{s}.json")) is not None
-    }
-    exposure = load(st.out / "exposure.json")
-    parts = [
-        "# Results",
-        "",
-        "Generated by `python examples/make_results.py` from the files under "
-        f"`{rel(st.out)}/`; nothing on this page is written by hand. Each section shows the "
-        "exact command that produced it. Figures are means over the listed materials; lower is "
-        "better except SSIM. Rebuild the page with `python examples/make_results.py --only "
-        "markdown`; rerun a section with `--rerun SECTION`.",
-        "",
-    ]
-    if st.quick:
-        parts += ["**Quick smoke run (`--quick`): tiny sizes and step counts, not results.**", ""]
-    for i, name in enumerate(SECTIONS[:-1], 1):
-        sec = sections[name]
-        parts += [f"## {i}. {sec.title}", ""]
-        if not sec.done():
-            parts += not_run(sec)
-            continue
-        if name in docs:
-            parts += evaluate_block(st, sec, md_dir, docs[name])
-            if name == "mixed" and docs["quality"] is not None:
-                parts += ambient_vs_block(
-                    docs["quality"],
-                    docs[name],
-                    "ambient",
-                    "mixed",
-                    ["pretrained", "ours", "mean", "lookup"],
-                )
-            if name == "capture" and docs["quality"] is not None:
-                parts += ambient_vs_block(
-                    docs["quality"],
-                    docs[name],
-                    "GT exemplar",
-                    "capture",
-                    ["ours", "mean", "lookup"],
-                )
-        elif name == "prior":
-            parts += command_block(st, sec)
-            for d in priors.values():
-                parts += [prior_markdown(d), ""]
-        elif name == "exposure":
-            parts += command_block(st, sec)
-            parts += exposure_table(exposure)
+    name = sec.name
+    if not sec.done():
+        return not_run(sec)
+    parts: list[str] = []
+    if name in docs:
+        parts += evaluate_block(st, sec, md_dir, docs[name])
+        if name == "mixed" and docs["quality"] is not None:
+            parts += ambient_vs_block(
+                docs["quality"],
+                docs[name],
+                "ambient",
+                "mixed",
+                ["pretrained", "ours", "mean", "lookup"],
+            )
+        if name == "capture" and docs["quality"] is not None:
+            parts += ambient_vs_block(
+                docs["quality"],
+                docs[name],
+                "GT exemplar",
+                "capture",
+                ["ours", "mean", "lookup"],
+            )
+    elif name == "prior":
+        parts += command_block(st, sec)
+        for d in priors.values():
+            parts += [prior_markdown(d), ""]
+    elif name == "exposure":
+        parts += command_block(st, sec)
+        parts += exposure_table(exposure)
+    return parts
+
+
+def findings(
+    docs: dict[str, dict | None], priors: dict[str, dict], exposure: dict | None
+) -> list[str]:
+    """The discussion's findings, computed from the sections that exist."""
     q = docs["quality"]
-    parts += ["## Discussion", "", "Computed from the sections above.", ""]
-    parts += ["**Quality bar** (quality section):", "", *quality_bar(q), ""]
-    parts += [
-        "**Against the paper's Table 1** (paper: synthetic SVBRDFs, one exemplar; D18 = the "
-        "single-image network of Deschaintre et al. 2018 retrained without flash, Li17 = Li et "
-        "al. 2017, render error only; this version: the real materials of the quality and "
-        "capture sections):",
-        "",
-        *paper_comparison(q, docs["capture"]),
-        "",
-    ]
     notes: list[str] = []
     if q is not None and "mean" in q["summary"]:
         notes += worse_than_mean(q)
@@ -934,6 +915,48 @@ def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> No
     notes += prior_lines(priors)
     if exposure is not None:
         notes += exposure_lines(exposure)
+    return notes
+
+
+def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> None:
+    md_dir = path.parent
+    docs = {
+        n: load(st.out / n / "metrics.json")
+        for n in ("quality", "long", "ablation", "mixed", "capture", "procedural")
+    }
+    priors = {
+        s: d for s in ("ambient", "flash") if (d := load(st.out / f"prior_{s}.json")) is not None
+    }
+    exposure = load(st.out / "exposure.json")
+    parts = [
+        "# Results",
+        "",
+        "Generated by `python -m tools.make_results` from the files under "
+        f"`{rel(st.out)}/`; nothing on this page is written by hand. Each section shows the "
+        "exact command that produced it. Figures are means over the listed materials; lower is "
+        "better except SSIM. Rebuild the page with `python -m tools.make_results --only "
+        "markdown`; rerun a section with `--rerun SECTION`.",
+        "",
+    ]
+    if st.quick:
+        parts += ["**Quick smoke run (`--quick`): tiny sizes and step counts, not results.**", ""]
+    for i, name in enumerate(SECTIONS[:-1], 1):
+        sec = sections[name]
+        parts += [f"## {i}. {sec.title}", ""]
+        parts += section_block(st, sec, md_dir, docs, priors, exposure)
+    q = docs["quality"]
+    parts += ["## Discussion", "", "Computed from the sections above.", ""]
+    parts += ["**Quality bar** (quality section):", "", *quality_bar(q), ""]
+    parts += [
+        "**Against the paper's Table 1** (paper: synthetic SVBRDFs, one exemplar; D18 = the "
+        "single-image network of Deschaintre et al. 2018 retrained without flash, Li17 = Li et "
+        "al. 2017, render error only; this version: the real materials of the quality and "
+        "capture sections):",
+        "",
+        *paper_comparison(q, docs["capture"]),
+        "",
+    ]
+    notes = findings(docs, priors, exposure)
     if notes:
         parts += ["**Findings:**", "", *notes, ""]
     parts += [
