@@ -137,7 +137,12 @@ def _check_input_file(path: Path) -> None:
 
 
 def apply_orientation(arr: np.ndarray, orientation: int) -> np.ndarray:
-    """Apply an EXIF orientation tag (1–8) to an ``H×W[×C]`` array, as viewers display it."""
+    """Apply an EXIF orientation tag (1–8) to an ``H×W[×C]`` array, as viewers display it.
+
+    ``PIL.ImageOps.exif_transpose`` does this for Pillow images only; here it has to act on the
+    arrays every decoder returns (tifffile, libpng through imagecodecs, OpenEXR, Pillow), after
+    16-bit and float samples were scaled, so the eight cases are spelled out once.
+    """
     if orientation == 2:
         return arr[:, ::-1]
     if orientation == 3:
