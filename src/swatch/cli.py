@@ -359,13 +359,19 @@ def view(
     force: Annotated[bool, typer.Option(help="Overwrite an existing page.")] = False,
 ) -> None:
     """Write a self-contained relightable WebGL viewer (viewer.html) and open it."""
-    from swatch.export.viewer import write_viewer
+    from swatch.export.viewer import read_overlays, write_viewer
     from swatch.materials import load_material
 
     svbrdf = load_material(material, size=size)
     target = output if output is not None else material / "viewer.html"
     write_viewer(
-        svbrdf, target, force=force, name=material.resolve().name, max_size=size, exposure=exposure
+        svbrdf,
+        target,
+        force=force,
+        name=material.resolve().name,
+        max_size=size,
+        exposure=exposure,
+        overlays=read_overlays(material),
     )
     typer.echo(f"wrote {target} ({svbrdf.width}x{svbrdf.height})")
     if open_browser:
@@ -592,6 +598,22 @@ def transfer(
         ),
     ] = None,
     bits: Annotated[int, typer.Option(help="Bits per channel of the written maps: 8 or 16.")] = 8,
+    regions: Annotated[
+        Path | None,
+        typer.Option(
+            help="Which exemplar goes where: an image with exemplar k's region in palette "
+            "colour k (1 red, 2 green, 3 blue, 4 yellow, … as in assignment.png) and black "
+            "where swatch decides; soft edges blend."
+        ),
+    ] = None,
+    mask: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--mask",
+            help="Grayscale mask of one exemplar (white: that exemplar); repeat once per -e, "
+            "in the same order.",
+        ),
+    ] = None,
     force: Annotated[
         bool, typer.Option(help="Replace an existing output folder / weights file.")
     ] = False,
@@ -606,6 +628,7 @@ def transfer(
     from swatch.net.weights import save_weights
     from swatch.outputs import check_output_path, staged_folder
     from swatch.pipeline import run_transfer
+    from swatch.regions import write_region_outputs
     from swatch.report import write_previews
     from swatch.train.finetune import FinetuneConfig
 
@@ -660,6 +683,8 @@ def transfer(
             on_tile=on_tile,
             patch_config=PatchConfig(seed=seed),
             on_progress=on_tile,
+            regions=regions,
+            masks=mask or None,
         )
     info = result.info
     # The arguments main() received, so `python -m swatch` and in-process calls record the
@@ -671,6 +696,9 @@ def transfer(
     with staged_folder(output, force) as staged:
         save_material(result.svbrdf, staged, bits=bits, metadata=info)
         info["previews"] = write_previews(staged, result.photo, result.svbrdf)
+        info["regions"]["files"] = write_region_outputs(
+            staged, result.assignment, result.confidence
+        )
         info["timings"]["total_s"] = time.perf_counter() - t0
         meta_path = staged / "material.json"
         doc = json.loads(meta_path.read_text())
@@ -909,7 +937,7 @@ def evaluate(
 
 
 # Parameters whose flag is not ``--`` + the name with dashes.
-_FLAGS = {"exemplars": "--exemplar"}
+_FLAGS = {"exemplars": "--exemplar", "masks": "--mask"}
 # ``name=value`` in a library message (``use tile_batch=1``, ``device='cpu'``).
 _ASSIGNMENT = re.compile(r"\b([a-z][a-z0-9_]*)=(['\"]?)([^\s,'\"]*)\2")
 

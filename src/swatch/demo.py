@@ -4,6 +4,10 @@ A 1024×768 "wall" of three procedural materials laid out by a low-frequency mas
 under the ambient input scene (the photo); a 256-px crop of each material's ground truth is an
 exemplar. The demo runs the pre-trained network alone and the full guided transfer with the
 shipped weights, and prints both against the known truth.
+
+:func:`build_regions_scene` is a second wall that needs regions: two materials with the same
+colour in the photo away from highlights — a glossy, strongly specular one and a rough
+dielectric — so only the user can say which is where (docs/results.md, "Regions").
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ class DemoScene:
     photo: torch.Tensor  # linear [1, 3, H, W]
     truth: Svbrdf
     exemplars: list[tuple[str, Svbrdf]]
+    masks: torch.Tensor | None = None  # [1, K, H, W]: where each exemplar's material lies
 
 
 def build_scene(seed: int = 0) -> DemoScene:
@@ -63,7 +68,67 @@ def build_scene(seed: int = 0) -> DemoScene:
         cover = torch.nn.functional.avg_pool2d(mask, EXEMPLAR_SIZE, stride=32)[0, 0]
         iy, ix = divmod(int(cover.argmax()), cover.shape[1])
         exemplars.append((family, mat.crop(iy * 32, ix * 32, EXEMPLAR_SIZE, EXEMPLAR_SIZE).clone()))
-    return DemoScene(photo, truth, exemplars)
+    return DemoScene(photo, truth, exemplars, torch.cat(masks, 1))
+
+
+REGIONS_SIZE = (384, 384)  # height, width
+REGIONS_EXEMPLAR_SIZE = 256
+# (name, roughness mean, roughness spread, specular mean, specular spread) of the two materials.
+REGIONS_MATERIALS = (
+    ("glossy_specular", 0.22, 0.04, 0.45, 0.03),
+    ("rough_dielectric", 0.72, 0.05, 0.04, 0.01),
+)
+
+
+def _smooth_noise(h: int, w: int, generator: torch.Generator, cells: int = 12) -> torch.Tensor:
+    """``[1, 1, H, W]`` band-limited noise with zero mean and unit spread."""
+    coarse = torch.randn(1, 1, cells, cells, generator=generator)
+    n = torch.nn.functional.interpolate(coarse, size=(h, w), mode="bicubic", align_corners=False)
+    fine = torch.randn(1, 1, h // 4, w // 4, generator=generator)
+    n = n + 0.5 * torch.nn.functional.interpolate(fine, size=(h, w), mode="bilinear")
+    return (n - n.mean()) / n.std()
+
+
+def build_regions_scene(seed: int = 0, size: tuple[int, int] = REGIONS_SIZE) -> DemoScene:
+    """A wall of two materials of one colour that differ only in reflectance (deterministic).
+
+    Both share one painted-wall texture (normals and colour); the glossy one has a high,
+    grey specular albedo and a diffuse albedo raised by 1/(1 − ρs) so that its diffuse term
+    ρd(1 − ρs) — its colour away from highlights — is that of the rough dielectric. The
+    regions are a low-frequency mask; each exemplar is a crop of its material where that
+    material covers the wall most.
+    """
+    from swatch.render.scenes import render_input
+    from swatch.synth.mixing import perlin_mask
+    from swatch.synth.procedural import generate
+
+    h, w = size
+    g = torch.Generator().manual_seed(seed + 100)
+    base = generate(seed + 7, size=(h, w), family="painted_wall")
+    term = base.diffuse * (1 - 0.04) * 0.7  # the shared diffuse term, leaving room for 1/(1 − ρs)
+    mats = []
+    for _, r_mean, r_sd, s_mean, s_sd in REGIONS_MATERIALS:
+        rough = (r_mean + r_sd * _smooth_noise(h, w, g)).clamp(0.02, 1)
+        spec = (s_mean + s_sd * _smooth_noise(h, w, g)).clamp(0, 1).expand(1, 3, h, w).clone()
+        diffuse = (term / (1 - spec)).clamp(0, 1)
+        mats.append(Svbrdf(base.normal.clone(), diffuse, rough, spec))
+    m1 = perlin_mask(h, w, g, cells=(2, 3), coverage=0.5)
+    masks = [m1, 1 - m1]
+    truth = Svbrdf(
+        **{
+            n: sum(mask * getattr(m, n) for mask, m in zip(masks, mats, strict=True))
+            for n in ("normal", "diffuse", "roughness", "specular")
+        }
+    )
+    with torch.no_grad():
+        photo = render_input(truth, torch.Generator().manual_seed(seed + 1), augment=False)
+    exemplars = []
+    e = REGIONS_EXEMPLAR_SIZE
+    for (name, *_), mat, mask in zip(REGIONS_MATERIALS, mats, masks, strict=True):
+        cover = torch.nn.functional.avg_pool2d(mask, e, stride=16)[0, 0]
+        iy, ix = divmod(int(cover.argmax()), cover.shape[1])
+        exemplars.append((name, mat.crop(iy * 16, ix * 16, e, e).clone()))
+    return DemoScene(photo, truth, exemplars, torch.cat(masks, 1))
 
 
 def run_demo(

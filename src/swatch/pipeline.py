@@ -28,6 +28,7 @@ from swatch.methods.lookup import nearest_colour_lookup
 from swatch.methods.patch import PatchConfig, patch_transfer
 from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights
+from swatch.regions import RegionConfig, Regions, load_regions
 from swatch.render.scenes import render_input
 from swatch.tiling import predict_tiled
 from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
@@ -51,6 +52,9 @@ class TransferResult:
     model: SvbrdfUNet | None = None
     history: FinetuneHistory | None = None
     photo: torch.Tensor | None = None  # the linear, exposure-corrected photo the net saw
+    assignment: torch.Tensor | None = None  # [1, 1, H, W] int64: exemplar (0-based) per pixel
+    confidence: torch.Tensor | None = None  # [1, 1, H, W] in [0, 1]: how sure the assignment is
+    source: torch.Tensor | None = None  # lookup, patch: [1, 1, H, W] exemplar each pixel copied
 
 
 def exemplar_reference_luminance(
@@ -225,11 +229,20 @@ def run_transfer(
     on_tile: Callable[[int, int], None] | None = None,
     patch_config: PatchConfig | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    regions=None,
+    masks=None,
+    region_config: RegionConfig | None = None,
 ) -> TransferResult:
     """Transfer the exemplars' reflectance onto the photo; see module docstring.
 
     ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
     (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``).
+
+    ``regions`` (a regions image, :class:`~swatch.regions.Regions` or ``[1, K, H, W]``
+    weights) or ``masks`` (one grayscale mask file per exemplar) say which exemplar goes
+    where; they are read and checked before any fine-tuning, and constrain the result with
+    ``region_config`` (:mod:`swatch.regions`). Every result carries an ``assignment`` and a
+    ``confidence`` map.
 
     Raises:
         ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
@@ -252,25 +265,30 @@ def run_transfer(
             raise ParameterError("patch_config", str(e)) from None
     timings: dict[str, float] = {}
     linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings, normal_convention)
+    user = load_regions(regions, masks, n_exemplars=len(ex), size=tuple(linear.shape[-2:]))
+    rcfg = region_config or RegionConfig()
     info["method"] = method
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
     if method == "lookup":
         t = time.perf_counter()
-        svbrdf = nearest_colour_lookup(linear, ex)
+        found: dict = {}
+        svbrdf = nearest_colour_lookup(linear, ex, info=found)
         timings["lookup_s"] = time.perf_counter() - t
         info["timings"] = timings
-        return TransferResult(svbrdf, info, photo=linear)
+        return _finish(TransferResult(svbrdf, info, photo=linear), ex, user, rcfg, found)
     if method == "patch":
         t = time.perf_counter()
-        found: dict = {}
+        found = {}
         try:
             svbrdf = patch_transfer(linear, ex, pcfg, on_progress=on_progress, info=found)
         except ValueError as e:  # e.g. an exemplar smaller than the patch
             raise SwatchError(f"patch method: {e}") from None
         timings["patch_s"] = time.perf_counter() - t
+        source = found.pop("source_exemplar", None)
         info["patch"] = {**pcfg.to_dict(), **found}
         info["timings"] = timings
-        return TransferResult(svbrdf, info, photo=linear)
+        result = TransferResult(svbrdf, info, photo=linear)
+        return _finish(result, ex, user, rcfg, {"source_exemplar": source})
 
     model, winfo = load_network(weights, init, cfg.seed, device)
     info["weights"] = {
@@ -295,7 +313,41 @@ def run_transfer(
         info["normals_from"] = "pretrained"
     timings["inference_s"] = time.perf_counter() - t
     info["timings"] = timings
-    return TransferResult(svbrdf, info, model, history, linear)
+    return _finish(TransferResult(svbrdf, info, model, history, linear), ex, user, rcfg, {})
+
+
+def _finish(
+    result: TransferResult,
+    ex: list[Svbrdf],
+    user: Regions | None,
+    rcfg: RegionConfig,
+    found: dict,
+) -> TransferResult:
+    """Constrain the result by the user's regions and attach what swatch decided where
+    (``assignment``, ``confidence``, ``info["regions"]``)."""
+    from swatch import regions as reg
+
+    t = time.perf_counter()
+    info = result.info
+    result.source = found.get("source_exemplar")
+    if user is not None:
+        result.svbrdf, matched = reg.match_region_statistics(result.svbrdf, ex, user, rcfg)
+        info["regions"] = {"user": user.to_dict(), "config": rcfg.to_dict(), "matched": matched}
+    index, confidence = reg.assign(result.svbrdf, ex)
+    source = "maps"
+    if user is not None:
+        index, confidence = reg.apply_user_regions(index, confidence, user)
+        source += "+user"
+    result.assignment, result.confidence = index, confidence
+    info.setdefault("regions", {}).update(
+        {
+            "assignment_from": source,
+            "exemplar_area": reg.area_fractions(index, len(ex)),
+            "palette": [list(c) for c in reg.PALETTE[: len(ex)]],
+        }
+    )
+    info["timings"]["regions_s"] = time.perf_counter() - t
+    return result
 
 
 def _check_init(init: str) -> None:

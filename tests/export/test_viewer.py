@@ -76,3 +76,32 @@ def test_errors(tmp_path, material):
         write_viewer(material, tmp_path / "v.html")
     with pytest.raises(SwatchError, match="one material"):
         viewer_html(material.map(lambda t: torch.cat([t, t])))
+
+
+def test_overlays_are_read_from_a_transfer_folder_and_resampled(tmp_path, material):
+    import numpy as np
+    from PIL import Image
+
+    from swatch.export.viewer import read_overlays
+    from swatch.regions import PALETTE
+
+    assert read_overlays(tmp_path) == {}
+    labels = np.zeros((24, 32, 3), np.uint8)  # half the material's size: resampled ×2
+    labels[:, :16] = PALETTE[0]
+    labels[:, 16:] = PALETTE[2]
+    Image.fromarray(labels).save(tmp_path / "assignment.png")
+    Image.fromarray(np.full((24, 32), 200, np.uint8)).save(tmp_path / "confidence.png")
+    overlays = read_overlays(tmp_path)
+    assert set(overlays) == {"assignment", "confidence"}
+    data = read_viewer_data_from(viewer_html(material, overlays=overlays))
+    assert data["overlays"] == ["assignment", "confidence"]
+    page_labels = np.asarray(
+        Image.open(__import__("io").BytesIO(base64.b64decode(data["textures"]["assignment"])))
+    )
+    assert page_labels.shape[:2] == (48, 64)
+    # Nearest resampling: only palette colours, none blended at the seam.
+    colours = {tuple(c) for c in page_labels.reshape(-1, 3)}
+    assert colours == {PALETTE[0], PALETTE[2]}
+    with pytest.raises(SwatchError, match="unknown viewer overlay"):
+        viewer_html(material, overlays={"heatmap": labels})
+    assert read_viewer_data_from(viewer_html(material))["overlays"] == []

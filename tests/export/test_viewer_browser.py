@@ -118,3 +118,41 @@ def test_mouse_moves_the_light(tmp_path, make_material, page):
     assert np.abs(after.astype(int) - before.astype(int)).mean() > 1
     light = page.page.evaluate("document.getElementById('light').textContent")
     assert light.startswith("light (")
+
+
+def test_overlays_mix_half_and_half_over_the_view(tmp_path, make_material, page):
+    from swatch.regions import PALETTE
+
+    h, w = 48, 64
+    m = make_material(h=h, w=w, seed=4)
+    # Two exemplars' colours in vertical bands, and a confidence ramp.
+    assignment = np.zeros((h, w, 3), np.uint8)
+    assignment[:, : w // 2] = PALETTE[0]
+    assignment[:, w // 2 :] = PALETTE[1]
+    ramp = np.round(np.linspace(0, 255, w)).astype(np.uint8)
+    confidence = np.repeat(np.repeat(ramp[None, :, None], h, 0), 3, 2)
+    path = write_viewer(
+        m, tmp_path / "viewer.html", overlays={"assignment": assignment, "confidence": confidence}
+    )
+    page.load(path)
+    assert page.page.evaluate("swatchViewer.overlays") == ["assignment", "confidence"]
+    assert page.page.locator("#overlay-label").is_visible()
+    page.set_mode(2)  # the diffuse view, so the expected mix is exact
+    plain = page.pixels().astype(np.float64)
+    for overlay, picture in ((1, assignment), (2, confidence)):
+        page.set_overlay(overlay)
+        mixed = page.pixels().astype(np.float64)
+        expected = (plain + picture) / 2
+        assert np.abs(mixed - expected).max() <= 1.0, overlay
+        # The check can fail: the other overlay (or none) is far from this mix.
+        assert np.abs(plain - expected).mean() > 10
+    page.set_overlay(0)
+    assert np.abs(page.pixels() - plain).max() == 0
+    assert not page.errors
+
+
+def test_overlay_menu_is_hidden_without_overlays(tmp_path, make_material, page):
+    page.load(write_viewer(make_material(h=32, w=32), tmp_path / "viewer.html"))
+    assert page.page.evaluate("swatchViewer.overlays") == []
+    assert not page.page.locator("#overlay-label").is_visible()
+    assert not page.errors

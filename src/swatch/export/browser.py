@@ -73,6 +73,10 @@ class ViewerPage:
     def set_mode(self, mode: int) -> None:
         self.page.evaluate("m => swatchViewer.setMode(m)", int(mode))
 
+    def set_overlay(self, overlay: int) -> None:
+        """0 none, 1 the assignment, 2 the confidence, mixed half and half over the view."""
+        self.page.evaluate("o => swatchViewer.setOverlay(o)", int(overlay))
+
     def renderer(self) -> str:
         return self.page.evaluate("swatchViewer.renderer()")
 

@@ -36,6 +36,8 @@ DEFAULT_LIGHT = (
     INPUT_LIGHT_DISTANCE * math.cos(math.radians(30)),
 )
 _MAPS = ("normal", "diffuse", "roughness", "specular")
+# Pictures a transfer writes beside its maps that the page can lay over the material.
+OVERLAYS = ("assignment", "confidence")
 
 
 def _png8(image: torch.Tensor) -> bytes:
@@ -78,6 +80,34 @@ def decode_viewer_textures(textures: dict[str, bytes]) -> Svbrdf:
     )
 
 
+def read_overlays(folder: str | Path) -> dict[str, np.ndarray]:
+    """The overlays a transfer wrote into a material folder (``assignment.png``: the exemplar
+    each pixel resembles, ``confidence.png``), as uint8 ``H×W×3`` arrays; missing ones are
+    left out."""
+    from PIL import Image
+
+    out: dict[str, np.ndarray] = {}
+    folder = Path(folder)
+    if not folder.is_dir():
+        return out
+    for name in OVERLAYS:
+        path = folder / f"{name}.png"
+        if path.is_file():
+            with Image.open(path) as im:
+                out[name] = np.asarray(im.convert("RGB")).copy()
+    return out
+
+
+def _overlay_png(image: np.ndarray, height: int, width: int, nearest: bool) -> bytes:
+    """An overlay resampled to the texture size (nearest for labels, so colours stay exact)."""
+    t = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float() / 255
+    if t.shape[-2:] != (height, width):
+        mode = "nearest" if nearest else "bilinear"
+        kw = {} if nearest else {"align_corners": False}
+        t = torch.nn.functional.interpolate(t, size=(height, width), mode=mode, **kw)
+    return _png8(t)
+
+
 def read_viewer_data(path: str | Path) -> dict:
     """The JSON block embedded in a written viewer page (textures still base64)."""
     text = Path(path).read_text(encoding="utf-8")
@@ -96,6 +126,7 @@ def viewer_html(
     light: tuple[float, float, float] = DEFAULT_LIGHT,
     intensity: float = INPUT_LIGHT_INTENSITY,
     exposure: float = 0.0,
+    overlays: dict[str, np.ndarray] | None = None,
 ) -> str:
     """The viewer page as a string.
 
@@ -106,6 +137,9 @@ def viewer_html(
         light: initial point light position (world units; the plane spans [−1, 1]).
         intensity: light intensity I (the ambient input scene uses 5).
         exposure: initial exposure in EV.
+        overlays: pictures to lay over the material on demand, by name (``assignment``,
+            ``confidence``; uint8 ``H×W×3``, see :func:`read_overlays`), resampled to the
+            textures' size.
     """
     if svbrdf.batch != 1:
         raise SwatchError(f"the viewer shows one material, got a batch of {svbrdf.batch}")
@@ -117,6 +151,10 @@ def viewer_html(
         scale = max_size / longest
         m = m.resize(max(1, round(m.height * scale)), max(1, round(m.width * scale)))
     textures = encode_viewer_textures(m)
+    for key, image in (overlays or {}).items():
+        if key not in OVERLAYS:
+            raise SwatchError(f"unknown viewer overlay {key!r}; use one of {', '.join(OVERLAYS)}")
+        textures[key] = _overlay_png(image, m.height, m.width, nearest=key == "assignment")
     data = {
         "name": name,
         "width": m.width,
@@ -126,6 +164,7 @@ def viewer_html(
         "intensity": float(intensity),
         "exposure": float(exposure),
         "textures": {k: base64.b64encode(v).decode("ascii") for k, v in textures.items()},
+        "overlays": [k for k in OVERLAYS if k in textures],
     }
     # "</" cannot appear inside a <script> element; JSON allows escaping the slash.
     blob = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")

@@ -40,13 +40,17 @@ def reference_render(exemplar: Svbrdf) -> torch.Tensor:
 
 
 @torch.no_grad()
-def nearest_colour_lookup(photo: torch.Tensor, exemplars: list[Svbrdf], seed: int = 0) -> Svbrdf:
+def nearest_colour_lookup(
+    photo: torch.Tensor, exemplars: list[Svbrdf], seed: int = 0, info: dict | None = None
+) -> Svbrdf:
     """Per-pixel nearest-neighbour copy of exemplar maps by appearance (see module docstring).
 
     Args:
         photo: linear ``[1, 3, H, W]``.
         exemplars: batch-1 materials.
         seed: which exemplar pixels enter the database (``DATABASE_SIZE`` in all).
+        info: if given, ``info["source_exemplar"]`` is set to the ``[1, 1, H, W]`` index of the
+            exemplar each pixel copied from.
 
     Returns:
         The photo-sized :class:`~swatch.maps.Svbrdf`.
@@ -56,7 +60,7 @@ def nearest_colour_lookup(photo: torch.Tensor, exemplars: list[Svbrdf], seed: in
     if not exemplars:
         raise ValueError("exemplars must hold at least one material")
     g = torch.Generator().manual_seed(seed)
-    feats, maps = [], []
+    feats, maps, source = [], [], []
     per = max(1, DATABASE_SIZE // len(exemplars))
     for e in exemplars:
         d = appearance_descriptor(reference_render(e))[0].flatten(1).T  # [N, 7]
@@ -64,11 +68,14 @@ def nearest_colour_lookup(photo: torch.Tensor, exemplars: list[Svbrdf], seed: in
         idx = torch.randperm(d.shape[0], generator=g)[:per]
         feats.append(d[idx])
         maps.append(m[idx])
+        source.append(torch.full((len(idx),), len(source), dtype=torch.long))
     db, db_maps = torch.cat(feats), torch.cat(maps)
     h, w = photo.shape[-2:]
     q = appearance_descriptor(photo)[0].flatten(1).T
     # A k-d tree answers 7-D nearest-neighbour queries ≈ 50× faster than brute force here.
     _, nearest = cKDTree(db.numpy()).query(q.numpy(), k=1, workers=-1)
     out = db_maps[torch.from_numpy(nearest)]
+    if info is not None:
+        info["source_exemplar"] = torch.cat(source)[torch.from_numpy(nearest)].view(1, 1, h, w)
     t = out.T.reshape(1, 10, h, w)
     return Svbrdf(normalize(t[:, 0:3]), t[:, 3:6], t[:, 6:7], t[:, 7:10])

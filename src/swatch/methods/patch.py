@@ -705,7 +705,8 @@ def patch_transfer(
         config: :class:`PatchConfig` (defaults when ``None``).
         on_progress: called with ``(done, total)`` work units as matching proceeds.
         info: if given, filled with what was found (fitted light, index kind, library size,
-            seconds per stage).
+            seconds per stage) and ``source_exemplar``, the ``[1, 1, H, W]`` index of the
+            exemplar each pixel's match came from (a tensor, not JSON).
 
     Returns:
         The photo-sized :class:`~swatch.maps.Svbrdf`.
@@ -773,6 +774,7 @@ def patch_transfer(
                 "indexed_entries": int(index.ids.numel()),
                 "mean_match_distance": float(nnf.dist[torch.isfinite(nnf.dist)].mean()),
                 "stage_s": timings,
+                "source_exemplar": lib.exemplar_of[nnf.b].view(1, 1, h, w),
             }
         )
         if fitted is not None:

@@ -1,0 +1,257 @@
+"""Regions: reading and checking masks, constraining a result by them, and the assignment."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from swatch.errors import ParameterError, SwatchError
+from swatch.maps import Svbrdf
+from swatch.regions import (
+    FREE,
+    PALETTE,
+    RegionConfig,
+    Regions,
+    apply_user_regions,
+    area_fractions,
+    assign,
+    encode_assignment,
+    feather,
+    load_regions,
+    match_region_statistics,
+    regions_from_image,
+    regions_from_masks,
+    vote_assignment,
+    write_region_outputs,
+)
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+
+H, W = 24, 32
+
+
+def _save(path, array) -> str:
+    Image.fromarray(np.asarray(array, np.uint8)).save(path)
+    return str(path)
+
+
+def _two_halves(left=PALETTE[0], right=PALETTE[1]) -> np.ndarray:
+    img = np.zeros((H, W, 3), np.uint8)
+    img[:, : W // 2] = left
+    img[:, W // 2 :] = right
+    return img
+
+
+def _material(rough: float, spec: float, h: int = H, w: int = W, seed: int = 0) -> Svbrdf:
+    g = torch.Generator().manual_seed(seed)
+    m = Svbrdf.constant(1, h, w)
+    m.diffuse[:] = 0.4
+    m.roughness = (rough + 0.03 * torch.randn(1, 1, h, w, generator=g)).clamp(0, 1)
+    m.specular = (spec + 0.01 * torch.randn(1, 1, h, w, generator=g)).clamp(0, 1).expand(1, 3, h, w)
+    return m
+
+
+# ---------------------------------------------------------------------------- masks in
+def test_palette_image_gives_one_plane_per_exemplar(tmp_path):
+    img = _two_halves()
+    img[:4] = FREE  # the top rows are left to swatch
+    r = regions_from_image(_save(tmp_path / "r.png", img), 2)
+    assert r.weights.shape == (1, 2, H, W)
+    assert torch.equal(r.weights[0, 0, 4:, : W // 2], torch.ones(H - 4, W // 2))
+    assert torch.equal(r.weights[0, 1, 4:, W // 2 :], torch.ones(H - 4, W - W // 2))
+    assert float(r.free[0, 0, :4].min()) == 1.0
+    assert r.area() == pytest.approx([0.5 * (H - 4) / H] * 2)
+
+
+def test_jpeg_noise_and_soft_edges_are_read_as_blends(tmp_path):
+    img = _two_halves().astype(np.float64)
+    # A soft edge: four columns blending red into green, plus ±6 levels of noise.
+    for i, t in enumerate((0.2, 0.4, 0.6, 0.8)):
+        img[:, W // 2 - 2 + i] = (1 - t) * np.array(PALETTE[0]) + t * np.array(PALETTE[1])
+    img += np.random.default_rng(0).uniform(-6, 6, img.shape)
+    r = regions_from_image(_save(tmp_path / "r.png", img.clip(0, 255).round()), 2)
+    w = r.weights[0]
+    assert torch.allclose(w.sum(0), torch.ones(H, W), atol=1e-5)
+    ramp = w[1, :, W // 2 - 2 : W // 2 + 2].mean(0)
+    assert torch.allclose(ramp, torch.tensor([0.2, 0.4, 0.6, 0.8]), atol=0.05)
+
+
+def test_index_image(tmp_path):
+    idx = np.zeros((H, W), np.uint8)
+    idx[:, :10] = 1
+    idx[:, 20:] = 2
+    r = regions_from_image(_save(tmp_path / "i.png", idx), 2)
+    assert torch.equal(r.weights[0].argmax(0)[:, 20:], torch.ones(H, W - 20, dtype=torch.long))
+    assert float(r.free[0, 0, :, 10:20].min()) == 1.0
+    with pytest.raises(SwatchError, match=r"i\.png: holds value 2, which is no exemplar index"):
+        regions_from_image(tmp_path / "i.png", 1)
+
+
+def test_unknown_colour_is_refused_naming_the_file(tmp_path):
+    img = _two_halves()
+    img[:, :6] = (128, 128, 128)  # gray: no palette colour and no blend of two
+    path = _save(tmp_path / "bad.png", img)
+    with pytest.raises(SwatchError, match=r"bad\.png: holds colour \(128, 128, 128\)") as e:
+        regions_from_image(path, 2)
+    assert "\n" not in str(e.value)
+    assert "1 red, 2 green" in str(e.value)
+
+
+def test_colour_of_a_missing_exemplar_is_refused(tmp_path):
+    path = _save(tmp_path / "r.png", _two_halves(PALETTE[0], PALETTE[2]))
+    with pytest.raises(SwatchError, match=r"colour of exemplar 3 \(blue.*only 2 exemplar"):
+        regions_from_image(path, 2)
+
+
+def test_exemplar_without_pixels(tmp_path):
+    only_red = np.zeros((H, W, 3), np.uint8)
+    only_red[:] = PALETTE[0]
+    # Every pixel is red: exemplar 2 could go nowhere, a mistake.
+    with pytest.raises(SwatchError, match="gives exemplar 2 no pixel"):
+        regions_from_image(_save(tmp_path / "red.png", only_red), 2)
+    # With free (black) pixels left, painting only exemplar 1's region is allowed.
+    only_red[:, W // 2 :] = FREE
+    r = regions_from_image(_save(tmp_path / "half.png", only_red), 2)
+    assert r.area()[1] == 0
+    with pytest.raises(SwatchError, match="all black"):
+        regions_from_image(_save(tmp_path / "black.png", np.zeros((H, W, 3))), 2)
+
+
+def test_masks_count_emptiness_and_overlap(tmp_path):
+    a = np.zeros((H, W), np.uint8)
+    a[:, :20] = 255
+    b = np.zeros((H, W), np.uint8)
+    b[:, 12:] = 128  # soft: half weight, overlapping a in columns 12–19
+    pa, pb = _save(tmp_path / "a.png", a), _save(tmp_path / "b.png", b)
+    with pytest.raises(ParameterError, match="masks has 1 mask") as e:
+        regions_from_masks([pa], 2)
+    assert e.value.parameter == "masks"
+    r = regions_from_masks([pa, pb], 2)
+    w = r.weights[0]
+    assert float(w.sum(0).max()) <= 1 + 1e-6
+    assert float(w[0, 0, 0]) == 1.0 and float(w[1, 0, -1]) == pytest.approx(128 / 255)
+    assert float(w[0, 0, 15]) == pytest.approx(1 / (1 + 128 / 255))  # normalised overlap
+    empty = _save(tmp_path / "empty.png", np.zeros((H, W), np.uint8))
+    with pytest.raises(SwatchError, match=r"empty\.png: gives exemplar 2 no pixel"):
+        regions_from_masks([pa, empty], 2)
+
+
+def test_masks_of_another_size_are_resampled_with_a_warning(tmp_path, caplog):
+    path = _save(tmp_path / "small.png", _two_halves()[::2, ::2])
+    with caplog.at_level(logging.WARNING, logger="swatch.regions"):
+        r = regions_from_image(path, 2, size=(H, W))
+    assert r.weights.shape == (1, 2, H, W)
+    assert "resampled to the photo" in caplog.text and "small.png" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="swatch.regions"):
+        regions_from_image(_save(tmp_path / "same.png", _two_halves()), 2, size=(H, W))
+    assert "resampled" not in caplog.text
+
+
+def test_load_regions_refuses_both_and_wrong_planes(tmp_path):
+    p = _save(tmp_path / "r.png", _two_halves())
+    with pytest.raises(ParameterError, match="regions and masks were both given"):
+        load_regions(p, [p, p], n_exemplars=2, size=(H, W))
+    with pytest.raises(ParameterError, match="3 weight plane"):
+        load_regions(torch.ones(1, 3, H, W) / 3, n_exemplars=2, size=(H, W))
+    assert load_regions(None, None, n_exemplars=2, size=(H, W)) is None
+    with pytest.raises(ParameterError, match="maps must name"):
+        RegionConfig(maps=("albedo",))
+
+
+# ---------------------------------------------------------------------------- masks used
+def test_regions_move_each_region_to_its_exemplar_and_leave_free_pixels_alone():
+    # A "prediction" that got both halves wrong: middling roughness and specular everywhere.
+    pred = _material(0.45, 0.2, seed=1)
+    glossy, rough = _material(0.2, 0.5, seed=2), _material(0.75, 0.04, seed=3)
+    w = torch.zeros(1, 2, H, W)
+    w[:, 0, :, :12] = 1
+    w[:, 1, :, 20:] = 1  # columns 12–19 stay free
+    out, info = match_region_statistics(pred, [glossy, rough], w, RegionConfig(feather=0))
+    for k, (ex, cols) in enumerate(((glossy, slice(0, 12)), (rough, slice(20, W)))):
+        for name in ("roughness", "specular"):
+            region = getattr(out, name)[..., cols]
+            target = getattr(ex, name)
+            assert float(region.mean()) == pytest.approx(float(target.mean()), abs=2e-3)
+            # Spread never grows beyond the exemplar's (gain ≤ 1).
+            assert float(region.std()) <= float(target.std()) * 1.05
+            before = getattr(pred, name)[..., cols]
+            assert abs(float(before.mean()) - float(target.mean())) > 0.1  # it was wrong
+        assert "roughness" in info[f"exemplar_{k + 1}"]
+    for name in ("roughness", "specular"):
+        assert torch.equal(getattr(out, name)[..., 12:20], getattr(pred, name)[..., 12:20])
+    assert torch.equal(out.diffuse, pred.diffuse) and torch.equal(out.normal, pred.normal)
+
+
+def test_feathering_keeps_sums_and_smooths_edges():
+    w = torch.zeros(1, 2, 16, 40)
+    w[:, 0, :, :20] = 1
+    w[:, 1, :, 20:] = 1
+    f = feather(w, 2.0)
+    assert torch.allclose(f.sum(1), torch.ones(1, 16, 40), atol=1e-5)
+    assert 0.1 < float(f[0, 0, 8, 20]) < 0.9  # the edge is soft
+    assert float(f[0, 0, 8, 5]) == pytest.approx(1.0)
+    assert torch.equal(feather(w, 0.2), w)
+
+
+# ---------------------------------------------------------------------------- masks out
+def test_assignment_finds_which_material_is_where():
+    glossy, rough = _material(0.2, 0.5, 48, 64, 2), _material(0.75, 0.04, 48, 64, 3)
+    truth = torch.zeros(1, 1, 48, 64, dtype=torch.long)
+    truth[..., 24:] = 1
+    result = glossy.clone()
+    for name in ("roughness", "specular"):
+        getattr(result, name)[..., 24:] = getattr(rough, name)[..., 24:]
+    idx, conf = assign(result, [glossy, rough])
+    assert float((idx == truth).float().mean()) > 0.95
+    assert float(conf.min()) >= 0.5 and float(conf[..., :, :16].mean()) > 0.9
+    # It can fail: the exemplars given the other way round give the other answer.
+    swapped, _ = assign(result, [rough, glossy])
+    assert float((swapped == truth).float().mean()) < 0.05
+    one, c1 = assign(result, [glossy])
+    assert int(one.max()) == 0 and float(c1.min()) == 1.0
+    assert area_fractions(idx, 2) == pytest.approx([0.375, 0.625], abs=0.03)
+
+
+def test_vote_smooths_a_noisy_source():
+    src = torch.zeros(1, 1, 40, 40, dtype=torch.long)
+    src[..., 20:] = 1
+    noisy = src.clone()
+    flip = torch.rand(1, 1, 40, 40, generator=torch.Generator().manual_seed(0)) < 0.15
+    noisy[flip] = 1 - noisy[flip]
+    voted, conf = vote_assignment(noisy, 2, window=0.05)
+    assert float((voted == src).float().mean()) > 0.95 > float((noisy == src).float().mean())
+    assert float(conf.min()) >= 0.5
+
+
+def test_user_regions_override_the_assignment():
+    idx = torch.zeros(1, 1, H, W, dtype=torch.long)
+    conf = torch.full((1, 1, H, W), 0.7)
+    w = torch.zeros(1, 2, H, W)
+    w[:, 1, :, :8] = 0.9
+    new_idx, new_conf = apply_user_regions(idx, conf, Regions(w, ["t"]))
+    assert int(new_idx[..., :8].min()) == 1 and int(new_idx[..., 8:].max()) == 0
+    assert float(new_conf[..., 0, 0]) == pytest.approx(0.9)
+    assert float(new_conf[..., 0, 10]) == pytest.approx(0.7)
+
+
+def test_assignment_round_trip(tmp_path):
+    g = torch.Generator().manual_seed(0)
+    # Blocky labels over five exemplars, as a user would leave them after editing.
+    idx = torch.randint(0, 5, (1, 1, 6, 8), generator=g)
+    idx = idx.repeat_interleave(4, 2).repeat_interleave(4, 3)
+    conf = torch.rand(1, 1, 24, 32, generator=g)
+    files = write_region_outputs(tmp_path, idx, conf)
+    assert files == {"assignment": "assignment.png", "confidence": "confidence.png"}
+    back = regions_from_image(tmp_path / "assignment.png", 5)
+    assert torch.equal(back.weights.argmax(1, keepdim=True), idx)
+    assert torch.equal(back.weights.amax(1), torch.ones(1, 24, 32))  # one-hot, nothing free
+    saved = np.asarray(Image.open(tmp_path / "confidence.png"), np.float32) / 255
+    assert np.abs(saved - conf[0, 0].numpy()).max() <= 0.5 / 255 + 1e-6
+    assert encode_assignment(idx)[0, 0].tolist() == list(PALETTE[int(idx[0, 0, 0, 0])])
+    with pytest.raises(SwatchError, match="colour of exemplar 5"):
+        regions_from_image(tmp_path / "assignment.png", 4)
