@@ -22,6 +22,7 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from swatch import regions as reg
@@ -46,6 +47,15 @@ def _rmse(a: torch.Tensor, b: torch.Tensor, where: torch.Tensor) -> float:
     return float(d.pow(2).mean().sqrt())
 
 
+def _labels(path: Path) -> torch.Tensor:
+    """``[1, H, W]`` exemplar index (0-based) of each pixel of an assignment.png."""
+    from PIL import Image
+
+    rgb = torch.from_numpy(np.asarray(Image.open(path).convert("RGB"))).float()
+    d = torch.cdist(rgb.reshape(-1, 3), torch.tensor(reg.PALETTE, dtype=torch.float32))
+    return d.argmin(1).reshape(1, *rgb.shape[:2])
+
+
 def scene(out: Path, iterations: int, force: bool) -> dict:
     s = build_regions_scene()
     out.mkdir(parents=True, exist_ok=True)
@@ -58,17 +68,30 @@ def scene(out: Path, iterations: int, force: bool) -> dict:
         ex_dirs.append(d)
     layout = s.masks.argmax(1, keepdim=True)
     write_image(
-        torch.from_numpy(reg.encode_assignment(layout)).float() / 255,
+        reg.encode_assignment(layout).astype(np.float32) / 255,
         out / "regions.png",
         force=True,
     )
-    runs = {"plain": [], "regions": ["--regions", str(out / "regions.png")]}
+    # One fine-tune serves both: the regions run reuses the plain run's fine-tuned weights
+    # (the same seed gives bit-identical weights, so this is the result a regions run with
+    # its own fine-tune gives, at half the time).
+    tuned = out / "finetuned.safetensors"
+    runs = {
+        "plain": ["--iterations", str(iterations), "--save-finetuned", str(tuned)],
+        "regions": [
+            "--weights",
+            str(tuned),
+            "--no-finetune",
+            "--regions",
+            str(out / "regions.png"),
+        ],
+    }
     report: dict = {"iterations": iterations, "erode_px": ERODE_PX, "runs": {}}
     for name, extra in runs.items():
         argv = ["transfer", str(out / "photo.png")]
         for d in ex_dirs:
             argv += ["-e", str(d)]
-        argv += ["-o", str(out / name), "--iterations", str(iterations), *extra]
+        argv += ["-o", str(out / name), *extra]
         argv += ["--force"] if force else []
         t = time.perf_counter()
         code = swatch_main(argv)
@@ -88,11 +111,7 @@ def scene(out: Path, iterations: int, force: bool) -> dict:
                 row[m]["pred_mean"] = float(getattr(result, m).mean(1)[0][where].mean())
                 row[m]["truth_mean"] = float(getattr(s.truth, m).mean(1)[0][where].mean())
             rows[ex_name] = row
-        assigned = torch.from_numpy(
-            (reg.regions_from_image(out / name / "assignment.png", 2).weights.argmax(1))
-            .numpy()
-            .astype("int64")
-        )
+        assigned = _labels(out / name / "assignment.png")
         report["runs"][name] = {
             "command": "swatch " + " ".join(argv),
             "wall_s": wall,

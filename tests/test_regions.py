@@ -255,3 +255,29 @@ def test_assignment_round_trip(tmp_path):
     assert encode_assignment(idx)[0, 0].tolist() == list(PALETTE[int(idx[0, 0, 0, 0])])
     with pytest.raises(SwatchError, match="colour of exemplar 5"):
         regions_from_image(tmp_path / "assignment.png", 4)
+
+
+def test_run_transfer_takes_each_region_from_its_exemplar():
+    from swatch.pipeline import run_transfer
+    from swatch.render import render_input
+
+    glossy, rough = _material(0.2, 0.5, 48, 64, 2), _material(0.75, 0.04, 48, 64, 3)
+    photo = render_input(glossy, torch.Generator().manual_seed(0), augment=False)
+    # The photo shows the glossy material everywhere; the user says the right half is rough.
+    w = torch.zeros(1, 2, 48, 64)
+    w[:, 1, :, 32:] = 1
+    plain = run_transfer(photo, [glossy, rough], method="lookup", exposure="none")
+    ruled = run_transfer(photo, [glossy, rough], method="lookup", exposure="none", regions=w)
+    right = (..., slice(None), slice(40, 64))  # away from the feathered edge
+    left = (..., slice(None), slice(0, 24))
+    assert float(plain.svbrdf.roughness[right].mean()) < 0.4  # the photo alone says glossy
+    assert float(ruled.svbrdf.roughness[right].mean()) == pytest.approx(0.75, abs=0.02)
+    assert float(ruled.svbrdf.specular[right].mean()) == pytest.approx(0.04, abs=0.01)
+    assert torch.equal(ruled.svbrdf.roughness[left], plain.svbrdf.roughness[left])
+    assert int(ruled.assignment[right].min()) == 1
+    info = ruled.info["regions"]
+    assert info["user"]["area"] == pytest.approx([0.0, 0.5])
+    assert info["assignment_from"] == "lookup source+user"
+    assert "regions_s" in ruled.info["timings"]
+    with pytest.raises(ParameterError, match="3 weight plane"):
+        run_transfer(photo, [glossy, rough], method="lookup", regions=torch.ones(1, 3, 48, 64))

@@ -333,8 +333,13 @@ def _finish(
     if user is not None:
         result.svbrdf, matched = reg.match_region_statistics(result.svbrdf, ex, user, rcfg)
         info["regions"] = {"user": user.to_dict(), "config": rcfg.to_dict(), "matched": matched}
-    index, confidence = reg.assign(result.svbrdf, ex)
-    source = "maps"
+    if result.source is not None:
+        # What the method copied from is truer than the maps' statistics (docs/results.md).
+        index, confidence = reg.vote_assignment(result.source, len(ex))
+        source = f"{info['method']} source"
+    else:
+        index, confidence = reg.assign(result.svbrdf, ex)
+        source = "maps"
     if user is not None:
         index, confidence = reg.apply_user_regions(index, confidence, user)
         source += "+user"

@@ -86,6 +86,10 @@ COLOUR_TOLERANCE = 30.0
 # the image (stray JPEG ringing) before the image is refused; they count as free.
 UNKNOWN_SHARE = 0.001
 MAPS = ("diffuse", "roughness", "specular")
+# The assignment is decided on a copy of at most this many pixels on the long side and
+# scaled back: a decision over neighbourhoods of 1 % of the long side needs no more, and a
+# 16k photo costs the same as a 1k one.
+ASSIGN_SIDE = 1024
 
 
 @dataclass(frozen=True)
@@ -507,8 +511,12 @@ def assign(
     h, w = svbrdf.height, svbrdf.width
     if len(exemplars) == 1:
         return torch.zeros(1, 1, h, w, dtype=torch.long), torch.ones(1, 1, h, w)
-    sigma = window * max(h, w)
-    f = _local_mean(_features(svbrdf.detach().to("cpu", torch.float32)), sigma)
+    small_hw = _assign_size(h, w)
+    result = svbrdf.detach().to("cpu", torch.float32)
+    if small_hw != (h, w):
+        result = result.resize(*small_hw)
+    sigma = window * max(small_hw)
+    f = _local_mean(_features(result), sigma)
     stats = []
     for e in exemplars:
         small = e.detach().to("cpu", torch.float32)
@@ -522,9 +530,22 @@ def assign(
     spread = torch.maximum(spread, 0.05 * mu.std(0) + 0.02)
     z = (f[0][None] - mu[:, :, None, None]) / spread[None, :, None, None]  # [K, 5, H, W]
     d2 = (z**2).sum(1)  # [K, H, W]
-    p = torch.softmax(-0.5 * d2, 0)
-    conf, idx = p.max(0)
-    return idx[None, None], conf[None, None]
+    p = torch.softmax(-0.5 * d2, 0)[None]
+    return _decide(p, (h, w))
+
+
+def _assign_size(h: int, w: int) -> tuple[int, int]:
+    s = min(1.0, ASSIGN_SIDE / max(h, w))
+    return max(1, round(h * s)), max(1, round(w * s))
+
+
+def _decide(share: torch.Tensor, size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(index, confidence)`` at ``size`` from per-exemplar shares ``[1, K, h, w]``."""
+    conf, idx = share.max(1, keepdim=True)
+    if tuple(share.shape[-2:]) != tuple(size):
+        idx = F.interpolate(idx.float(), size=size, mode="nearest").long()
+        conf = F.interpolate(conf, size=size, mode="bilinear", align_corners=False)
+    return idx, conf
 
 
 @torch.no_grad()
@@ -536,11 +557,22 @@ def vote_assignment(
     long side; the confidence is the winner's share of the vote."""
     if n_exemplars == 1:
         return torch.zeros_like(source), torch.ones(source.shape, dtype=torch.float32)
-    one_hot = F.one_hot(source[:, 0].cpu(), n_exemplars).permute(0, 3, 1, 2).float()
-    share = feather(one_hot, window * max(source.shape[-2:]))
+    h, w = source.shape[-2:]
+    small_hw = _assign_size(h, w)
+    src = source.cpu()
+    # Each exemplar's share of every small pixel, without a full-size one-hot tensor.
+    one_hot = torch.cat(
+        [
+            F.interpolate((src == k).float(), size=small_hw, mode="area")
+            if small_hw != (h, w)
+            else (src == k).float()
+            for k in range(n_exemplars)
+        ],
+        1,
+    )
+    share = feather(one_hot, window * max(small_hw))
     share = share / share.sum(1, keepdim=True).clamp_min(1e-12)
-    conf, idx = share.max(1, keepdim=True)
-    return idx, conf
+    return _decide(share, (h, w))
 
 
 def encode_assignment(index: torch.Tensor) -> np.ndarray:
