@@ -23,6 +23,8 @@ over several days if need be; the page is rebuilt from whatever exists after eve
   validation draws (``swatch synth``), evaluated like ``quality`` at 512 px;
 * ``prior``: both priors against trivial predictors (``python -m swatch.eval.prior``);
 * ``exposure``: ``examples/exposure_check.py`` (``--exposure auto`` at −1, 0, +1 EV);
+* ``regions``: ``examples/regions_check.py scene`` (a wall of one colour and two reflectances,
+  transferred without and with ``--regions``);
 * ``markdown``: only the page (no computation).
 
 Every ``swatch evaluate`` runs its materials in ``--jobs`` worker processes (default 2, one
@@ -72,6 +74,7 @@ SECTIONS = (
     "procedural",
     "prior",
     "exposure",
+    "regions",
     "markdown",
 )
 KEYS = ("normal", "diffuse", "roughness", "specular", "render_rmse")
@@ -306,6 +309,16 @@ def build_sections(st: Settings) -> dict[str, Section]:
             + ["--photo-size", st.photo, "--json", rel(st.out / "exposure.json")]
         ],
         [st.out / "exposure.json"],
+    )
+    sec["regions"] = Section(
+        "regions",
+        "Regions: which exemplar goes where (`--regions`)",
+        [
+            ["python", "examples/regions_check.py", "scene", "-o", "out/regions"]
+            + ["--iterations", "2" if st.quick else "150", "--force"]
+            + ["--json", rel(st.out / "regions.json")]
+        ],
+        [st.out / "regions.json"],
     )
     return sec
 
@@ -570,6 +583,48 @@ def exposure_table(doc: dict) -> list[str]:
             f"{r['diffuse_rmse_auto']:.4f} | {r['diffuse_rmse_none']:.4f} |"
         )
     return [*lines, ""]
+
+
+def regions_table(doc: dict) -> list[str]:
+    runs = doc["runs"]
+    plain, ruled = runs["plain"], runs["regions"]
+    names = list(ruled["regions"])
+    lines = [
+        f"384-px wall of `swatch.demo.build_regions_scene`: {', '.join(names)}, one colour in "
+        f"the photo away from highlights; {doc['iterations']} fine-tune steps, one fine-tune "
+        "for both runs (the regions run reuses its weights, `--no-finetune`). RMSE against "
+        f"the truth inside each region, at least {doc['erode_px']} px from its edge; spread = "
+        "the standard deviation of that exemplar's own map; bar: RMSE ≤ 1.5 × spread.",
+        "",
+        "| region | map | exemplar spread | RMSE without regions (× spread) | "
+        "RMSE with `--regions` (× spread) | mean truth / without / with |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in names:
+        for m in ("roughness", "specular"):
+            a, b = plain["regions"][name][m], ruled["regions"][name][m]
+            lines.append(
+                f"| {name} | {m} | {a['exemplar_std']:.4f} | {a['rmse']:.4f} ({a['ratio']:.1f}×) "
+                f"| {b['rmse']:.4f} ({b['ratio']:.1f}×) {verdict(b['ratio'] <= 1.5)} | "
+                f"{a['truth_mean']:.3f} / {a['pred_mean']:.3f} / {b['pred_mean']:.3f} |"
+            )
+    t_plain, t_ruled = plain["timings"], ruled["timings"]
+    # regions_s is spent by every transfer (the assignment); a regions run adds the rest.
+    extra = (
+        t_ruled.get("regions_read_s", 0.0) + t_ruled.get("regions_s", 0.0) - t_plain["regions_s"]
+    )
+    lines += [
+        "",
+        f"Time: the plain transfer took {t_plain['total_s']:.0f} s (fine-tune "
+        f"{t_plain.get('finetune_s', 0):.0f} s, inference {t_plain.get('inference_s', 0):.0f} s);"
+        f" of which {t_plain['regions_s']:.2f} s deciding assignment.png; reading the "
+        f"regions and constraining the maps added {extra:.2f} s "
+        f"({extra / t_plain['total_s']:.1%} of it; bar ≤ 20 %). Pixels whose assignment.png "
+        f"names the true material: {plain['assignment_accuracy']:.1%} without regions, "
+        f"{ruled['assignment_accuracy']:.1%} with.",
+        "",
+    ]
+    return lines
 
 
 def verdict(ok: bool) -> str:
@@ -908,6 +963,9 @@ def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> No
         elif name == "exposure":
             parts += command_block(st, sec)
             parts += exposure_table(exposure)
+        elif name == "regions":
+            parts += command_block(st, sec)
+            parts += regions_table(load(st.out / "regions.json"))
     q = docs["quality"]
     parts += ["## Discussion", "", "Computed from the sections above.", ""]
     parts += ["**Quality bar** (quality section):", "", *quality_bar(q), ""]

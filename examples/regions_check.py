@@ -11,7 +11,7 @@ to each exemplar's own spread (standard deviation of its map), with the timings.
 exemplar by the result's map statistics (what swatch writes), a vote of the exemplar the
 colour lookup copied from, and for ``patch`` a vote of the exemplar its matches came from.
 
-    python examples/regions_check.py scene -o out/regions --iterations 150
+    python examples/regions_check.py scene -o out/regions --iterations 150 --json report.json
     python examples/regions_check.py assignment --iterations 100
 """
 
@@ -56,7 +56,7 @@ def _labels(path: Path) -> torch.Tensor:
     return d.argmin(1).reshape(1, *rgb.shape[:2])
 
 
-def scene(out: Path, iterations: int, force: bool) -> dict:
+def scene(out: Path, iterations: int, force: bool, json_path: Path | None = None) -> dict:
     s = build_regions_scene()
     out.mkdir(parents=True, exist_ok=True)
     write_image(linear_to_srgb(s.photo[0]), out / "photo.png", force=True)
@@ -120,11 +120,13 @@ def scene(out: Path, iterations: int, force: bool) -> dict:
             "assignment_accuracy": float((assigned == layout[:, 0]).float().mean()),
             "exemplar_area": meta["regions"]["exemplar_area"],
         }
-    (out / "report.json").write_text(json.dumps(report, indent=2))
+    target = json_path or out / "report.json"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(report, indent=2))
     return report
 
 
-def assignment(iterations: int) -> dict:
+def assignment(iterations: int, methods: list[str]) -> dict:
     from swatch.methods.lookup import nearest_colour_lookup
     from swatch.pipeline import run_transfer
     from swatch.train.finetune import FinetuneConfig
@@ -137,7 +139,7 @@ def assignment(iterations: int) -> dict:
     appearance = reg.vote_assignment(found["source_exemplar"], len(ex))[0]
     out: dict = {"truth_maps": float((reg.assign(d.truth, ex)[0] == truth).float().mean())}
     cfg = FinetuneConfig(iterations=iterations)
-    for method in ("lookup", "patch", "net-pretrained", "net-finetuned"):
+    for method in methods:
         kw: dict = {"method": method.split("-")[0]}
         if method == "net-pretrained":
             kw["do_finetune"] = False
@@ -145,10 +147,17 @@ def assignment(iterations: int) -> dict:
             kw["finetune_config"] = cfg
         t = time.perf_counter()
         r = run_transfer(d.photo, ex, exposure="none", **kw)
+        maps = reg.assign(r.svbrdf, ex)[0]
+        both = reg.combined_assignment(
+            [reg.map_shares(r.svbrdf, ex), reg.source_shares(found["source_exemplar"], len(ex))],
+            tuple(truth.shape[-2:]),
+        )[0]
         row = {
             "seconds": time.perf_counter() - t,
-            "maps": float((r.assignment == truth).float().mean()),
+            "written": float((r.assignment == truth).float().mean()),
+            "maps": float((maps == truth).float().mean()),
             "appearance": float((appearance == truth).float().mean()),
+            "maps_x_appearance": float((both == truth).float().mean()),
         }
         if r.source is not None:
             vote = reg.vote_assignment(r.source, len(ex))[0]
@@ -164,8 +173,12 @@ if __name__ == "__main__":
     ap.add_argument("-o", "--output", type=Path, default=Path("out/regions"))
     ap.add_argument("--iterations", type=int, default=150)
     ap.add_argument("--force", action="store_true")
+    ap.add_argument("--json", type=Path, help="scene: where the report goes (OUT/report.json)")
+    ap.add_argument(
+        "--methods", default="lookup,patch,net-pretrained,net-finetuned", help="assignment only"
+    )
     a = ap.parse_args()
     if a.what == "scene":
-        print(json.dumps(scene(a.output, a.iterations, a.force), indent=2))
+        print(json.dumps(scene(a.output, a.iterations, a.force, a.json), indent=2))
     else:
-        print(json.dumps(assignment(a.iterations), indent=2))
+        print(json.dumps(assignment(a.iterations, a.methods.split(",")), indent=2))

@@ -143,6 +143,7 @@ def run_demo(
     """Build the scene, run pre-trained-only and fine-tuned transfer, write everything."""
     from swatch.materials import save_material
     from swatch.pipeline import run_transfer
+    from swatch.regions import write_region_outputs
     from swatch.report import write_previews
     from swatch.train.finetune import FinetuneConfig
 
@@ -177,6 +178,7 @@ def run_demo(
         for name, r in runs.items():
             save_material(r.svbrdf, staged / name, metadata={**r.info, "demo": name})
             write_previews(staged / name, scene.photo, r.svbrdf)
+            write_region_outputs(staged / name, r.assignment, r.confidence)
         summary["total_s"] = time.perf_counter() - t0
         (staged / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary

@@ -265,7 +265,10 @@ def run_transfer(
             raise ParameterError("patch_config", str(e)) from None
     timings: dict[str, float] = {}
     linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings, normal_convention)
+    t = time.perf_counter()
     user = load_regions(regions, masks, n_exemplars=len(ex), size=tuple(linear.shape[-2:]))
+    if user is not None:
+        timings["regions_read_s"] = time.perf_counter() - t
     rcfg = region_config or RegionConfig()
     info["method"] = method
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)

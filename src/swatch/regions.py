@@ -488,6 +488,34 @@ def _local_mean(x: torch.Tensor, sigma: float) -> torch.Tensor:
 
 
 @torch.no_grad()
+def map_shares(svbrdf: Svbrdf, exemplars: Sequence[Svbrdf], window: float = 0.01) -> torch.Tensor:
+    """``[1, K, h, w]``: how much each pixel of a result resembles each exemplar, on a copy of
+    at most :data:`ASSIGN_SIDE` px (see :func:`assign`)."""
+    h, w = svbrdf.height, svbrdf.width
+    small_hw = _assign_size(h, w)
+    scale = small_hw[0] / h
+    result = svbrdf.detach().to("cpu", torch.float32)
+    if small_hw != (h, w):
+        result = result.resize(*small_hw)
+    sigma = window * max(small_hw)
+    f = _local_mean(_features(result), sigma)
+    stats = []
+    for e in exemplars:
+        small = e.detach().to("cpu", torch.float32)
+        if scale < 1:  # the photo's pixel scale, so the neighbourhoods match
+            small = small.resize(
+                max(1, round(small.height * scale)), max(1, round(small.width * scale))
+            )
+        fe = _local_mean(_features(small), sigma)
+        stats.append((fe.mean((0, 2, 3)), fe.std((0, 2, 3))))
+    mu = torch.stack([m for m, _ in stats])  # [K, 5]
+    spread = torch.stack([s for _, s in stats]).pow(2).mean(0).sqrt()
+    spread = torch.maximum(spread, 0.05 * mu.std(0) + 0.02)
+    z = (f[0][None] - mu[:, :, None, None]) / spread[None, :, None, None]  # [K, 5, h, w]
+    return torch.softmax(-0.5 * (z**2).sum(1), 0)[None]
+
+
+@torch.no_grad()
 def assign(
     svbrdf: Svbrdf, exemplars: Sequence[Svbrdf], window: float = 0.01
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -511,27 +539,7 @@ def assign(
     h, w = svbrdf.height, svbrdf.width
     if len(exemplars) == 1:
         return torch.zeros(1, 1, h, w, dtype=torch.long), torch.ones(1, 1, h, w)
-    small_hw = _assign_size(h, w)
-    result = svbrdf.detach().to("cpu", torch.float32)
-    if small_hw != (h, w):
-        result = result.resize(*small_hw)
-    sigma = window * max(small_hw)
-    f = _local_mean(_features(result), sigma)
-    stats = []
-    for e in exemplars:
-        small = e.detach().to("cpu", torch.float32)
-        if max(small.height, small.width) > 256:
-            s = 256 / max(small.height, small.width)
-            small = small.resize(max(1, round(small.height * s)), max(1, round(small.width * s)))
-        fe = _local_mean(_features(small), window * max(small.height, small.width))
-        stats.append((fe.mean((0, 2, 3)), fe.std((0, 2, 3))))
-    mu = torch.stack([m for m, _ in stats])  # [K, 5]
-    spread = torch.stack([s for _, s in stats]).pow(2).mean(0).sqrt()
-    spread = torch.maximum(spread, 0.05 * mu.std(0) + 0.02)
-    z = (f[0][None] - mu[:, :, None, None]) / spread[None, :, None, None]  # [K, 5, H, W]
-    d2 = (z**2).sum(1)  # [K, H, W]
-    p = torch.softmax(-0.5 * d2, 0)[None]
-    return _decide(p, (h, w))
+    return _decide(map_shares(svbrdf, exemplars, window), (h, w))
 
 
 def _assign_size(h: int, w: int) -> tuple[int, int]:
@@ -549,14 +557,9 @@ def _decide(share: torch.Tensor, size: tuple[int, int]) -> tuple[torch.Tensor, t
 
 
 @torch.no_grad()
-def vote_assignment(
-    source: torch.Tensor, n_exemplars: int, window: float = 0.01
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Smooth a per-pixel source exemplar (``[1, 1, H, W]`` int64, e.g. the exemplar a patch
-    match or a colour lookup copied from) by a Gaussian-weighted vote of σ = ``window`` × the
-    long side; the confidence is the winner's share of the vote."""
-    if n_exemplars == 1:
-        return torch.zeros_like(source), torch.ones(source.shape, dtype=torch.float32)
+def source_shares(source: torch.Tensor, n_exemplars: int, window: float = 0.01) -> torch.Tensor:
+    """``[1, K, h, w]``: each exemplar's share of a Gaussian-weighted vote of the per-pixel
+    source exemplar, on a copy of at most :data:`ASSIGN_SIDE` px (see :func:`vote_assignment`)."""
     h, w = source.shape[-2:]
     small_hw = _assign_size(h, w)
     src = source.cpu()
@@ -571,8 +574,29 @@ def vote_assignment(
         1,
     )
     share = feather(one_hot, window * max(small_hw))
-    share = share / share.sum(1, keepdim=True).clamp_min(1e-12)
-    return _decide(share, (h, w))
+    return share / share.sum(1, keepdim=True).clamp_min(1e-12)
+
+
+def vote_assignment(
+    source: torch.Tensor, n_exemplars: int, window: float = 0.01
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Smooth a per-pixel source exemplar (``[1, 1, H, W]`` int64, e.g. the exemplar a patch
+    match or a colour lookup copied from) by a Gaussian-weighted vote of σ = ``window`` × the
+    long side; the confidence is the winner's share of the vote."""
+    if n_exemplars == 1:
+        return torch.zeros_like(source), torch.ones(source.shape, dtype=torch.float32)
+    return _decide(source_shares(source, n_exemplars, window), tuple(source.shape[-2:]))
+
+
+def combined_assignment(
+    shares: Sequence[torch.Tensor], size: tuple[int, int]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Several opinions ``[1, K, h, w]`` (e.g. :func:`map_shares` and :func:`source_shares`)
+    multiplied and renormalised, decided at ``size``."""
+    p = shares[0]
+    for q in shares[1:]:
+        p = p * q
+    return _decide(p / p.sum(1, keepdim=True).clamp_min(1e-12), size)
 
 
 def encode_assignment(index: torch.Tensor) -> np.ndarray:
