@@ -619,7 +619,7 @@ def regions_table(doc: dict) -> list[str]:
         f"{t_plain.get('finetune_s', 0):.0f} s, inference {t_plain.get('inference_s', 0):.0f} s);"
         f" of which {t_plain['regions_s']:.2f} s deciding assignment.png; reading the "
         f"regions and constraining the maps added {extra:.2f} s "
-        f"({extra / t_plain['total_s']:.1%} of it; bar ≤ 20 %). Pixels whose assignment.png "
+        f"({extra / t_plain['total_s']:.2%} of it; bar ≤ 20 %). Pixels whose assignment.png "
         f"names the true material: {plain['assignment_accuracy']:.1%} without regions, "
         f"{ruled['assignment_accuracy']:.1%} with.",
         "",

@@ -336,13 +336,16 @@ def _finish(
     if user is not None:
         result.svbrdf, matched = reg.match_region_statistics(result.svbrdf, ex, user, rcfg)
         info["regions"] = {"user": user.to_dict(), "config": rcfg.to_dict(), "matched": matched}
+    # Measured on the demo wall (docs/decisions.md, "How the assignment is decided"): what a
+    # method copied from is truer than the result's map statistics, and for the network the
+    # nearest exemplar by appearance is.
     if result.source is not None:
-        # What the method copied from is truer than the maps' statistics (docs/results.md).
         index, confidence = reg.vote_assignment(result.source, len(ex))
         source = f"{info['method']} source"
     else:
-        index, confidence = reg.assign(result.svbrdf, ex)
-        source = "maps"
+        near = reg.appearance_source(result.photo, ex)
+        index, confidence = reg.vote_assignment(near, len(ex), size=tuple(result.photo.shape[-2:]))
+        source = "appearance"
     if user is not None:
         index, confidence = reg.apply_user_regions(index, confidence, user)
         source += "+user"

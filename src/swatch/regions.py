@@ -578,14 +578,36 @@ def source_shares(source: torch.Tensor, n_exemplars: int, window: float = 0.01) 
 
 
 def vote_assignment(
-    source: torch.Tensor, n_exemplars: int, window: float = 0.01
+    source: torch.Tensor,
+    n_exemplars: int,
+    window: float = 0.01,
+    size: tuple[int, int] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Smooth a per-pixel source exemplar (``[1, 1, H, W]`` int64, e.g. the exemplar a patch
     match or a colour lookup copied from) by a Gaussian-weighted vote of σ = ``window`` × the
-    long side; the confidence is the winner's share of the vote."""
+    long side; the confidence is the winner's share of the vote. ``size``: the ``(H, W)`` to
+    answer at (default the source's)."""
+    size = tuple(size or source.shape[-2:])
     if n_exemplars == 1:
-        return torch.zeros_like(source), torch.ones(source.shape, dtype=torch.float32)
-    return _decide(source_shares(source, n_exemplars, window), tuple(source.shape[-2:]))
+        return torch.zeros(1, 1, *size, dtype=torch.long), torch.ones(1, 1, *size)
+    return _decide(source_shares(source, n_exemplars, window), size)
+
+
+@torch.no_grad()
+def appearance_source(photo: torch.Tensor, exemplars: Sequence[Svbrdf]) -> torch.Tensor:
+    """``[1, 1, h, w]``: the exemplar whose appearance each pixel of the photo, shrunk to at
+    most :data:`ASSIGN_SIDE` px, is nearest to (the colour lookup's source,
+    :func:`swatch.methods.lookup.nearest_colour_lookup`)."""
+    from swatch.methods.lookup import nearest_colour_lookup
+
+    h, w = photo.shape[-2:]
+    small_hw = _assign_size(h, w)
+    small = photo if small_hw == (h, w) else F.interpolate(photo, size=small_hw, mode="area")
+    found: dict = {}
+    nearest_colour_lookup(
+        small.float().cpu(), [e.to("cpu", torch.float32) for e in exemplars], info=found
+    )
+    return found["source_exemplar"]
 
 
 def combined_assignment(
