@@ -609,18 +609,18 @@ def regions_table(doc: dict) -> list[str]:
                 f"{a['truth_mean']:.3f} / {a['pred_mean']:.3f} / {b['pred_mean']:.3f} |"
             )
     t_plain, t_ruled = plain["timings"], ruled["timings"]
-    # regions_s is spent by every transfer (the assignment); a regions run adds the rest.
-    extra = (
-        t_ruled.get("regions_read_s", 0.0) + t_ruled.get("regions_s", 0.0) - t_plain["regions_s"]
-    )
+    read, step = t_ruled.get("regions_read_s", 0.0), t_ruled.get("regions_s", 0.0)
     lines += [
         "",
-        f"Time: the plain transfer took {t_plain['total_s']:.0f} s (fine-tune "
-        f"{t_plain.get('finetune_s', 0):.0f} s, inference {t_plain.get('inference_s', 0):.0f} s);"
-        f" of which {t_plain['regions_s']:.2f} s deciding assignment.png; reading the "
-        f"regions and constraining the maps added {extra:.2f} s "
-        f"({extra / t_plain['total_s']:.2%} of it; bar ≤ 20 %). Pixels whose assignment.png "
-        f"names the true material: {plain['assignment_accuracy']:.1%} without regions, "
+        "Time (2-core AMD EPYC, shared with other jobs): the plain transfer took "
+        f"{t_plain['total_s']:.0f} s (fine-tune "
+        f"{t_plain.get('finetune_s', 0):.0f} s, inference {t_plain.get('inference_s', 0):.0f} s,"
+        f" deciding assignment.png {t_plain['regions_s']:.2f} s). In the regions run, reading "
+        f"the regions took {read:.2f} s and constraining the maps plus deciding the assignment "
+        f"{step:.2f} s: {(read + step) / t_plain['total_s']:.2%} of the plain transfer's time "
+        "at most (bar ≤ 20 %). Pixels whose assignment.png names the true material: "
+        f"{plain['assignment_accuracy']:.1%} without regions (the photo cannot tell the two "
+        "apart), "
         f"{ruled['assignment_accuracy']:.1%} with.",
         "",
     ]
