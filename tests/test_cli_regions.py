@@ -173,6 +173,20 @@ def test_assignment_round_trip(capsys, assets, tmp_path, monkeypatch, method):
     assert meta2["assignment_from"].endswith("+user")
 
     # The viewer of the result offers both overlays.
-    rc = main(["view", str(second), "--no-open"])
+    rc = main(["view", str(second), "--no-open", "-o", str(second / "viewer.html")])
     assert rc == 0
     assert read_viewer_data(second / "viewer.html")["overlays"] == ["assignment", "confidence"]
+
+
+def test_regions_with_several_photos_are_refused(capsys, assets, tmp_path, no_finetune_allowed):
+    import shutil
+
+    other = shutil.copy(assets["photo"], tmp_path / "other.png")
+    out = tmp_path / "out"
+    args = ["transfer", assets["photo"], other, "-e", assets["ex"][0], "-e", assets["ex"][1]]
+    args += ["-o", out, "--weights", assets["weights"], "--iterations", 1]
+    rc = main([str(a) for a in [*args, "--regions", assets["root"] / "halves.png"]])
+    _, err = capsys.readouterr()
+    # (The parent of the per-photo folders is created before the check, as mkdir -p would.)
+    _refused(rc, err, out / "other", "--regions describe one photo, got 2 photos")
+    assert not (out / "photo").exists()

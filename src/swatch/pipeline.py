@@ -14,7 +14,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -208,8 +208,21 @@ def _as_photo(photo, gamma: float | None) -> torch.Tensor:
     return t
 
 
-def run_transfer(
-    photo,
+def run_transfer(photo, exemplars, **kwargs) -> TransferResult:
+    """Transfer the exemplars' reflectance onto the photo; see module docstring.
+
+    ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
+    (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``). The
+    keywords are those of :func:`iter_transfer`.
+
+    Raises:
+        ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
+    """
+    return next(iter_transfer([photo], exemplars, **kwargs))
+
+
+def iter_transfer(
+    photos,
     exemplars,
     *,
     finetune_config: FinetuneConfig | None = None,
@@ -229,23 +242,34 @@ def run_transfer(
     on_tile: Callable[[int, int], None] | None = None,
     patch_config: PatchConfig | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    on_photo: Callable[[int, int], None] | None = None,
     regions=None,
     masks=None,
     region_config: RegionConfig | None = None,
-) -> TransferResult:
-    """Transfer the exemplars' reflectance onto the photo; see module docstring.
+) -> Iterator[TransferResult]:
+    """Fine-tune once on the exemplars, then yield one :class:`TransferResult` per photo.
 
-    ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
-    (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``).
+    The network is fine-tuned before the first photo's inference and reused for every photo,
+    so a batch of N photos costs one fine-tune and N inferences. Each photo gets its own
+    exposure correction. Options are checked, the first photo is read and the other photos'
+    paths are checked before any fine-tuning.
 
-    ``regions`` (a regions image, :class:`~swatch.regions.Regions` or ``[1, K, H, W]``
-    weights) or ``masks`` (one grayscale mask file per exemplar) say which exemplar goes
-    where; they are read and checked before any fine-tuning, and constrain the result with
-    ``region_config`` (:mod:`swatch.regions`). Every result carries an ``assignment`` and a
-    ``confidence`` map.
+    Args:
+        photos: paths or linear ``[1, 3, H, W]`` tensors.
+        exemplars: material folders, documents, strip PNGs or :class:`Svbrdf` objects.
+        on_photo: called with ``(index, count)`` before each photo's transfer.
+        finetune_config: fine-tuning settings (default: :class:`FinetuneConfig`'s defaults).
+        regions: which exemplar goes where on the (one) photo: a regions image,
+            :class:`~swatch.regions.Regions` or ``[1, K, H, W]`` weights; or
+        masks: one grayscale mask file per exemplar. Either is read and checked before any
+            fine-tuning and constrains the result with ``region_config``
+            (:mod:`swatch.regions`).
+        **others: as :func:`run_transfer`.
+
+    Every result carries an ``assignment`` and a ``confidence`` map (:mod:`swatch.regions`).
 
     Raises:
-        ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
+        ParameterError: a bad option or an empty ``photos``, before any work.
     """
     cfg = finetune_config or FinetuneConfig()
     check_transfer_options(
@@ -257,42 +281,102 @@ def run_transfer(
         method=method,
         gamma=gamma,
     )
-    pcfg = patch_config or PatchConfig()
-    if method == "patch":
-        try:
-            pcfg.check()
-        except ValueError as e:
-            raise ParameterError("patch_config", str(e)) from None
+    pcfg = _checked_patch_config(patch_config, method)
+    photos = _checked_photos(photos)
     timings: dict[str, float] = {}
-    linear, ex, info = _load_inputs(photo, exemplars, exposure, gamma, timings, normal_convention)
+    linear, ex, info = _load_inputs(
+        photos[0], exemplars, exposure, gamma, timings, normal_convention
+    )
     t = time.perf_counter()
+    if (regions is not None or masks) and len(photos) > 1:
+        raise ParameterError(
+            "regions",
+            f"describe one photo, got {len(photos)} photos",
+            fix="transfer each photo with its own regions in a separate call",
+        )
     user = load_regions(regions, masks, n_exemplars=len(ex), size=tuple(linear.shape[-2:]))
     if user is not None:
         timings["regions_read_s"] = time.perf_counter() - t
     rcfg = region_config or RegionConfig()
     info["method"] = method
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
-    if method == "lookup":
-        t = time.perf_counter()
-        found: dict = {}
-        svbrdf = nearest_colour_lookup(linear, ex, info=found)
-        timings["lookup_s"] = time.perf_counter() - t
+    model = pretrained = history = None
+    if method == "net":
+        model, pretrained, history = _prepare_network(
+            ex, cfg, do_finetune, weights, init, device, keep, on_step, info, timings
+        )
+        if history is not None and len(photos) > 1:
+            info["finetune"]["shared_by_photos"] = len(photos)
+    # Copied now: a caller may add to the first result's info before the next photo is read.
+    shared = copy.deepcopy({k: v for k, v in info.items() if k not in ("photo_size", "exposure")})
+    shared_timings = {k: v for k, v in timings.items() if k != "load_s"}
+    for i, photo in enumerate(photos):
+        if i > 0:
+            timings = dict(shared_timings)
+            t = time.perf_counter()
+            linear = _as_photo(photo, gamma)
+            linear, exposure_info = _correct_exposure(linear, ex, exposure)
+            timings["load_s"] = time.perf_counter() - t
+            info = {**copy.deepcopy(shared), **exposure_info}
+        if on_photo is not None:
+            on_photo(i, len(photos))
+        sources: dict = {}
+        svbrdf = _transfer_one(
+            linear,
+            ex,
+            method,
+            model,
+            pretrained,
+            pcfg,
+            tile,
+            overlap,
+            tile_batch,
+            device,
+            on_tile,
+            on_progress,
+            info,
+            timings,
+            sources,
+        )
         info["timings"] = timings
-        return _finish(TransferResult(svbrdf, info, photo=linear), ex, user, rcfg, found)
-    if method == "patch":
-        t = time.perf_counter()
-        found = {}
-        try:
-            svbrdf = patch_transfer(linear, ex, pcfg, on_progress=on_progress, info=found)
-        except ValueError as e:  # e.g. an exemplar smaller than the patch
-            raise SwatchError(f"patch method: {e}") from None
-        timings["patch_s"] = time.perf_counter() - t
-        source = found.pop("source_exemplar", None)
-        info["patch"] = {**pcfg.to_dict(), **found}
-        info["timings"] = timings
-        result = TransferResult(svbrdf, info, photo=linear)
-        return _finish(result, ex, user, rcfg, {"source_exemplar": source})
+        result = TransferResult(svbrdf, info, model, history, linear)
+        yield _finish(result, ex, user, rcfg, sources)
 
+
+def _checked_patch_config(patch_config: PatchConfig | None, method: str) -> PatchConfig:
+    pcfg = patch_config or PatchConfig()
+    if method == "patch":
+        try:
+            pcfg.check()
+        except ValueError as e:
+            raise ParameterError("patch_config", str(e)) from None
+    return pcfg
+
+
+def _checked_photos(photos) -> list:
+    """The photos as a list; a missing file after the first fails now, not after fine-tuning."""
+    photos = list(photos)
+    if not photos:
+        raise ParameterError("photos", "holds no photo", fix="pass at least one photo")
+    for p in photos[1:]:
+        if not isinstance(p, torch.Tensor) and not Path(p).is_file():
+            raise SwatchError("no such file", path=p, fix="check the path")
+    return photos
+
+
+def _prepare_network(
+    ex: list[Svbrdf],
+    cfg: FinetuneConfig,
+    do_finetune: bool,
+    weights: str | Path | None,
+    init: str,
+    device: str,
+    keep: bool,
+    on_step: Callable[[int, float], None] | None,
+    info: dict,
+    timings: dict,
+) -> tuple[SvbrdfUNet, SvbrdfUNet | None, FinetuneHistory | None]:
+    """The network fine-tuned on the exemplars (once), and the prior when its normals are kept."""
     model, winfo = load_network(weights, init, cfg.seed, device)
     info["weights"] = {
         k: winfo.get(k) for k in ("path", "sha256", "init", "scene", "steps") if k in winfo
@@ -306,17 +390,52 @@ def run_transfer(
         history = _run_finetune(model, ex, cfg, device, on_step, info, timings)
     else:
         info["finetune"] = None
-    model.eval()
-    encoded = log_encode(linear).to(device)
+    return model.eval(), pretrained, history
+
+
+def _transfer_one(
+    linear: torch.Tensor,
+    ex: list[Svbrdf],
+    method: str,
+    model: SvbrdfUNet | None,
+    pretrained: SvbrdfUNet | None,
+    pcfg: PatchConfig,
+    tile: int,
+    overlap: int,
+    tile_batch: int,
+    device: str,
+    on_tile: Callable[[int, int], None] | None,
+    on_progress: Callable[[int, int], None] | None,
+    info: dict,
+    timings: dict,
+    sources: dict,
+) -> Svbrdf:
+    """One photo's maps by ``method``; records what it did in ``info`` and ``timings``, and in
+    ``sources`` the exemplar each pixel copied from (``lookup``, ``patch``)."""
     t = time.perf_counter()
+    if method == "lookup":
+        svbrdf = nearest_colour_lookup(linear, ex, info=sources)
+        timings["lookup_s"] = time.perf_counter() - t
+        return svbrdf
+    if method == "patch":
+        found: dict = {}
+        try:
+            svbrdf = patch_transfer(linear, ex, pcfg, on_progress=on_progress, info=found)
+        except ValueError as e:  # e.g. an exemplar smaller than the patch
+            raise SwatchError(f"patch method: {e}") from None
+        timings["patch_s"] = time.perf_counter() - t
+        sources["source_exemplar"] = found.pop("source_exemplar", None)
+        info["patch"] = {**pcfg.to_dict(), **found}
+        return svbrdf
+    assert model is not None
+    encoded = log_encode(linear).to(device)
     svbrdf = predict_tiled(model.predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
     if pretrained is not None:
         base = predict_tiled(pretrained.eval().predict, encoded, tile, overlap, tile_batch)
         svbrdf.normal = base.normal
         info["normals_from"] = "pretrained"
     timings["inference_s"] = time.perf_counter() - t
-    info["timings"] = timings
-    return _finish(TransferResult(svbrdf, info, model, history, linear), ex, user, rcfg, {})
+    return svbrdf
 
 
 def _finish(
@@ -429,15 +548,21 @@ def _load_inputs(
     t = time.perf_counter()
     linear = _as_photo(photo, gamma)
     ex = _as_exemplars(exemplars, normal_convention)
-    gain = exposure_gain(exposure, linear, ex)
-    linear = (linear * gain).clamp(0, 1)
+    linear, info = _correct_exposure(linear, ex, exposure)
     timings["load_s"] = time.perf_counter() - t
-    info: dict = {
+    return linear, ex, {"exemplars": len(ex), **info}
+
+
+def _correct_exposure(
+    linear: torch.Tensor, ex: list[Svbrdf], exposure: str | float
+) -> tuple[torch.Tensor, dict]:
+    """The photo times its exposure gain, clipped to [0, 1], and the info that records it."""
+    gain = exposure_gain(exposure, linear, ex)
+    info = {
         "photo_size": [int(linear.shape[3]), int(linear.shape[2])],
-        "exemplars": len(ex),
         "exposure": {"mode": str(exposure), "gain": gain, "ev": math.log2(gain)},
     }
-    return linear, ex, info
+    return (linear * gain).clamp(0, 1), info
 
 
 def keeps_pretrained_normals(
@@ -500,3 +625,69 @@ def transfer(photo, exemplars, **kwargs) -> Svbrdf:
     settings = {k: kwargs.pop(k) for k in list(kwargs) if k in names}
     cfg = (kwargs.pop("finetune_config", None) or FinetuneConfig()).updated(**settings)
     return run_transfer(photo, exemplars, finetune_config=cfg, **kwargs).svbrdf
+
+
+def transfer_many(photos, exemplars, **kwargs) -> list[Svbrdf]:
+    """Python API: one fine-tune on the exemplars, then one material per photo.
+
+    Same keywords as :func:`transfer`; the result is in the order of ``photos``. For large
+    batches, :func:`iter_transfer` yields the results one at a time instead of holding all.
+    """
+    names = FinetuneConfig.settings()
+    settings = {k: kwargs.pop(k) for k in list(kwargs) if k in names}
+    cfg = (kwargs.pop("finetune_config", None) or FinetuneConfig()).updated(**settings)
+    return [r.svbrdf for r in iter_transfer(photos, exemplars, finetune_config=cfg, **kwargs)]
+
+
+def save_transfer(
+    result: TransferResult,
+    output: str | Path,
+    *,
+    bits: int = 8,
+    force: bool = False,
+    metadata: dict | None = None,
+    started: float | None = None,
+) -> Path:
+    """Write a transfer's material folder: the maps, previews, ``assignment.png`` and
+    ``confidence.png`` (:mod:`swatch.regions`) and ``material.json``.
+
+    The folder is staged and renamed into place (:func:`swatch.outputs.staged_folder`), so a
+    failure leaves no half-written folder.
+
+    Args:
+        result: what :func:`run_transfer` or :func:`iter_transfer` returned.
+        output: the material folder to write.
+        bits: bits per channel of the maps, 8 or 16.
+        force: replace an existing folder.
+        metadata: extra provenance merged into ``result.info`` (command line, paths, seed).
+        started: a :func:`time.perf_counter` value; records ``timings.total_s`` from it.
+
+    Returns:
+        The folder.
+    """
+    import json
+
+    from swatch.materials import save_material
+    from swatch.outputs import staged_folder
+    from swatch.regions import write_region_outputs
+    from swatch.report import write_previews
+
+    if bits not in (8, 16):
+        raise ParameterError("bits", f"must be 8 or 16, got {bits}", fix="use bits=8")
+    info = result.info
+    info.update(metadata or {})
+    output = Path(output)
+    with staged_folder(output, force) as staged:
+        save_material(result.svbrdf, staged, bits=bits, metadata=info)
+        info["previews"] = write_previews(staged, result.photo, result.svbrdf)
+        if result.assignment is not None:
+            info.setdefault("regions", {})["files"] = write_region_outputs(
+                staged, result.assignment, result.confidence
+            )
+        if started is not None:
+            info["timings"]["total_s"] = time.perf_counter() - started
+        meta_path = staged / "material.json"
+        doc = json.loads(meta_path.read_text())
+        doc["metadata"] = info
+        meta_path.write_text(json.dumps(doc, indent=2, default=str))
+    return output
