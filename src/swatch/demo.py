@@ -144,7 +144,7 @@ def run_demo(
     from swatch.materials import save_material
     from swatch.pipeline import run_transfer
     from swatch.regions import write_region_outputs
-    from swatch.report import write_previews
+    from swatch.result_previews import write_previews
     from swatch.train.finetune import FinetuneConfig
 
     cfg = FinetuneConfig(iterations=iterations, seed=seed)  # bad values fail now, not later

@@ -23,8 +23,8 @@ Decisions worth knowing:
 * CMYK files (print JPEGs) are converted to RGB with Pillow's uncalibrated formula and a
   logged warning: better an approximate photo than a refusal, and the warning says why the
   colours may be off.
-* Images larger than :data:`MAX_SIDE` px on a side or :data:`MAX_PIXELS` in total are refused
-  before decoding (decompression bombs); Pillow's own bomb guard (≈179 MP) applies to the
+* Images larger than :data:`MAX_SIDE` px on a side or :data:`swatch.defaults.MAX_PIXELS` in
+  total (the largest photo swatch accepts) are refused before decoding (decompression bombs); Pillow's own bomb guard (≈179 MP) applies to the
   formats Pillow decodes and is reported the same way.
 * Warnings go through :mod:`logging` (logger ``swatch.images``), so the CLI and tests can
   route or capture them.
@@ -46,12 +46,12 @@ import numpy as np
 import torch
 
 from swatch.color import srgb_to_linear
+from swatch.defaults import MAX_PIXELS, MAX_PIXELS_LABEL
 from swatch.errors import SwatchError
 
 logger = logging.getLogger(__name__)
 
 MAX_SIDE = 20000
-MAX_PIXELS = 400_000_000
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".webp", ".bmp", ".tga")
 _NOT_AN_IMAGE = "file is truncated or not an image"
 _NOT_AN_IMAGE_FIX = "re-export or re-download it"
@@ -119,7 +119,7 @@ def _check_size(path: Path, width: int, height: int) -> None:
     if max(width, height) > MAX_SIDE or width * height > MAX_PIXELS:
         raise SwatchError(
             f"image is {width}x{height} px, larger than the limit of {MAX_SIDE} px per side "
-            f"and {MAX_PIXELS // 1_000_000} MP (decompression-bomb guard)",
+            f"and {MAX_PIXELS_LABEL} in all (decompression-bomb guard)",
             path=path,
             fix="downscale or crop it first",
         )
@@ -137,7 +137,12 @@ def _check_input_file(path: Path) -> None:
 
 
 def apply_orientation(arr: np.ndarray, orientation: int) -> np.ndarray:
-    """Apply an EXIF orientation tag (1–8) to an ``H×W[×C]`` array, as viewers display it."""
+    """Apply an EXIF orientation tag (1–8) to an ``H×W[×C]`` array, as viewers display it.
+
+    ``PIL.ImageOps.exif_transpose`` does this for Pillow images only; here it has to act on the
+    arrays every decoder returns (tifffile, libpng through imagecodecs, OpenEXR, Pillow), after
+    16-bit and float samples were scaled, so the eight cases are spelled out once.
+    """
     if orientation == 2:
         return arr[:, ::-1]
     if orientation == 3:
@@ -216,32 +221,23 @@ def _rawmode(im) -> str:
     return args[0] if args and isinstance(args[0], str) else ""
 
 
-def _pillow_pixels(im, path: Path, info: ImageInfo, rawmode: str) -> np.ndarray:
-    """Decode a Pillow image into an integer or float array, filling ``info``."""
+def _pillow_int32(im, path: Path, rawmode: str) -> np.ndarray:
+    """Pillow's 32-bit integer mode ``I``: 16-bit samples where they fit, else unsigned 32-bit."""
+    arr = np.asarray(im)
+    if "16" in rawmode or (
+        arr.size and arr.min() >= 0 and arr.max() <= 65535 and im.format == "PNG"
+    ):
+        return arr.astype(np.uint16)
+    if arr.size and arr.min() < 0:
+        raise SwatchError(
+            "has signed 32-bit samples", path=path, fix="re-save it as 16-bit or float"
+        )
+    return arr.astype(np.uint32)
+
+
+def _pillow_converted(im, path: Path, info: ImageInfo) -> np.ndarray:
+    """A Pillow mode that is not read as stored, converted to RGB(A) or L(A)."""
     mode = im.mode
-    info.mode = mode
-    if im.format == "PNG" and _png_header(_file_head(path, _PNG_HEADER_SIZE))[2] == 16:
-        arr = decode_png16(path.read_bytes())
-        if arr is not None:
-            info.mode = _PNG16_MODES[arr.shape[2]]
-            return arr
-    if mode in ("I;16", "I;16B", "I;16L", "I;16N"):
-        return np.asarray(im).astype(np.uint16)
-    if mode == "I":
-        arr = np.asarray(im)
-        if "16" in rawmode or (
-            arr.size and arr.min() >= 0 and arr.max() <= 65535 and im.format == "PNG"
-        ):
-            return arr.astype(np.uint16)
-        if arr.size and arr.min() < 0:
-            raise SwatchError(
-                "has signed 32-bit samples", path=path, fix="re-save it as 16-bit or float"
-            )
-        return arr.astype(np.uint32)
-    if mode == "F":
-        return np.asarray(im).astype(np.float32)
-    if mode in ("L", "RGB", "LA", "RGBA"):
-        return np.asarray(im)
     if mode == "1":
         return np.asarray(im.convert("L"))
     if mode in ("P", "PA"):
@@ -268,6 +264,26 @@ def _pillow_pixels(im, path: Path, info: ImageInfo, rawmode: str) -> np.ndarray:
         ) from e
     info.notes.append(f"pixel mode {mode} converted to RGB")
     return np.asarray(converted)
+
+
+def _pillow_pixels(im, path: Path, info: ImageInfo, rawmode: str) -> np.ndarray:
+    """Decode a Pillow image into an integer or float array, filling ``info``."""
+    mode = im.mode
+    info.mode = mode
+    if im.format == "PNG" and _png_header(_file_head(path, _PNG_HEADER_SIZE))[2] == 16:
+        arr = decode_png16(path.read_bytes())
+        if arr is not None:
+            info.mode = _PNG16_MODES[arr.shape[2]]
+            return arr
+    if mode in ("I;16", "I;16B", "I;16L", "I;16N"):
+        return np.asarray(im).astype(np.uint16)
+    if mode == "I":
+        return _pillow_int32(im, path, rawmode)
+    if mode == "F":
+        return np.asarray(im).astype(np.float32)
+    if mode in ("L", "RGB", "LA", "RGBA"):
+        return np.asarray(im)
+    return _pillow_converted(im, path, info)
 
 
 def _icc_description(icc: bytes) -> str | None:

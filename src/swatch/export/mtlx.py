@@ -46,6 +46,13 @@ def standard_libraries():
     return lib
 
 
+def _texture_colorspace(entry: dict[str, Any], type_: str) -> str | None:
+    """The MaterialX colour space of a colour texture (None for data: roughness, normals ...)."""
+    if type_ != "color3":
+        return None
+    return "srgb_texture" if entry["colorspace"] == "srgb" else "lin_rec709"
+
+
 def build_document(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: str = "gl"):
     """The MaterialX document for textures already written (``files`` = manifest entries)."""
     mx = _mx()
@@ -58,10 +65,9 @@ def build_document(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: s
         entry = files[key]
         node = ng.addNode("image", f"{key}_image", type_)
         file_input = node.setInputValue("file", entry["file"], "filename")
-        if entry["colorspace"] == "srgb" and type_ == "color3":
-            file_input.setColorSpace("srgb_texture")
-        elif type_ == "color3":
-            file_input.setColorSpace("lin_rec709")
+        colorspace = _texture_colorspace(entry, type_)
+        if colorspace is not None:
+            file_input.setColorSpace(colorspace)
         node.setInputValue("uaddressmode", address)
         node.setInputValue("vaddressmode", address)
         return node
