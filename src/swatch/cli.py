@@ -470,7 +470,7 @@ def view(
     force: Annotated[bool, typer.Option(help="Overwrite an existing page.")] = False,
 ) -> None:
     """Write a self-contained relightable WebGL viewer (viewer.html) and open it."""
-    from swatch.export.viewer import write_viewer
+    from swatch.export.viewer import read_overlays, write_viewer
     from swatch.materials import load_material
     from swatch.outputs import check_output_path
 
@@ -478,7 +478,15 @@ def view(
     check_output_path(target, force)  # fail before reading the material
     svbrdf = load_material(material, size=size)
     name = material.resolve().name
-    write_viewer(svbrdf, target, force=force, name=name, max_size=size, exposure=exposure)
+    write_viewer(
+        svbrdf,
+        target,
+        force=force,
+        name=name,
+        max_size=size,
+        exposure=exposure,
+        overlays=read_overlays(material),
+    )
     typer.echo(f"wrote {target} ({svbrdf.width}x{svbrdf.height})")
     if open_browser:
         import webbrowser
@@ -727,6 +735,22 @@ def transfer(
         ),
     ] = None,
     bits: Annotated[int, typer.Option(help="Bits per channel of the written maps: 8 or 16.")] = 8,
+    regions: Annotated[
+        Path | None,
+        typer.Option(
+            help="Which exemplar goes where: an image with exemplar k's region in palette "
+            "colour k (1 red, 2 green, 3 blue, 4 yellow, … as in assignment.png) and black "
+            "where swatch decides; soft edges blend."
+        ),
+    ] = None,
+    mask: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--mask",
+            help="Grayscale mask of one exemplar (white: that exemplar); repeat once per -e, "
+            "in the same order.",
+        ),
+    ] = None,
     force: Annotated[
         bool, typer.Option(help="Replace an existing output folder / weights file.")
     ] = False,
@@ -797,6 +821,8 @@ def transfer(
             on_photo=on_photo,
             stream_pixels=STREAM_PIXELS,
             runtime=runtime,
+            regions=regions,
+            masks=mask or None,
         )
         model = None
         for source, target, result in zip(photo, targets, results, strict=True):
@@ -1159,7 +1185,7 @@ def evaluate(
 
 
 # Parameters whose flag is not ``--`` + the name with dashes.
-_FLAGS = {"exemplars": "--exemplar", "ev": "--exposure", "fmt": "--format"}
+_FLAGS = {"exemplars": "--exemplar", "ev": "--exposure", "fmt": "--format", "masks": "--mask"}
 # ``name=value`` in a library message (``use tile_batch=1``, ``device='cpu'``).
 _ASSIGNMENT = re.compile(r"\b([a-z][a-z0-9_]*)=(['\"]?)([^\s,'\"]*)\2")
 

@@ -31,6 +31,7 @@ from swatch.methods.patch import PatchConfig, patch_transfer
 from swatch.net.runtime import predictor, resolve_runtime
 from swatch.net.unet import PRESETS, SvbrdfUNet
 from swatch.net.weights import file_sha256, load_weights, shipped_weights
+from swatch.regions import RegionConfig, Regions, load_regions
 from swatch.render.scenes import render_input
 from swatch.tiling import blend_rows, predict_tiled
 from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
@@ -78,6 +79,9 @@ class TransferResult:
     # The linear, exposure-corrected photo the net saw (downsampled when streamed).
     photo: torch.Tensor | None = None
     streamed: StreamedMaps | None = None
+    assignment: torch.Tensor | None = None  # [1, 1, H, W] int64: exemplar (0-based) per pixel
+    confidence: torch.Tensor | None = None  # [1, 1, H, W] in [0, 1]: how sure the assignment is
+    source: torch.Tensor | None = None  # lookup, patch: [1, 1, H, W] exemplar each pixel copied
 
 
 def exemplar_reference_luminance(
@@ -272,6 +276,9 @@ def iter_transfer(
     on_photo: Callable[[int, int], None] | None = None,
     stream_pixels: int | None = None,
     runtime: str = "auto",
+    regions=None,
+    masks=None,
+    region_config: RegionConfig | None = None,
 ) -> Iterator[TransferResult]:
     """Fine-tune once on the exemplars, then yield one :class:`TransferResult` per photo.
 
@@ -291,7 +298,14 @@ def iter_transfer(
             :attr:`TransferResult.svbrdf`; None never streams.
         runtime: run the tiles in ``"torch"``, ``"onnx"`` (ONNX Runtime) or ``"auto"`` (ONNX
             Runtime when installed and ``device="cpu"``; :mod:`swatch.net.runtime`).
+        regions: which exemplar goes where on the (one) photo: a regions image,
+            :class:`~swatch.regions.Regions` or ``[1, K, H, W]`` weights; or
+        masks: one grayscale mask file per exemplar. Either is read and checked before any
+            fine-tuning and constrains the result with ``region_config``
+            (:mod:`swatch.regions`); a photo with regions is never streamed.
         **others: as :func:`run_transfer`.
+
+    Every result carries an ``assignment`` and a ``confidence`` map (:mod:`swatch.regions`).
 
     Raises:
         ParameterError: a bad option or an empty ``photos``, before any work.
@@ -310,7 +324,9 @@ def iter_transfer(
     pcfg = _checked_patch_config(patch_config, method)
     photos = _checked_photos(photos)
     timings: dict[str, float] = {}
-    stream = stream_pixels if method == "net" else None
+    # Regions constrain the whole result at once, so a photo with regions is not streamed.
+    with_regions = regions is not None or bool(masks)
+    stream = stream_pixels if method == "net" and not with_regions else None
     source = _photo_rows(photos[0], gamma, stream)
     linear, ex, info = _load_inputs(
         photos[0] if source is None else source,
@@ -320,6 +336,17 @@ def iter_transfer(
         timings,
         normal_convention,
     )
+    t = time.perf_counter()
+    if (regions is not None or masks) and len(photos) > 1:
+        raise ParameterError(
+            "regions",
+            f"describe one photo, got {len(photos)} photos",
+            fix="transfer each photo with its own regions in a separate call",
+        )
+    user = load_regions(regions, masks, n_exemplars=len(ex), size=tuple(linear.shape[-2:]))
+    if user is not None:
+        timings["regions_read_s"] = time.perf_counter() - t
+    rcfg = region_config or RegionConfig()
     info["method"] = method
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
     model = pretrained = history = None  # model: _Predictors of the net (method "net")
@@ -353,12 +380,15 @@ def iter_transfer(
             info = {**copy.deepcopy(shared), **exposure_info}
         if on_photo is not None:
             on_photo(i, len(photos))
+        sources: dict = {}
         if source is not None:
             streamed = _streamed_maps(
                 model, source, info, tile, overlap, tile_batch, device, on_tile, timings
             )
             info["timings"] = timings
-            yield TransferResult(None, info, model.net, history, linear, streamed)
+            result = TransferResult(None, info, model.net, history, linear, streamed)
+            # The assignment of a streamed photo is made at its preview size.
+            yield _finish(result, ex, None, rcfg, sources)
             continue
         svbrdf = _transfer_one(
             linear,
@@ -375,9 +405,11 @@ def iter_transfer(
             on_progress,
             info,
             timings,
+            sources,
         )
         info["timings"] = timings
-        yield TransferResult(svbrdf, info, None if model is None else model.net, history, linear)
+        result = TransferResult(svbrdf, info, None if model is None else model.net, history, linear)
+        yield _finish(result, ex, user, rcfg, sources)
 
 
 def _checked_patch_config(patch_config: PatchConfig | None, method: str) -> PatchConfig:
@@ -455,11 +487,13 @@ def _transfer_one(
     on_progress: Callable[[int, int], None] | None,
     info: dict,
     timings: dict,
+    sources: dict,
 ) -> Svbrdf:
-    """One photo's maps by ``method``; records what it did in ``info`` and ``timings``."""
+    """One photo's maps by ``method``; records what it did in ``info`` and ``timings``, and in
+    ``sources`` the exemplar each pixel copied from (``lookup``, ``patch``)."""
     t = time.perf_counter()
     if method == "lookup":
-        svbrdf = nearest_colour_lookup(linear, ex)
+        svbrdf = nearest_colour_lookup(linear, ex, info=sources)
         timings["lookup_s"] = time.perf_counter() - t
         return svbrdf
     if method == "patch":
@@ -469,6 +503,7 @@ def _transfer_one(
         except ValueError as e:  # e.g. an exemplar smaller than the patch
             raise SwatchError(f"patch method: {e}") from None
         timings["patch_s"] = time.perf_counter() - t
+        sources["source_exemplar"] = found.pop("source_exemplar", None)
         info["patch"] = {**pcfg.to_dict(), **found}
         return svbrdf
     assert model is not None
@@ -480,6 +515,48 @@ def _transfer_one(
         info["normals_from"] = "pretrained"
     timings["inference_s"] = time.perf_counter() - t
     return svbrdf
+
+
+def _finish(
+    result: TransferResult,
+    ex: list[Svbrdf],
+    user: Regions | None,
+    rcfg: RegionConfig,
+    found: dict,
+) -> TransferResult:
+    """Constrain the result by the user's regions and attach what swatch decided where
+    (``assignment``, ``confidence``, ``info["regions"]``)."""
+    from swatch import regions as reg
+
+    t = time.perf_counter()
+    info = result.info
+    result.source = found.get("source_exemplar")
+    if user is not None:
+        result.svbrdf, matched = reg.match_region_statistics(result.svbrdf, ex, user, rcfg)
+        info["regions"] = {"user": user.to_dict(), "config": rcfg.to_dict(), "matched": matched}
+    # Measured on the demo wall (docs/decisions.md, "How the assignment is decided"): what a
+    # method copied from is truer than the result's map statistics, and for the network the
+    # nearest exemplar by appearance is.
+    if result.source is not None:
+        index, confidence = reg.vote_assignment(result.source, len(ex))
+        source = f"{info['method']} source"
+    else:
+        near = reg.appearance_source(result.photo, ex)
+        index, confidence = reg.vote_assignment(near, len(ex), size=tuple(result.photo.shape[-2:]))
+        source = "appearance"
+    if user is not None:
+        index, confidence = reg.apply_user_regions(index, confidence, user)
+        source += "+user"
+    result.assignment, result.confidence = index, confidence
+    info.setdefault("regions", {}).update(
+        {
+            "assignment_from": source,
+            "exemplar_area": reg.area_fractions(index, len(ex)),
+            "palette": [list(c) for c in reg.PALETTE[: len(ex)]],
+        }
+    )
+    info["timings"]["regions_s"] = time.perf_counter() - t
+    return result
 
 
 def _check_init(init: str) -> None:
@@ -715,7 +792,8 @@ def save_transfer(
     metadata: dict | None = None,
     started: float | None = None,
 ) -> Path:
-    """Write a transfer's material folder: the maps, previews and ``material.json``.
+    """Write a transfer's material folder: the maps, previews, ``assignment.png`` and
+    ``confidence.png`` (:mod:`swatch.regions`) and ``material.json``.
 
     The folder is staged and renamed into place (:func:`swatch.outputs.staged_folder`), so a
     failure leaves no half-written folder.
@@ -735,6 +813,7 @@ def save_transfer(
 
     from swatch.materials import save_material, save_material_rows
     from swatch.outputs import staged_folder
+    from swatch.regions import write_region_outputs
     from swatch.result_previews import write_previews
 
     if bits not in (8, 16):
@@ -752,6 +831,10 @@ def save_transfer(
         else:
             save_material(result.svbrdf, staged, bits=bits, metadata=info)
             info["previews"] = write_previews(staged, result.photo, result.svbrdf)
+        if result.assignment is not None:
+            info.setdefault("regions", {})["files"] = write_region_outputs(
+                staged, result.assignment, result.confidence
+            )
         if started is not None:
             info["timings"]["total_s"] = time.perf_counter() - started
         meta_path = staged / "material.json"
