@@ -47,7 +47,7 @@ from swatch.render.scenes import (
     sample_loss_views,
 )
 from swatch.synth.procedural import generate
-from swatch.tiling import predict_tiled
+from swatch.tiling import plan_grid, predict_tiled
 from swatch.train.finetune import FinetuneConfig, finetune
 
 TILE = 256
@@ -145,7 +145,10 @@ def test_any_size_round_trips_in_shape_and_tile_batch_does_not_matter(h, w, over
     assert out.normal.shape == (1, 3, h, w) and out.roughness.shape == (1, 1, h, w)
     out.validate(unit_tol=1e-5)  # finite, in range, unit normals facing out
     total = calls[-1][1]
-    assert calls[-1][0] == total and len(calls) == math.ceil(total / batch)
+    grid = plan_grid(h, w, TILE, overlap)
+    # Tiles are batched along each row of the grid (one row of tiles is blended at a time).
+    assert total == grid.nx * grid.ny
+    assert calls[-1][0] == total and len(calls) == grid.ny * math.ceil(grid.nx / batch)
     single = predict_tiled(_tiny_net().predict, img, TILE, overlap, 1)
     # Float rounding only, amplified by instance norm on low-contrast tiles (≈1e-4, module
     # docstring); the bound was 1e-5 and failed once without a reproducible example, most

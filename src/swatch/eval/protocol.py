@@ -125,6 +125,10 @@ def run_condition(
         pred = mean_material(case.exemplars, case.gt.height, case.gt.width)
         return pred, time.perf_counter() - t, None
     kw: dict = {
+        # PyTorch, not ONNX Runtime: the convergence snapshots run the net in PyTorch between
+        # steps, and a table row must equal its snapshot bit for bit (the runtimes agree only
+        # within float rounding).
+        "runtime": "torch",
         "exposure": "none",
         "tile": tile,
         "overlap": overlap,
