@@ -40,9 +40,25 @@ class DemoScene:
     masks: torch.Tensor | None = None  # [1, K, H, W]: where each exemplar's material lies
 
 
+def _compose_wall(
+    mats: list[Svbrdf], masks: list[torch.Tensor], seed: int
+) -> tuple[Svbrdf, torch.Tensor]:
+    """The wall laid out by ``masks`` (summing to 1) and its photo under the input scene."""
+    from swatch.render.scenes import render_input
+
+    truth = Svbrdf(
+        **{
+            n: sum(mask * getattr(m, n) for mask, m in zip(masks, mats, strict=True))
+            for n in ("normal", "diffuse", "roughness", "specular")
+        }
+    )
+    with torch.no_grad():
+        photo = render_input(truth, torch.Generator().manual_seed(seed + 1), augment=False)
+    return truth, photo
+
+
 def build_scene(seed: int = 0) -> DemoScene:
     """The wall, its photo and its exemplars (deterministic)."""
-    from swatch.render.scenes import render_input
     from swatch.synth.mixing import perlin_mask
     from swatch.synth.procedural import generate
 
@@ -54,14 +70,7 @@ def build_scene(seed: int = 0) -> DemoScene:
     m2 = perlin_mask(h, w, g, cells=(2, 3), coverage=0.5) * (1 - m1)
     m3 = 1 - m1 - m2
     masks = [m1, m2, m3]
-    truth = Svbrdf(
-        **{
-            n: sum(mask * getattr(m, n) for mask, m in zip(masks, mats, strict=True))
-            for n in ("normal", "diffuse", "roughness", "specular")
-        }
-    )
-    with torch.no_grad():
-        photo = render_input(truth, torch.Generator().manual_seed(seed + 1), augment=False)
+    truth, photo = _compose_wall(mats, masks, seed)
     exemplars = []
     for (family, _), mat, mask in zip(DEMO_MATERIALS, mats, masks, strict=True):
         # Crop the exemplar where this material covers the wall most (as a user would).
@@ -98,7 +107,6 @@ def build_regions_scene(seed: int = 0, size: tuple[int, int] = REGIONS_SIZE) -> 
     regions are a low-frequency mask; each exemplar is a crop of its material where that
     material covers the wall most.
     """
-    from swatch.render.scenes import render_input
     from swatch.synth.mixing import perlin_mask
     from swatch.synth.procedural import generate
 
@@ -114,14 +122,7 @@ def build_regions_scene(seed: int = 0, size: tuple[int, int] = REGIONS_SIZE) -> 
         mats.append(Svbrdf(base.normal.clone(), diffuse, rough, spec))
     m1 = perlin_mask(h, w, g, cells=(2, 3), coverage=0.5)
     masks = [m1, 1 - m1]
-    truth = Svbrdf(
-        **{
-            n: sum(mask * getattr(m, n) for mask, m in zip(masks, mats, strict=True))
-            for n in ("normal", "diffuse", "roughness", "specular")
-        }
-    )
-    with torch.no_grad():
-        photo = render_input(truth, torch.Generator().manual_seed(seed + 1), augment=False)
+    truth, photo = _compose_wall(mats, masks, seed)
     exemplars = []
     e = REGIONS_EXEMPLAR_SIZE
     for (name, *_), mat, mask in zip(REGIONS_MATERIALS, mats, masks, strict=True):

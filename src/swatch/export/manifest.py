@@ -19,6 +19,7 @@ import torch
 import torch.nn.functional as F
 
 from swatch.errors import SwatchError
+from swatch.export.prepare import ExportMaps
 from swatch.export.textures import (
     MANIFEST_NAME,
     encode_texture,
@@ -157,3 +158,38 @@ def read_export(folder: str | Path) -> dict[str, torch.Tensor]:
         n = decode_normal(maps["normal"])
         maps["normal"] = F.normalize(normal_gl_to_dx(n), dim=1) if convention == "directx" else n
     return maps
+
+
+def write_document_textures(
+    maps: ExportMaps, folder: Path, fmt: str, bits: int, normal: str
+) -> TextureWriter:
+    """The textures a material document (MaterialX, USD) points at, named ``<name>_<Map>``:
+    base colour + metallic when the material fits metal-rough, else diffuse + specular; then
+    roughness, normal (in the ``normal`` convention) and height, AO and opacity where present.
+
+    Returns:
+        The :class:`TextureWriter`, whose ``entries`` the document and manifest are built from.
+    """
+    w = TextureWriter(folder, fmt, bits)
+    st = maps.stem
+    if maps.fits_metal_rough:
+        w.write("basecolor", st("BaseColor"), maps.basecolor, color=True, channels="basecolor")
+        w.write("metallic", st("Metallic"), maps.metallic, color=False, channels="metallic")
+    else:
+        w.write("diffuse", st("Diffuse"), maps.diffuse, color=True, channels="diffuse")
+        w.write("specular", st("Specular"), maps.specular, color=True, channels="specular")
+    w.write("roughness", st("Roughness"), maps.roughness, color=False, channels="roughness")
+    w.write(
+        "normal",
+        st("Normal"),
+        encode_normal_for(maps.normal, normal),
+        color=False,
+        channels="normal",
+    )
+    if maps.height is not None:
+        w.write("height", st("Height"), maps.height, color=False, channels="height", kind="height")
+    if maps.ao is not None:  # standard_surface has no AO input; shipped for other tools
+        w.write("ao", st("AO"), maps.ao, color=False, channels="ao")
+    if maps.opacity is not None:
+        w.write("opacity", st("Opacity"), maps.opacity, color=False, channels="opacity")
+    return w

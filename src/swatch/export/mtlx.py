@@ -23,7 +23,7 @@ from typing import Any
 
 from swatch.errors import SwatchError
 from swatch.export.engines import export_metadata
-from swatch.export.manifest import TextureWriter, encode_normal_for, write_manifest
+from swatch.export.manifest import write_document_textures, write_manifest
 from swatch.export.prepare import ExportMaps
 from swatch.export.textures import require
 from swatch.outputs import write_bytes
@@ -159,28 +159,7 @@ def write_mtlx(
 ) -> list[str]:
     """Write textures, ``<name>.mtlx`` (validated) and ``export.json`` into ``folder``."""
     mx = _mx()
-    w = TextureWriter(folder, fmt, bits)
-    st = maps.stem
-    if maps.fits_metal_rough:
-        w.write("basecolor", st("BaseColor"), maps.basecolor, color=True, channels="basecolor")
-        w.write("metallic", st("Metallic"), maps.metallic, color=False, channels="metallic")
-    else:
-        w.write("diffuse", st("Diffuse"), maps.diffuse, color=True, channels="diffuse")
-        w.write("specular", st("Specular"), maps.specular, color=True, channels="specular")
-    w.write("roughness", st("Roughness"), maps.roughness, color=False, channels="roughness")
-    w.write(
-        "normal",
-        st("Normal"),
-        encode_normal_for(maps.normal, normal),
-        color=False,
-        channels="normal",
-    )
-    if maps.height is not None:
-        w.write("height", st("Height"), maps.height, color=False, channels="height", kind="height")
-    if maps.ao is not None:  # standard_surface has no AO input; shipped for other tools
-        w.write("ao", st("AO"), maps.ao, color=False, channels="ao")
-    if maps.opacity is not None:
-        w.write("opacity", st("Opacity"), maps.opacity, color=False, channels="opacity")
+    w = write_document_textures(maps, folder, fmt, bits, normal)
     doc = build_document(maps, w.entries, normal)
     validate_document(doc)
     mtlx_name = f"{maps.name}.mtlx"

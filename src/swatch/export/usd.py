@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from swatch.export.engines import export_metadata
-from swatch.export.manifest import TextureWriter, encode_normal_for, write_manifest
+from swatch.export.manifest import write_document_textures, write_manifest
 from swatch.export.prepare import ExportMaps
 from swatch.export.textures import require
 
@@ -120,28 +120,7 @@ def build_stage(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: str 
 
 def write_usd(maps: ExportMaps, folder: Path, fmt: str, bits: int, normal: str = "gl") -> list[str]:
     """Write textures, ``<name>.usda`` and ``export.json`` into ``folder``."""
-    w = TextureWriter(folder, fmt, bits)
-    st = maps.stem
-    if maps.fits_metal_rough:
-        w.write("basecolor", st("BaseColor"), maps.basecolor, color=True, channels="basecolor")
-        w.write("metallic", st("Metallic"), maps.metallic, color=False, channels="metallic")
-    else:
-        w.write("diffuse", st("Diffuse"), maps.diffuse, color=True, channels="diffuse")
-        w.write("specular", st("Specular"), maps.specular, color=True, channels="specular")
-    w.write("roughness", st("Roughness"), maps.roughness, color=False, channels="roughness")
-    w.write(
-        "normal",
-        st("Normal"),
-        encode_normal_for(maps.normal, normal),
-        color=False,
-        channels="normal",
-    )
-    if maps.height is not None:
-        w.write("height", st("Height"), maps.height, color=False, channels="height", kind="height")
-    if maps.ao is not None:
-        w.write("ao", st("AO"), maps.ao, color=False, channels="ao")
-    if maps.opacity is not None:
-        w.write("opacity", st("Opacity"), maps.opacity, color=False, channels="opacity")
+    w = write_document_textures(maps, folder, fmt, bits, normal)
     stage = build_stage(maps, w.entries, normal)
     name = f"{maps.name}.usda"
     stage.GetRootLayer().Export(str(folder / name))
