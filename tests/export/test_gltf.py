@@ -29,6 +29,20 @@ def _normal_err_deg(a: torch.Tensor, b: torch.Tensor) -> float:
     return float(torch.rad2deg(torch.acos((a * b).sum(1).clamp(-1, 1))).max())
 
 
+def _clean_reports(gltf_validator, files) -> list[dict]:
+    """The Khronos validator's report of each file, asserted free of errors and warnings."""
+    proc = subprocess.run(
+        [*gltf_validator, *map(str, files)], capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    reports = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert len(reports) == len(files)
+    for report in reports:
+        issues = report["issues"]
+        assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+    return reports
+
+
 def test_metal_rough_material_round_trips(tmp_path, material):
     path = export_material(material, tmp_path / "m.glb", "gltf", name="pattern")
     back = read_glb(path)
@@ -95,15 +109,7 @@ def test_khronos_validator_reports_no_errors_or_warnings(
         export_material(m, tmp_path / f"j{fits}.glb", "gltf", texture_format="jpg"),
         export_material(m, tmp_path / f"s{fits}.glb", "gltf", bits=16, tileable=True),
     ]
-    proc = subprocess.run(
-        [*gltf_validator, *map(str, files)], capture_output=True, text=True, timeout=60
-    )
-    assert proc.returncode == 0, proc.stderr
-    reports = [json.loads(line) for line in proc.stdout.splitlines()]
-    assert len(reports) == len(files)
-    for report in reports:
-        issues = report["issues"]
-        assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+    for report in _clean_reports(gltf_validator, files):
         assert report["info"]["materialCount"] == 1
         assert report["info"]["hasTextures"]
 
@@ -187,15 +193,7 @@ def test_khronos_validator_accepts_a_gltf_with_files(tmp_path, make_material, gl
         vendor = VendorMaps(opacity=alpha.contiguous())
         files.append(export_material(m, tmp_path / f"{mode}.glb", "gltf", vendor=vendor))
         files.append(export_material(m, tmp_path / mode / "m.gltf", "gltf", vendor=vendor))
-    proc = subprocess.run(
-        [*gltf_validator, *map(str, files)], capture_output=True, text=True, timeout=60
-    )
-    assert proc.returncode == 0, proc.stderr
-    reports = [json.loads(line) for line in proc.stdout.splitlines()]
-    assert len(reports) == len(files)
-    for report in reports:
-        issues = report["issues"]
-        assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+    _clean_reports(gltf_validator, files)
     # The harness reads the files beside a .gltf: without one of them it must fail.
     (files[0].parent / "material_Normal.png").unlink()
     proc = subprocess.run(
