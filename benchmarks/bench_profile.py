@@ -209,7 +209,9 @@ def main() -> None:
     facts = machine_facts(threads)
     print(format_facts(facts))
     print(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}\n")
-    doc: dict = {"machine": facts, "command": sys.argv, "finetune": [], "inference": None}
+    # "facts", "argv" and "rows" (the fine-tune rows) as the other benchmarks write them, so
+    # tools/write_benchmarks_doc.py renders this file too.
+    doc: dict = {"facts": facts, "argv": sys.argv, "rows": [], "inference": None}
     header = "| exemplars | " + " | ".join(STAGES) + " | step s |"
     print(f"fine-tune step, {args.preset} preset, median of {args.steps} steps (ms; share)\n")
     print(header)
@@ -225,7 +227,7 @@ def main() -> None:
             "threads": threads,
         }
         r = {**spec, **run_worker(__file__, spec, threads, args.timeout)}
-        doc["finetune"].append(r)
+        doc["rows"].append(r)
         if "error" in r:
             print(f"| {n} | failed: {r['error']} |")
             continue

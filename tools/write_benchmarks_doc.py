@@ -50,8 +50,9 @@ COMMANDS = {
     "ops": "python benchmarks/bench_ops.py --json docs/results/bench/ops.json",
     "scaling": "python benchmarks/bench_transfer.py --megapixels 1 16 --no-finetune --preset tiny "
     "--threads 2 --json docs/results/bench/scaling.json --plot docs/img/bench_scaling.png",
+    "profile": "python benchmarks/bench_profile.py --threads 2 --json docs/results/bench/profile.json",
 }
-NAMES = ("net", "finetune", "transfer", "memory", "synth", "ops", "scaling")
+NAMES = ("net", "finetune", "transfer", "memory", "synth", "ops", "scaling", "profile")
 SCALING_PLOT = "img/bench_scaling.png"  # relative to docs/
 
 REFERENCE_PRESET = "compact"  # ratios are "<other>/compact"
@@ -876,6 +877,77 @@ def speedups_section(results: dict[str, dict | None]) -> list[str]:
 
 
 # ---------------------------------------------------------------------- the page
+PROFILE_STAGES = (
+    "sample",
+    "input_render",
+    "forward",
+    "loss_renders",
+    "ms_ssim",
+    "map_loss",
+    "backward",
+    "optimiser",
+)
+
+
+def profile_section(doc: dict | None) -> list[str]:
+    """``bench_profile.py``: a fine-tune step and a whole inference, stage by stage."""
+    title = "Where the time goes: a fine-tune step and an inference, stage by stage"
+    if doc is None:
+        return missing_section(title, "profile")
+    lines = [f"## {title}", "", *bash_block(command("profile", doc)), "", *smoke_note(doc)]
+    lines.append(
+        para(
+            "One fine-tune step at the default settings (256-px crop, 9 loss views, MS-SSIM on "
+            "3), timed around the same calls `swatch.train.finetune` makes: median ms per stage "
+            "over the timed steps and its share of the step (the backward pass of the whole "
+            "loss is one stage). Then one whole inference of a photo as `swatch transfer` runs "
+            "it (rows read and converted, the network on each tile, the blending, the six PNG "
+            "maps written), wall and CPU seconds per stage."
+        )
+    )
+    lines.append("")
+    rows = []
+    for r in doc["rows"]:
+        if "error" in r:
+            rows.append(
+                failed_row([str(r.get("exemplars", "?"))], len(PROFILE_STAGES) + 3, r["error"])
+            )
+            continue
+        step = r["step_s"]
+        cells = [
+            f"{1000 * r['stage_s'][k]:.0f} ({100 * r['stage_s'][k] / step:.0f} %)"
+            for k in PROFILE_STAGES
+        ]
+        rows.append([str(r["exemplars"]), *cells, f"{step:.3f}", f"{500 * step:.0f}"])
+    header = ["exemplars", *PROFILE_STAGES, "step s", "500 steps s"]
+    lines += [*table(header, rows), ""]
+    inf = doc.get("inference")
+    if inf and "error" not in inf:
+        lines.append(
+            para(
+                f"Inference of a {inf['photo_px']}² photo, tile {inf['tile']}, overlap "
+                f"{inf['overlap']}, tile batch {inf['tile_batch']}, runtime {inf['runtime']}: "
+                f"{inf['mp_per_s']:.3f} MP/s wall, {inf['mp_per_cpu_s']:.3f} MP per CPU second."
+            )
+        )
+        lines.append("")
+        stages = inf["stages_wall_cpu_s"]
+        total_wall, total_cpu = inf["total_s"], inf["total_cpu_s"]
+        irows = [
+            [
+                k,
+                f"{w:.2f}",
+                f"{100 * w / total_wall:.0f} %",
+                f"{c:.2f}",
+                f"{100 * c / total_cpu:.0f} %",
+            ]
+            for k, (w, c) in stages.items()
+        ]
+        irows.append(["total", f"{total_wall:.2f}", "", f"{total_cpu:.2f}", ""])
+        lines += [*table(["stage", "wall s", "share", "CPU s", "share"], irows), ""]
+    return lines
+
+
 def scaling_section(doc: dict | None) -> list[str]:
     """``bench_transfer.py --no-finetune`` over photo sizes: wall time and peak RSS per size."""
     title = "Any size: time and memory against pixels"
@@ -955,6 +1027,7 @@ def build_doc(results: dict[str, dict | None], bench_dir: str) -> str:
         *memory_section(results.get("memory")),
         *synth_section(results.get("synth")),
         *scaling_section(results.get("scaling")),
+        *profile_section(results.get("profile")),
         *speedups_section(results),
     ]
     while lines and lines[-1] == "":

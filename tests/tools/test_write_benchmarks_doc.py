@@ -371,3 +371,36 @@ def test_bad_json_is_one_line_error(wd, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "net.json" in err and "rerun" in err and "\n" not in err
     assert not (tmp_path / "b.md").exists()
+
+
+def test_profile_shares_and_inference_split(wd, tmp_path):
+    stages = dict.fromkeys(wd.PROFILE_STAGES, 0.01)
+    stages["backward"] = 0.13  # 0.2 s in all: backward is 65 % of the step
+    results = base_results()
+    results["profile"] = {
+        "facts": facts(0.02),
+        "argv": ["benchmarks/bench_profile.py", "--json", "out/profile.json"],
+        "rows": [{"exemplars": 1, "stage_s": stages, "step_s": 0.2}],
+        "inference": {
+            "photo_px": 1024,
+            "tile": 512,
+            "overlap": 256,
+            "tile_batch": 1,
+            "runtime": "onnx",
+            "mp_per_s": 0.25,
+            "mp_per_cpu_s": 0.125,
+            "stages_wall_cpu_s": {"network": [3.0, 6.0], "write": [1.0, 2.0]},
+            "total_s": 4.0,
+            "total_cpu_s": 8.0,
+        },
+    }
+    doc = section(build(wd, tmp_path, results), "Where the time goes")
+    assert "python benchmarks/bench_profile.py --json out/profile.json" in doc
+    assert (
+        "| 1 | 10 (5 %) | 10 (5 %) | 10 (5 %) | 10 (5 %) | 10 (5 %) | 10 (5 %) | 130 (65 %) |"
+        in doc
+    )
+    assert "| 0.200 | 100 |" in doc  # step s, 500 steps s
+    assert "| network | 3.00 | 75 % | 6.00 | 75 % |" in doc
+    assert "| total | 4.00 |  | 8.00 |  |" in doc
+    assert "0.250 MP/s wall" in doc
