@@ -89,7 +89,13 @@ def make_large_scene(root: Path, height: int, width: int, seed: int = 0):
     import tifffile
     from PIL import Image
 
-    tile_photo, exemplars = make_scene(root, 1024, 1024, seed)
+    # One 1024² scene serves every large size (made once, so two large sizes in a run share it).
+    tile_path = root / "photo_1024x1024.png"
+    if tile_path.exists():
+        tile_photo = tile_path
+        exemplars = [root / f"exemplar_1024x1024_{i}" for i in range(2)]
+    else:
+        tile_photo, exemplars = make_scene(root, 1024, 1024, seed)
     with Image.open(tile_photo) as im:
         tile = np.asarray(im.convert("RGB"))
     path = root / f"photo_{width}x{height}.tif"
