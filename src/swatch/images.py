@@ -695,11 +695,18 @@ def _png_chunk(tag: bytes, payload: bytes) -> bytes:
     return struct.pack(">I", len(payload)) + tag + payload + struct.pack(">I", crc)
 
 
+# zlib level of every PNG swatch writes. On a 2-core AMD EPYC, Pillow wrote a 1024² diffuse map
+# in 0.18 s of CPU at level 1 against 0.53 s at level 6 (Pillow's default), into a file 8 % larger
+# (normal map 0.22 s vs 0.26 s, 4 % larger; roughness 0.06 s vs 0.10 s, 12 % larger): map writing
+# was half of the inference time of a 1-MP transfer (docs/benchmarks.md).
+PNG_LEVEL = 1
+
+
 def encode_png16(levels: np.ndarray) -> bytes:
     """A 16-bit PNG of a ``uint16`` ``H×W×C`` array (C = 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA).
 
     Pillow cannot write 16-bit RGB, so this writes the format directly: every row uses the
-    "Sub" filter, computed for the whole image at once, and one zlib (level 6) IDAT chunk.
+    "Sub" filter, computed for the whole image at once, and one zlib (:data:`PNG_LEVEL`) IDAT chunk.
     :func:`decode_png16` reads it back.
     """
     if levels.dtype != np.uint16 or levels.ndim != 3 or levels.shape[2] not in (1, 2, 3, 4):
@@ -718,7 +725,7 @@ def encode_png16(levels: np.ndarray) -> bytes:
     return (
         _PNG_SIGNATURE
         + _png_chunk(b"IHDR", ihdr)
-        + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), 6))
+        + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), PNG_LEVEL))
         + _png_chunk(b"IEND", b"")
     )
 
@@ -738,8 +745,9 @@ class PngStripWriter:
         channels: 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA.
         bits: 8 or 16.
         chunk_bytes: compressed bytes per IDAT chunk.
-        level: zlib level. 6 (the default, as Pillow's) compressed filtered map rows at 9–16
-            MB/s of CPU on a busy 2-core EPYC, level 1 at 55–90 MB/s into files 25–60 % larger.
+        level: zlib level (default :data:`PNG_LEVEL`). Level 6 compressed "Sub"-filtered map
+            rows at 9–16 MB/s of CPU on a busy 2-core EPYC, level 1 at 55–90 MB/s into files
+            25–60 % larger.
 
     Example:
         >>> with open("big.png", "wb") as fh:  # doctest: +SKIP
@@ -757,7 +765,7 @@ class PngStripWriter:
         channels: int,
         bits: int = 8,
         chunk_bytes: int = 1 << 20,
-        level: int = 6,
+        level: int = PNG_LEVEL,
     ) -> None:
         if width < 1 or height < 1:
             raise ValueError(f"PNG size must be positive, got {width}x{height}")
@@ -937,4 +945,4 @@ def encode_image(image: torch.Tensor | np.ndarray, fh: BinaryIO, fmt: str, bits:
     if fmt == "JPEG":
         pil.save(fh, format="JPEG", quality=95, subsampling=0)
     else:
-        pil.save(fh, format="PNG")
+        pil.save(fh, format="PNG", compress_level=PNG_LEVEL)
