@@ -27,7 +27,7 @@ from swatch.train.finetune import (
 def test_settings_are_grouped_and_saved_as_nested_json():
     doc = json.loads(json.dumps(FinetuneConfig().to_dict()))
     assert set(doc) == {"iterations", "seed", "optim", "sampling", "lighting", "loss", "guard"}
-    assert doc["optim"] == {"lr": 3e-4, "beta1": 0.5, "schedule": "constant"}
+    assert doc["optim"] == {"lr": 3e-4, "beta1": 0.5}
     assert doc["sampling"]["scale_range"] == [0.5, 2.0] and doc["sampling"]["augment"] is True
     assert set(doc["loss"]) == {"map_weight", "n_diffuse", "n_specular", "ssim_views"}
     assert set(doc["guard"]) == {"collapse_factor", "collapse_patience", "snapshot_every"}
@@ -67,7 +67,6 @@ BAD_SETTINGS = [
     (OptimConfig, {"lr": 0.0}, "lr", "positive finite"),
     (OptimConfig, {"lr": math.nan}, "lr", "positive finite"),
     (OptimConfig, {"beta1": 1.0}, "beta1", "[0, 1)"),
-    (OptimConfig, {"schedule": "linear"}, "schedule", "constant, cosine"),
     (SamplingConfig, {"crop_size": 300}, "crop_size", "multiple of 256"),
     (SamplingConfig, {"crop_size": 0}, "crop_size", "multiple of 256"),
     (SamplingConfig, {"scale_range": (2.0, 0.5)}, "scale_range", "low ≤ high"),
@@ -95,29 +94,6 @@ def test_bad_settings_are_refused_when_built_naming_the_python_parameter(
     assert isinstance(e, ValueError) and e.parameter == parameter
     assert str(e).startswith(f"{parameter} ") and says in str(e), str(e)
     assert "--" not in str(e), str(e)  # flags are the CLI's business
-
-
-def test_the_cosine_schedule_starts_at_the_rate_and_decays_towards_zero():
-    cfg = OptimConfig(lr=1e-3, schedule="cosine")
-    rates = [cfg.lr_at(step, 100) for step in range(1, 101)]
-    assert rates[0] == pytest.approx(1e-3) and rates[50] == pytest.approx(0.5e-3, rel=0.05)
-    assert all(a > b for a, b in zip(rates, rates[1:], strict=False)) and 0 < rates[-1] < 1e-6
-    assert OptimConfig(lr=1e-3).lr_at(100, 100) == 1e-3  # constant
-
-
-def test_the_schedule_sets_the_optimiser_rate_of_every_step(monkeypatch):
-    seen = []
-    real_step = torch.optim.Adam.step
-
-    def step(self, *args, **kwargs):
-        seen.append(self.param_groups[0]["lr"])
-        return real_step(self, *args, **kwargs)
-
-    monkeypatch.setattr(torch.optim.Adam, "step", step)
-    torch.manual_seed(0)
-    cfg = FinetuneConfig(iterations=4).updated(lr=1e-3, schedule="cosine")
-    finetune(SvbrdfUNet(NetConfig(ngf=4)), [generate(1, 64)], cfg)
-    assert seen == pytest.approx([cfg.optim.lr_at(s, 4) for s in range(1, 5)])
 
 
 def test_updated_validates_too():

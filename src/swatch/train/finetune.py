@@ -42,16 +42,12 @@ def _whole(value: int) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-SCHEDULES = ("constant", "cosine")
-
-
 @dataclass(frozen=True)
 class OptimConfig:
     """Adam's settings for the fine-tune."""
 
-    lr: float = 3e-4  # learning rate (the peak one with a cosine schedule)
+    lr: float = 3e-4  # learning rate, constant over the run
     beta1: float = 0.5  # Adam's first-moment decay (the second is 0.999)
-    schedule: str = "constant"  # "constant", or "cosine": lr decays to 0 over the iterations
 
     def __post_init__(self) -> None:
         if not (_finite(self.lr) and self.lr > 0):
@@ -62,18 +58,6 @@ class OptimConfig:
             raise ParameterError(
                 "beta1", f"must lie in [0, 1), got {self.beta1}", fix="use beta1=0.5"
             )
-        if self.schedule not in SCHEDULES:
-            raise ParameterError(
-                "schedule",
-                f"must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}",
-                fix="use schedule='constant'",
-            )
-
-    def lr_at(self, step: int, iterations: int) -> float:
-        """The learning rate of ``step`` (1-based) in a run of ``iterations`` steps."""
-        if self.schedule == "cosine" and iterations > 1:
-            return self.lr * 0.5 * (1 + math.cos(math.pi * (step - 1) / iterations))
-        return self.lr
 
 
 @dataclass(frozen=True)
@@ -431,7 +415,7 @@ def finetune(
         torch.manual_seed(cfg.seed)
         model.train()
         for step in range(1, cfg.iterations + 1):
-            opt.param_groups[0]["lr"] = cfg.optim.lr_at(step, cfg.iterations) * guard.lr_scale
+            opt.param_groups[0]["lr"] = cfg.optim.lr * guard.lr_scale
             value = _train_step(model, opt, loss_fn, exemplars, cfg, g, history)
             history.losses.append(value)
             if guard.after_step(step, value):
