@@ -17,6 +17,9 @@ over several days if need be; the page is rebuilt from whatever exists after eve
 * ``long``: ours on two materials up to 1000 fine-tune steps (the paper's setting);
 * ``ablation``: no_augment vs ours with K = 2 ground-truth exemplars;
 * ``mixed``: the unseen ``mixed`` lighting (area lights, sky, illumination gradient);
+* ``raking`` and ``overcast``: two more photo lightings that no network saw
+  (``swatch.eval.lightings``: a grazing warm lamp; a tilted overcast sky alone), with the patch
+  method beside the others and a per-material table;
 * ``capture``: exemplars from the flash network on simulated flash photos (paper's "Ours w/
   D18 exemplar");
 * ``procedural``: four procedural materials from a seed range that neither pre-training nor its
@@ -75,9 +78,19 @@ SECTIONS = (
     "prior",
     "exposure",
     "regions",
+    "raking",
+    "overcast",
     "markdown",
 )
 KEYS = ("normal", "diffuse", "roughness", "specular", "render_rmse")
+# The sections under lightings no network saw: the patch method (which fits one point light to
+# the photo) beside the network and the simple baselines.
+UNSEEN_CONDITIONS = "pretrained,ours,mean,lookup,patch"
+UNSEEN_SECTIONS = {
+    "raking": "Unseen lighting: a raking lamp",
+    "overcast": "Unseen lighting: an overcast sky",
+}
+EVALUATED = ("quality", "long", "ablation", "mixed", "capture", "procedural", *UNSEEN_SECTIONS)
 KEY_NAMES = {
     "normal": "Normals",
     "diffuse": "Diffuse",
@@ -250,11 +263,26 @@ def build_sections(st: Settings) -> dict[str, Section]:
                 "mixed",
                 st.materials(QUALITY),
                 *("--photo-size", st.photo, "--iterations", it, "--lighting", "mixed"),
-                *("--conditions", "pretrained,ours,mean,lookup", "--convergence", ""),
+                *("--conditions", UNSEEN_CONDITIONS, "--convergence", ""),
             )
         ],
         [st.out / "mixed" / "metrics.json"],
     )
+    for lighting, title in UNSEEN_SECTIONS.items():
+        sec[lighting] = Section(
+            lighting,
+            title,
+            [
+                _evaluate(
+                    st,
+                    lighting,
+                    st.materials(QUALITY),
+                    *("--photo-size", st.photo, "--iterations", it, "--lighting", lighting),
+                    *("--conditions", UNSEEN_CONDITIONS, "--convergence", ""),
+                )
+            ],
+            [st.out / lighting / "metrics.json"],
+        )
     sec["capture"] = Section(
         "capture",
         "Exemplars from flash capture instead of ground truth",
@@ -563,6 +591,30 @@ def ambient_vs_block(a: dict, b: dict, label_a: str, label_b: str, conds: list[s
             continue
         lines.append(f"| {c} | {f4(ra)} | {f4(rb)} | {fx(ratio(rb, ra))} | {f4(da)} | {f4(db)} |")
     return [*lines, ""]
+
+
+def per_case_table(doc: dict, key: str = "render_rmse") -> list[str]:
+    """One row per material × seed: ``key`` of every condition, the lowest in bold, and how
+    many rows the network (``ours``) wins against every other method."""
+    conds = [c for c in doc["config"]["conditions"] if c != "pretrained"]
+    rows = doc["per_material"]
+    if not rows or "ours" not in conds:
+        return []
+    lines = [
+        f"Per material ({key.replace('_', ' ')}; lowest in bold):",
+        "",
+        "| material | " + " | ".join(conds) + " |",
+        "|---|" + "---|" * len(conds),
+    ]
+    wins = 0
+    for name, by_cond in rows.items():
+        vals = {c: by_cond[c][key] for c in conds if c in by_cond}
+        best = min(vals.values())
+        wins += vals.get("ours") == best
+        cells = [f"**{f4(vals[c])}**" if vals[c] == best else f4(vals[c]) for c in vals]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", f"ours is lowest on {wins} of {len(rows)} rows.", ""]
+    return lines
 
 
 def exposure_table(doc: dict) -> list[str]:
@@ -925,14 +977,16 @@ def section_block(
     parts: list[str] = []
     if name in docs:
         parts += evaluate_block(st, sec, md_dir, docs[name])
-        if name == "mixed" and docs["quality"] is not None:
+        if name in ("mixed", *UNSEEN_SECTIONS) and docs["quality"] is not None:
             parts += ambient_vs_block(
                 docs["quality"],
                 docs[name],
                 "ambient",
-                "mixed",
-                ["pretrained", "ours", "mean", "lookup"],
+                name,
+                ["pretrained", "ours", "mean", "lookup", "patch"],
             )
+        if name in ("mixed", *UNSEEN_SECTIONS):
+            parts += per_case_table(docs[name])
         if name == "capture" and docs["quality"] is not None:
             parts += ambient_vs_block(
                 docs["quality"],
@@ -978,10 +1032,7 @@ def findings(
 
 def write_markdown(st: Settings, sections: dict[str, Section], path: Path) -> None:
     md_dir = path.parent
-    docs = {
-        n: load(st.out / n / "metrics.json")
-        for n in ("quality", "long", "ablation", "mixed", "capture", "procedural")
-    }
+    docs = {n: load(st.out / n / "metrics.json") for n in EVALUATED}
     priors = {
         s: d for s in ("ambient", "flash") if (d := load(st.out / f"prior_{s}.json")) is not None
     }

@@ -14,7 +14,7 @@ def test_make_results_passes_jobs_and_ignores_it_in_records(tmp_path):
     old = mr.build_sections(mr.Settings(tmp_path, quick=True, jobs=1))
     new = mr.build_sections(mr.Settings(tmp_path, quick=True, jobs=3))
     evaluates = [c for sec in new.values() for c in sec.commands if c[:2] == ["swatch", "evaluate"]]
-    assert len(evaluates) == 6 and all(c[c.index("--jobs") + 1] == "3" for c in evaluates)
+    assert len(evaluates) == 8 and all(c[c.index("--jobs") + 1] == "3" for c in evaluates)
     # A section recorded with another job count is not reported as made by another command,
     st = mr.Settings(tmp_path, quick=True, jobs=3)
     record = mr.record_path(st, "quality")
@@ -64,3 +64,28 @@ def test_quality_bar_is_on_the_mean_over_seeds_and_shows_each_seed():
     )
     q["config"]["seeds"] = [0]  # one seed: no breakdown
     assert "per seed" not in next(x for x in mr.quality_bar(q) if " diffuse RMSE" in x)
+
+
+def test_unseen_lighting_sections_run_patch_beside_the_network():
+    sections = mr.build_sections(mr.Settings(mr.ROOT / "docs" / "results", quick=True))
+    for name in ("mixed", "raking", "overcast"):
+        (cmd,) = sections[name].commands
+        assert cmd[cmd.index("--conditions") + 1].split(",")[-1] == "patch"
+    assert cmd[cmd.index("--lighting") + 1] == "overcast"
+
+
+def test_per_case_table_bolds_the_lowest_and_counts_the_network_s_wins():
+    def row(**values):
+        return {c: {"render_rmse": v} for c, v in values.items()}
+
+    doc = {
+        "config": {"conditions": ["pretrained", "ours", "patch"]},
+        "per_material": {
+            "a_s0": row(pretrained=0.1, ours=0.02, patch=0.03),
+            "b_s0": row(pretrained=0.1, ours=0.05, patch=0.04),
+        },
+    }
+    lines = mr.per_case_table(doc)
+    assert "| material | ours | patch |" in lines  # pretrained is not a method a user picks
+    assert "| a_s0 | **0.0200** | 0.0300 |" in lines and "| b_s0 | 0.0500 | **0.0400** |" in lines
+    assert "ours is lowest on 1 of 2 rows." in lines
