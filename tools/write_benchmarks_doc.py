@@ -48,11 +48,14 @@ COMMANDS = {
     "--compile both --json docs/results/bench/finetune.json",
     "synth": "python benchmarks/bench_synth.py --json docs/results/bench/synth.json",
     "ops": "python benchmarks/bench_ops.py --json docs/results/bench/ops.json",
-    "scaling": "python benchmarks/bench_transfer.py --megapixels 1 16 --no-finetune --preset tiny "
-    "--threads 2 --json docs/results/bench/scaling.json --plot docs/img/bench_scaling.png",
+    "scaling": "python benchmarks/bench_transfer.py --megapixels 1 4 16 --no-finetune --threads 2 "
+    "--json docs/results/bench/scaling.json --plot docs/img/bench_scaling.png",
     "profile": "python benchmarks/bench_profile.py --threads 2 --json docs/results/bench/profile.json",
+    "scaling_large": "python benchmarks/bench_transfer.py --megapixels 268 --no-finetune --threads 2 "
+    "--json docs/results/bench/scaling_large.json",
 }
-NAMES = ("net", "finetune", "transfer", "memory", "synth", "ops", "scaling", "profile")
+NAMES = ("net", "finetune", "transfer", "memory", "synth", "ops", "scaling", "scaling_large")
+NAMES += ("profile",)
 SCALING_PLOT = "img/bench_scaling.png"  # relative to docs/
 
 REFERENCE_PRESET = "compact"  # ratios are "<other>/compact"
@@ -948,7 +951,50 @@ def profile_section(doc: dict | None) -> list[str]:
     return lines
 
 
-def scaling_section(doc: dict | None) -> list[str]:
+def _scaling_rows(doc: dict) -> list[list[str]]:
+    rows = []
+    for r in doc["rows"]:
+        cells = [f"{r['width']}×{r['height']}", f"{r['mp']:.1f}"]
+        if "error" in r:
+            rows.append(failed_row(cells, 10, r["error"]))
+            continue
+        rows.append(
+            [
+                *cells,
+                "yes" if r.get("streamed") else "no",
+                str(r.get("runtime") or "torch"),
+                str(r["tiles"]),
+                f"{r['inference_s']:.1f}",
+                f"{r['process_s']:.1f}",
+                fmt(r.get("cpu_s"), ".1f"),
+                f"{r['inference_mp_per_s']:.3f}",
+                f"{r['peak_rss_mb']:.0f}",
+            ]
+        )
+    return rows
+
+
+SCALING_HEADER = ["photo", "MP", "streamed", "runtime", "tiles", "inference s", "process s"]
+SCALING_HEADER += ["CPU s", "MP/s (inference)", "peak RSS MB"]
+
+
+def largest_photo_lines(doc: dict | None) -> list[str]:
+    """The separate run at the largest photo swatch accepts (16384² px worth of pixels)."""
+    if doc is None:
+        return []
+    facts = doc.get("facts", {})
+    return [
+        f"The largest photo swatch accepts, in its own run ({facts.get('date', '?')}, load "
+        f"average {facts.get('load_avg_1m', '?')} at start):",
+        "",
+        *bash_block(command("scaling_large", doc)),
+        "",
+        *table(SCALING_HEADER, _scaling_rows(doc)),
+        "",
+    ]
+
+
+def scaling_section(doc: dict | None, large: dict | None = None) -> list[str]:
     """``bench_transfer.py --no-finetune`` over photo sizes: wall time and peak RSS per size."""
     title = "Any size: time and memory against pixels"
     if doc is None:
@@ -969,28 +1015,7 @@ def scaling_section(doc: dict | None) -> list[str]:
         )
     )
     lines.append("")
-    rows = []
-    for r in doc["rows"]:
-        cells = [f"{r['width']}×{r['height']}", f"{r['mp']:.1f}"]
-        if "error" in r:
-            rows.append(failed_row(cells, 10, r["error"]))
-            continue
-        rows.append(
-            [
-                *cells,
-                "yes" if r.get("streamed") else "no",
-                str(r.get("runtime") or "torch"),
-                str(r["tiles"]),
-                f"{r['inference_s']:.1f}",
-                f"{r['process_s']:.1f}",
-                fmt(r.get("cpu_s"), ".1f"),
-                f"{r['inference_mp_per_s']:.3f}",
-                f"{r['peak_rss_mb']:.0f}",
-            ]
-        )
-    header = ["photo", "MP", "streamed", "runtime", "tiles", "inference s", "process s"]
-    header += ["CPU s", "MP/s (inference)", "peak RSS MB"]
-    lines += [*table(header, rows), ""]
+    lines += [*table(SCALING_HEADER, _scaling_rows(doc)), ""]
     ok = [r for r in doc["rows"] if "error" not in r]
     if len(ok) >= 2:
         a, b = min(ok, key=lambda r: r["mp"]), max(ok, key=lambda r: r["mp"])
@@ -1000,7 +1025,7 @@ def scaling_section(doc: dict | None) -> list[str]:
         )
         lines.append("")
     lines += [f"![time and memory against pixels]({SCALING_PLOT})", ""]
-    return lines
+    return [*lines, *largest_photo_lines(large)]
 
 
 def build_doc(results: dict[str, dict | None], bench_dir: str) -> str:
@@ -1026,7 +1051,7 @@ def build_doc(results: dict[str, dict | None], bench_dir: str) -> str:
         *transfer_section(results.get("transfer")),
         *memory_section(results.get("memory")),
         *synth_section(results.get("synth")),
-        *scaling_section(results.get("scaling")),
+        *scaling_section(results.get("scaling"), results.get("scaling_large")),
         *profile_section(results.get("profile")),
         *speedups_section(results),
     ]
