@@ -17,9 +17,8 @@ over several days if need be; the page is rebuilt from whatever exists after eve
 * ``long``: ours on two materials up to 1000 fine-tune steps (the paper's setting);
 * ``ablation``: no_augment vs ours with K = 2 ground-truth exemplars;
 * ``mixed``: the unseen ``mixed`` lighting (area lights, sky, illumination gradient);
-* ``raking`` and ``overcast``: two more photo lightings that no network saw
-  (``swatch.eval.lightings``: a grazing warm lamp; a tilted overcast sky alone), with the patch
-  method beside the others and a per-material table;
+* ``raking``: a photo lighting that no network saw (``swatch.eval.lightings``: a grazing warm
+  lamp and a weak sky), with the patch method beside the others and a per-material table;
 * ``capture``: exemplars from the flash network on simulated flash photos (paper's "Ours w/
   D18 exemplar");
 * ``procedural``: four procedural materials from a seed range that neither pre-training nor its
@@ -79,17 +78,13 @@ SECTIONS = (
     "exposure",
     "regions",
     "raking",
-    "overcast",
     "markdown",
 )
 KEYS = ("normal", "diffuse", "roughness", "specular", "render_rmse")
 # The sections under lightings no network saw: the patch method (which fits one point light to
 # the photo) beside the network and the simple baselines.
 UNSEEN_CONDITIONS = "pretrained,ours,mean,lookup,patch"
-UNSEEN_SECTIONS = {
-    "raking": "Unseen lighting: a raking lamp",
-    "overcast": "Unseen lighting: an overcast sky",
-}
+UNSEEN_SECTIONS = {"raking": "Unseen lighting: a raking lamp"}
 EVALUATED = ("quality", "long", "ablation", "mixed", "capture", "procedural", *UNSEEN_SECTIONS)
 KEY_NAMES = {
     "normal": "Normals",

@@ -14,7 +14,7 @@ def test_make_results_passes_jobs_and_ignores_it_in_records(tmp_path):
     old = mr.build_sections(mr.Settings(tmp_path, quick=True, jobs=1))
     new = mr.build_sections(mr.Settings(tmp_path, quick=True, jobs=3))
     evaluates = [c for sec in new.values() for c in sec.commands if c[:2] == ["swatch", "evaluate"]]
-    assert len(evaluates) == 8 and all(c[c.index("--jobs") + 1] == "3" for c in evaluates)
+    assert len(evaluates) == 7 and all(c[c.index("--jobs") + 1] == "3" for c in evaluates)
     # A section recorded with another job count is not reported as made by another command,
     st = mr.Settings(tmp_path, quick=True, jobs=3)
     record = mr.record_path(st, "quality")
@@ -68,10 +68,10 @@ def test_quality_bar_is_on_the_mean_over_seeds_and_shows_each_seed():
 
 def test_unseen_lighting_sections_run_patch_beside_the_network():
     sections = mr.build_sections(mr.Settings(mr.ROOT / "docs" / "results", quick=True))
-    for name in ("mixed", "raking", "overcast"):
+    for name in ("mixed", "raking"):
         (cmd,) = sections[name].commands
         assert cmd[cmd.index("--conditions") + 1].split(",")[-1] == "patch"
-    assert cmd[cmd.index("--lighting") + 1] == "overcast"
+        assert cmd[cmd.index("--lighting") + 1] == name
 
 
 def test_per_case_table_bolds_the_lowest_and_counts_the_network_s_wins():
