@@ -711,14 +711,19 @@ def quality_bar(q: dict | None) -> list[str]:
                 f"{spread} (bar ≥ {BAR_CUT:g}×; paper Table 1: D18 no flash {p1[k]} → ours with "
                 f"a GT exemplar {p2[k]} = {paper:.1f}×)"
             )
-    base = {c: s[c]["render_rmse"] for c in ("mean", "lookup") if c in s}
+    base = {c: s[c]["render_rmse"] for c in ("mean", "lookup", "patch") if c in s}
     if base:
         best = min(base, key=base.get)
         r = ratio(base[best], s["ours"]["render_rmse"])
+        absent = (
+            ""
+            if "patch" in base
+            else "; the patch method, not run here, is compared in docs/methods.md"
+        )
         lines.append(
             f"- {verdict(r is not None and r >= BAR_RENDER)} re-rendering RMSE: ours "
-            f"{f4(s['ours']['render_rmse'])} vs the best non-neural baseline ({best}) "
-            f"{f4(base[best])} = {fx(r)} better (bar ≥ {BAR_RENDER:g}×)"
+            f"{f4(s['ours']['render_rmse'])} vs the best non-neural baseline of this section "
+            f"({best}) {f4(base[best])} = {fx(r)} better (bar ≥ {BAR_RENDER:g}×{absent})"
         )
     seam = s["ours"].get("seam_ratio")
     if seam is not None:
@@ -835,9 +840,10 @@ def failure_case_lines(q: dict | None, mixed: dict | None, cap: dict | None) -> 
         b = mean_over(mixed, "ours", "render_rmse", common)
         da = mean_over(q, "ours", "diffuse", common)
         db = mean_over(mixed, "ours", "diffuse", common)
+        simple = [c for c in ("mean", "lookup", "patch") if c in mixed["summary"]]
         base = [
             c
-            for c in ("mean", "lookup")
+            for c in simple
             if c in mixed["summary"]
             and mixed["summary"][c]["render_rmse"]
             < mixed["summary"].get("ours", {}).get("render_rmse", 0)
@@ -851,7 +857,7 @@ def failure_case_lines(q: dict | None, mixed: dict | None, cap: dict | None) -> 
             + (
                 f"under mixed lighting it is beaten by {', '.join(base)}."
                 if base
-                else "it still beats mean and lookup there."
+                else f"it still beats {' and '.join(simple)} there."
             )
         )
     if q is not None and "lookup" in q["summary"]:
