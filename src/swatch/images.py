@@ -697,8 +697,8 @@ def _png_chunk(tag: bytes, payload: bytes) -> bytes:
 
 # zlib level of every PNG swatch writes. On a 2-core AMD EPYC, Pillow wrote a 1024² diffuse map
 # in 0.18 s of CPU at level 1 against 0.53 s at level 6 (Pillow's default), into a file 8 % larger
-# (normal map 0.22 s vs 0.26 s, 4 % larger; roughness 0.06 s vs 0.10 s, 12 % larger): map writing
-# was half of the inference time of a 1-MP transfer (docs/benchmarks.md).
+# (normal map 0.22 s vs 0.26 s, 4 % larger; roughness 0.06 s vs 0.10 s, 12 % larger). At level 6
+# writing the maps took half of a 1-MP inference (docs/decisions.md, docs/benchmarks.md).
 PNG_LEVEL = 1
 
 
