@@ -29,7 +29,13 @@ def test_settings_are_grouped_and_saved_as_nested_json():
     assert set(doc) == {"iterations", "seed", "optim", "sampling", "lighting", "loss", "guard"}
     assert doc["optim"] == {"lr": 3e-4, "beta1": 0.5}
     assert doc["sampling"]["scale_range"] == [0.5, 2.0] and doc["sampling"]["augment"] is True
-    assert set(doc["loss"]) == {"map_weight", "n_diffuse", "n_specular", "ssim_views"}
+    assert set(doc["loss"]) == {
+        "map_weight",
+        "n_diffuse",
+        "n_specular",
+        "ssim_views",
+        "compile_render",
+    }
     assert set(doc["guard"]) == {"collapse_factor", "collapse_patience", "snapshot_every"}
 
 

@@ -8,13 +8,19 @@
   as in the reference's nominal ``max_val``; its blur run as matrix products, swatch.train.ssim);
 * L_maps: L1 on normals and roughness in [−1, 1] space, L1 on log albedos.
 
-The render path is memory-bound elementwise work and dominates small networks' step time, so
-:func:`make_loss` can wrap it in ``torch.compile`` (measured in benchmarks/bench_net.py).
+The render path is memory-bound elementwise work: eager PyTorch runs each of its ≈ 200 operations
+as its own pass over ``[B, 9, 3, H, W]`` tensors, forward and backward. :func:`make_loss` can
+compile the renders alone (``compile_render``, the fine-tune default: one fused kernel per pass,
+the same values to float rounding) or the whole loss (``compile_loss``, pre-training's opt-in);
+docs/benchmarks.md has the figures.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -66,8 +72,13 @@ def map_loss(
     )
 
 
-def log_renders(svbrdf: Svbrdf, views: LossViews) -> torch.Tensor:
-    return torch.log(render_loss_views(svbrdf, views) + RENDER_EPS)
+RenderFn = Callable[[Svbrdf, LossViews], torch.Tensor]
+
+
+def log_renders(
+    svbrdf: Svbrdf, views: LossViews, render: RenderFn = render_loss_views
+) -> torch.Tensor:
+    return torch.log(render(svbrdf, views) + RENDER_EPS)
 
 
 def ssim_view_indices(n_views: int, ssim_views: int, n_diffuse: int = 3) -> list[int]:
@@ -92,6 +103,7 @@ def svbrdf_loss(
     map_weight: float = MAP_WEIGHT,
     normal_weight: float = 1.0,
     normal_l2_weight: float = 0.0,
+    render: RenderFn = render_loss_views,
 ) -> LossTerms:
     """The full loss for one batch; ``views`` must be drawn once and shared by both renders.
 
@@ -100,10 +112,12 @@ def svbrdf_loss(
         map_weight: weight of the direct L1 map term (0.1 in the paper; see docs/decisions.md).
         normal_weight: extra factor on the normal part of the map term (see :func:`map_loss`).
         normal_l2_weight: weight of the squared normal error in the map term (see :func:`map_loss`).
+        render: the function that renders the views (:func:`compiled_render` or the eager
+            :func:`swatch.render.scenes.render_loss_views`).
     """
-    lp = log_renders(pred, views)
+    lp = log_renders(pred, views, render)
     with torch.no_grad():
-        lt = log_renders(target, views)
+        lt = log_renders(target, views, render)
     render = (lp - lt).abs().mean()
     if use_ssim and ssim_views > 0 and min(pred.height, pred.width) >= MSSSIM_MIN_SIZE:
         idx = ssim_view_indices(lp.shape[1], ssim_views)
@@ -121,13 +135,51 @@ def svbrdf_loss(
 _COMPILED: dict = {}
 
 
-def make_loss(compile_loss: bool = False):
-    """Return ``svbrdf_loss`` or a compiled copy (falls back to eager if the compiler fails).
+def _warn_eager(what: str, error: Exception) -> None:
+    warnings.warn(
+        f"torch.compile of the {what} failed ({type(error).__name__}); using eager", stacklevel=3
+    )
 
-    The compiled function is shared by every caller in the process, so repeated fine-tunes
+
+def compiled_render() -> RenderFn:
+    """:func:`swatch.render.scenes.render_loss_views` through ``torch.compile``, eager if the
+    compiler fails (inductor needs a working C++ toolchain; a run never fails on it).
+
+    Shared by every caller in the process; the kernels are also cached on disk by inductor, so
+    only the first process on a machine pays the full compilation (docs/benchmarks.md).
+    """
+    if "render" in _COMPILED:
+        return _COMPILED["render"]
+    compiled = torch.compile(render_loss_views, dynamic=False)
+    state = {"ok": True}
+
+    def render(svbrdf: Svbrdf, views: LossViews) -> torch.Tensor:
+        if state["ok"]:
+            try:
+                return compiled(svbrdf, views)
+            except Exception as e:
+                _warn_eager("loss renders", e)
+                state["ok"] = False
+        return render_loss_views(svbrdf, views)
+
+    _COMPILED["render"] = render
+    return render
+
+
+def make_loss(compile_loss: bool = False, compile_render: bool = False):
+    """Return ``svbrdf_loss``, the same with compiled renders, or a compiled copy of the whole
+    loss (each falls back to eager if the compiler fails).
+
+    The compiled functions are shared by every caller in the process, so repeated fine-tunes
     (evaluation, demo) pay the compilation once.
+
+    Args:
+        compile_loss: compile the whole loss (minutes of compilation per shape on 2 cores).
+        compile_render: compile the renders only (ignored when ``compile_loss`` is set).
     """
     if not compile_loss:
+        if compile_render:
+            return functools.partial(svbrdf_loss, render=compiled_render())
         return svbrdf_loss
     if "loss" in _COMPILED:
         return _COMPILED["loss"]
@@ -149,12 +201,7 @@ def make_loss(compile_loss: bool = False):
             try:
                 return compiled(pred, target, views, *args)
             except Exception as e:  # inductor needs a working C++ toolchain; never fail a run on it
-                import warnings
-
-                warnings.warn(
-                    f"torch.compile of the loss failed ({type(e).__name__}); using eager",
-                    stacklevel=2,
-                )
+                _warn_eager("loss", e)
                 state["ok"] = False
         return svbrdf_loss(pred, target, views, *args)
 
