@@ -44,10 +44,15 @@ def finetune_worker(spec: dict) -> dict:
     from swatch.color import log_encode
     from swatch.maps import Svbrdf
     from swatch.net.unet import PRESETS, SvbrdfUNet
-    from swatch.render.scenes import sample_loss_views
+    from swatch.render.scenes import render_loss_views, sample_loss_views
     from swatch.synth.procedural import generate
-    from swatch.train.finetune import FinetuneConfig, prepare_exemplars, render_training_input
-    from swatch.train.losses import log_renders, map_loss, ssim_view_indices
+    from swatch.train.finetune import (
+        FinetuneConfig,
+        make_optimizer,
+        prepare_exemplars,
+        render_training_input,
+    )
+    from swatch.train.losses import compiled_render, log_renders, map_loss, ssim_view_indices
     from swatch.train.ssim import ms_ssim
 
     if spec.get("threads"):
@@ -59,7 +64,8 @@ def finetune_worker(spec: dict) -> dict:
     exemplars = prepare_exemplars(
         [generate(10 + i, spec["exemplar_size"]) for i in range(spec["exemplars"])], s.crop_size
     )
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, betas=(cfg.optim.beta1, 0.999))
+    opt = make_optimizer(model, cfg.optim)
+    render_fn = compiled_render() if lc.compile_render else render_loss_views
     g = torch.Generator().manual_seed(0)
     times: dict[str, list[float]] = {k: [] for k in STAGES}
     for step in range(spec["warmup"] + spec["steps"]):
@@ -73,9 +79,9 @@ def finetune_worker(spec: dict) -> dict:
         pred = Svbrdf.from_network(model(inputs))
         t.append(time.perf_counter())
         views = sample_loss_views(1, g, lc.n_diffuse, lc.n_specular)
-        lp = log_renders(pred, views)
+        lp = log_renders(pred, views, render_fn)
         with torch.no_grad():
-            lt = log_renders(target, views)
+            lt = log_renders(target, views, render_fn)
         render = (lp - lt).abs().mean()
         t.append(time.perf_counter())
         idx = ssim_view_indices(lp.shape[1], lc.ssim_views)

@@ -87,6 +87,7 @@ import logging
 import os
 import re
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1286,12 +1287,31 @@ def save_material(
     images = _map_images(sv)
     with staged_folder(path, force, what="the material") as tmp:
         tmp.mkdir()
-        for name, img in images.items():
+
+        def write(name: str) -> None:
             with open(tmp / name, "wb") as fh:
-                encode_image(img, fh, "PNG", bits)
+                encode_image(images[name], fh, "PNG", bits)
+
+        with _map_encoders() as pool:
+            list(pool.map(write, images))  # list(): re-raises the first failure here
         (tmp / SIDECAR).write_text(sidecar + "\n", encoding="utf-8")
     logger.info("wrote %s (%dx%d, %d-bit)", path, sv.width, sv.height, bits)
     return path
+
+
+def _map_encoders() -> ThreadPoolExecutor:
+    """Threads that encode the six maps side by side, as many as torch may use.
+
+    zlib and Pillow's PNG encoder release the GIL, so on 2 cores a 2048² material is written
+    1.6× faster than one map after another (docs/benchmarks.md).
+    """
+    return ThreadPoolExecutor(max(1, min(len(_MAP_CHANNELS), torch.get_num_threads())))
+
+
+def _write_levels(writer, image: torch.Tensor, bits: int) -> None:
+    from swatch.images import image_levels
+
+    writer.write(image_levels(image, bits))
 
 
 def _map_images(sv: Svbrdf) -> dict[str, torch.Tensor]:
@@ -1346,7 +1366,7 @@ def save_material_rows(
         A box-downsampled copy of the material (long side at most ``preview_side``) for
         previews.
     """
-    from swatch.images import PngStripWriter, image_levels
+    from swatch.images import PngStripWriter
     from swatch.tiling import BoxDownsampler
 
     path = Path(path)
@@ -1357,6 +1377,7 @@ def save_material_rows(
     with staged_folder(path, force, what="the material") as tmp:
         tmp.mkdir()
         with contextlib.ExitStack() as stack:
+            pool = stack.enter_context(_map_encoders())
             writers = {
                 name: PngStripWriter(
                     stack.enter_context(open(tmp / name, "wb")), width, height, c, bits
@@ -1373,8 +1394,13 @@ def save_material_rows(
                 t = torch.from_numpy(block).unsqueeze(0)
                 sv = Svbrdf(t[:, 0:3], t[:, 3:6], t[:, 6:7], t[:, 7:10])
                 sv.validate(source=str(path))
-                for name, img in _map_images(sv).items():
-                    writers[name].write(image_levels(img, bits))
+                # Each writer appends to its own file, so the six may run side by side.
+                jobs = [
+                    pool.submit(_write_levels, writers[name], img, bits)
+                    for name, img in _map_images(sv).items()
+                ]
+                for job in jobs:
+                    job.result()
                 small.add(y0, block)
                 expected = y0 + block.shape[1]
             for w in writers.values():

@@ -349,6 +349,12 @@ def _finite_gradients(opt: torch.optim.Optimizer, history: FinetuneHistory) -> b
     return True
 
 
+def make_optimizer(model: torch.nn.Module, cfg: OptimConfig) -> torch.optim.Adam:
+    """The fine-tune's Adam. ``fused``: one kernel updates every parameter, instead of a dozen
+    operations per tensor (5 % of a step on 2 cores, docs/benchmarks.md)."""
+    return torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, 0.999), fused=True)
+
+
 def render_training_input(
     target: Svbrdf, cfg: LightingConfig, generator: torch.Generator
 ) -> torch.Tensor:
@@ -407,10 +413,7 @@ def finetune(
     history = FinetuneHistory()
     if cfg.iterations == 0:
         return history
-    # fused: one kernel for every parameter instead of a dozen operations per tensor (−5 % a step).
-    opt = torch.optim.Adam(
-        model.parameters(), lr=cfg.optim.lr, betas=(cfg.optim.beta1, 0.999), fused=True
-    )
+    opt = make_optimizer(model, cfg.optim)
     loss_fn = make_loss(compile_render=cfg.loss.compile_render)
     g = torch.Generator().manual_seed(cfg.seed)
     guard = _DivergenceGuard(cfg.guard, model, opt)
