@@ -94,6 +94,12 @@ def main() -> None:
     after = timed(lambda: step(compiled), args.reps)
     diff = abs(step(svbrdf_loss) - step(compiled))
     rows.append(("fine-tune loss + backward: eager → compiled", before, after, diff))
+    # The fine-tune's default: only the nine renders compiled.
+    renders = make_loss(compile_render=not args.no_compile)
+    before = timed(lambda: step(svbrdf_loss), args.reps)
+    after = timed(lambda: step(renders), args.reps)
+    diff = abs(step(svbrdf_loss) - step(renders))
+    rows.append(("fine-tune loss + backward: eager → renders compiled", before, after, diff))
     # The default (eager) loss, both settings timed here: MS-SSIM dominates it.
     before = timed(lambda: step(svbrdf_loss, 9), args.reps)
     after = timed(lambda: step(svbrdf_loss, 3), args.reps)
@@ -130,6 +136,22 @@ def main() -> None:
     def net_step(model, inp):
         model.zero_grad(set_to_none=True)
         model(inp).square().mean().backward()
+
+    # Adam over the compact net's 95 tensors: a loop of per-tensor operations or one fused kernel.
+    adam_diff = []
+    for fused in (False, True):
+        torch.manual_seed(0)
+        model = SvbrdfUNet(net.config).train()
+        model.load_state_dict(net.state_dict())
+        net_step(model, x)
+        opt = torch.optim.Adam(model.parameters(), lr=3e-4, betas=(0.5, 0.999), fused=fused)
+        adam_diff.append(opt)
+        adam_s = timed(opt.step, args.reps * 5)
+        adam_diff[-1] = (adam_s, torch.cat([p.detach().flatten() for p in model.parameters()]))
+    (before, w_loop), (after, w_fused) = adam_diff
+    rows.append(
+        ("Adam step: per tensor → fused", before, after, float((w_loop - w_fused).abs().max()))
+    )
 
     before = timed(lambda: net_step(net, x), args.reps)
     net_cl = SvbrdfUNet(net.config).train()

@@ -22,8 +22,8 @@ Run::
 
 Without ``--weights`` the shipped ``weights/ambient.safetensors`` is used, or — when it is not
 there yet — a freshly initialised net of ``--preset`` (same architecture, same speed).
-The loss runs eager, as ``swatch transfer`` always does (``benchmarks/bench_finetune.py
---compile both`` times the compiled loss).
+The loss runs as ``swatch transfer`` runs it: its renders compiled, the rest eager
+(``benchmarks/bench_finetune.py --compile both`` times the whole loss compiled).
 """
 
 from __future__ import annotations
@@ -218,7 +218,7 @@ def main() -> None:
         print(format_facts(facts))
         print(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}")
         print(
-            f"weights: {wnote}; loss eager (the default); "
+            f"weights: {wnote}; loss renders compiled (the default); "
             "tile 512, overlap 256; times from material.json, wall clock\n"
         )
         header = (
@@ -281,7 +281,8 @@ def main() -> None:
                 "facts": facts,
                 "argv": sys.argv,
                 "weights": wnote,
-                "compile_loss": False,  # swatch transfer runs the loss eager
+                "compile_loss": False,  # swatch transfer compiles the renders only
+                "compile_render": True,
                 "rows": rows,
             },
         )

@@ -550,11 +550,14 @@ def transfer_section(doc: dict | None) -> list[str]:
                 f"{r['peak_rss_mb']:.0f}",
             ]
         )
-    compile_note = (
-        "loss "
-        + ("eager" if compile_disabled(doc) else "compiled")
-        + (" (the default)" if compile_is_default(doc) else " (not the default)")
-    )
+    if doc.get("compile_render"):
+        compile_note = "loss renders compiled, the rest eager (the default)"
+    else:
+        compile_note = (
+            "loss "
+            + ("eager" if compile_disabled(doc) else "compiled")
+            + (" (the default)" if compile_is_default(doc) else " (not the default)")
+        )
     lines = [f"## {title}", "", *bash_block(command("transfer", doc)), "", *smoke_note(doc)]
     lines += [
         para(
@@ -830,8 +833,10 @@ ADOPTED = (
     ("normalise a normal map", "yes"),
     ("banded matmuls", "yes (`swatch.train.ssim`)"),
     ("MS-SSIM on 9 → 3", "yes (`ssim_views: 3`)"),
-    ("compiled", "no: eager is the default (pre-training's `compile_loss` opts in)"),
-    ("torch.compile", "no: eager is the default (pre-training's `compile_loss` opts in)"),
+    ("renders compiled", "yes (`compile_render`)"),
+    ("Adam step", "yes (`make_optimizer`)"),
+    ("compiled", "no: renders only (pre-training's `compile_loss` opts in)"),
+    ("torch.compile", "no: renders only (pre-training's `compile_loss` opts in)"),
     ("channels-last", "no"),
     ("bf16", "no"),
     ("tile batch", "no: tile batch 1 is the default"),
