@@ -112,7 +112,7 @@ def assets(tmp_path_factory) -> Assets:
 @pytest.fixture
 def eager_loss(monkeypatch):
     """Fine-tune with the eager loss: compiling it would cost more than all the rows together."""
-    monkeypatch.setattr(swatch.train.finetune, "make_loss", lambda compile_loss=False: make_loss())
+    monkeypatch.setattr(swatch.train.finetune, "make_loss", lambda **kw: make_loss())
 
 
 def _cli(capsys, *args) -> tuple[int, str, str]:
@@ -625,6 +625,11 @@ BAD_OPTIONS = {
         ("finite number", "— use 1 when"),
     ),
     "exemplar-scale-inf": (["--exemplar-scale", "inf"], "--exemplar-scale", "positive finite"),
+    "photo-lighting": (
+        ["--photo-lighting", "1.5"],
+        "--photo-lighting",
+        "must lie in [0, 1], got 1.5 — use --photo-lighting 0",
+    ),
 }
 
 
@@ -699,7 +704,7 @@ _INTERRUPT_WRAPPER = textwrap.dedent(
     import swatch.pipeline as pipeline
     import swatch.train.finetune as finetune_module
     from swatch.train.losses import make_loss
-    finetune_module.make_loss = lambda compile_loss=False: make_loss()
+    finetune_module.make_loss = lambda **kw: make_loss()
     marker, phase = os.environ["SWATCH_TEST_MARKER"], os.environ["SWATCH_TEST_PHASE"]
 
     def arrive():
@@ -780,7 +785,9 @@ def test_ctrl_c_while_writing_leaves_the_earlier_result(capsys, assets, tmp_path
     monkeypatch.setattr(swatch.materials, "encode_image", interrupted)
     rc, _, err = _transfer(capsys, assets, "--force", out=out, iterations=0)
     assert rc == EXIT_INTERRUPTED and "Traceback" not in err
-    assert calls["n"] == 3
+    # The maps are encoded side by side: the other thread may have begun one more, and the
+    # rest are cancelled.
+    assert 3 <= calls["n"] <= 4
     _assert_untouched(out, sentinel)
 
 

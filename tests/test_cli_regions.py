@@ -140,7 +140,7 @@ def test_missing_regions_file_is_refused(capsys, assets, tmp_path, no_finetune_a
 
 @pytest.mark.parametrize("method", ["lookup", "net"])
 def test_assignment_round_trip(capsys, assets, tmp_path, monkeypatch, method):
-    monkeypatch.setattr(swatch.train.finetune, "make_loss", lambda compile_loss=False: make_loss())
+    monkeypatch.setattr(swatch.train.finetune, "make_loss", lambda **kw: make_loss())
     first = tmp_path / "first"
     rc, _, err = _transfer(capsys, assets, first, "--method", method)
     assert rc == 0, err

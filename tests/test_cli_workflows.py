@@ -36,8 +36,8 @@ SIZE = 64
 
 @pytest.fixture
 def eager_loss(monkeypatch):
-    """Fine-tune with the eager loss: compiling it costs far more than these runs."""
-    monkeypatch.setattr(swatch.train.finetune, "make_loss", lambda compile_loss=False: make_loss())
+    """Fine-tune with the eager loss: compiling its renders costs more than these runs."""
+    monkeypatch.setattr(swatch.train.finetune, "make_loss", lambda **kw: make_loss())
 
 
 @pytest.fixture
@@ -193,6 +193,24 @@ def test_crop_size_reaches_the_fine_tune_and_bad_sizes_are_one_line(
     rc, _, err = _run(capsys, *args, "--crop-size", "300")
     assert rc != 0 and "multiple of 256" in err and "--crop-size" in err
     assert not (tmp_path / "bad").exists()
+
+
+def test_photo_lighting_reaches_the_fine_tune_and_is_recorded(
+    capsys, monkeypatch, tiny_weights, tmp_path, scene
+):
+    photo, exemplar, _ = scene
+    lit = []
+    real = swatch.train.finetune.render_photo_lighting
+    monkeypatch.setattr(
+        swatch.train.finetune,
+        "render_photo_lighting",
+        lambda *a, **k: lit.append(1) or real(*a, **k),
+    )
+    args = _transfer_args(photo, exemplar, tmp_path / "lit", tiny_weights(), "--iterations", "4")
+    rc, _, err = _run(capsys, *args, "--photo-lighting", "1")
+    assert rc == 0, err
+    assert len(lit) == 4  # share 1: every step under a photo lighting
+    assert _meta(tmp_path / "lit")["finetune"]["lighting"]["photo_lighting"] == 1.0
 
 
 def test_same_seed_same_result_files(capsys, tiny_weights, tmp_path, scene):

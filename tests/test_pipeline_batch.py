@@ -27,7 +27,7 @@ FAST = ("--iterations", "2", "--tile", "256", "--overlap", "128")
 @pytest.fixture
 def eager_loss(monkeypatch):
     """Fine-tune with the eager loss: compiling it costs far more than these runs."""
-    monkeypatch.setattr(swatch.train.finetune, "make_loss", lambda compile_loss=False: make_loss())
+    monkeypatch.setattr(swatch.train.finetune, "make_loss", lambda **kw: make_loss())
 
 
 @pytest.fixture

@@ -701,6 +701,15 @@ def transfer(
             "more: better maps per step at ≈ 3.3× the time per step (weights/MODEL_CARD.md)."
         ),
     ] = 256,
+    photo_lighting: Annotated[
+        float,
+        typer.Option(
+            help="Share of fine-tune steps rendered under a random photo lighting (coloured "
+            "lamps, sky, gradient) instead of the input scene. 0.25 for photos under raking, "
+            "coloured or mixed light; off by default (costs some roughness under even light, "
+            "docs/decisions.md)."
+        ),
+    ] = 0.0,
     exposure: Annotated[
         str, typer.Option(help="auto (match the exemplars), none, or a number of EV.")
     ] = "auto",
@@ -775,6 +784,7 @@ def transfer(
         crop_size=crop_size,
         augment=not no_augment,
         exemplar_scale=exemplar_scale,
+        photo_lighting=photo_lighting,
     )
     targets = _transfer_targets(photo, output, force)  # fail before minutes of work, not after
     if save_finetuned is not None:

@@ -87,7 +87,7 @@ import logging
 import os
 import re
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1293,7 +1293,7 @@ def save_material(
                 encode_image(images[name], fh, "PNG", bits)
 
         with _map_encoders() as pool:
-            list(pool.map(write, images))  # list(): re-raises the first failure here
+            _all_done([pool.submit(write, name) for name in images])
         (tmp / SIDECAR).write_text(sidecar + "\n", encoding="utf-8")
     logger.info("wrote %s (%dx%d, %d-bit)", path, sv.width, sv.height, bits)
     return path
@@ -1306,6 +1306,18 @@ def _map_encoders() -> ThreadPoolExecutor:
     1.6× faster than one map after another (docs/benchmarks.md).
     """
     return ThreadPoolExecutor(max(1, min(len(_MAP_CHANNELS), torch.get_num_threads())))
+
+
+def _all_done(jobs: list[Future]) -> None:
+    """Wait for every job; on the first failure (or Ctrl-C) cancel those not started and re-raise,
+    so a failed write stops the others instead of finishing them."""
+    try:
+        for job in jobs:
+            job.result()
+    except BaseException:
+        for job in jobs:
+            job.cancel()
+        raise
 
 
 def _write_levels(writer, image: torch.Tensor, bits: int) -> None:
@@ -1395,12 +1407,12 @@ def save_material_rows(
                 sv = Svbrdf(t[:, 0:3], t[:, 3:6], t[:, 6:7], t[:, 7:10])
                 sv.validate(source=str(path))
                 # Each writer appends to its own file, so the six may run side by side.
-                jobs = [
-                    pool.submit(_write_levels, writers[name], img, bits)
-                    for name, img in _map_images(sv).items()
-                ]
-                for job in jobs:
-                    job.result()
+                _all_done(
+                    [
+                        pool.submit(_write_levels, writers[name], img, bits)
+                        for name, img in _map_images(sv).items()
+                    ]
+                )
                 small.add(y0, block)
                 expected = y0 + block.shape[1]
             for w in writers.values():
