@@ -305,7 +305,7 @@ def test_speedups_kept(wd, tmp_path):
     assert "max abs difference 6.0e-08" in kept
     assert "a different loss" in kept  # the MS-SSIM row has no difference to show
     assert re.search(r"^\| normalise a normal map \(forward\) \|.*\| yes \|$", kept, re.M)
-    assert re.search(r"^\| `torch.compile` of the loss: .*\| no: eager is the default", kept, re.M)
+    assert re.search(r"^\| `torch.compile` of the loss: .*\| no: renders only", kept, re.M)
     # eager / compiled train step: compact 0.5 / 0.25, paper 4 / 3.
     assert re.search(
         r"loss: train step, compact 256² \| net \| 500 ms \| 250 ms .*\| 2\.00× \|", kept
