@@ -174,17 +174,21 @@ def test_no_augment_fine_tunes_on_plain_crops(capsys, tiny_weights, tmp_path, sc
     assert _meta(tmp_path / "plain")["finetune"]["sampling"]["augment"] is False
 
 
+def _spy_on(monkeypatch, name: str, record) -> None:
+    """Wrap ``swatch.train.finetune.<name>`` so that each call first shows ``record`` its
+    arguments."""
+    real = getattr(swatch.train.finetune, name)
+    monkeypatch.setattr(
+        swatch.train.finetune, name, lambda *a, **k: record(*a, **k) or real(*a, **k)
+    )
+
+
 def test_crop_size_reaches_the_fine_tune_and_bad_sizes_are_one_line(
     capsys, monkeypatch, tiny_weights, tmp_path, scene
 ):
     photo, exemplar, _ = scene
     seen = []
-    real = swatch.train.finetune.exemplar_sample
-    monkeypatch.setattr(
-        swatch.train.finetune,
-        "exemplar_sample",
-        lambda ex, size, *a, **k: seen.append(size) or real(ex, size, *a, **k),
-    )
+    _spy_on(monkeypatch, "exemplar_sample", lambda ex, size, *a, **k: seen.append(size))
     args = _transfer_args(photo, exemplar, tmp_path / "c512", tiny_weights(), "--iterations", "1")
     rc, _, err = _run(capsys, *args, "--crop-size", "512")
     assert rc == 0, err
@@ -200,12 +204,7 @@ def test_photo_lighting_reaches_the_fine_tune_and_is_recorded(
 ):
     photo, exemplar, _ = scene
     lit = []
-    real = swatch.train.finetune.render_photo_lighting
-    monkeypatch.setattr(
-        swatch.train.finetune,
-        "render_photo_lighting",
-        lambda *a, **k: lit.append(1) or real(*a, **k),
-    )
+    _spy_on(monkeypatch, "render_photo_lighting", lambda *a, **k: lit.append(1))
     args = _transfer_args(photo, exemplar, tmp_path / "lit", tiny_weights(), "--iterations", "4")
     rc, _, err = _run(capsys, *args, "--photo-lighting", "1")
     assert rc == 0, err
