@@ -76,9 +76,9 @@ RenderFn = Callable[[Svbrdf, LossViews], torch.Tensor]
 
 
 def log_renders(
-    svbrdf: Svbrdf, views: LossViews, render: RenderFn = render_loss_views
+    svbrdf: Svbrdf, views: LossViews, render_fn: RenderFn = render_loss_views
 ) -> torch.Tensor:
-    return torch.log(render(svbrdf, views) + RENDER_EPS)
+    return torch.log(render_fn(svbrdf, views) + RENDER_EPS)
 
 
 def ssim_view_indices(n_views: int, ssim_views: int, n_diffuse: int = 3) -> list[int]:
@@ -103,7 +103,7 @@ def svbrdf_loss(
     map_weight: float = MAP_WEIGHT,
     normal_weight: float = 1.0,
     normal_l2_weight: float = 0.0,
-    render: RenderFn = render_loss_views,
+    render_fn: RenderFn = render_loss_views,
 ) -> LossTerms:
     """The full loss for one batch; ``views`` must be drawn once and shared by both renders.
 
@@ -112,12 +112,12 @@ def svbrdf_loss(
         map_weight: weight of the direct L1 map term (0.1 in the paper; see docs/decisions.md).
         normal_weight: extra factor on the normal part of the map term (see :func:`map_loss`).
         normal_l2_weight: weight of the squared normal error in the map term (see :func:`map_loss`).
-        render: the function that renders the views (:func:`compiled_render` or the eager
+        render_fn: the function that renders the views (:func:`compiled_render` or the eager
             :func:`swatch.render.scenes.render_loss_views`).
     """
-    lp = log_renders(pred, views, render)
+    lp = log_renders(pred, views, render_fn)
     with torch.no_grad():
-        lt = log_renders(target, views, render)
+        lt = log_renders(target, views, render_fn)
     render = (lp - lt).abs().mean()
     if use_ssim and ssim_views > 0 and min(pred.height, pred.width) >= MSSSIM_MIN_SIZE:
         idx = ssim_view_indices(lp.shape[1], ssim_views)
@@ -135,35 +135,39 @@ def svbrdf_loss(
 _COMPILED: dict = {}
 
 
-def _warn_eager(what: str, error: Exception) -> None:
-    warnings.warn(
-        f"torch.compile of the {what} failed ({type(error).__name__}); using eager", stacklevel=3
-    )
+def _compiled(key: str, fn: Callable, what: str) -> Callable:
+    """``fn`` through ``torch.compile``, shared by every caller in the process under ``key``.
+
+    Inductor needs a working C++ toolchain: if compiling or running the compiled code fails,
+    one warning says so and ``fn`` runs eagerly from then on — a run never fails on it.
+    """
+    if key in _COMPILED:
+        return _COMPILED[key]
+    compiled = torch.compile(fn, dynamic=False)
+    state = {"ok": True}
+
+    @functools.wraps(fn)
+    def run(*args, **kwargs):
+        if state["ok"]:
+            try:
+                return compiled(*args, **kwargs)
+            except Exception as e:
+                warnings.warn(
+                    f"torch.compile of the {what} failed ({type(e).__name__}); using eager",
+                    stacklevel=2,
+                )
+                state["ok"] = False
+        return fn(*args, **kwargs)
+
+    _COMPILED[key] = run
+    return run
 
 
 def compiled_render() -> RenderFn:
-    """:func:`swatch.render.scenes.render_loss_views` through ``torch.compile``, eager if the
-    compiler fails (inductor needs a working C++ toolchain; a run never fails on it).
-
-    Shared by every caller in the process; the kernels are also cached on disk by inductor, so
-    only the first process on a machine pays the full compilation (docs/benchmarks.md).
-    """
-    if "render" in _COMPILED:
-        return _COMPILED["render"]
-    compiled = torch.compile(render_loss_views, dynamic=False)
-    state = {"ok": True}
-
-    def render(svbrdf: Svbrdf, views: LossViews) -> torch.Tensor:
-        if state["ok"]:
-            try:
-                return compiled(svbrdf, views)
-            except Exception as e:
-                _warn_eager("loss renders", e)
-                state["ok"] = False
-        return render_loss_views(svbrdf, views)
-
-    _COMPILED["render"] = render
-    return render
+    """:func:`swatch.render.scenes.render_loss_views` through ``torch.compile`` (eager if the
+    compiler fails). The kernels are also cached on disk by inductor, so only the first process
+    on a machine pays the full compilation (docs/benchmarks.md)."""
+    return _compiled("render", render_loss_views, "loss renders")
 
 
 def make_loss(compile_loss: bool = False, compile_render: bool = False):
@@ -177,36 +181,11 @@ def make_loss(compile_loss: bool = False, compile_render: bool = False):
         compile_loss: compile the whole loss (minutes of compilation per shape on 2 cores).
         compile_render: compile the renders only (ignored when ``compile_loss`` is set).
     """
-    if not compile_loss:
-        if compile_render:
-            return functools.partial(svbrdf_loss, render=compiled_render())
-        return svbrdf_loss
-    if "loss" in _COMPILED:
-        return _COMPILED["loss"]
-    compiled = torch.compile(svbrdf_loss, dynamic=False)
-    state = {"ok": True}
-
-    def loss(
-        pred: Svbrdf,
-        target: Svbrdf,
-        views: LossViews,
-        use_ssim: bool = True,
-        ssim_views: int = 9,
-        map_weight: float = MAP_WEIGHT,
-        normal_weight: float = 1.0,
-        normal_l2_weight: float = 0.0,
-    ) -> LossTerms:
-        args = (use_ssim, ssim_views, map_weight, normal_weight, normal_l2_weight)
-        if state["ok"]:
-            try:
-                return compiled(pred, target, views, *args)
-            except Exception as e:  # inductor needs a working C++ toolchain; never fail a run on it
-                _warn_eager("loss", e)
-                state["ok"] = False
-        return svbrdf_loss(pred, target, views, *args)
-
-    _COMPILED["loss"] = loss
-    return loss
+    if compile_loss:
+        return _compiled("loss", svbrdf_loss, "loss")
+    if compile_render:
+        return functools.partial(svbrdf_loss, render_fn=compiled_render())
+    return svbrdf_loss
 
 
 def rmse(a: torch.Tensor, b: torch.Tensor) -> float:
