@@ -1,0 +1,268 @@
+"""The patch method run over a photo of any size, one band of rows at a time.
+
+:class:`PatchMatcher` is prepared once per photo — light fit and exemplar scales from a
+downsampled copy and a few full-resolution strips, then one library and one index — and
+:meth:`PatchMatcher.bands` matches and votes the photo band by band. Each band is computed with
+``MARGIN`` extra rows above and below, so matches propagate and votes reach across band
+boundaries; the band layout depends only on the photo's size, so a photo read whole and the same
+photo read row by row from its file give the same maps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from swatch.maps import Svbrdf
+from swatch.methods.patch import kernels
+from swatch.methods.patch.config import AUTO_SCALES, PatchConfig
+from swatch.methods.patch.library import Index, Library, build_library, gaussian, log_image, plane_xy
+from swatch.methods.patch.light import FittedLight, fit_light
+
+# About this many photo pixels are matched per band (≈ 80 MB of features).
+BAND_PIXELS = 1 << 20
+# Rows computed above and below each band and then dropped: propagation context and the vote's
+# reach across the band boundary.
+MARGIN = 16
+# The long side of the downsampled photo the light is fitted on.
+PREVIEW_SIDE = 1024
+# Photo pixels whose matches vote for each exemplar's scale.
+SCALE_QUERIES = 30_000
+# The share of them, the most textured, whose matches vote.
+SCALE_VOTE_SHARE = 0.25
+
+Rows = Callable[[np.ndarray], torch.Tensor]
+"""``rows(index)``: the linear, exposure-corrected ``[1, 3, len(index), W]`` photo rows."""
+
+
+def preview_rows(height: int, width: int) -> tuple[np.ndarray, int]:
+    """The rows (every ``f``-th) and column step ``f`` of the photo's downsampled copy."""
+    f = max(1, -(-max(height, width) // PREVIEW_SIDE))
+    return np.arange(0, height, f), f
+
+
+def band_rows(height: int, width: int, stride: int) -> int:
+    """Rows per band: about :data:`BAND_PIXELS`, a multiple of the query stride."""
+    rows = max(4 * MARGIN, BAND_PIXELS // max(width, 1))
+    return min(height, max(stride, rows // stride * stride))
+
+
+def _reflect(index: np.ndarray, n: int) -> np.ndarray:
+    """Row indices mirrored at the photo's edges (as ``F.pad(mode="reflect")``)."""
+    index = np.abs(index)
+    return np.where(index >= n, 2 * (n - 1) - index, index)
+
+
+class PatchMatcher:
+    """The patch method prepared for one photo.
+
+    Args:
+        exemplars: batch-1 materials on the CPU, float32.
+        rows: reads the photo's rows (see :data:`Rows`).
+        photo_hw: the photo's ``(height, width)``.
+        config: the settings.
+        allowed: ``[H, W]`` int8 exemplar each pixel may copy from (−1: any), or ``None``.
+
+    Raises:
+        ValueError: an exemplar smaller than the patch.
+    """
+
+    def __init__(
+        self,
+        exemplars: list[Svbrdf],
+        rows: Rows,
+        photo_hw: tuple[int, int],
+        config: PatchConfig,
+        allowed: np.ndarray | None = None,
+    ):
+        self.cfg, self.rows, self.hw, self.allowed = config, rows, photo_hw, allowed
+        self.r = config.patch_size // 2
+        self.timings: dict[str, float] = {}
+        clock = time.perf_counter()
+        g = torch.Generator().manual_seed(config.seed)
+        h, w = photo_hw
+        index, f = preview_rows(h, w)
+        self.preview = rows(index)[..., ::f]
+        self.fitted: FittedLight | None = None
+        if config.lights == "fit":
+            self.fitted = fit_light(self.preview, exemplars)
+        clock = self._lap("fit_light_s", clock)
+        if config.exemplar_scale is not None:
+            self.scales = [config.exemplar_scale] * len(exemplars)
+            self.scale_votes = None
+        else:
+            self.scales, self.scale_votes = self._choose_scales(exemplars, g)
+        clock = self._lap("scales_s", clock)
+        self.lib = build_library(
+            photo_hw, exemplars, [[s] for s in self.scales], config, self.fitted, g
+        )
+        clock = self._lap("library_s", clock)
+        self.index = Index(self.lib, config, g)
+        self.exemplar_indexes: dict[int, Index] = {}
+        if allowed is not None:
+            for k in np.unique(allowed):
+                if k >= 0:
+                    self.exemplar_indexes[int(k)] = Index(
+                        self.lib, config, g, self.lib.entries_of(int(k))
+                    )
+        self._lap("index_s", clock)
+        self.weights = (
+            gaussian(config.vote_size).numpy()
+            if config.vote_size > 1
+            else np.ones((1, 1), np.float32)
+        )
+
+    def _lap(self, name: str, since: float) -> float:
+        now = time.perf_counter()
+        self.timings[name] = self.timings.get(name, 0.0) + now - since
+        return now
+
+    # ------------------------------------------------------------------ features
+    def features(
+        self, ya: int, yb: int, lib: Library | None = None, position_weight: float | None = None
+    ) -> np.ndarray:
+        """``[yb − ya, W, D']`` matching features of photo rows ``ya … yb − 1``."""
+        lib = lib or self.lib
+        if position_weight is None:
+            position_weight = self.cfg.position_weight
+        h, w = self.hw
+        r = self.r
+        log = log_image(self.rows(_reflect(np.arange(ya - r, yb + r), h)))
+        if self.fitted is not None:
+            log = log - self.fitted.log_exposure
+        f = lib.features_of(F.pad(log, (r, r, 0, 0), mode="reflect"))
+        if self.fitted is not None:
+            xy = plane_xy(np.arange(ya, yb), w, self.hw) * position_weight
+            f = torch.cat([f, xy], -1)
+        return f.numpy()
+
+    # ------------------------------------------------------------------ scales
+    def _choose_scales(
+        self, exemplars: list[Svbrdf], g: torch.Generator
+    ) -> tuple[list[float], list[dict]]:
+        """Each exemplar's scale: the one whose neighbourhoods most photo pixels match.
+
+        A library of every exemplar at every scale of :data:`AUTO_SCALES` (one place on the
+        plane each) is searched for pixels of a few full-resolution strips of the photo; each
+        exemplar takes the scale of most of the matches that landed on it (ties and exemplars
+        nobody matched: the scale nearest 1).
+        """
+        # The place on the plane is left out: with one render per scale, a larger scale covers
+        # more of the plane and would win on position alone.
+        cfg = dataclasses.replace(self.cfg, position_weight=0.0)
+        cands = [
+            [s for s in AUTO_SCALES if min(e.height, e.width) * s >= 2 * cfg.patch_size] or [1.0]
+            for e in exemplars
+        ]
+        lib = build_library(self.hw, exemplars, cands, cfg, self.fitted, g, windows=1)
+        index = Index(lib, cfg, g)
+        h, w = self.hw
+        strips = min(8, max(1, h // 32))
+        q = []
+        for k in range(strips):
+            y = min(max(0, round((k + 0.5) * h / strips) - 16), max(0, h - 32))
+            q.append(self.features(y, min(h, y + 32), lib, 0.0)[::4, ::4].reshape(-1, lib.features.shape[1]))
+        q = np.concatenate(q)
+        # Only textured neighbourhoods vote: a smooth one is matched about as well by an
+        # exemplar at any scale, and best by a blurred (enlarged) one.
+        texture = np.square(q[:, : cfg.pca_dims]).sum(1)
+        q = q[texture >= np.quantile(texture, 1 - SCALE_VOTE_SHARE)]
+        if len(q) > SCALE_QUERIES:
+            q = q[torch.randperm(len(q), generator=g)[:SCALE_QUERIES].sort().values.numpy()]
+        _, entry = index.query(q)
+        b, _, _ = lib.split(entry)
+        votes = np.bincount(lib.bmap[b], minlength=len(lib.mw))
+        map_ex = np.empty(len(lib.mw), np.int64)
+        map_ex[lib.bmap] = lib.bex
+        scales, report = [], []
+        for i in range(len(exemplars)):
+            mine = np.flatnonzero(map_ex == i)
+            counts = votes[mine]
+            sc = lib.map_scale[mine]
+            best = max(range(len(mine)), key=lambda j: (counts[j], -abs(math.log(sc[j]))))
+            scales.append(float(sc[best]))
+            report.append({"scale": float(sc[best]), "votes": dict(zip(sc.tolist(), counts.tolist()))})
+        return scales, report
+
+    # ------------------------------------------------------------------ matching
+    def _grid(self, q: np.ndarray, ya: int, yb: int) -> tuple[np.ndarray, ...]:
+        """Index matches of the grid pixels (rows and columns that are multiples of the
+        stride) among band rows ``ya … yb − 1``: ``(b, y, x)`` ``[gh, gw]`` and the first grid
+        row, band-local."""
+        s = self.cfg.query_stride
+        row0 = -ya % s
+        grid_q = q[row0::s, ::s]
+        gh, gw = grid_q.shape[:2]
+        flat = grid_q.reshape(gh * gw, -1)
+        entry = np.empty(gh * gw, np.int64)
+        if self.allowed is None:
+            entry[:] = self.index.query(flat)[1]
+        else:
+            rows = np.arange(ya + row0, yb, s)
+            labels = self.allowed[rows][:, ::s].reshape(-1)
+            for k in np.unique(labels):
+                sel = labels == k
+                idx = self.index if k < 0 else self.exemplar_indexes[int(k)]
+                entry[sel] = idx.query(flat[sel])[1]
+        b, y, x = (t.reshape(gh, gw) for t in self.lib.split(entry))
+        return b, y, x, row0
+
+    def band(self, y0: int, y1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Maps ``[10, y1 − y0, W]``, source exemplar and match distance ``[y1 − y0, W]`` of
+        photo rows ``y0 … y1 − 1``."""
+        h, _ = self.hw
+        lib, cfg = self.lib, self.cfg
+        ya, yb = max(0, y0 - MARGIN), min(h, y1 + MARGIN)
+        clock = time.perf_counter()
+        q = self.features(ya, yb)
+        clock = self._lap("features_s", clock)
+        gb, gy, gx, row0 = self._grid(q, ya, yb)
+        clock = self._lap("search_s", clock)
+        allowed = np.zeros((0, 0), np.int8) if self.allowed is None else self.allowed[ya:yb]
+        fb, fy, fx, fd = kernels.match_band(
+            q, gb, gy, gx, row0, cfg.query_stride, lib.features, lib.base, lib.bh, lib.bw,
+            lib.bex, allowed, 1.0 / (1.0 + cfg.coherence), cfg.propagation_passes,
+        )
+        clock = self._lap("propagate_s", clock)
+        maps = kernels.vote_band(
+            fb, fy, fx, y0 - ya, y1 - y0, lib.bmap, lib.moff, lib.mw, lib.table, self.r,
+            self.weights,
+        )
+        self._lap("vote_s", clock)
+        rows = slice(y0 - ya, y1 - ya)
+        return maps, lib.bex[fb[rows]].astype(np.int8), fd[rows]
+
+    def bands(
+        self, on_band: Callable[[int, int], None] | None = None
+    ) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        """``(y0, maps, source, distance)`` of each band, top to bottom (see :meth:`band`);
+        ``on_band(done, total)`` after each."""
+        h, w = self.hw
+        step = band_rows(h, w, self.cfg.query_stride)
+        total = -(-h // step)
+        for k, y0 in enumerate(range(0, h, step)):
+            y1 = min(h, y0 + step)
+            yield (y0, *self.band(y0, y1))
+            if on_band is not None:
+                on_band(k + 1, total)
+
+    def info(self) -> dict:
+        """What was found and how long each stage took (JSON)."""
+        out = {
+            "index": self.index.kind,
+            "library_entries": int(self.lib.features.shape[0]),
+            "indexed_entries": int(len(self.index.ids)),
+            "exemplar_scales": self.scales,
+            "stage_s": dict(self.timings),
+        }
+        if self.scale_votes is not None:
+            out["scale_votes"] = self.scale_votes
+        if self.fitted is not None:
+            out["fitted_light"] = self.fitted.to_dict()
+        return out

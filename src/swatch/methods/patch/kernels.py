@@ -1,0 +1,168 @@
+"""The patch method's inner loops, compiled with numba: the nearest-neighbour field of a band
+of photo rows and the vote that turns it into maps.
+
+Both run per pixel with a handful of candidates each — loops that vectorised tensor code can
+only express as full-image temporaries (one per candidate and step). ``nogil`` lets the map
+encoders of the previous band run on the other core meanwhile; the vote is parallel over rows.
+``cache=True`` keeps the compiled code beside this file (or in ``NUMBA_CACHE_DIR``), so only
+the first run on a machine pays the compilation.
+
+Library layout (see :mod:`swatch.methods.patch.library`): entry ``base[b] + y·bw[b] + x`` is the
+neighbourhood centred at ``(y + r, x + r)`` of block ``b``'s render, whose maps are the map
+image ``bmap[b]``: rows ``moff[m] + row·mw[m] + col`` of ``table`` (``[P, 10]``).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _sqdist(q: np.ndarray, i: int, j: int, feats: np.ndarray, e: int) -> float:
+    d = np.float32(0.0)
+    for k in range(q.shape[2]):
+        t = q[i, j, k] - feats[e, k]
+        d += t * t
+    return d
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _allowed(allowed: np.ndarray, i: int, j: int, ex: int) -> bool:
+    if allowed.shape[0] == 0:
+        return True
+    a = allowed[i, j]
+    return a < 0 or a == ex
+
+
+@nb.njit(cache=True, nogil=True)
+def match_band(
+    q: np.ndarray,
+    grid_b: np.ndarray,
+    grid_y: np.ndarray,
+    grid_x: np.ndarray,
+    grid_row0: int,
+    stride: int,
+    feats: np.ndarray,
+    base: np.ndarray,
+    bh: np.ndarray,
+    bw: np.ndarray,
+    bex: np.ndarray,
+    allowed: np.ndarray,
+    bonus: float,
+    passes: int,
+):
+    """Nearest-neighbour field of a band: ``(b, y, x, dist)``, each ``[h, w]``.
+
+    Args:
+        q: ``[h, w, D]`` float32 features of the band's pixels.
+        grid_b, grid_y, grid_x: ``[gh, gw]`` int32 index matches of the grid pixels (band rows
+            ``grid_row0 + a·stride``, columns ``c·stride``).
+        allowed: ``[h, w]`` int8 exemplar each pixel may copy from (−1: any), or ``[0, 0]``.
+        bonus: a match taken over from a neighbour wins when ``bonus · its distance`` is below
+            the current score (coherence).
+        passes: scan-order propagation passes (alternately forward and backward).
+    """
+    h, w = q.shape[0], q.shape[1]
+    gh, gw = grid_b.shape
+    fb = np.zeros((h, w), np.int32)
+    fy = np.zeros((h, w), np.int32)
+    fx = np.zeros((h, w), np.int32)
+    fd = np.full((h, w), np.inf, np.float32)
+    fs = np.full((h, w), np.inf, np.float32)
+    # 1. Every pixel starts from the best of its (up to) four surrounding grid pixels' matches,
+    # moved by its offset from that grid pixel.
+    for i in range(h):
+        a0 = (i - grid_row0) // stride
+        for j in range(w):
+            c0 = j // stride
+            for da in range(2):
+                a = min(max(a0 + da, 0), gh - 1)
+                for dc in range(2):
+                    c = min(c0 + dc, gw - 1)
+                    b = grid_b[a, c]
+                    if not _allowed(allowed, i, j, bex[b]):
+                        continue
+                    y = grid_y[a, c] + i - (grid_row0 + a * stride)
+                    x = grid_x[a, c] + j - c * stride
+                    y = min(max(y, 0), bh[b] - 1)
+                    x = min(max(x, 0), bw[b] - 1)
+                    d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x)
+                    if d < fs[i, j]:
+                        fb[i, j], fy[i, j], fx[i, j], fd[i, j], fs[i, j] = b, y, x, d, d
+    # 2. PatchMatch propagation in scan order (Barnes et al. 2009): a pixel tries the match of
+    # the neighbour just visited, shifted by one pixel, so coherent runs grow across the band.
+    for p in range(passes):
+        step = 1 if p % 2 == 0 else -1
+        i_range = range(h) if step == 1 else range(h - 1, -1, -1)
+        for i in i_range:
+            j_range = range(w) if step == 1 else range(w - 1, -1, -1)
+            for j in j_range:
+                for k in range(2):
+                    ni, nj = (i, j - step) if k == 0 else (i - step, j)
+                    if ni < 0 or ni >= h or nj < 0 or nj >= w or not np.isfinite(fd[ni, nj]):
+                        continue
+                    b = fb[ni, nj]
+                    y = fy[ni, nj] + (i - ni)
+                    x = fx[ni, nj] + (j - nj)
+                    if y < 0 or x < 0 or y >= bh[b] or x >= bw[b]:
+                        continue
+                    if not _allowed(allowed, i, j, bex[b]):
+                        continue
+                    d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x)
+                    s = d * bonus
+                    if s < fs[i, j]:
+                        fb[i, j], fy[i, j], fx[i, j], fd[i, j], fs[i, j] = b, y, x, d, s
+    return fb, fy, fx, fd
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def vote_band(
+    fb: np.ndarray,
+    fy: np.ndarray,
+    fx: np.ndarray,
+    row0: int,
+    rows: int,
+    bmap: np.ndarray,
+    moff: np.ndarray,
+    mw: np.ndarray,
+    table: np.ndarray,
+    radius: int,
+    weights: np.ndarray,
+) -> np.ndarray:
+    """``[10, rows, w]`` maps of band rows ``row0 … row0 + rows − 1``: every pixel averages, with
+    ``weights`` (``[2v+1, 2v+1]``), the maps that the matches of the neighbourhoods covering it
+    propose; normals renormalised, the rest clamped to [0, 1]."""
+    h, w = fb.shape
+    v = weights.shape[0] // 2
+    out = np.zeros((10, rows, w), np.float32)
+    for t in nb.prange(rows):
+        i = row0 + t
+        acc = np.zeros(10, np.float32)
+        for j in range(w):
+            acc[:] = 0.0
+            total = np.float32(0.0)
+            for oy in range(-v, v + 1):
+                ni = i - oy
+                if ni < 0 or ni >= h:
+                    continue
+                for ox in range(-v, v + 1):
+                    nj = j - ox
+                    if nj < 0 or nj >= w:
+                        continue
+                    # The neighbourhood centred at (ni, nj) covers this pixel at offset
+                    # (oy, ox) from its centre; its match proposes the maps there.
+                    b = fb[ni, nj]
+                    m = bmap[b]
+                    row = moff[m] + (fy[ni, nj] + radius + oy) * mw[m] + fx[ni, nj] + radius + ox
+                    g = weights[oy + v, ox + v]
+                    for c in range(10):
+                        acc[c] += g * table[row, c]
+                    total += g
+            inv = 1.0 / max(total, 1e-12)
+            n0, n1, n2 = acc[0] * inv, acc[1] * inv, acc[2] * inv
+            norm = max(np.sqrt(n0 * n0 + n1 * n1 + n2 * n2), 1e-12)
+            out[0, t, j], out[1, t, j], out[2, t, j] = n0 / norm, n1 / norm, n2 / norm
+            for c in range(3, 10):
+                out[c, t, j] = min(max(acc[c] * inv, 0.0), 1.0)
+    return out
