@@ -271,6 +271,15 @@ _NORMAL_CONVENTION_HELP = (
 )
 
 
+# The regions palette (swatch.regions.PALETTE, kept equal by the tests), written out so that
+# the help needs no import of torch.
+_PALETTE_HELP = (
+    "1 red #e6194b, 2 green #3cb44b, 3 blue #0082c8, 4 yellow #ffe119, 5 orange #f58230, "
+    "6 purple #911eb4, 7 cyan #46f0f0, 8 magenta #f032e6, 9 lime #d2f53c, 10 pink #fabed4, "
+    "11 teal #008080, 12 brown #aa6e28"
+)
+
+
 @app.command()
 def info(
     material: Annotated[
@@ -748,8 +757,9 @@ def transfer(
         Path | None,
         typer.Option(
             help="Which exemplar goes where: an image with exemplar k's region in palette "
-            "colour k (1 red, 2 green, 3 blue, 4 yellow, … as in assignment.png) and black "
-            "where swatch decides; soft edges blend."
+            f"colour k ({_PALETTE_HELP}; as in assignment.png and its legend.png) or an "
+            "editor's colour of that name (pure red, green, blue, …), black where swatch "
+            "decides; soft edges blend. Which colour became which exemplar is printed first."
         ),
     ] = None,
     mask: Annotated[
@@ -833,6 +843,7 @@ def transfer(
             runtime=runtime,
             regions=regions,
             masks=mask or None,
+            on_regions=lambda r: _report_regions(r, exemplar),
         )
         model = None
         for source, target, result in zip(photo, targets, results, strict=True):
@@ -887,6 +898,14 @@ def _save_finetuned(model, path: Path, photos: list[Path], info: dict) -> None:
     else:
         meta["photos"] = [str(p) for p in photos]
     save_weights(model, path, metadata=meta)
+
+
+def _report_regions(regions, exemplars: list[Path]) -> None:
+    """One line on stderr, before the run: which colour of the regions image became which
+    exemplar."""
+    line = regions.describe([e.name for e in exemplars])
+    if line:
+        typer.echo(f"regions: {regions.sources[0]}: {line}", err=True)
 
 
 def _report_transfer(written: list[tuple[Path, dict]], method: Method) -> None:

@@ -279,6 +279,7 @@ def iter_transfer(
     regions=None,
     masks=None,
     region_config: RegionConfig | None = None,
+    on_regions: Callable[[Regions], None] | None = None,
 ) -> Iterator[TransferResult]:
     """Fine-tune once on the exemplars, then yield one :class:`TransferResult` per photo.
 
@@ -303,6 +304,8 @@ def iter_transfer(
         masks: one grayscale mask file per exemplar. Either is read and checked before any
             fine-tuning and constrains the result with ``region_config``
             (:mod:`swatch.regions`); a photo with regions is never streamed.
+        on_regions: called with the :class:`~swatch.regions.Regions` read, before any
+            fine-tuning (its ``reading`` says which colour became which exemplar).
         **others: as :func:`run_transfer`.
 
     Every result carries an ``assignment`` and a ``confidence`` map (:mod:`swatch.regions`).
@@ -346,6 +349,8 @@ def iter_transfer(
     user = load_regions(regions, masks, n_exemplars=len(ex), size=tuple(linear.shape[-2:]))
     if user is not None:
         timings["regions_read_s"] = time.perf_counter() - t
+        if on_regions is not None:
+            on_regions(user)
     rcfg = region_config or RegionConfig()
     info["method"] = method
     keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
@@ -832,8 +837,13 @@ def save_transfer(
             save_material(result.svbrdf, staged, bits=bits, metadata=info)
             info["previews"] = write_previews(staged, result.photo, result.svbrdf)
         if result.assignment is not None:
+            paths = info.get("exemplar_paths") or []
             info.setdefault("regions", {})["files"] = write_region_outputs(
-                staged, result.assignment, result.confidence
+                staged,
+                result.assignment,
+                result.confidence,
+                n_exemplars=info.get("exemplars"),
+                names=[Path(p).name for p in paths],
             )
         if started is not None:
             info["timings"]["total_s"] = time.perf_counter() - started

@@ -3,17 +3,22 @@
 **Masks in.** A user says where each exemplar belongs in one of two ways:
 
 * a *regions image* (``regions``): one flat colour per exemplar, in the order the exemplars
-  are given, from :data:`PALETTE` (the colours ``assignment.png`` uses), and black
-  (:data:`FREE`) for "let swatch decide"; soft (anti-aliased or blurred) edges between two
-  colours are read as a blend of the two. A one-channel image is read as an index image
-  instead: 0 free, k exemplar k.
+  are given, and black (:data:`FREE`) for "let swatch decide". Exemplar k's colour is
+  :data:`PALETTE` [k − 1] (the colours ``assignment.png`` uses) or whatever a person paints for
+  that colour's name: the image's flat colours are found as modes of its locally flat pixels
+  (JPEG noise and brush texture included) and each is read as the palette entry nearest to it
+  or to one of that entry's :data:`SWATCHES` (pure red is exemplar 1, pure green exemplar 2,
+  …), unless that is ambiguous. Soft (anti-aliased or blurred) edges between two flat colours
+  are read as a blend of the two. The reading (:attr:`Regions.reading`) says which colour
+  became which exemplar. A one-channel image is read as an index image instead: 0 free, k
+  exemplar k.
 * one grayscale *mask* per exemplar (``masks``), white where that exemplar belongs; masks
   may be soft and may overlap (overlapping weights are normalised to sum to one).
 
 Both become :class:`Regions`: per-exemplar weights ``[1, K, H, W]`` in [0, 1] with sum ≤ 1
 (the rest is free). Masks of another size than the photo are resampled with a warning; a
-wrong count, an empty mask or an unknown colour is a :class:`~swatch.errors.SwatchError`
-naming the file, raised before any fine-tuning.
+wrong count, an empty mask, an unknown or ambiguous colour is a
+:class:`~swatch.errors.SwatchError` naming the file, raised before any fine-tuning.
 
 **Masks used** (:func:`match_region_statistics`). The transfer runs as without regions; then,
 inside each region, every channel of the constrained maps (roughness and specular by
@@ -28,15 +33,17 @@ second fine-tune.
 neighbourhood of the result most resembles (Gaussian-weighted local means of diffuse,
 roughness and specular against each exemplar's, in units of the exemplars' spread), and a
 confidence (the chosen exemplar's softmax share). ``assignment.png`` paints the choice with
-:data:`PALETTE`, so it can be edited and read back as a regions image.
+:data:`PALETTE`, so it can be edited and read back as a regions image; ``legend.png`` beside it
+shows which colour is which exemplar.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -79,12 +86,60 @@ NAMES = (
     "teal",
     "brown",
 )
-# A pixel within this distance (8-bit RGB levels) of a palette colour is that colour; JPEG
-# noise stays well inside it and the closest two palette colours are ≈ 80 levels apart.
+# Colours people paint with, read as palette entry k besides PALETTE[k − 1] itself: the pure
+# primaries and secondaries and the usual editor swatches of each name (0 is free).
+SWATCHES: dict[int, tuple[tuple[int, int, int], ...]] = {
+    0: ((0, 0, 0),),
+    1: ((255, 0, 0),),
+    2: ((0, 255, 0), (0, 128, 0)),
+    3: ((0, 0, 255),),
+    4: ((255, 255, 0),),
+    5: ((255, 165, 0), (255, 128, 0)),
+    6: ((128, 0, 128), (128, 0, 255)),
+    7: ((0, 255, 255),),
+    8: ((255, 0, 255),),
+    9: ((191, 255, 0),),
+    10: ((255, 192, 203), (255, 105, 180)),
+    11: (),
+    12: ((139, 69, 19),),
+}
+# White and grays name no exemplar: a flat colour nearest one of them is refused (without them,
+# white and light gray would be read as pink, the nearest palette colour).
+NEUTRALS = ((255, 255, 255), (192, 192, 192), (128, 128, 128))
+# A pixel within this distance (8-bit RGB levels) of one of the image's flat colours is that
+# colour; JPEG noise stays well inside it and the closest two palette
+# colours are ≈ 60 levels apart.
 COLOUR_TOLERANCE = 30.0
-# Pixels whose colour is neither a palette colour nor a blend of two may make up this share of
-# the image (stray JPEG ringing) before the image is refused; they count as free.
-UNKNOWN_SHARE = 0.001
+# A pixel within this distance of black or a palette colour that is no flat colour of the image
+# is that colour (an edited assignment.png's lone pixels).
+SPECK_TOLERANCE = 8.0
+# A pixel is flat (inside a painted area, not on a soft edge) when no channel varies by more
+# than this across its 3×3 neighbourhood: JPEG noise and ±6 levels of brush texture stay
+# inside, a soft edge of four or fewer pixels between two regions colours does not.
+FLAT_RANGE = 24.0
+# Flat pixels within this distance of a colour's mode are that colour; distinct painted colours
+# must lie further apart (the palette's closest two are ≈ 60 levels apart, JPEG noise ≈ 10).
+CLUSTER_RADIUS = 40.0
+# At most this many flat colours are looked for: a regions image holds 13 at most, a photo
+# given by mistake thousands.
+MAX_COLOURS = 64
+MIN_FLAT_PX = 4
+# A flat colour further than this from every palette colour and swatch is no regions colour.
+READ_DISTANCE = 80.0
+# A flat colour whose nearest entry is more than this share of its second-nearest's distance
+# away is about equally near both, so ambiguous (an editor's gold (255, 201, 14), 26 levels from
+# yellow and 39 from orange, is 0.68: yellow; indigo (63, 72, 204), blue or purple, 0.9).
+AMBIGUOUS_RATIO = 0.8
+# A pixel within this distance of the segment between two flat colours is a soft edge, read as
+# that blend: JPEG's chroma subsampling leaves edge pixels up to ≈ 35 levels off the segment.
+BLEND_TOLERANCE = 48.0
+# Pixels that are neither one of the image's colours nor a blend of two may make up this share
+# of the image (stray JPEG ringing along edges) before the image is refused; they count as
+# free. Large areas of another colour are flat colours, read or refused as such.
+UNKNOWN_SHARE = 0.01
+# A flat colour must cover this share of the image, or MIN_FLAT_PX, whichever is more; smaller
+# specks are stray pixels, read like soft edges.
+FLAT_SHARE = 0.001
 MAPS = ("diffuse", "roughness", "specular")
 # The assignment is decided on a copy of at most this many pixels on the long side and
 # scaled back: a decision over neighbourhoods of 1 % of the long side needs no more, and a
@@ -130,10 +185,15 @@ class Regions:
     Attributes:
         weights: ``[1, K, H, W]`` in [0, 1], summing to at most 1 per pixel (the rest is free).
         sources: the files they came from (for messages and ``material.json``).
+        reading: how a regions image was read, one entry per colour (or index) found, in the
+            order of the exemplars, free last: ``colour`` (RGB levels) and ``hex``, or
+            ``value`` for an index image; ``pixels`` (those of that colour, soft edges not
+            counted) and ``exemplar`` (1 … K, or 0 for free). Empty for masks and tensors.
     """
 
     weights: torch.Tensor
     sources: list[str]
+    reading: list[dict] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         w = self.weights
@@ -153,8 +213,40 @@ class Regions:
         """Each exemplar's share of the image."""
         return [float(v) for v in self.weights.mean((0, 2, 3))]
 
+    def describe(self, names: Sequence[str] | None = None) -> str:
+        """The reading on one line: ``#ff0000 on 153600 px → exemplar 1; …``.
+
+        Args:
+            names: the exemplars' names, shown after their numbers when there is one per
+                exemplar.
+        """
+        if not self.reading:
+            return ""
+        named = names is not None and len(names) == self.count
+        parts = []
+        for r in self.reading:
+            what = r["hex"] if "hex" in r else f"value {r['value']}"
+            k = r["exemplar"]
+            to = "free" if k == 0 else f"exemplar {k}" + (f" ({names[k - 1]})" if named else "")
+            parts.append(f"{what} on {r['pixels']} px → {to}")
+        return "; ".join(parts)
+
     def to_dict(self) -> dict:
-        return {"sources": self.sources, "area": self.area(), "free": float(self.free.mean())}
+        out = {"sources": self.sources, "area": self.area(), "free": float(self.free.mean())}
+        if self.reading:
+            out["reading"] = self.reading
+        return out
+
+
+def hex_colour(colour: Sequence[float]) -> str:
+    """``#rrggbb`` of an RGB colour in 8-bit levels."""
+    return "#" + "".join(f"{round(float(c)):02x}" for c in colour)
+
+
+def palette_text(n: int = 3) -> str:
+    """The first ``n`` palette entries as ``1 red #e6194b, 2 green #3cb44b, …`` (for messages)."""
+    shown = [f"{k + 1} {NAMES[k]} {hex_colour(PALETTE[k])}" for k in range(min(n, len(PALETTE)))]
+    return ", ".join(shown) + (", …" if n < len(PALETTE) else "")
 
 
 # ---------------------------------------------------------------------------- masks in
@@ -183,68 +275,260 @@ def _resampled(weights: torch.Tensor, size: tuple[int, int], source: str) -> tor
     return F.interpolate(weights, size=size, mode=mode, **kwargs).clamp(0, 1)
 
 
-def _colour_weights(levels: np.ndarray, n_exemplars: int, path: str) -> torch.Tensor:
-    """``[1, K, H, W]`` from an RGB regions image (palette colours, blends of two, black)."""
-    h, w, _ = levels.shape
-    pix = torch.from_numpy(levels.reshape(-1, 3).astype(np.float32))
-    entries = torch.tensor((FREE, *PALETTE), dtype=torch.float32)  # [E, 3]; 0 is free
-    d = torch.cdist(pix, entries)  # [N, E]
-    best_d, best = d.min(1)
-    out = torch.zeros(pix.shape[0], entries.shape[0])
-    exact = best_d <= COLOUR_TOLERANCE
-    out[exact, best[exact]] = 1.0
-    edge = (~exact).nonzero()[:, 0]
-    unknown = torch.zeros(0, dtype=torch.long)
-    # Colours that appear flat somewhere; soft edges are blends of two of them (and never of a
-    # colour that is nowhere in the image, which could fit a blend by accident).
-    present = torch.bincount(best[exact], minlength=entries.shape[0]) > 0
-    present[0] = True
-    if edge.numel() and int(present.sum()) >= 2:
-        # A soft edge: the pixel lies on the segment between two palette colours.
-        a_idx, b_idx = torch.triu_indices(entries.shape[0], entries.shape[0], 1)
-        keep = present[a_idx] & present[b_idx]
-        a_idx, b_idx = a_idx[keep], b_idx[keep]
-        a, b = entries[a_idx], entries[b_idx]  # [P, 3]
-        ab = b - a
-        for chunk in edge.split(1 << 15):
-            p = pix[chunk][:, None]  # [n, 1, 3]
-            t = (((p - a) * ab).sum(-1) / (ab * ab).sum(-1)).clamp(0, 1)  # [n, P]
-            resid = (p - (a + t[..., None] * ab)).norm(dim=-1)
-            r, k = resid.min(1)
-            ok = r <= COLOUR_TOLERANCE
-            tk = t[torch.arange(len(chunk)), k]
-            rows = chunk[ok]
-            out[rows, a_idx[k[ok]]] += 1 - tk[ok]
-            out[rows, b_idx[k[ok]]] += tk[ok]
-            unknown = torch.cat([unknown, chunk[~ok]])
-    elif edge.numel():
-        unknown = edge
-    if unknown.numel() > UNKNOWN_SHARE * pix.shape[0]:
-        colours, counts = torch.unique(pix[unknown].round().long(), dim=0, return_counts=True)
-        c = colours[counts.argmax()].tolist()
-        raise SwatchError(
-            f"holds colour ({c[0]}, {c[1]}, {c[2]}) on {unknown.numel()} px, which is no "
-            "regions colour",
-            path=path,
-            fix="paint each exemplar's region in its colour of the palette (1 red, 2 green, "
-            "3 blue, … as in assignment.png) and free areas black, or give one --mask per "
-            "exemplar",
-        )
-    used = out[:, 1:].amax(0) >= 0.5
-    beyond = [k + 1 for k in range(n_exemplars, len(PALETTE)) if used[k]]
+@functools.cache
+def _anchors() -> tuple[torch.Tensor, torch.Tensor]:
+    """Every colour a flat colour is compared with, ``[A, 3]``, and its entry ``[A]``: 0 free,
+    k exemplar k, ``len(PALETTE) + 1`` neutral (no exemplar)."""
+    colours, entries = [], []
+    for k in range(len(PALETTE) + 1):
+        own = (FREE,) if k == 0 else (PALETTE[k - 1],)
+        for c in own + SWATCHES.get(k, ()):
+            colours.append(c)
+            entries.append(k)
+    for c in NEUTRALS:
+        colours.append(c)
+        entries.append(len(PALETTE) + 1)
+    return torch.tensor(colours, dtype=torch.float32), torch.tensor(entries)
+
+
+def _entry_text(k: int) -> str:
+    return "free" if k == 0 else f"exemplar {k} ({NAMES[k - 1]})"
+
+
+def read_colour(colour: Sequence[float]) -> tuple[int | None, str]:
+    """Which entry a flat colour of a regions image means.
+
+    Returns:
+        ``(entry, why)``: entry 0 (free) or k (exemplar k) and ``""``; or ``None`` and why not
+        (near no palette colour, a neutral, or about equally near two entries).
+    """
+    anchors, entries = _anchors()
+    d = (anchors - torch.as_tensor(colour, dtype=torch.float32)).norm(dim=1)
+    n = len(PALETTE) + 2
+    per_entry = torch.full((n,), float("inf")).scatter_reduce(0, entries, d, "amin")
+    (d1, d2), (e1, e2) = per_entry.topk(2, largest=False)
+    e1, e2, d1, d2 = int(e1), int(e2), float(d1), float(d2)
+    if d1 > READ_DISTANCE:
+        return None, "none: near no palette colour"
+    if e1 == n - 1:
+        return None, "none: white and gray are no regions colours"
+    if d1 > AMBIGUOUS_RATIO * d2:
+        other = "none (white or gray)" if e2 == n - 1 else _entry_text(e2)
+        return None, f"{_entry_text(e1)} or {other}? about equally near both"
+    return e1, ""
+
+
+def _weighted_median(colours: torch.Tensor, counts: torch.Tensor) -> torch.Tensor:
+    """Per-channel median of ``colours [n, 3]`` each counted ``counts [n]`` times: the colour a
+    JPEG or a brush leaves most pixels at, not pulled by its ringing."""
+    out = []
+    for c in range(3):
+        v, order = colours[:, c].sort()
+        cum = counts[order].cumsum(0)
+        out.append(v[int((2 * cum >= cum[-1]).nonzero()[0])])
+    return torch.stack(out)
+
+
+def _spread(img: torch.Tensor) -> torch.Tensor:
+    """``[H, W]``: each pixel's largest per-channel range over its 3×3 neighbourhood, for
+    ``img [3, H, W]``, computed in bands of rows to bound the memory of large images."""
+    h, w = img.shape[1:]
+    out = torch.empty(h, w)
+    step = max(1, (1 << 22) // max(1, w))
+    for y0 in range(0, h, step):
+        a, b = max(0, y0 - 1), min(h, y0 + step + 1)
+        x = img[None, :, a:b]
+        s = (F.max_pool2d(x, 3, 1, 1) + F.max_pool2d(-x, 3, 1, 1)).amax(1)[0]
+        out[y0 : y0 + step] = s[y0 - a : y0 - a + min(step, h - y0)]
+    return out
+
+
+def flat_colours(img: torch.Tensor) -> list[tuple[torch.Tensor, int]]:
+    """The flat colours of a regions image ``[3, H, W]`` (8-bit levels), most common first.
+
+    Flat pixels (no channel varying by more than :data:`FLAT_RANGE` over their 3×3
+    neighbourhood) are counted by colour; the most common colour left and every colour within
+    :data:`CLUSTER_RADIUS` of it form one flat colour, represented by their per-channel median,
+    until none is left. Colours of fewer than :data:`MIN_FLAT_PX` flat pixels or
+    :data:`FLAT_SHARE` of the image are dropped (specks, JPEG ringing).
+
+    Returns:
+        ``(colour [3], flat pixels)`` per flat colour.
+    """
+    n_pixels = img.shape[1] * img.shape[2]
+    flat = img.reshape(3, -1)[:, _spread(img).flatten() <= FLAT_RANGE].round().long()
+    if flat.shape[1] == 0:
+        return []
+    codes, counts = torch.unique((flat[0] << 16) | (flat[1] << 8) | flat[2], return_counts=True)
+    colours = torch.stack([codes >> 16, (codes >> 8) & 255, codes & 255], 1).float()
+    left = counts.clone()
+    least = max(MIN_FLAT_PX, FLAT_SHARE * n_pixels)
+    found = []
+    for _ in range(MAX_COLOURS):
+        peak = int(left.argmax())
+        if int(left[peak]) == 0:
+            break
+        member = (left > 0) & ((colours - colours[peak]).norm(dim=1) <= CLUSTER_RADIUS)
+        total = int(left[member].sum())
+        if total >= least:
+            found.append((_weighted_median(colours[member], left[member]), total))
+        left[member] = 0
+    return sorted(found, key=lambda f: -f[1])
+
+
+def _reading_error(path: str, reading: list[dict], what: str) -> SwatchError:
+    """One line listing every colour found, its pixels and what it would be read as."""
+
+    def target(r: dict) -> str:
+        if r["exemplar"] is None:
+            return r["why"]
+        return _entry_text(r["exemplar"]) + (f", {r['why']}" if r["why"] else "")
+
+    listed = "; ".join(f"{r['hex']} on {r['pixels']} px → {target(r)}" for r in reading)
+    return SwatchError(
+        f"{what}: {listed}",
+        path=path,
+        fix=f"paint each exemplar's region in one colour near its palette colour "
+        f"({palette_text()}; pure red, green, blue, … are read as those) and free areas black, "
+        "or give one grayscale mask per exemplar",
+    )
+
+
+def _points(
+    img: torch.Tensor, n_exemplars: int
+) -> tuple[torch.Tensor, list[int | None], list[str], int]:
+    """The colours a pixel of a regions image ``[3, H, W]`` may be, ``[P, 3]``, with the entry
+    each is read as (None: unreadable, and why) and how many of them are flat colours (first).
+
+    After the image's flat colours come black and the exemplars' own palette colours that no
+    flat colour stands for, for specks too small to be flat colours (an edited
+    ``assignment.png``).
+    """
+    points = [c for c, _ in flat_colours(img)]
+    read = [read_colour(c) for c in points]
+    n_flat = len(points)
+    for k, c in enumerate((FREE, *PALETTE[:n_exemplars])):
+        c = torch.tensor(c, dtype=torch.float32)
+        if all(float((c - q).norm()) > COLOUR_TOLERANCE for q in points[:n_flat]):
+            points.append(c)
+            read.append((k, ""))
+    return torch.stack(points), [e for e, _ in read], [w for _, w in read], n_flat
+
+
+def _check_reading(reading: list[dict], n_exemplars: int, path: str) -> None:
+    """Refuse a reading with an unreadable colour, two flat colours read as one exemplar (the
+    user meant two things, or one thing twice) or a colour beyond the exemplars."""
+    by_entry: dict[int, list[dict]] = {}
+    for r in reading:
+        if r["flat"] and r["exemplar"]:
+            by_entry.setdefault(r["exemplar"], []).append(r)
+    shared = [rs for rs in by_entry.values() if len(rs) > 1]
+    for rs in shared:
+        for r in rs:
+            r["why"] = "as is " + ", ".join(q["hex"] for q in rs if q is not r)
+    if shared or any(r["exemplar"] is None for r in reading):
+        raise _reading_error(path, reading, "cannot tell which exemplar each colour is for")
+    beyond = [r for r in reading if r["exemplar"] > n_exemplars]
     if beyond:
-        k = beyond[0]
+        r = beyond[0]
+        k = r["exemplar"]
         raise SwatchError(
-            f"holds the colour of exemplar {k} ({NAMES[k - 1]} {PALETTE[k - 1]}), but only "
-            f"{n_exemplars} exemplar(s) were given",
+            f"holds the colour of exemplar {k} ({NAMES[k - 1]} {hex_colour(PALETTE[k - 1])}) as "
+            f"{r['hex']} on {r['pixels']} px, but only {n_exemplars} exemplar(s) were given",
             path=path,
             fix="give the exemplars in the order of the colours, or repaint that region",
         )
-    return out[:, 1 : n_exemplars + 1].T.reshape(1, n_exemplars, h, w)
 
 
-def _index_weights(levels: np.ndarray, n_exemplars: int, path: str) -> torch.Tensor:
-    """``[1, K, H, W]`` from a one-channel index image (0 free, k exemplar k)."""
+def _blend(
+    out: torch.Tensor, pix: torch.Tensor, rows: torch.Tensor, pts: torch.Tensor, ends, to_entry
+) -> torch.Tensor:
+    """Add to ``out [N, E]`` the pixels ``rows`` that lie on the segment between two of the
+    points ``ends`` (a soft edge, read as that blend); returns the rows that do not."""
+    pairs = torch.tensor(ends)[torch.triu_indices(len(ends), len(ends), 1)]
+    a_idx, b_idx = pairs[0], pairs[1]
+    a, b = pts[a_idx], pts[b_idx]  # [Q, 3]
+    ab = b - a
+    unknown = [torch.zeros(0, dtype=torch.long)]
+    for chunk in rows.split(1 << 15):
+        p = pix[chunk][:, None]  # [n, 1, 3]
+        t = (((p - a) * ab).sum(-1) / (ab * ab).sum(-1)).clamp(0, 1)  # [n, Q]
+        resid = (p - (a + t[..., None] * ab)).norm(dim=-1)
+        r, k = resid.min(1)
+        ok = r <= BLEND_TOLERANCE
+        tk = t[torch.arange(len(chunk)), k]
+        hit = chunk[ok]
+        out[hit, to_entry[a_idx[k[ok]]]] += 1 - tk[ok]
+        out[hit, to_entry[b_idx[k[ok]]]] += tk[ok]
+        unknown.append(chunk[~ok])
+    return torch.cat(unknown)
+
+
+def _colour_weights(
+    levels: np.ndarray, n_exemplars: int, path: str
+) -> tuple[torch.Tensor, list[dict]]:
+    """``[1, K, H, W]`` and the reading (:attr:`Regions.reading`) of an RGB regions image: its
+    flat colours read as palette entries (:func:`read_colour`), blends of two, black."""
+    h, w, _ = levels.shape
+    pix = torch.from_numpy(levels.reshape(-1, 3).astype(np.float32))
+    pts, entry, why, n_flat = _points(pix.T.reshape(3, h, w), n_exemplars)
+    best = torch.empty(pix.shape[0], dtype=torch.long)
+    best_d = torch.empty(pix.shape[0])
+    # A speck must be its palette colour nearly exactly, so that JPEG's edge pixels near a
+    # palette colour are read as the blends they are.
+    tol = torch.full((len(pts),), SPECK_TOLERANCE)
+    tol[:n_flat] = COLOUR_TOLERANCE
+    for rows in torch.arange(pix.shape[0]).split(1 << 20):
+        d = torch.cdist(pix[rows], pts)
+        best_d[rows], best[rows] = d.masked_fill(d > tol, float("inf")).min(1)
+    exact = best_d.isfinite()
+    counts = torch.bincount(best[exact], minlength=len(pts)).tolist()
+    # Every flat colour, and the specks' colours that some pixel is: by exemplar, free last.
+    listed = sorted(
+        (i for i in range(len(pts)) if counts[i] or i < n_flat),
+        key=lambda i: (entry[i] is None, entry[i] == 0, entry[i] or 0, -counts[i]),
+    )
+    reading = [
+        {
+            "colour": [round(float(v)) for v in pts[i]],
+            "hex": hex_colour(pts[i]),
+            "pixels": counts[i],
+            "exemplar": entry[i],
+            "why": why[i],
+            "flat": i < n_flat,
+        }
+        for i in listed
+    ]
+    _check_reading(reading, n_exemplars, path)
+
+    to_entry = torch.tensor(entry)
+    out = torch.zeros(pix.shape[0], len(PALETTE) + 1)
+    out[exact, to_entry[best[exact]]] = 1.0
+    edge = (~exact).nonzero()[:, 0]
+    # Soft edges are blends of two flat colours (or of one and black), never of a colour that
+    # is nowhere flat in the image, which could fit a blend by accident.
+    ends = list(range(n_flat)) + [i for i in range(n_flat, len(pts)) if entry[i] == 0]
+    unknown = edge
+    if edge.numel() and len(ends) >= 2:
+        unknown = _blend(out, pix, edge, pts, ends, to_entry)
+    if unknown.numel() > UNKNOWN_SHARE * pix.shape[0]:
+        colours, n = torch.unique(pix[unknown].round().long(), dim=0, return_counts=True)
+        c = hex_colour(colours[n.argmax()].tolist())
+        raise _reading_error(
+            path,
+            reading,
+            f"holds {unknown.numel()} px that are neither one of its flat colours nor a blend "
+            f"of two (most often {c}), so it is no regions image; its flat colours",
+        )
+    for r in reading:
+        del r["why"], r["flat"]
+    return out[:, 1 : n_exemplars + 1].T.reshape(1, n_exemplars, h, w), reading
+
+
+def _index_weights(
+    levels: np.ndarray, n_exemplars: int, path: str
+) -> tuple[torch.Tensor, list[dict]]:
+    """``[1, K, H, W]`` and the reading of a one-channel index image (0 free, k exemplar k)."""
     idx = np.rint(levels[..., 0]).astype(np.int64)
     bad = np.unique(idx[(idx < 0) | (idx > n_exemplars)])
     if bad.size:
@@ -252,10 +536,16 @@ def _index_weights(levels: np.ndarray, n_exemplars: int, path: str) -> torch.Ten
             f"holds value {int(bad[0])}, which is no exemplar index (0 free, 1–{n_exemplars})",
             path=path,
             fix="use an index image (0 free, k = exemplar k), a colour image in the regions "
-            "palette, or one --mask per exemplar for grayscale masks",
+            "palette, or one grayscale mask per exemplar",
         )
+    values, counts = np.unique(idx, return_counts=True)
+    order = np.argsort(np.where(values == 0, np.iinfo(np.int64).max, values))  # free last
+    reading = [
+        {"value": int(values[i]), "pixels": int(counts[i]), "exemplar": int(values[i])}
+        for i in order
+    ]
     t = torch.from_numpy(idx)
-    return F.one_hot(t, n_exemplars + 1)[..., 1:].permute(2, 0, 1)[None].float()
+    return F.one_hot(t, n_exemplars + 1)[..., 1:].permute(2, 0, 1)[None].float(), reading
 
 
 def _check_not_empty(weights: torch.Tensor, sources: Sequence[str], colour: bool) -> None:
@@ -267,12 +557,16 @@ def _check_not_empty(weights: torch.Tensor, sources: Sequence[str], colour: bool
         raise SwatchError(
             "assigns no pixel to any exemplar (it is all black)",
             path=sources[0],
-            fix="paint exemplar k's region in palette colour k (1 red, 2 green, 3 blue, …)",
+            fix=f"paint exemplar k's region in palette colour k ({palette_text()})",
         )
     for k, ok in enumerate(present.tolist()):
         if ok or (colour and free):
             continue
-        what = f"the colour of exemplar {k + 1} ({NAMES[k]} {PALETTE[k]})" if colour else "it"
+        what = (
+            f"the colour of exemplar {k + 1} ({NAMES[k]} {hex_colour(PALETTE[k])})"
+            if colour
+            else "it"
+        )
         raise SwatchError(
             f"gives exemplar {k + 1} no pixel: no pixel of {what} is at least half set",
             path=sources[k if not colour else 0],
@@ -283,28 +577,35 @@ def _check_not_empty(weights: torch.Tensor, sources: Sequence[str], colour: bool
 def regions_from_image(
     path: str | Path, n_exemplars: int, size: tuple[int, int] | None = None
 ) -> Regions:
-    """Read a regions image (colour palette or one-channel index image).
+    """Read a regions image (flat colours, see the module docstring, or a one-channel index
+    image).
 
     Args:
         path: the image.
         n_exemplars: how many exemplars the transfer has (colours beyond are refused).
         size: ``(H, W)`` of the photo; the weights are resampled to it with a warning.
 
+    Returns:
+        The weights, with :attr:`Regions.reading` saying which colour became which exemplar.
+
     Raises:
-        SwatchError: naming ``path``: an unknown colour or index, a colour beyond the
-            exemplars, or an exemplar that would appear nowhere.
+        SwatchError: naming ``path``: a colour that is near no palette colour or swatch, about
+            equally near two, or read as the same exemplar as another (listing every colour
+            found, its pixels and its reading); pixels that are neither a flat colour nor a
+            blend of two; an unknown index; a colour beyond the exemplars; or an exemplar that
+            would appear nowhere.
     """
     _check_count(n_exemplars)
     levels = _levels(path)
     colour = levels.shape[2] == 3 and not _is_gray(levels)
     if colour:
-        weights = _colour_weights(levels, n_exemplars, str(path))
+        weights, reading = _colour_weights(levels, n_exemplars, str(path))
     else:
-        weights = _index_weights(levels, n_exemplars, str(path))
+        weights, reading = _index_weights(levels, n_exemplars, str(path))
     _check_not_empty(weights, [str(path)], colour=True)
     if size is not None:
         weights = _resampled(weights, size, str(path))
-    return Regions(weights, [str(path)])
+    return Regions(weights, [str(path)], reading)
 
 
 def _is_gray(levels: np.ndarray) -> bool:
@@ -646,12 +947,53 @@ def apply_user_regions(
     return torch.where(user, k, index), torch.where(user, top, confidence)
 
 
-def write_region_outputs(folder: str | Path, index: torch.Tensor, confidence: torch.Tensor) -> dict:
-    """Write ``assignment.png`` (palette colours) and ``confidence.png`` (8-bit gray) into
-    ``folder``; returns their names for ``material.json``."""
+def encode_legend(n_exemplars: int, names: Sequence[str] | None = None) -> np.ndarray:
+    """``H×W×3`` uint8: one row per exemplar, its palette swatch, number, hex value, colour name
+    and (with one name per exemplar) its name, the key to ``assignment.png``."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    if not 1 <= n_exemplars <= len(PALETTE):
+        raise ValueError(f"n_exemplars must lie in 1 … {len(PALETTE)}, got {n_exemplars}")
+    named = names is not None and len(names) == n_exemplars
+    row, pad = 40, 8
+    lines = [
+        f"{k + 1}  {hex_colour(PALETTE[k])}  {NAMES[k]}" + (f"  {names[k]}" if named else "")
+        for k in range(n_exemplars)
+    ]
+    font = ImageFont.load_default(size=18)
+    width = row + 3 * pad + max(int(font.getlength(t)) for t in lines)
+    img = Image.new("RGB", (width, pad + n_exemplars * row), (255, 255, 255))
+    draw = ImageDraw.Draw(img)
+    for k, text in enumerate(lines):
+        y = pad + k * row
+        draw.rectangle((pad, y, pad + row - pad, y + row - pad - 1), fill=PALETTE[k])
+        draw.text(
+            (row + 2 * pad, y + (row - pad) / 2), text, fill=(0, 0, 0), font=font, anchor="lm"
+        )
+    return np.asarray(img)
+
+
+def write_region_outputs(
+    folder: str | Path,
+    index: torch.Tensor,
+    confidence: torch.Tensor,
+    n_exemplars: int | None = None,
+    names: Sequence[str] | None = None,
+) -> dict:
+    """Write ``assignment.png`` (palette colours), ``confidence.png`` (8-bit gray) and
+    ``legend.png`` (:func:`encode_legend`) into ``folder``; returns their names for
+    ``material.json``.
+
+    Args:
+        n_exemplars: how many exemplars the legend lists (default: those the assignment uses).
+        names: the exemplars' names for the legend.
+    """
     from swatch.outputs import write_image
 
     folder = Path(folder)
+    if n_exemplars is None:
+        n_exemplars = int(index.max()) + 1 if index.numel() else 1
     write_image(encode_assignment(index).astype(np.float32) / 255.0, folder / "assignment.png")
     write_image(confidence.reshape(1, *confidence.shape[-2:]).cpu(), folder / "confidence.png")
-    return {"assignment": "assignment.png", "confidence": "confidence.png"}
+    write_image(encode_legend(n_exemplars, names).astype(np.float32) / 255.0, folder / "legend.png")
+    return {"assignment": "assignment.png", "confidence": "confidence.png", "legend": "legend.png"}
