@@ -121,7 +121,69 @@ def test_unknown_colour_names_its_file(capsys, assets, tmp_path, no_finetune_all
     img[:, :20] = PALETTE[0]
     Image.fromarray(img).save(tmp_path / "grey.png")
     rc, _, err = _transfer(capsys, assets, out, "--regions", tmp_path / "grey.png")
-    _refused(rc, err, out, "grey.png", "(128, 128, 128)", "no regions colour")
+    _refused(rc, err, out, "grey.png", "#808080 on", "no regions colour", "grayscale mask")
+
+
+def test_painted_primaries_are_read_and_the_reading_printed_first(capsys, assets, tmp_path):
+    img = np.zeros((SIZE, SIZE, 3), np.uint8)
+    img[:, : SIZE // 2] = (255, 0, 0)  # an editor's red and green, not the palette's
+    img[:, SIZE // 2 :] = (0, 255, 0)
+    Image.fromarray(img).save(tmp_path / "painted.png")
+    out = tmp_path / "out"
+    rc, _, err = _transfer(
+        capsys, assets, out, "--method", "lookup", "--regions", tmp_path / "painted.png"
+    )
+    assert rc == 0, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    n = SIZE * SIZE // 2
+    a, b = (Path(e).name for e in assets["ex"])
+    reading = f"#ff0000 on {n} px → exemplar 1 ({a}); #00ff00 on {n} px → exemplar 2 ({b})"
+    assert lines[0] == f"regions: {tmp_path / 'painted.png'}: {reading}", err
+    assert sum("regions:" in line for line in lines) == 1
+    assignment = np.asarray(Image.open(out / "assignment.png").convert("RGB"))
+    assert {tuple(c) for c in assignment[:, : SIZE // 2].reshape(-1, 3)} == {PALETTE[0]}
+    assert {tuple(c) for c in assignment[:, SIZE // 2 :].reshape(-1, 3)} == {PALETTE[1]}
+    meta = json.loads((out / "material.json").read_text())["metadata"]["regions"]
+    assert meta["user"]["reading"] == [
+        {"colour": [255, 0, 0], "hex": "#ff0000", "pixels": n, "exemplar": 1},
+        {"colour": [0, 255, 0], "hex": "#00ff00", "pixels": n, "exemplar": 2},
+    ]
+    legend = np.asarray(Image.open(out / "legend.png").convert("RGB"))
+    assert legend.shape[0] == 8 + 2 * 40 and tuple(legend[24, 24]) == PALETTE[0]
+
+
+def test_ambiguous_colours_are_one_line_before_any_work(
+    capsys, assets, tmp_path, no_finetune_allowed
+):
+    img = np.zeros((SIZE, SIZE, 3), np.uint8)
+    img[:, : SIZE // 2] = (255, 0, 0)
+    img[:, SIZE // 2 :] = PALETTE[0]  # two reds: which one is exemplar 1?
+    Image.fromarray(img).save(tmp_path / "reds.png")
+    out = tmp_path / "out"
+    rc, _, err = _transfer(capsys, assets, out, "--regions", tmp_path / "reds.png")
+    n = SIZE * SIZE // 2
+    _refused(
+        rc,
+        err,
+        out,
+        "reds.png: cannot tell which exemplar each colour is for",
+        f"#e6194b on {n} px → exemplar 1 (red), as is #ff0000",
+        f"#ff0000 on {n} px → exemplar 1 (red), as is #e6194b",
+    )
+    assert "regions:" not in err
+
+
+def test_help_shows_the_palette_in_hex(capsys, monkeypatch):
+    from swatch.regions import NAMES, hex_colour
+
+    monkeypatch.setenv("COLUMNS", "400")
+    assert main(["transfer", "--help"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    for k, (colour, name) in enumerate(zip(PALETTE, NAMES, strict=True)):
+        assert f"{k + 1} {name} {hex_colour(colour)}" in out
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    for colour in PALETTE:
+        assert f"`{hex_colour(colour)}`" in readme
 
 
 def test_regions_and_masks_together_are_refused(capsys, assets, tmp_path, no_finetune_allowed):
@@ -151,7 +213,11 @@ def test_assignment_round_trip(capsys, assets, tmp_path, monkeypatch, method):
     assert {tuple(c) for c in assignment.reshape(-1, 3)} <= {PALETTE[0], PALETTE[1]}
     meta = json.loads((first / "material.json").read_text())["metadata"]["regions"]
     assert sum(meta["exemplar_area"]) == pytest.approx(1.0)
-    assert meta["files"] == {"assignment": "assignment.png", "confidence": "confidence.png"}
+    assert meta["files"] == {
+        "assignment": "assignment.png",
+        "confidence": "confidence.png",
+        "legend": "legend.png",
+    }
     conf = np.asarray(Image.open(first / "confidence.png"))
     assert conf.ndim == 2 and conf.min() >= 127  # two exemplars: the winner holds ≥ half
 

@@ -7,7 +7,7 @@ import logging
 import numpy as np
 import pytest
 import torch
-from PIL import Image
+from PIL import Image, ImageDraw
 
 from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf
@@ -20,6 +20,7 @@ from swatch.regions import (
     area_fractions,
     assign,
     encode_assignment,
+    encode_legend,
     feather,
     load_regions,
     match_region_statistics,
@@ -95,10 +96,152 @@ def test_unknown_colour_is_refused_naming_the_file(tmp_path):
     img = _two_halves()
     img[:, :6] = (128, 128, 128)  # gray: no palette colour and no blend of two
     path = _save(tmp_path / "bad.png", img)
-    with pytest.raises(SwatchError, match=r"bad\.png: holds colour \(128, 128, 128\)") as e:
+    with pytest.raises(SwatchError, match=r"bad\.png: cannot tell which exemplar") as e:
         regions_from_image(path, 2)
-    assert "\n" not in str(e.value)
-    assert "1 red, 2 green" in str(e.value)
+    text = str(e.value)
+    assert "\n" not in text
+    assert f"#808080 on {6 * H} px → none: white and gray are no regions colours" in text
+    assert f"#e6194b on {(W // 2 - 6) * H} px → exemplar 1 (red)" in text
+    assert "1 red #e6194b, 2 green #3cb44b" in text
+
+
+def test_pixels_of_no_colour_and_no_blend_are_refused(tmp_path):
+    # Noise over a fifth of the image: not flat, so no flat colour, and no blend of two.
+    img = _two_halves()
+    img[:, :6] = np.random.default_rng(0).integers(0, 256, (H, 6, 3))
+    path = _save(tmp_path / "noise.png", img)
+    with pytest.raises(SwatchError, match=r"noise\.png: holds \d+ px that are neither") as e:
+        regions_from_image(path, 2)
+    assert "#3cb44b on" in str(e.value) and "\n" not in str(e.value)
+
+
+# Blocks of colour as an image editor paints them, and the exemplar each must be read as; none
+# is within the old 30-level tolerance of its palette colour, so each reading is the new one.
+PAINTED = {
+    "primaries": [
+        ((255, 0, 0), 1),  # red
+        ((0, 255, 0), 2),  # green
+        ((0, 0, 255), 3),  # blue
+        ((255, 255, 0), 4),  # yellow
+        ((255, 165, 0), 5),  # orange
+        ((128, 0, 128), 6),  # purple
+        ((0, 255, 255), 7),  # cyan
+        ((255, 0, 255), 8),  # magenta
+    ],
+    "editor swatches": [
+        ((237, 28, 36), 1),  # an editor's red, 40 levels from the palette's
+        ((0, 128, 0), 2),  # web green
+        ((255, 140, 0), 5),  # dark orange
+        ((163, 73, 164), 6),  # an editor's purple
+        ((255, 105, 180), 10),  # hot pink
+        ((139, 69, 19), 12),  # saddle brown
+        ((191, 255, 0), 9),  # lime
+    ],
+}
+
+
+def _blocks(colours, side: int = 8) -> np.ndarray:
+    """One ``side``-px block per colour in a row, then a black (free) block."""
+    img = np.zeros((side, side * (len(colours) + 1), 3), np.uint8)
+    for i, c in enumerate(colours):
+        img[:, i * side : (i + 1) * side] = c
+    return img
+
+
+@pytest.mark.parametrize("kind", sorted(PAINTED))
+def test_painted_colours_are_read_as_their_palette_entries(tmp_path, kind):
+    colours, wanted = zip(*PAINTED[kind], strict=True)
+    for c, k in PAINTED[kind]:
+        assert np.linalg.norm(np.subtract(c, PALETTE[k - 1])) > 30, c
+    side = 8
+    r = regions_from_image(_save(tmp_path / "p.png", _blocks(colours, side)), 12)
+    w = r.weights[0]
+    for i, k in enumerate(wanted):
+        block = w[:, :, i * side : (i + 1) * side]
+        assert torch.equal(block[k - 1], torch.ones(side, side)), (colours[i], k)
+        assert float(block.sum()) == side * side
+    assert float(r.free[0, 0, :, -side:].min()) == 1.0  # black stays free
+    read = {tuple(e["colour"]): e["exemplar"] for e in r.reading}
+    assert read == {**dict(PAINTED[kind]), FREE: 0}
+    assert all(e["pixels"] == side * side for e in r.reading)
+    assert r.to_dict()["reading"] == r.reading
+
+
+def test_palette_colours_are_read_as_themselves(tmp_path):
+    r = regions_from_image(_save(tmp_path / "p.png", _blocks(PALETTE)), len(PALETTE))
+    assert [e["colour"] for e in r.reading] == [list(c) for c in PALETTE] + [list(FREE)]
+    assert [e["exemplar"] for e in r.reading] == [*range(1, len(PALETTE) + 1), 0]
+    assert [e["hex"] for e in r.reading][:2] == ["#e6194b", "#3cb44b"]
+    idx = r.weights[0].argmax(0)[0, :-8].reshape(-1, 8)
+    assert torch.equal(idx, torch.arange(len(PALETTE))[:, None].expand(-1, 8))
+
+
+def _brush_disc(size: int = 96, over: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """A pure red disc on pure green, anti-aliased as an editor's brush leaves it (drawn
+    ``over`` times larger and box-filtered down), and each pixel's red coverage."""
+    big = Image.new("L", (size * over, size * over), 0)
+    ImageDraw.Draw(big).ellipse(
+        (size * over // 5, size * over // 5, size * over * 4 // 5, size * over * 3 // 4), fill=255
+    )
+    cover = np.asarray(big.resize((size, size), Image.Resampling.BOX), np.float64) / 255
+    img = cover[..., None] * np.array([255, 0, 0]) + (1 - cover[..., None]) * np.array([0, 255, 0])
+    return img.round().astype(np.uint8), cover
+
+
+def test_an_editors_anti_aliased_brush_edge_blends(tmp_path):
+    img, cover = _brush_disc()
+    soft = (cover > 0.02) & (cover < 0.98)
+    assert soft.sum() > 100  # the edge is soft, over a few hundred pixels
+    r = regions_from_image(_save(tmp_path / "brush.png", img), 2)
+    w = r.weights[0].numpy()
+    assert np.abs(w.sum(0) - 1).max() < 1e-5  # every pixel is read, none left free
+    assert np.abs(w[0] - cover).max() < 0.02  # the edge's weights are its coverage
+    assert [(e["hex"], e["exemplar"]) for e in r.reading] == [("#ff0000", 1), ("#00ff00", 2)]
+
+
+def test_a_jpeg_saved_regions_image(tmp_path):
+    # The 640x480 image, half pure red, half pure green, saved as a JPEG of quality 75.
+    img = np.zeros((480, 640, 3), np.uint8)
+    img[:, :320] = (255, 0, 0)
+    img[:, 320:] = (0, 255, 0)
+    Image.fromarray(img).save(tmp_path / "halves.jpg", quality=75)
+    r = regions_from_image(tmp_path / "halves.jpg", 2)
+    w = r.weights[0]
+    assert float(w[0, :, :316].min()) > 0.99 and float(w[1, :, 324:].min()) > 0.99
+    assert r.area() == pytest.approx([0.5, 0.5], abs=0.002)
+    assert [e["exemplar"] for e in r.reading] == [1, 2]
+    for e, pure in zip(r.reading, ((255, 0, 0), (0, 255, 0)), strict=True):
+        assert np.abs(np.subtract(e["colour"], pure)).max() <= 4
+        assert e["pixels"] > 0.99 * 640 * 240
+
+    # The brush edge too, as a strong JPEG: the edge still blends, nothing is left free.
+    disc, cover = _brush_disc(160)
+    Image.fromarray(disc).save(tmp_path / "brush.jpg", quality=60)
+    w = regions_from_image(tmp_path / "brush.jpg", 2).weights[0].numpy()
+    assert np.abs(w[0] - cover).mean() < 0.01
+    assert float((w.sum(0) < 0.99).mean()) < 0.01  # stray ringing only, counted as free
+
+
+def test_ambiguous_colours_are_one_line_listing_every_colour(tmp_path):
+    # Two reds: the palette's and a pure one, both nearest exemplar 1.
+    img = _two_halves((255, 0, 0), (0, 255, 0))
+    img[: H // 2, : W // 2] = PALETTE[0]
+    path = _save(tmp_path / "two_reds.png", img)
+    with pytest.raises(SwatchError, match=r"two_reds\.png: cannot tell which exemplar") as e:
+        regions_from_image(path, 2)
+    text = str(e.value)
+    assert "\n" not in text
+    n = H // 2 * W // 2
+    assert f"#e6194b on {n} px → exemplar 1 (red), as is #ff0000" in text
+    assert f"#ff0000 on {n} px → exemplar 1 (red), as is #e6194b" in text
+    assert f"#00ff00 on {2 * n} px → exemplar 2 (green) — paint each" in text
+
+    # One colour about equally near two entries: between yellow and orange.
+    path = _save(tmp_path / "amber.png", _two_halves((255, 0, 0), (255, 195, 10)))
+    with pytest.raises(SwatchError, match=r"amber\.png: cannot tell") as e:
+        regions_from_image(path, 5)
+    assert "#ffc30a on 384 px → exemplar 5 (orange) or exemplar 4 (yellow)?" in str(e.value)
+    assert "#ff0000 on 384 px → exemplar 1 (red)" in str(e.value)
 
 
 def test_colour_of_a_missing_exemplar_is_refused(tmp_path):
@@ -245,16 +388,46 @@ def test_assignment_round_trip(tmp_path):
     idx = torch.randint(0, 5, (1, 1, 6, 8), generator=g)
     idx = idx.repeat_interleave(4, 2).repeat_interleave(4, 3)
     conf = torch.rand(1, 1, 24, 32, generator=g)
-    files = write_region_outputs(tmp_path, idx, conf)
-    assert files == {"assignment": "assignment.png", "confidence": "confidence.png"}
+    files = write_region_outputs(tmp_path, idx, conf, n_exemplars=5, names=list("abcde"))
+    assert files == {
+        "assignment": "assignment.png",
+        "confidence": "confidence.png",
+        "legend": "legend.png",
+    }
     back = regions_from_image(tmp_path / "assignment.png", 5)
     assert torch.equal(back.weights.argmax(1, keepdim=True), idx)
     assert torch.equal(back.weights.amax(1), torch.ones(1, 24, 32))  # one-hot, nothing free
+    assert {tuple(e["colour"]): e["exemplar"] for e in back.reading} == {
+        PALETTE[k]: k + 1 for k in range(5)
+    }
+    # Saved again as a JPEG, as an editor might: the same exemplars, away from block edges.
+    big = np.asarray(Image.open(tmp_path / "assignment.png")).repeat(8, 0).repeat(8, 1)
+    Image.fromarray(big).save(tmp_path / "assignment.jpg", quality=80)
+    jpeg = regions_from_image(tmp_path / "assignment.jpg", 5, size=(24, 32))
+    inner = torch.zeros(24, 32, dtype=torch.bool)
+    inner[1::4, 1::4] = inner[2::4, 2::4] = True  # block centres after resampling
+    assert torch.equal(jpeg.weights.argmax(1)[0][inner], idx[0, 0][inner])
     saved = np.asarray(Image.open(tmp_path / "confidence.png"), np.float32) / 255
     assert np.abs(saved - conf[0, 0].numpy()).max() <= 0.5 / 255 + 1e-6
     assert encode_assignment(idx)[0, 0].tolist() == list(PALETTE[int(idx[0, 0, 0, 0])])
     with pytest.raises(SwatchError, match="colour of exemplar 5"):
         regions_from_image(tmp_path / "assignment.png", 4)
+
+
+def test_legend_shows_each_exemplars_swatch(tmp_path):
+    idx = torch.zeros(1, 1, 8, 8, dtype=torch.long)
+    idx[..., 4:] = 2
+    write_region_outputs(tmp_path, idx, torch.ones(1, 1, 8, 8))
+    legend = np.asarray(Image.open(tmp_path / "legend.png").convert("RGB"))
+    assert legend.shape[0] == 8 + 3 * 40  # one row per exemplar up to the highest used
+    for k in range(3):
+        assert tuple(legend[8 + 40 * k + 16, 24]) == PALETTE[k]  # the swatch's middle
+    text = legend[:, 60:]
+    assert (text.min(2) < 128).any(1)[8:48].any()  # a label beside the first swatch
+    named = encode_legend(2, ["bricks", "a-much-longer-exemplar-name"])
+    assert named.shape[:2] == (88, named.shape[1]) and named.shape[1] > legend.shape[1]
+    with pytest.raises(ValueError, match="n_exemplars"):
+        encode_legend(13)
 
 
 def test_run_transfer_takes_each_region_from_its_exemplar():

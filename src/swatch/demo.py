@@ -179,7 +179,13 @@ def run_demo(
         for name, r in runs.items():
             save_material(r.svbrdf, staged / name, metadata={**r.info, "demo": name})
             write_previews(staged / name, scene.photo, r.svbrdf)
-            write_region_outputs(staged / name, r.assignment, r.confidence)
+            write_region_outputs(
+                staged / name,
+                r.assignment,
+                r.confidence,
+                n_exemplars=len(scene.exemplars),
+                names=[family for family, _ in scene.exemplars],
+            )
         summary["total_s"] = time.perf_counter() - t0
         (staged / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary

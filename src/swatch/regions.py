@@ -113,6 +113,9 @@ COLOUR_TOLERANCE = 30.0
 # A pixel within this distance of black or a palette colour that is no flat colour of the image
 # is that colour (an edited assignment.png's lone pixels).
 SPECK_TOLERANCE = 8.0
+# A soft-edge pixel within this many levels of being exactly one colour, compared with its
+# distance from the nearest blend, is that colour (so a palette image reads back one-hot).
+SNAP_LEVELS = 2.0
 # A pixel is flat (inside a painted area, not on a soft edge) when no channel varies by more
 # than this across its 3×3 neighbourhood: JPEG noise and ±6 levels of brush texture stay
 # inside, a soft edge of four or fewer pixels between two regions colours does not.
@@ -343,11 +346,11 @@ def _spread(img: torch.Tensor) -> torch.Tensor:
     return out
 
 
-def flat_colours(img: torch.Tensor) -> list[tuple[torch.Tensor, int]]:
-    """The flat colours of a regions image ``[3, H, W]`` (8-bit levels), most common first.
+def _flat_colours(pix: torch.Tensor, flat: torch.Tensor) -> list[tuple[torch.Tensor, int]]:
+    """The flat colours of a regions image, pixels ``[N, 3]`` (8-bit levels), most common first.
 
-    Flat pixels (no channel varying by more than :data:`FLAT_RANGE` over their 3×3
-    neighbourhood) are counted by colour; the most common colour left and every colour within
+    The flat pixels ``flat [N]`` (no channel varying by more than :data:`FLAT_RANGE` over their
+    3×3 neighbourhood) are counted by colour; the most common colour left and every colour within
     :data:`CLUSTER_RADIUS` of it form one flat colour, represented by their per-channel median,
     until none is left. Colours of fewer than :data:`MIN_FLAT_PX` flat pixels or
     :data:`FLAT_SHARE` of the image are dropped (specks, JPEG ringing).
@@ -355,11 +358,11 @@ def flat_colours(img: torch.Tensor) -> list[tuple[torch.Tensor, int]]:
     Returns:
         ``(colour [3], flat pixels)`` per flat colour.
     """
-    n_pixels = img.shape[1] * img.shape[2]
-    flat = img.reshape(3, -1)[:, _spread(img).flatten() <= FLAT_RANGE].round().long()
-    if flat.shape[1] == 0:
+    n_pixels = pix.shape[0]
+    q = pix[flat].round().long()
+    if q.shape[0] == 0:
         return []
-    codes, counts = torch.unique((flat[0] << 16) | (flat[1] << 8) | flat[2], return_counts=True)
+    codes, counts = torch.unique((q[:, 0] << 16) | (q[:, 1] << 8) | q[:, 2], return_counts=True)
     colours = torch.stack([codes >> 16, (codes >> 8) & 255, codes & 255], 1).float()
     left = counts.clone()
     least = max(MIN_FLAT_PX, FLAT_SHARE * n_pixels)
@@ -395,16 +398,17 @@ def _reading_error(path: str, reading: list[dict], what: str) -> SwatchError:
 
 
 def _points(
-    img: torch.Tensor, n_exemplars: int
+    pix: torch.Tensor, flat: torch.Tensor, n_exemplars: int
 ) -> tuple[torch.Tensor, list[int | None], list[str], int]:
-    """The colours a pixel of a regions image ``[3, H, W]`` may be, ``[P, 3]``, with the entry
-    each is read as (None: unreadable, and why) and how many of them are flat colours (first).
+    """The colours a pixel of a regions image (pixels ``[N, 3]``, flat ones ``flat [N]``) may
+    be, ``[P, 3]``, with the entry each is read as (None: unreadable, and why) and how many of
+    them are flat colours (first).
 
     After the image's flat colours come black and the exemplars' own palette colours that no
     flat colour stands for, for specks too small to be flat colours (an edited
     ``assignment.png``).
     """
-    points = [c for c, _ in flat_colours(img)]
+    points = [c for c, _ in _flat_colours(pix, flat)]
     read = [read_colour(c) for c in points]
     n_flat = len(points)
     for k, c in enumerate((FREE, *PALETTE[:n_exemplars])):
@@ -441,27 +445,57 @@ def _check_reading(reading: list[dict], n_exemplars: int, path: str) -> None:
 
 
 def _blend(
-    out: torch.Tensor, pix: torch.Tensor, rows: torch.Tensor, pts: torch.Tensor, ends, to_entry
-) -> torch.Tensor:
-    """Add to ``out [N, E]`` the pixels ``rows`` that lie on the segment between two of the
-    points ``ends`` (a soft edge, read as that blend); returns the rows that do not."""
+    pix: torch.Tensor, pts: torch.Tensor, ends: list[int]
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Each pixel ``pix [n, 3]`` as a blend of two of the points ``ends``: ``(t, residual,
+    a, b)``, the pixel being nearest ``(1 − t)·pts[a] + t·pts[b]`` at ``residual`` levels
+    (infinite with fewer than two ends)."""
+    n = pix.shape[0]
+    t_all, r_all = torch.zeros(n), torch.full((n,), float("inf"))
+    a_all, b_all = torch.zeros(n, dtype=torch.long), torch.zeros(n, dtype=torch.long)
+    if len(ends) < 2:
+        return t_all, r_all, a_all, b_all
     pairs = torch.tensor(ends)[torch.triu_indices(len(ends), len(ends), 1)]
-    a_idx, b_idx = pairs[0], pairs[1]
-    a, b = pts[a_idx], pts[b_idx]  # [Q, 3]
+    a, b = pts[pairs[0]], pts[pairs[1]]  # [Q, 3]
     ab = b - a
-    unknown = [torch.zeros(0, dtype=torch.long)]
-    for chunk in rows.split(1 << 15):
-        p = pix[chunk][:, None]  # [n, 1, 3]
-        t = (((p - a) * ab).sum(-1) / (ab * ab).sum(-1)).clamp(0, 1)  # [n, Q]
-        resid = (p - (a + t[..., None] * ab)).norm(dim=-1)
-        r, k = resid.min(1)
-        ok = r <= BLEND_TOLERANCE
-        tk = t[torch.arange(len(chunk)), k]
-        hit = chunk[ok]
-        out[hit, to_entry[a_idx[k[ok]]]] += 1 - tk[ok]
-        out[hit, to_entry[b_idx[k[ok]]]] += tk[ok]
-        unknown.append(chunk[~ok])
-    return torch.cat(unknown)
+    for chunk in torch.arange(n).split(1 << 15):
+        p = pix[chunk][:, None]  # [c, 1, 3]
+        t = (((p - a) * ab).sum(-1) / (ab * ab).sum(-1)).clamp(0, 1)  # [c, Q]
+        r, k = (p - (a + t[..., None] * ab)).norm(dim=-1).min(1)
+        t_all[chunk], r_all[chunk] = t[torch.arange(len(chunk)), k], r
+        a_all[chunk], b_all[chunk] = pairs[0][k], pairs[1][k]
+    return t_all, r_all, a_all, b_all
+
+
+def _weights(
+    pix: torch.Tensor,
+    flat: torch.Tensor,
+    pts: torch.Tensor,
+    best: torch.Tensor,
+    best_d: torch.Tensor,
+    to_entry: torch.Tensor,
+    ends: list[int],
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``[N, E]`` entry weights of the pixels, and the rows of those that are unreadable.
+
+    A flat pixel within reach of a colour (``best_d`` finite) is that colour. Any other pixel is
+    a blend of two of ``ends`` (a soft edge), unless it is (nearly) exactly one colour or too far
+    from every blend: then it is that colour, or unreadable.
+    """
+    out = torch.zeros(pix.shape[0], len(PALETTE) + 1)
+    exact = best_d.isfinite()
+    snap = flat & exact
+    rest = (~snap).nonzero()[:, 0]
+    t, resid, a, b = _blend(pix[rest], pts, ends)
+    d = best_d[rest]
+    point = d.isfinite() & ((d <= resid + SNAP_LEVELS) | (resid > BLEND_TOLERANCE))
+    mix = ~point & (resid <= BLEND_TOLERANCE)
+    snap[rest[point]] = True
+    out[snap, to_entry[best[snap]]] = 1.0
+    rows = rest[mix]
+    out[rows, to_entry[a[mix]]] += 1 - t[mix]
+    out[rows, to_entry[b[mix]]] += t[mix]
+    return out, rest[~point & ~mix]
 
 
 def _colour_weights(
@@ -471,7 +505,8 @@ def _colour_weights(
     flat colours read as palette entries (:func:`read_colour`), blends of two, black."""
     h, w, _ = levels.shape
     pix = torch.from_numpy(levels.reshape(-1, 3).astype(np.float32))
-    pts, entry, why, n_flat = _points(pix.T.reshape(3, h, w), n_exemplars)
+    flat = _spread(pix.T.reshape(3, h, w)).flatten() <= FLAT_RANGE
+    pts, entry, why, n_flat = _points(pix, flat, n_exemplars)
     best = torch.empty(pix.shape[0], dtype=torch.long)
     best_d = torch.empty(pix.shape[0])
     # A speck must be its palette colour nearly exactly, so that JPEG's edge pixels near a
@@ -501,16 +536,10 @@ def _colour_weights(
     ]
     _check_reading(reading, n_exemplars, path)
 
-    to_entry = torch.tensor(entry)
-    out = torch.zeros(pix.shape[0], len(PALETTE) + 1)
-    out[exact, to_entry[best[exact]]] = 1.0
-    edge = (~exact).nonzero()[:, 0]
-    # Soft edges are blends of two flat colours (or of one and black), never of a colour that
-    # is nowhere flat in the image, which could fit a blend by accident.
-    ends = list(range(n_flat)) + [i for i in range(n_flat, len(pts)) if entry[i] == 0]
-    unknown = edge
-    if edge.numel() and len(ends) >= 2:
-        unknown = _blend(out, pix, edge, pts, ends, to_entry)
+    # Soft edges are blends of two flat colours, never of a colour that is nowhere flat in the
+    # image, which could fit a blend by accident (black would take a share of every noisy edge).
+    ends = list(range(n_flat))
+    out, unknown = _weights(pix, flat, pts, best, best_d, torch.tensor(entry), ends)
     if unknown.numel() > UNKNOWN_SHARE * pix.shape[0]:
         colours, n = torch.unique(pix[unknown].round().long(), dim=0, return_counts=True)
         c = hex_colour(colours[n.argmax()].tolist())
