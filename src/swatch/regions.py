@@ -106,43 +106,41 @@ SWATCHES: dict[int, tuple[tuple[int, int, int], ...]] = {
 # White and grays name no exemplar: a flat colour nearest one of them is refused (without them,
 # white and light gray would be read as pink, the nearest palette colour).
 NEUTRALS = ((255, 255, 255), (192, 192, 192), (128, 128, 128))
-# A pixel within this distance (8-bit RGB levels) of one of the image's flat colours is that
-# colour; JPEG noise stays well inside it and the closest two palette
-# colours are ≈ 60 levels apart.
-COLOUR_TOLERANCE = 30.0
-# A pixel within this distance of black or a palette colour that is no flat colour of the image
-# is that colour (an edited assignment.png's lone pixels).
-SPECK_TOLERANCE = 8.0
-# A soft-edge pixel within this many levels of being exactly one colour, compared with its
-# distance from the nearest blend, is that colour (so a palette image reads back one-hot).
-SNAP_LEVELS = 2.0
-# A pixel is flat (inside a painted area, not on a soft edge) when no channel varies by more
-# than this across its 3×3 neighbourhood: JPEG noise and ±6 levels of brush texture stay
-# inside, a soft edge of four or fewer pixels between two regions colours does not.
+# Reading a regions image (distances are 8-bit RGB levels; docs/design.md §1.5).
+# 1. Flat colours. A pixel is flat (inside a painted area, not on a soft edge) when no channel
+# varies by more than FLAT_RANGE across its 3×3 neighbourhood: JPEG noise and ±6 levels of brush
+# texture stay inside, a soft edge of four or fewer pixels between two colours does not.
 FLAT_RANGE = 24.0
-# Flat pixels within this distance of a colour's mode are that colour; distinct painted colours
+# Flat pixels within CLUSTER_RADIUS of a colour's mode are that colour; distinct painted colours
 # must lie further apart (the palette's closest two are ≈ 60 levels apart, JPEG noise ≈ 10).
 CLUSTER_RADIUS = 40.0
-# At most this many flat colours are looked for: a regions image holds 13 at most, a photo
-# given by mistake thousands.
-MAX_COLOURS = 64
-MIN_FLAT_PX = 4
-# A flat colour further than this from every palette colour and swatch is no regions colour.
-READ_DISTANCE = 80.0
-# A flat colour whose nearest entry is more than this share of its second-nearest's distance
-# away is about equally near both, so ambiguous (an editor's gold (255, 201, 14), 26 levels from
-# yellow and 39 from orange, is 0.68: yellow; indigo (63, 72, 204), blue or purple, 0.9).
-AMBIGUOUS_RATIO = 0.8
-# A pixel within this distance of the segment between two flat colours is a soft edge, read as
-# that blend: JPEG's chroma subsampling leaves edge pixels up to ≈ 35 levels off the segment.
-BLEND_TOLERANCE = 48.0
-# Pixels that are neither one of the image's colours nor a blend of two may make up this share
-# of the image (stray JPEG ringing along edges) before the image is refused; they count as
-# free. Large areas of another colour are flat colours, read or refused as such.
-UNKNOWN_SHARE = 0.01
-# A flat colour must cover this share of the image, or MIN_FLAT_PX, whichever is more; smaller
-# specks are stray pixels, read like soft edges.
+# A flat colour covers at least FLAT_SHARE of the image and MIN_FLAT_PX pixels; smaller specks
+# are stray pixels, read like soft edges. At most MAX_COLOURS are looked for: a regions image
+# holds 13 at most, a photo given by mistake thousands.
 FLAT_SHARE = 0.001
+MIN_FLAT_PX = 4
+MAX_COLOURS = 64
+# 2. Reading. A flat colour further than READ_DISTANCE from every palette colour and swatch is
+# no regions colour. One whose nearest entry is more than AMBIGUOUS_RATIO of its second
+# nearest's distance away is about equally near both, so ambiguous (an editor's gold
+# (255, 201, 14), 26 levels from yellow and 39 from orange, is 0.68: yellow; indigo
+# (63, 72, 204), blue or purple, is 0.9).
+READ_DISTANCE = 80.0
+AMBIGUOUS_RATIO = 0.8
+# 3. Pixels. A flat pixel within COLOUR_TOLERANCE of a flat colour is that colour (JPEG noise
+# stays well inside). Any other pixel within BLEND_TOLERANCE of the segment between two flat
+# colours is a soft edge, read as that blend (JPEG's chroma subsampling leaves edge pixels up to
+# ≈ 35 levels off it), unless it is within SNAP_LEVELS of being exactly one colour (so a palette
+# image reads back one-hot). A pixel within SPECK_TOLERANCE of black or of an exemplar's palette
+# colour that no flat colour stands for is that colour (an edited assignment.png's lone pixels).
+COLOUR_TOLERANCE = 30.0
+BLEND_TOLERANCE = 48.0
+SNAP_LEVELS = 2.0
+SPECK_TOLERANCE = 8.0
+# Pixels that are none of these may make up UNKNOWN_SHARE of the image (stray JPEG ringing along
+# edges) before the image is refused; they count as free. Large areas of another colour are flat
+# colours, read or refused as such.
+UNKNOWN_SHARE = 0.01
 MAPS = ("diffuse", "roughness", "specular")
 # The assignment is decided on a copy of at most this many pixels on the long side and
 # scaled back: a decision over neighbourhoods of 1 % of the long side needs no more, and a
@@ -332,38 +330,38 @@ def _weighted_median(colours: torch.Tensor, counts: torch.Tensor) -> torch.Tenso
     return torch.stack(out)
 
 
-def _spread(img: torch.Tensor) -> torch.Tensor:
-    """``[H, W]``: each pixel's largest per-channel range over its 3×3 neighbourhood, for
-    ``img [3, H, W]``, computed in bands of rows to bound the memory of large images."""
-    h, w = img.shape[1:]
-    out = torch.empty(h, w)
-    step = max(1, (1 << 22) // max(1, w))
-    for y0 in range(0, h, step):
-        a, b = max(0, y0 - 1), min(h, y0 + step + 1)
-        x = img[None, :, a:b]
-        s = (F.max_pool2d(x, 3, 1, 1) + F.max_pool2d(-x, 3, 1, 1)).amax(1)[0]
-        out[y0 : y0 + step] = s[y0 - a : y0 - a + min(step, h - y0)]
-    return out
+def _range3(u: torch.Tensor, dim: int, pick) -> torch.Tensor:
+    """``pick`` (torch.maximum or torch.minimum) of each value and its two neighbours along
+    ``dim`` (one at the border)."""
+    n = u.shape[dim]
+    if n == 1:
+        return u
+    pair = pick(u.narrow(dim, 0, n - 1), u.narrow(dim, 1, n - 1))  # of j and j + 1
+    ends = (pair.narrow(dim, 0, 1), pair.narrow(dim, n - 2, 1))
+    inner = pick(pair.narrow(dim, 0, n - 2), pair.narrow(dim, 1, n - 2))
+    return torch.cat([ends[0], inner, ends[1]], dim)
 
 
-def _flat_colours(pix: torch.Tensor, flat: torch.Tensor) -> list[tuple[torch.Tensor, int]]:
-    """The flat colours of a regions image, pixels ``[N, 3]`` (8-bit levels), most common first.
+def _flat_pixels(u: torch.Tensor) -> torch.Tensor:
+    """``[H·W]`` bool: pixels of ``u [3, H, W]`` (uint8) none of whose channels varies by more
+    than :data:`FLAT_RANGE` over their 3×3 neighbourhood."""
+    hi = _range3(_range3(u, 1, torch.maximum), 2, torch.maximum)
+    lo = _range3(_range3(u, 1, torch.minimum), 2, torch.minimum)
+    return ((hi - lo) <= FLAT_RANGE).all(0).flatten()
 
-    The flat pixels ``flat [N]`` (no channel varying by more than :data:`FLAT_RANGE` over their
-    3×3 neighbourhood) are counted by colour; the most common colour left and every colour within
-    :data:`CLUSTER_RADIUS` of it form one flat colour, represented by their per-channel median,
-    until none is left. Colours of fewer than :data:`MIN_FLAT_PX` flat pixels or
-    :data:`FLAT_SHARE` of the image are dropped (specks, JPEG ringing).
+
+def _flat_colours(colours: torch.Tensor, counts: torch.Tensor, n_pixels: int):
+    """The flat colours of a regions image of ``n_pixels``, from its distinct colours
+    ``colours [D, 3]`` and how many flat pixels each has, ``counts [D]``; most common first.
+
+    The most common colour left and every colour within :data:`CLUSTER_RADIUS` of it form one
+    flat colour, represented by their per-channel median, until none is left. Colours of fewer
+    than :data:`MIN_FLAT_PX` flat pixels or :data:`FLAT_SHARE` of the image are dropped
+    (specks, JPEG ringing).
 
     Returns:
         ``(colour [3], flat pixels)`` per flat colour.
     """
-    n_pixels = pix.shape[0]
-    q = pix[flat].round().long()
-    if q.shape[0] == 0:
-        return []
-    codes, counts = torch.unique((q[:, 0] << 16) | (q[:, 1] << 8) | q[:, 2], return_counts=True)
-    colours = torch.stack([codes >> 16, (codes >> 8) & 255, codes & 255], 1).float()
     left = counts.clone()
     least = max(MIN_FLAT_PX, FLAT_SHARE * n_pixels)
     found = []
@@ -398,17 +396,15 @@ def _reading_error(path: str, reading: list[dict], what: str) -> SwatchError:
 
 
 def _points(
-    pix: torch.Tensor, flat: torch.Tensor, n_exemplars: int
+    flat_found: list[tuple[torch.Tensor, int]], n_exemplars: int
 ) -> tuple[torch.Tensor, list[int | None], list[str], int]:
-    """The colours a pixel of a regions image (pixels ``[N, 3]``, flat ones ``flat [N]``) may
-    be, ``[P, 3]``, with the entry each is read as (None: unreadable, and why) and how many of
-    them are flat colours (first).
+    """The colours a pixel may be, ``[P, 3]``, with the entry each is read as (None:
+    unreadable, and why) and how many of them are flat colours (``flat_found``, first).
 
-    After the image's flat colours come black and the exemplars' own palette colours that no
-    flat colour stands for, for specks too small to be flat colours (an edited
-    ``assignment.png``).
+    After the flat colours come black and the exemplars' own palette colours that no flat
+    colour stands for, for specks too small to be flat colours (an edited ``assignment.png``).
     """
-    points = [c for c, _ in _flat_colours(pix, flat)]
+    points = [c for c, _ in flat_found]
     read = [read_colour(c) for c in points]
     n_flat = len(points)
     for k, c in enumerate((FREE, *PALETTE[:n_exemplars])):
@@ -447,8 +443,8 @@ def _check_reading(reading: list[dict], n_exemplars: int, path: str) -> None:
 def _blend(
     pix: torch.Tensor, pts: torch.Tensor, ends: list[int]
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Each pixel ``pix [n, 3]`` as a blend of two of the points ``ends``: ``(t, residual,
-    a, b)``, the pixel being nearest ``(1 − t)·pts[a] + t·pts[b]`` at ``residual`` levels
+    """Each colour ``pix [n, 3]`` as a blend of two of the points ``ends``: ``(t, residual,
+    a, b)``, the colour being nearest ``(1 − t)·pts[a] + t·pts[b]`` at ``residual`` levels
     (infinite with fewer than two ends)."""
     n = pix.shape[0]
     t_all, r_all = torch.zeros(n), torch.full((n,), float("inf"))
@@ -467,57 +463,48 @@ def _blend(
     return t_all, r_all, a_all, b_all
 
 
-def _weights(
-    pix: torch.Tensor,
-    flat: torch.Tensor,
-    pts: torch.Tensor,
-    best: torch.Tensor,
-    best_d: torch.Tensor,
-    to_entry: torch.Tensor,
-    ends: list[int],
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """``[N, E]`` entry weights of the pixels, and the rows of those that are unreadable.
-
-    A flat pixel within reach of a colour (``best_d`` finite) is that colour. Any other pixel is
-    a blend of two of ``ends`` (a soft edge), unless it is (nearly) exactly one colour or too far
-    from every blend: then it is that colour, or unreadable.
-    """
-    out = torch.zeros(pix.shape[0], len(PALETTE) + 1)
-    exact = best_d.isfinite()
-    snap = flat & exact
-    rest = (~snap).nonzero()[:, 0]
-    t, resid, a, b = _blend(pix[rest], pts, ends)
-    d = best_d[rest]
-    point = d.isfinite() & ((d <= resid + SNAP_LEVELS) | (resid > BLEND_TOLERANCE))
-    mix = ~point & (resid <= BLEND_TOLERANCE)
-    snap[rest[point]] = True
-    out[snap, to_entry[best[snap]]] = 1.0
-    rows = rest[mix]
-    out[rows, to_entry[a[mix]]] += 1 - t[mix]
-    out[rows, to_entry[b[mix]]] += t[mix]
-    return out, rest[~point & ~mix]
+def _distinct(u: torch.Tensor, flat: torch.Tensor):
+    """The distinct colours of ``u [3, H, W]`` (uint8): ``(colours [D, 3], pixels [D], flat
+    pixels [D], index [H·W])``, the index being each pixel's colour's row."""
+    codes = (u[0].int() << 16 | u[1].int() << 8 | u[2].int()).flatten().long()
+    if codes.numel() < 1 << 22:  # sorting few pixels costs less than tables of 2^24 colours
+        present, index, every = torch.unique(codes, return_inverse=True, return_counts=True)
+    else:  # counted in one pass over every 24-bit colour
+        every = torch.bincount(codes, minlength=1 << 24)
+        present = every.nonzero()[:, 0]
+        every = every[present]
+        row = torch.full((1 << 24,), -1, dtype=torch.long)
+        row[present] = torch.arange(len(present))
+        index = row[codes]
+    colours = torch.stack([present >> 16, (present >> 8) & 255, present & 255], 1).float()
+    flat_n = torch.bincount(index[flat], minlength=len(present))
+    return colours, every, flat_n, index
 
 
 def _colour_weights(
     levels: np.ndarray, n_exemplars: int, path: str
 ) -> tuple[torch.Tensor, list[dict]]:
     """``[1, K, H, W]`` and the reading (:attr:`Regions.reading`) of an RGB regions image: its
-    flat colours read as palette entries (:func:`read_colour`), blends of two, black."""
+    flat colours read as palette entries (:func:`read_colour`), blends of two, black.
+
+    Every decision but flatness depends on a pixel's colour alone, so it is made once per
+    distinct colour (8-bit) and looked up per pixel.
+    """
     h, w, _ = levels.shape
-    pix = torch.from_numpy(levels.reshape(-1, 3).astype(np.float32))
-    flat = _spread(pix.T.reshape(3, h, w)).flatten() <= FLAT_RANGE
-    pts, entry, why, n_flat = _points(pix, flat, n_exemplars)
-    best = torch.empty(pix.shape[0], dtype=torch.long)
-    best_d = torch.empty(pix.shape[0])
-    # A speck must be its palette colour nearly exactly, so that JPEG's edge pixels near a
-    # palette colour are read as the blends they are.
+    u = torch.from_numpy(np.ascontiguousarray(np.rint(levels).astype(np.uint8).transpose(2, 0, 1)))
+    flat = _flat_pixels(u)
+    colours, n_px, n_flat_px, row = _distinct(u, flat)
+    pts, entry, why, n_flat = _points(_flat_colours(colours, n_flat_px, h * w), n_exemplars)
+    # Each colour's nearest point within that point's reach: a flat colour's, or a speck's,
+    # which must be its palette colour nearly exactly so that JPEG's edge pixels near a palette
+    # colour are read as the blends they are.
     tol = torch.full((len(pts),), SPECK_TOLERANCE)
     tol[:n_flat] = COLOUR_TOLERANCE
-    for rows in torch.arange(pix.shape[0]).split(1 << 20):
-        d = torch.cdist(pix[rows], pts)
-        best_d[rows], best[rows] = d.masked_fill(d > tol, float("inf")).min(1)
+    d = torch.cdist(colours, pts)
+    best_d, best = d.masked_fill(d > tol, float("inf")).min(1)
     exact = best_d.isfinite()
-    counts = torch.bincount(best[exact], minlength=len(pts)).tolist()
+    counts = torch.zeros(len(pts), dtype=torch.long).index_add_(0, best[exact], n_px[exact])
+    counts = counts.tolist()
     # Every flat colour, and the specks' colours that some pixel is: by exemplar, free last.
     listed = sorted(
         (i for i in range(len(pts)) if counts[i] or i < n_flat),
@@ -536,22 +523,35 @@ def _colour_weights(
     ]
     _check_reading(reading, n_exemplars, path)
 
-    # Soft edges are blends of two flat colours, never of a colour that is nowhere flat in the
-    # image, which could fit a blend by accident (black would take a share of every noisy edge).
-    ends = list(range(n_flat))
-    out, unknown = _weights(pix, flat, pts, best, best_d, torch.tensor(entry), ends)
-    if unknown.numel() > UNKNOWN_SHARE * pix.shape[0]:
-        colours, n = torch.unique(pix[unknown].round().long(), dim=0, return_counts=True)
-        c = hex_colour(colours[n.argmax()].tolist())
+    # A flat pixel within reach of a point is that point's entry. Any other is a blend of two
+    # flat colours (a soft edge; never of a colour that is nowhere flat, which could fit a blend
+    # by accident), unless it is (nearly) exactly one colour or too far from every blend.
+    to_entry = torch.tensor(entry)
+    one = torch.zeros(len(colours), n_exemplars + 1)
+    one[exact, to_entry[best[exact]]] = 1
+    t, resid, a, b = _blend(colours, pts, list(range(n_flat)))
+    point = exact & ((best_d <= resid + SNAP_LEVELS) | (resid > BLEND_TOLERANCE))
+    mix = ~point & (resid <= BLEND_TOLERANCE)
+    soft = torch.where(point[:, None], one, 0.0)
+    soft[mix, to_entry[a[mix]]] += 1 - t[mix]
+    soft[mix, to_entry[b[mix]]] += t[mix]
+    snap = flat & exact[row]
+    unknown = ~snap & ~(point | mix)[row]
+    if int(unknown.sum()) > UNKNOWN_SHARE * h * w:
+        i = int(torch.where(~(point | mix), n_px - n_flat_px, 0).argmax())
         raise _reading_error(
             path,
             reading,
-            f"holds {unknown.numel()} px that are neither one of its flat colours nor a blend "
-            f"of two (most often {c}), so it is no regions image; its flat colours",
+            f"holds {int(unknown.sum())} px that are neither one of its flat colours nor a "
+            f"blend of two (most often {hex_colour(colours[i])}), so it is no regions image; "
+            "its flat colours",
         )
     for r in reading:
         del r["why"], r["flat"]
-    return out[:, 1 : n_exemplars + 1].T.reshape(1, n_exemplars, h, w), reading
+    weights = torch.stack(
+        [torch.where(snap, one[:, k][row], soft[:, k][row]) for k in range(1, n_exemplars + 1)]
+    )
+    return weights.reshape(1, n_exemplars, h, w), reading
 
 
 def _index_weights(
