@@ -989,16 +989,18 @@ def encode_legend(n_exemplars: int, names: Sequence[str] | None = None) -> np.nd
         f"{k + 1}  {hex_colour(PALETTE[k])}  {NAMES[k]}" + (f"  {names[k]}" if named else "")
         for k in range(n_exemplars)
     ]
+    # Pillow's own font (a scalable one with FreeType, a bitmap one without): no font file to
+    # find, and no text anchors, which bitmap fonts lack.
     font = ImageFont.load_default(size=18)
-    width = row + 3 * pad + max(int(font.getlength(t)) for t in lines)
+    boxes = [font.getbbox(t) for t in lines]
+    width = row + 3 * pad + max(int(b[2]) for b in boxes)
     img = Image.new("RGB", (width, pad + n_exemplars * row), (255, 255, 255))
     draw = ImageDraw.Draw(img)
-    for k, text in enumerate(lines):
+    for k, (text, box) in enumerate(zip(lines, boxes, strict=True)):
         y = pad + k * row
         draw.rectangle((pad, y, pad + row - pad, y + row - pad - 1), fill=PALETTE[k])
-        draw.text(
-            (row + 2 * pad, y + (row - pad) / 2), text, fill=(0, 0, 0), font=font, anchor="lm"
-        )
+        middle = y + (row - pad) / 2 - (box[1] + box[3]) / 2
+        draw.text((row + 2 * pad, middle), text, fill=(0, 0, 0), font=font)
     return np.asarray(img)
 
 
