@@ -45,6 +45,9 @@ class PatchConfig:
     query_stride: int = 4
     """The index is searched for every ``query_stride``-th pixel in each direction; the others
     start from those matches and propagation refines them (1: search every pixel)."""
+    candidates: int = 1
+    """Nearest indexed matches kept per searched pixel (each pixel starts from the best of its
+    four surrounding searched pixels' candidates)."""
     propagation_passes: int = 2
     """Scan-order PatchMatch passes, alternately forward and backward (0: none)."""
     vote_size: int = 7
@@ -106,6 +109,8 @@ class PatchConfig:
         """The nearest-neighbour search and the vote."""
         if self.query_stride < 1:
             _bad("query_stride", f"must be ≥ 1, got {self.query_stride}")
+        if self.candidates < 1:
+            _bad("candidates", f"must be ≥ 1, got {self.candidates}")
         if self.propagation_passes < 0:
             _bad("propagation_passes", f"must be ≥ 0, got {self.propagation_passes}")
         if self.vote_size < 1 or self.vote_size % 2 == 0 or self.vote_size > self.patch_size:

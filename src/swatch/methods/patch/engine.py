@@ -176,7 +176,7 @@ class PatchMatcher:
         if len(q) > SCALE_QUERIES:
             q = q[torch.randperm(len(q), generator=g)[:SCALE_QUERIES].sort().values.numpy()]
         _, entry = index.query(q)
-        b, _, _ = lib.split(entry)
+        b, _, _ = lib.split(entry[:, 0])
         votes = np.bincount(lib.bmap[b], minlength=len(lib.mw))
         map_ex = np.empty(len(lib.mw), np.int64)
         map_ex[lib.bmap] = lib.bex
@@ -200,17 +200,18 @@ class PatchMatcher:
         grid_q = q[row0::s, ::s]
         gh, gw = grid_q.shape[:2]
         flat = grid_q.reshape(gh * gw, -1)
-        entry = np.empty(gh * gw, np.int64)
+        k = self.cfg.candidates
+        entry = np.empty((gh * gw, k), np.int64)
         if self.allowed is None:
-            entry[:] = self.index.query(flat)[1]
+            entry[:] = self.index.query(flat, k)[1]
         else:
             rows = np.arange(ya + row0, yb, s)
             labels = self.allowed[rows][:, ::s].reshape(-1)
-            for k in np.unique(labels):
-                sel = labels == k
-                idx = self.index if k < 0 else self.exemplar_indexes[int(k)]
-                entry[sel] = idx.query(flat[sel])[1]
-        b, y, x = (t.reshape(gh, gw) for t in self.lib.split(entry))
+            for label in np.unique(labels):
+                sel = labels == label
+                idx = self.index if label < 0 else self.exemplar_indexes[int(label)]
+                entry[sel] = idx.query(flat[sel], k)[1]
+        b, y, x = (t.reshape(gh, gw, k) for t in self.lib.split(entry))
         return b, y, x, row0
 
     def band(self, y0: int, y1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -56,15 +56,16 @@ def match_band(
 
     Args:
         q: ``[h, w, D]`` float32 features of the band's pixels.
-        grid_b, grid_y, grid_x: ``[gh, gw]`` int32 index matches of the grid pixels (band rows
-            ``grid_row0 + a·stride``, columns ``c·stride``).
+        grid_b, grid_y, grid_x: ``[gh, gw, k]`` int32: the ``k`` nearest indexed matches of the
+            grid pixels (band rows ``grid_row0 + a·stride``, columns ``c·stride``); block −1:
+            none.
         allowed: ``[h, w]`` int8 exemplar each pixel may copy from (−1: any), or ``[0, 0]``.
         bonus: a match taken over from a neighbour wins when ``bonus · its distance`` is below
             the current score (coherence).
         passes: scan-order propagation passes (alternately forward and backward).
     """
     h, w = q.shape[0], q.shape[1]
-    gh, gw = grid_b.shape
+    gh, gw, nk = grid_b.shape
     fb = np.zeros((h, w), np.int32)
     fy = np.zeros((h, w), np.int32)
     fx = np.zeros((h, w), np.int32)
@@ -80,16 +81,17 @@ def match_band(
                 a = min(max(a0 + da, 0), gh - 1)
                 for dc in range(2):
                     c = min(c0 + dc, gw - 1)
-                    b = grid_b[a, c]
-                    if not _allowed(allowed, i, j, bex[b]):
-                        continue
-                    y = grid_y[a, c] + i - (grid_row0 + a * stride)
-                    x = grid_x[a, c] + j - c * stride
-                    y = min(max(y, 0), bh[b] - 1)
-                    x = min(max(x, 0), bw[b] - 1)
-                    d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x)
-                    if d < fs[i, j]:
-                        fb[i, j], fy[i, j], fx[i, j], fd[i, j], fs[i, j] = b, y, x, d, d
+                    for n in range(nk):
+                        b = grid_b[a, c, n]
+                        if b < 0 or not _allowed(allowed, i, j, bex[b]):
+                            continue
+                        y = grid_y[a, c, n] + i - (grid_row0 + a * stride)
+                        x = grid_x[a, c, n] + j - c * stride
+                        y = min(max(y, 0), bh[b] - 1)
+                        x = min(max(x, 0), bw[b] - 1)
+                        d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x)
+                        if d < fs[i, j]:
+                            fb[i, j], fy[i, j], fx[i, j], fd[i, j], fs[i, j] = b, y, x, d, d
     # 2. PatchMatch propagation in scan order (Barnes et al. 2009): a pixel tries the match of
     # the neighbour just visited, shifted by one pixel, so coherent runs grow across the band.
     for p in range(passes):

@@ -151,10 +151,11 @@ class Library:
     features_of: Features
 
     def split(self, entry: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Entries → ``(block, row, column)`` int32 arrays."""
+        """Entries → ``(block, row, column)`` int32 arrays (block −1 for entry −1)."""
         b = np.searchsorted(self.base, entry, side="right") - 1
         local = entry - self.base[b]
         w = self.bw[b]
+        b = np.where(entry < 0, -1, b)
         return b.astype(np.int32), (local // w).astype(np.int32), (local % w).astype(np.int32)
 
     def entries_of(self, exemplar: int) -> np.ndarray:
@@ -345,17 +346,21 @@ class Index:
             index.nprobe = min(cfg.probes, nlist)
             self.index = index
 
-    def query(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(squared distances [N], library entries [N])`` of the nearest indexed entries."""
+    def query(self, q: np.ndarray, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """``(squared distances, library entries)``, ``[N, k]``, of the ``k`` nearest indexed
+        entries (entry −1 where fewer were found)."""
         x = np.ascontiguousarray(q, dtype=np.float32)
+        if len(x) == 0:
+            return np.zeros((0, k), np.float32), np.zeros((0, k), np.int64)
         if self.kind == "kdtree":
-            d, i = self.tree.query(x, k=1, eps=self.eps, workers=-1)
-            d = np.asarray(d, dtype=np.float32) ** 2
-            i = np.asarray(i, dtype=np.int64)
+            d, i = self.tree.query(x, k=k, eps=self.eps, workers=-1)
+            d = np.asarray(d, dtype=np.float32).reshape(len(x), k) ** 2
+            i = np.asarray(i, dtype=np.int64).reshape(len(x), k)
+            missing = i >= len(self.ids)
         else:
-            d, i = self.index.search(x, 1)
-            d, i = d[:, 0], i[:, 0]
-            missing = i < 0  # an empty probe: fall back to any entry, at an infinite distance
-            if missing.any():
-                d[missing], i[missing] = np.inf, 0
-        return d, self.ids[i]
+            d, i = self.index.search(x, k)
+            missing = i < 0  # an empty probe
+        d[missing], i[missing] = np.inf, 0
+        e = self.ids[i]
+        e[missing] = -1
+        return d, e
