@@ -7,7 +7,45 @@ Python parameter; the CLI prints it with that parameter's flag instead.
 
 from __future__ import annotations
 
+import reprlib
 from pathlib import Path
+
+# Longest error line (characters): a hostile file must not be able to make one message megabytes
+# long (a YAML alias bomb echoed back, a zip member name of 64 kB). Paths, the message and the
+# fix share it; what is cut is marked with "…".
+MAX_MESSAGE = 600
+# Longest excerpt of a value quoted inside a message (see :func:`excerpt`).
+MAX_EXCERPT = 80
+
+
+def excerpt(value: object, limit: int = MAX_EXCERPT) -> str:
+    """A short ``repr`` of ``value`` (at most ``limit`` characters), for quoting it in an error.
+
+    Built with :mod:`reprlib`, so a huge or deeply nested value (a YAML alias bomb expands to
+    gigabytes) is never turned into text whole.
+    """
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxtuple, r.maxdict, r.maxset = 3, 4, 4, 4, 4
+    r.maxstring = r.maxother = r.maxlong = limit
+    text = r.repr(value)
+    if len(text) > limit:
+        text = text[: limit - 1] + "…"
+    return text
+
+
+def shorten(text: object, limit: int = MAX_EXCERPT) -> str:
+    """``str(text)`` cut to ``limit`` characters (for names quoted without repr's quotes)."""
+    text = str(text)
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def _cap(text: str, limit: int = MAX_MESSAGE) -> str:
+    """One line of at most ``limit`` characters (the middle is cut: both ends name things)."""
+    text = " ".join(text.split())
+    if len(text) <= limit:
+        return text
+    keep = (limit - 1) // 2
+    return text[:keep] + "…" + text[-keep:]
 
 
 class SwatchError(Exception):
@@ -19,8 +57,9 @@ class SwatchError(Exception):
         text = message if path is None else f"{path}: {message}"
         if fix:
             text = f"{text} — {fix}"
-        # Messages are printed on one line; never let a multi-line cause slip through.
-        super().__init__(" ".join(text.split()))
+        # Messages are printed on one line of bounded length; never let a multi-line or
+        # megabyte-long cause slip through.
+        super().__init__(_cap(text))
 
 
 class ParameterError(SwatchError, ValueError):

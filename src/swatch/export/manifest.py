@@ -117,9 +117,15 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
             fix="export it with `swatch export`",
         )
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise SwatchError(f"export.json is not valid JSON ({e.msg})", path=path) from None
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+        detail = e.msg if isinstance(e, json.JSONDecodeError) else type(e).__name__
+        raise SwatchError(f"export.json is not valid JSON ({detail})", path=path) from None
+    if not isinstance(doc, dict):
+        raise SwatchError(
+            "export.json is not a JSON object", path=path, fix="export the material again"
+        )
+    return doc
 
 
 def read_export(folder: str | Path) -> dict[str, torch.Tensor]:

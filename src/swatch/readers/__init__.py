@@ -24,6 +24,12 @@ imported only when their format is read; without them the error names
 ``pip install 'swatch[export]'``. Files of other types (``.blend``, ``.sbsar``, ``.fbx`` ...)
 give a one-line error saying what to pass instead.
 
+Documents are files other people author, so every reader keeps to three rules: a document
+reads only what it contains (:mod:`swatch.readers.containment`); whatever a third-party parser
+raises on a broken file becomes one :class:`~swatch.errors.SwatchError` naming the file as the
+user gave it (:func:`read_material`, never a temporary path); and archives, layer stacks and
+node graphs have bounds a hostile file cannot push past.
+
 This package's ``__init__`` imports nothing from :mod:`swatch.materials` at module level, so
 that :mod:`swatch.materials` can import :mod:`swatch.readers.convention`.
 """
@@ -38,6 +44,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from swatch.errors import SwatchError
+from swatch.readers.containment import archive_root
 
 if TYPE_CHECKING:
     from swatch.maps import Svbrdf
@@ -54,6 +61,7 @@ DOCUMENTS = {
 }
 ARCHIVES = (".zip",)
 EXPORT_MANIFEST = "export.json"
+_FIX_BROKEN = "re-export or re-download it"
 # Document kinds in the order a folder holding several is read in.
 _PREFERENCE = ("glTF", "MaterialX", "USD")
 _NOT_READ = {
@@ -138,6 +146,33 @@ def _errors_name(tmp: Path, shown: str) -> Iterator[None]:
         raise SwatchError(text) from None
 
 
+@contextlib.contextmanager
+def _reader_errors(path: Path, kind: str) -> Iterator[None]:
+    """Whatever a parser raises on a broken ``kind`` file becomes one line naming ``path``.
+
+    pygltflib, MaterialX, pxr, zipfile, Pillow and imagecodecs raise their own exception types
+    (or plain ``IndexError``/``KeyError``/``struct.error`` from deep inside) on files they cannot
+    make sense of; a user must get the file's name and what to do, never a traceback.
+    """
+    try:
+        yield
+    except SwatchError:
+        raise
+    except MemoryError:
+        raise SwatchError(
+            f"is too large to read as a {kind} file", path=path, fix="pass a smaller file"
+        ) from None
+    except RecursionError:
+        raise SwatchError(
+            f"is nested too deeply to be a {kind} file", path=path, fix=_FIX_BROKEN
+        ) from None
+    except Exception as e:
+        detail = " ".join(str(e).split())[:120]
+        raise SwatchError(
+            f"is a broken {kind} file ({type(e).__name__}: {detail})", path=path, fix=_FIX_BROKEN
+        ) from None
+
+
 def _relabel(report: MaterialReport, tmp: Path, archive: Path) -> None:
     """Point the report at the archive rather than the temporary folder it was read from."""
     report.path = archive
@@ -164,7 +199,6 @@ def read_material(
     Raises:
         SwatchError: unknown file types, broken files, missing textures or packages.
     """
-    from swatch.readers.assemble import assemble
     from swatch.readers.convention import check_convention
 
     p = Path(path)
@@ -173,9 +207,11 @@ def read_material(
         raise SwatchError("no such file or folder", path=p, fix="check the path")
     if p.is_dir():
         if (p / EXPORT_MANIFEST).is_file():
+            from swatch.readers.assemble import assemble
             from swatch.readers.export_folder import describe
 
-            return assemble(describe(p), size, normal_convention)
+            with _reader_errors(p / EXPORT_MANIFEST, "swatch export manifest"):
+                return assemble(describe(p), size, normal_convention)
         doc = find_document(p)
         if doc is None:
             raise SwatchError(
@@ -188,40 +224,52 @@ def read_material(
         return svbrdf, report
     suffix = p.suffix.lower()
     if suffix in ARCHIVES:
-        return _read_zip(p, size, normal_convention)
+        with _reader_errors(p, "zip"):
+            return _read_zip(p, size, normal_convention)
     kind = DOCUMENTS.get(suffix)
-    if kind == "glTF":
-        from swatch.readers import gltf
-
-        with (
-            tempfile.TemporaryDirectory(prefix="swatch-gltf-") as tmp,
-            _errors_name(Path(tmp), f"{p}#"),
-        ):
-            return assemble(gltf.describe(p, tmp), size, normal_convention)
-    if kind == "MaterialX":
-        from swatch.readers import mtlx
-
-        return assemble(mtlx.describe(p), size, normal_convention)
-    if kind == "USD":
-        from swatch.readers import usd
-
-        if suffix != ".usdz":
-            return assemble(usd.describe(p), size, normal_convention)
-        from swatch.readers.archive import extract_zip
-
-        with tempfile.TemporaryDirectory(prefix="swatch-usdz-") as tmp:
-            with _errors_name(Path(tmp), f"{p}/"):
-                names = extract_zip(p, tmp)
-                root = usd.root_layer_of_usdz(Path(tmp), names)
-                svbrdf, report = assemble(usd.describe(root, label=p), size, normal_convention)
-            _relabel(report, Path(tmp), p)
-            return svbrdf, report
+    if kind is not None:
+        with _reader_errors(p, kind):
+            return _read_document(p, kind, size, normal_convention)
     what = _NOT_READ.get(suffix, f"a {suffix} file")
     raise SwatchError(
         f"is {what}, which swatch does not read",
         path=p,
         fix="pass a folder of texture maps, a .zip of one, or a .glb/.gltf/.mtlx/.usd* material",
     )
+
+
+def _read_document(
+    p: Path, kind: str, size: int | None, normal_convention: str
+) -> tuple[Svbrdf, MaterialReport]:
+    from swatch.readers.assemble import assemble
+
+    suffix = p.suffix.lower()
+    if kind == "glTF":
+        from swatch.readers import gltf
+
+        with (
+            tempfile.TemporaryDirectory(prefix="swatch-gltf-") as tmp,
+            _errors_name(Path(tmp), f"{p}#"),
+            _reader_errors(p, kind),
+        ):
+            return assemble(gltf.describe(p, tmp), size, normal_convention)
+    if kind == "MaterialX":
+        from swatch.readers import mtlx
+
+        return assemble(mtlx.describe(p), size, normal_convention)
+    from swatch.readers import usd
+
+    if suffix != ".usdz":
+        return assemble(usd.describe(p), size, normal_convention)
+    from swatch.readers.archive import extract_zip
+
+    with tempfile.TemporaryDirectory(prefix="swatch-usdz-") as tmp:
+        with _errors_name(Path(tmp), f"{p}/"), archive_root(tmp), _reader_errors(p, kind):
+            names = extract_zip(p, tmp)
+            root = usd.root_layer_of_usdz(Path(tmp), names, archive=p)
+            svbrdf, report = assemble(usd.describe(root, label=p), size, normal_convention)
+        _relabel(report, Path(tmp), p)
+        return svbrdf, report
 
 
 def _read_zip(
@@ -232,7 +280,7 @@ def _read_zip(
 
     with tempfile.TemporaryDirectory(prefix="swatch-zip-") as tmp_name:
         tmp = Path(tmp_name)
-        with _errors_name(tmp, f"{archive}/"):
+        with _errors_name(tmp, f"{archive}/"), archive_root(tmp):
             extract_zip(archive, tmp)
             root = material_root(tmp, archive)
             if not handles(root) and not _has_colour_map(root):

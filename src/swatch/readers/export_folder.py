@@ -9,6 +9,9 @@ MetallicSmoothness: ``{"R": "metallic", "A": "smoothness"}``; HDRP's mask map: `
 maps it was written from. Where the folder holds the exact diffuse/specular pair (USD, and
 MaterialX/Blender exports of materials that do not fit metal-rough), those are used rather than
 the metal-rough fit.
+
+``export.json`` may have been edited by hand: every entry is type-checked, and every file it
+names must lie inside the folder (:func:`swatch.readers.containment.contained`).
 """
 
 from __future__ import annotations
@@ -16,8 +19,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from swatch.errors import SwatchError
+from swatch.errors import SwatchError, excerpt
 from swatch.readers.assemble import MaterialDesc, Slot, Texture
+from swatch.readers.containment import contained
 
 MANIFEST = "export.json"
 _CONVENTIONS = {"opengl": "gl", "gl": "gl", "directx": "dx", "dx": "dx"}
@@ -50,14 +54,31 @@ def _maps_of_textures(folder: Path, doc: dict[str, Any], ignored: list[tuple[str
     """Which texture file (and channel) holds each map, the first entry winning; alpha
     channels that hold an unused map go to ``ignored``."""
     found: _Found = {}
+    manifest = folder / MANIFEST
     for entry in doc["textures"].values():
         if not isinstance(entry, dict) or "file" not in entry or "channels" not in entry:
             raise SwatchError(
                 "export.json has a texture entry without file or channels",
-                path=folder / MANIFEST,
+                path=manifest,
                 fix="export the material again",
             )
         channels = entry["channels"]
+        ok = isinstance(entry["file"], str) and (
+            isinstance(channels, str)
+            or (
+                isinstance(channels, dict)
+                and all(
+                    k in ("R", "G", "B", "A") and isinstance(v, str) for k, v in channels.items()
+                )
+            )
+        )
+        if not ok:
+            raise SwatchError(
+                f"export.json has a texture entry it cannot read: {excerpt(entry)}",
+                path=manifest,
+                fix="export the material again",
+            )
+        contained(entry["file"], manifest, what="the texture")
         if entry.get("alpha"):
             ignored.append((f"{entry['file']} (A)", f"{entry['alpha']} is not used"))
         if isinstance(channels, str):

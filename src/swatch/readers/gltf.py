@@ -16,6 +16,9 @@ The first material of the file is read (the report says so when there are more):
 
 Images may be files beside a ``.gltf``, ``data:`` URIs or buffer views (``.glb``); embedded ones
 are written into ``tmp`` so every texture is read by :func:`swatch.images.read_image_with_info`.
+Files (images, ``.bin`` buffers) must lie inside the document's folder
+(:func:`swatch.readers.containment.contained`); every index the file holds is checked against
+the list it points into.
 """
 
 from __future__ import annotations
@@ -27,8 +30,9 @@ import urllib.parse
 from pathlib import Path
 from typing import Any
 
-from swatch.errors import SwatchError
+from swatch.errors import SwatchError, excerpt
 from swatch.readers.assemble import MaterialDesc, Slot, Texture
+from swatch.readers.containment import contained
 
 SPECULAR = "KHR_materials_specular"
 IOR = "KHR_materials_ior"
@@ -60,6 +64,14 @@ def _get(obj: Any, key: str, default: Any = None) -> Any:
         return default
     value = obj.get(key, default) if isinstance(obj, dict) else getattr(obj, key, default)
     return default if value is None else value
+
+
+def _index(value: Any, items: list | None) -> int | None:
+    """``value`` if it is a valid index into ``items``, else None (a hand-edited file may hold
+    anything there: -1, 1e9, "0", null)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        return None
+    return value if 0 <= value < len(items or []) else None
 
 
 def _data_uri(uri: str, path: Path) -> bytes:
@@ -99,9 +111,11 @@ class _Reader:
         if index in self._buffers:
             return self._buffers[index]
         buffers = self.doc.buffers or []
-        if not 0 <= index < len(buffers):
+        if _index(index, buffers) is None:
             raise SwatchError(
-                f"refers to buffer {index}, which it lacks", path=self.path, fix=_FIX_BROKEN
+                f"refers to buffer {excerpt(index)}, which it lacks",
+                path=self.path,
+                fix=_FIX_BROKEN,
             )
         uri = buffers[index].uri
         if uri is None:
@@ -110,10 +124,14 @@ class _Reader:
                 raise SwatchError(
                     "has no binary chunk for its buffer", path=self.path, fix=_FIX_BROKEN
                 )
+        elif not isinstance(uri, str):
+            raise SwatchError(
+                f"buffer {index} has a uri that is not text", path=self.path, fix=_FIX_BROKEN
+            )
         elif uri.startswith("data:"):
             data = _data_uri(uri, self.path)
         else:
-            file = self.path.parent / urllib.parse.unquote(uri)
+            file = contained(urllib.parse.unquote(uri), self.path, what="a buffer")
             if not file.is_file():
                 raise SwatchError(
                     f"its buffer {uri} is missing",
@@ -129,15 +147,21 @@ class _Reader:
         if index in self._images:
             return self._images[index]
         images = self.doc.images or []
-        if not 0 <= index < len(images):
+        if _index(index, images) is None:
             raise SwatchError(
-                f"refers to image {index}, which it lacks", path=self.path, fix=_FIX_BROKEN
+                f"refers to image {excerpt(index)}, which it lacks",
+                path=self.path,
+                fix=_FIX_BROKEN,
             )
         img = images[index]
-        name = img.name or f"image{index}"
+        name = str(img.name or f"image{index}")
+        if img.uri is not None and not isinstance(img.uri, str):
+            raise SwatchError(
+                f"image {index} has a uri that is not text", path=self.path, fix=_FIX_BROKEN
+            )
         if img.uri is not None and not img.uri.startswith("data:"):
             rel = urllib.parse.unquote(img.uri)
-            result = (self.path.parent / rel, rel, False)
+            result = (contained(rel, self.path, what="an image"), rel, False)
         else:
             if img.uri is not None:
                 data = _data_uri(img.uri, self.path)
@@ -145,11 +169,22 @@ class _Reader:
             else:
                 if img.bufferView is None:
                     raise SwatchError(f"image {index} has no data", path=self.path, fix=_FIX_BROKEN)
+                if _index(img.bufferView, self.doc.bufferViews) is None:
+                    raise SwatchError(
+                        f"image {index} refers to buffer view {excerpt(img.bufferView)}, which "
+                        "the file lacks",
+                        path=self.path,
+                        fix=_FIX_BROKEN,
+                    )
                 view = self.doc.bufferViews[img.bufferView]
                 blob = self.buffer(view.buffer)
-                start = view.byteOffset or 0
-                data = blob[start : start + view.byteLength]
-                if len(data) != view.byteLength:
+                start, length = view.byteOffset or 0, view.byteLength
+                if not all(isinstance(v, int) and v >= 0 for v in (start, length)):
+                    raise SwatchError(
+                        f"image {index} has a broken buffer view", path=self.path, fix=_FIX_BROKEN
+                    )
+                data = blob[start : start + length]
+                if len(data) != length:
                     raise SwatchError(
                         "is truncated (an image runs past its buffer)",
                         path=self.path,
@@ -171,9 +206,11 @@ class _Reader:
             return None
         index = _get(info, "index")
         textures = self.doc.textures or []
-        if index is None or not 0 <= index < len(textures):
+        if _index(index, textures) is None:
             raise SwatchError(
-                f"{what} refers to texture {index}, which it lacks", path=self.path, fix=_FIX_BROKEN
+                f"{what} refers to texture {excerpt(index)}, which it lacks",
+                path=self.path,
+                fix=_FIX_BROKEN,
             )
         tex = textures[index]
         source = tex.source

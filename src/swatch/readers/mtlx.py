@@ -19,16 +19,22 @@ constant (the node definition's default where it is not set).
   DirectX. The map is checked against that.
 * ``uvtiling``/``uvoffset`` other than identity and texture coordinate transforms are not
   applied (warned).
+
+Every ``file`` input and every ``xi:include`` must lie inside the document's folder
+(:func:`swatch.readers.containment.contained`). The graph walk visits each node once
+(memoised), so a graph whose nodes all feed each other costs as many steps as it has nodes; a
+cycle, or a chain deeper than 64 nodes, is an error naming the node.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from swatch.errors import SwatchError
 from swatch.readers.assemble import MaterialDesc, Slot, Texture
+from swatch.readers.containment import contained
 from swatch.readers.gltf import f0_from_ior
 
 _FIX_BROKEN = "re-export or re-download it"
@@ -106,6 +112,9 @@ class _Trace:
     flip_y: bool = False
     normal_scale: float = 1.0
 
+    def copy(self) -> _Trace:
+        return replace(self, categories=list(self.categories))
+
 
 def _value(v: Any) -> Any:
     if isinstance(v, (int, float, str)):
@@ -121,27 +130,43 @@ class _Reader:
         self.mx = mx = _mx()
         self.path = path
         self.doc = mx.createDocument()
+        options = mx.XmlReadOptions()
+        options.readXIncludeFunction = self._include
         try:
-            mx.readFromXmlFile(self.doc, str(path))
+            mx.readFromXmlFile(self.doc, str(path), mx.FileSearchPath(), options)
+        except SwatchError:
+            raise
         except Exception as e:  # ExceptionParseError, ExceptionFileMissing ...
             detail = " ".join(str(e).split())[:120]
             raise SwatchError(
                 f"is not a readable MaterialX document ({detail})", path=path, fix=_FIX_BROKEN
             ) from None
         self.warnings: list[str] = []
+        # (node path, output) → what it traces to, and the walks in progress (cycle check).
+        self._traced: dict[tuple[str, str], _Trace | None] = {}
+        self._walking: set[tuple[str, str]] = set()
+
+    def _include(self, doc: Any, filename: Any, search: Any, options: Any) -> None:
+        """Read an ``xi:include``d document, only if it lies inside this document's folder."""
+        name = filename.asString()
+        found = search.find(filename).asString() or name
+        contained(found, self.path, base=Path.cwd(), what="an included document", shown=name)
+        self.mx.readFromXmlFile(doc, found, search, options)
 
     # ------------------------------------------------------------------ graph walking
     def _upstream(self, inp: Any) -> Any:
         """The node an input is connected to (by node name, graph output or interface)."""
-        node = inp.getConnectedNode()
-        if node is not None:
-            return node
-        out = inp.getConnectedOutput()
-        if out is not None:
-            return out.getConnectedNode()
-        iface = inp.getInterfaceInput() if hasattr(inp, "getInterfaceInput") else None
-        if iface is not None and iface is not inp:
-            return self._upstream(iface)
+        for _ in range(_MAX_DEPTH):  # interface inputs may chain through nested graphs
+            node = inp.getConnectedNode()
+            if node is not None:
+                return node
+            out = inp.getConnectedOutput()
+            if out is not None:
+                return out.getConnectedNode()
+            iface = inp.getInterfaceInput() if hasattr(inp, "getInterfaceInput") else None
+            if iface is None or iface is inp:
+                return None
+            inp = iface
         return None
 
     def trace(self, inp: Any, depth: int = 0) -> _Trace | None:
@@ -155,6 +180,26 @@ class _Reader:
         )
 
     def _walk(self, node: Any, out_name: str, depth: int) -> _Trace | None:
+        """:meth:`_walk_node`, memoised per (node, output), refusing cycles and deep chains."""
+        key = (node.getNamePath(), out_name)
+        if key in self._traced:
+            known = self._traced[key]
+            return None if known is None else known.copy()
+        if key in self._walking:
+            raise SwatchError(
+                f"node {key[0]} feeds back into itself (its graph has a cycle)",
+                path=self.path,
+                fix=_FIX_BROKEN,
+            )
+        self._walking.add(key)
+        try:
+            t = self._walk_node(node, out_name, depth)
+        finally:
+            self._walking.discard(key)
+        self._traced[key] = None if t is None else t.copy()
+        return t
+
+    def _walk_node(self, node: Any, out_name: str, depth: int) -> _Trace | None:
         cat = node.getCategory()
         file_input = node.getInput("file")
         if file_input is not None and file_input.getType() == "filename":
@@ -215,9 +260,7 @@ class _Reader:
             raise SwatchError(
                 f"{what}: image node {node.getName()} has no file", path=self.path, fix=_FIX_BROKEN
             )
-        file = Path(rel)
-        if not file.is_absolute():
-            file = self.path.parent / file
+        file = contained(rel, self.path, what="the texture")
         cs = f.getActiveColorSpace() if hasattr(f, "getActiveColorSpace") else f.getColorSpace()
         space = "sRGB" if str(cs).lower() in _SRGB else "linear"
         if colour and not cs:

@@ -16,6 +16,10 @@ specification's default where it is not authored):
 
 A ``.usdz`` is a zip archive: it is extracted (with :mod:`swatch.readers.archive`'s guards) into
 ``tmp`` and its first layer opened, so its textures are ordinary files.
+
+Before the stage is composed, every layer it would pull in (sublayers, references, payloads,
+clips) is checked, layer by layer, to lie inside the document's folder or package, as every
+texture is (:func:`swatch.readers.containment.contained`); at most :data:`MAX_LAYERS` layers.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from typing import Any
 
 from swatch.errors import SwatchError
 from swatch.readers.assemble import MaterialDesc, Slot, Texture
+from swatch.readers.containment import contained
 from swatch.readers.gltf import f0_from_ior
 
 _FIX_BROKEN = "re-export or re-download it"
@@ -38,6 +43,8 @@ _DEFAULTS: dict[str, Any] = {
     "useSpecularWorkflow": 0,
 }
 _CHANNEL = {"rgb": "RGB", "r": "R", "g": "G", "b": "B", "a": "A"}
+# Layers one document may compose (its own, sublayers, references, payloads).
+MAX_LAYERS = 256
 
 
 def _pxr():
@@ -67,18 +74,67 @@ class _Source:
     value: Any = None
 
 
-def root_layer_of_usdz(folder: Path, names: list[str]) -> Path:
-    """The first USD layer of an extracted ``.usdz`` (the package's root, by its spec)."""
+def root_layer_of_usdz(folder: Path, names: list[str], archive: str | Path | None = None) -> Path:
+    """The first USD layer of an extracted ``.usdz`` (the package's root, by its spec).
+
+    Args:
+        folder: where the package was extracted.
+        names: its member names, in archive order.
+        archive: the ``.usdz`` itself, which the error names.
+    """
     for name in names:
         if Path(name).suffix.lower() in (".usd", ".usda", ".usdc"):
             return folder / name
-    raise SwatchError("the .usdz holds no USD layer", fix=_FIX_BROKEN)
+    raise SwatchError(
+        "holds no USD layer (.usd, .usda or .usdc)", path=archive, fix="re-export the .usdz"
+    )
+
+
+def check_layers(path: Path, label: Path) -> None:
+    """Refuse a stage that would compose a layer outside its document's folder or package.
+
+    Each layer is opened (parsed, not composed) only once it has passed the check, so nothing
+    outside is read.
+    """
+    from pxr import Sdf
+
+    seen: set[str] = set()
+    todo = [str(path)]
+    while todo:
+        layer_path = todo.pop()
+        if layer_path in seen:
+            continue
+        seen.add(layer_path)
+        if len(seen) > MAX_LAYERS:
+            raise SwatchError(
+                f"composes more than {MAX_LAYERS} layers", path=label, fix=_FIX_BROKEN
+            )
+        try:
+            layer = Sdf.Layer.FindOrOpen(layer_path)
+        except Exception as e:  # pxr.Tf.ErrorException on parse errors
+            if layer_path == str(path):
+                raise SwatchError(
+                    f"is not a readable USD file ({' '.join(str(e).split())[:120]})",
+                    path=label,
+                    fix=_FIX_BROKEN,
+                ) from None
+            continue  # a broken sublayer: Stage.Open reports it
+        if layer is None:
+            continue
+        deps = [*layer.GetCompositionAssetDependencies(), *layer.GetExternalAssetDependencies()]
+        for dep in deps:
+            if not dep:
+                continue
+            absolute = layer.ComputeAbsolutePath(dep) or dep
+            contained(absolute, path, what="a layer", shown=dep)
+            todo.append(absolute)
 
 
 class _Reader:
     def __init__(self, path: Path, label: Path) -> None:
         self.Usd, self.UsdGeom, self.UsdShade = _pxr()
         self.path, self.label = path, label
+        check_layers(path, label)
         try:
             self.stage = self.Usd.Stage.Open(str(path))
         except Exception as e:  # pxr.Tf.ErrorException on parse errors
@@ -147,7 +203,9 @@ class _Reader:
             raise SwatchError(
                 f"{what}: texture {tex.GetPath()} has no file", path=self.label, fix=_FIX_BROKEN
             )
-        resolved = asset.resolvedPath or str(self.path.parent / asset.path)
+        resolved = contained(
+            asset.resolvedPath or asset.path, self.path, what="the texture", shown=asset.path
+        )
         space_in = tex.GetInput("sourceColorSpace")
         space = str(space_in.Get()) if space_in and space_in.Get() else "auto"
         srgb = space == "sRGB" or (space == "auto" and colour)
@@ -164,7 +222,7 @@ class _Reader:
                     self.warnings.append(f"{what}: UsdTransform2d is not applied")
         label = asset.path[2:] if asset.path.startswith("./") else asset.path
         return Texture(
-            Path(resolved),
+            resolved,
             label,
             channel=_CHANNEL.get(out, "RGB"),
             colorspace="sRGB" if srgb else "linear",
