@@ -183,7 +183,8 @@ def _accepted(rc: int, err: str, out: Path) -> dict:
 def _earlier_result(out: Path) -> bytes:
     """An earlier result folder the failing run must not touch; returns its sentinel bytes."""
     out.mkdir()
-    data = b"earlier result\n"
+    # The sidecar of a material swatch wrote: --force replaces only such a folder.
+    data = b'{"format": "swatch-material", "note": "earlier result"}\n'
     (out / "material.json").write_bytes(data)
     return data
 
@@ -483,6 +484,64 @@ def test_output_that_is_a_file_is_refused_even_with_force(capsys, assets, tmp_pa
     rc, _, err = _transfer(capsys, assets, "--force", out=out)
     _refused(rc, err, name=out, says="exists and is not a folder — choose another name")
     assert out.read_text() == "not a folder"
+
+
+def _snapshot(root: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+@pytest.mark.parametrize(
+    "where",
+    ["exemplar folder", "inside the exemplar", "holds the photo", "regions file", "document"],
+)
+def test_output_that_is_or_holds_an_input_is_refused_even_with_force(
+    capsys, assets, tmp_path, where
+):
+    # Copies: if the guard failed, the run would destroy these inputs, not the shared assets.
+    root = tmp_path / "work"
+    exemplar = Path(shutil.copytree(assets.exemplar, root / "exemplar"))
+    photo = Path(shutil.copy(assets.photo, root / "photo.png"))
+    regions = root / "regions.png"
+    Image.fromarray(np.zeros((PHOTO_SIZE, PHOTO_SIZE), np.uint8)).save(regions)
+    extra: list = ["--regions", regions]
+    if where == "document":
+        from swatch.export import export_material
+        from swatch.materials import load_material
+
+        exemplar = export_material(load_material(exemplar), root / "wall.glb", "gltf")
+    out = {
+        "exemplar folder": exemplar,
+        "inside the exemplar": exemplar / "result",
+        "holds the photo": root,
+        "regions file": regions,
+        "document": exemplar,
+    }[where]
+    before = _snapshot(root)
+    rc, _, err = _transfer(
+        capsys, assets, "--force", "--method", "lookup", *extra,
+        photo=photo, exemplar=exemplar, out=out,
+    )  # fmt: skip
+    _refused(rc, err, name=out, says=("even with --force", "apart from the inputs"))
+    assert _snapshot(root) == before
+
+
+def test_force_replaces_only_a_folder_swatch_wrote(capsys, assets, tmp_path):
+    out = tmp_path / "photos_of_the_holiday"
+    out.mkdir()
+    (out / "beach.jpg").write_bytes(b"precious")
+    (out / "material.json").write_text('{"not": "swatch"}')  # a name alone is not enough
+    rc, _, err = _transfer(capsys, assets, "--force", "--method", "lookup", out=out)
+    _refused(rc, err, name=out, says=("not a folder swatch wrote", "choose a new or empty"))
+    assert (out / "beach.jpg").read_bytes() == b"precious"
+    # An earlier result, and an empty folder, are replaced.
+    for earlier in (_earlier_result(tmp_path / "earlier"), None):
+        target = tmp_path / ("earlier" if earlier else "empty")
+        target.mkdir(exist_ok=True)
+        rc, _, err = _transfer(capsys, assets, "--force", "--method", "lookup", out=target)
+        assert rc == 0, err
+        assert json.loads((target / "material.json").read_text())["format"] == "swatch-material"
 
 
 # ---------------------------------------------------------------------- weights

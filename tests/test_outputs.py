@@ -325,3 +325,50 @@ def test_files_and_folders_get_the_users_umask(tmp_path, mask):
         assert _mode(tmp_path / d) == 0o777 & ~mask, d
         for f in (tmp_path / d).iterdir():
             assert _mode(f) == 0o666 & ~mask, f
+
+
+# ---------------------------------------------------------------------- inputs are never outputs
+def test_an_output_that_is_holds_or_lies_inside_an_input_is_refused(tmp_path):
+    mat = tmp_path / "inputs" / "mat"
+    mat.mkdir(parents=True)
+    (mat / "basecolor.png").write_bytes(b"keep")
+    photo = tmp_path / "inputs" / "photo.jpg"
+    photo.write_bytes(b"keep")
+    link = tmp_path / "link"
+    link.symlink_to(mat)
+    for out, says in [
+        (mat, "is the input"),
+        (tmp_path / "inputs" / "x" / ".." / "mat", "is the input"),
+        (link, "is the input"),
+        (mat / "out", "lies inside the input"),
+        (tmp_path / "inputs", "holds the input"),
+        (photo, "is the input"),
+    ]:
+        with pytest.raises(SwatchError, match=says) as e:
+            check_output_path(out, True, what="folder", inputs=[None, photo, mat])
+        _one_line_naming(e, out)
+    check_output_path(tmp_path / "elsewhere", True, what="folder", inputs=[photo, mat])
+    assert (mat / "basecolor.png").read_bytes() == b"keep" and photo.read_bytes() == b"keep"
+
+
+def test_force_replaces_only_what_swatch_wrote(tmp_path):
+    from swatch.materials import save_material
+
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("keep")
+    for sidecar in (None, "not json", '{"format": "something-else"}', "[]"):
+        if sidecar is not None:
+            (folder / "material.json").write_text(sidecar)
+        assert not outputs.written_by_swatch(folder)
+        with pytest.raises(SwatchError, match="not a folder swatch wrote") as e:
+            save_material(_material(), folder, force=True)
+        _one_line_naming(e, folder)
+        assert (folder / "notes.txt").read_text() == "keep"
+    ours = save_material(_material(), tmp_path / "ours")
+    assert outputs.written_by_swatch(ours)
+    save_material(_material(), ours, force=True)  # an earlier result is replaced
+    (tmp_path / "empty").mkdir()
+    save_material(_material(), tmp_path / "empty", force=True)  # so is an empty folder
+    # Without a marker, any folder may be replaced (staged_folder's own callers decide).
+    check_output_path(folder, True, what="folder")

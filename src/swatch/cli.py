@@ -420,8 +420,11 @@ def export_cmd(
     from swatch.export.prepare import safe_name
     from swatch.materials import load_material
 
+    from swatch.outputs import check_not_an_input
+
     label = safe_name(name or (material.stem if material.is_file() else material.resolve().name))
     options = {"normal": normal, "texture_format": texture_format, "bits": bits, "force": force}
+    check_not_an_input(output, [material])
     check_export_options(fmt, output, name=label, **options)  # before reading the material
     _check_full_size_export(material, size)
     svbrdf = load_material(material, size=size)
@@ -786,7 +789,8 @@ def transfer(
         exemplar_scale=exemplar_scale,
         photo_lighting=photo_lighting,
     )
-    targets = _transfer_targets(photo, output, force)  # fail before minutes of work, not after
+    inputs = [*photo, *exemplar, regions, *(mask or [])]
+    targets = _transfer_targets(photo, output, force, inputs)  # fail before minutes of work
     if save_finetuned is not None:
         check_output_path(save_finetuned, force)
     t0 = time.perf_counter()
@@ -845,9 +849,15 @@ def transfer(
     _report_transfer(written, method)
 
 
-def _transfer_targets(photos: list[Path], output: Path, force: bool) -> list[Path]:
-    """The material folder of each photo: ``output`` itself for one, ``output/<stem>`` for more."""
-    from swatch.outputs import check_output_path
+def _transfer_targets(
+    photos: list[Path], output: Path, force: bool, inputs: list[Path | None]
+) -> list[Path]:
+    """The material folder of each photo: ``output`` itself for one, ``output/<stem>`` for more.
+
+    An output that is, holds or lies inside an input is refused, ``--force`` or not; ``--force``
+    replaces only a material folder swatch wrote.
+    """
+    from swatch.outputs import check_not_an_input, check_output_path
 
     seen: dict[str, Path] = {}
     for p in photos:
@@ -858,9 +868,10 @@ def _transfer_targets(photos: list[Path], output: Path, force: bool) -> list[Pat
                 fix="rename one, or transfer them in separate commands",
             )
         seen[p.stem] = p
+    check_not_an_input(output, inputs)
     targets = [output] if len(photos) == 1 else [output / p.stem for p in photos]
     for target in targets:
-        check_output_path(target, force, what="folder")
+        check_output_path(target, force, what="folder", inputs=inputs, replaces="material.json")
     return targets
 
 
@@ -1056,7 +1067,7 @@ def capture(
     if ev is not None:
         _deprecated("--ev", "--exposure")
         exposure = ev
-    check_output_path(output, force, what="folder")
+    check_output_path(output, force, what="folder", inputs=[photo], replaces="material.json")
     if refine and refine_steps < 1:
         raise SwatchError(
             f"--refine-steps must be ≥ 1, got {refine_steps}", fix="use --refine-steps 300"

@@ -1281,7 +1281,7 @@ def save_material(
     if metadata is not None and not isinstance(metadata, dict):
         raise SwatchError(f"metadata must be a dict, got {type(metadata).__name__}", path=path)
     image_format(path / "normal.png", bits)  # checks bits
-    check_output_path(path, force, what="folder")
+    check_output_path(path, force, what="folder", replaces=SIDECAR)
     sv = svbrdf.detach().to("cpu", torch.float32).validate(source=str(path))
     sidecar = json.dumps(_sidecar_json(sv, bits, metadata), indent=2, default=str)
     images = _map_images(sv)
@@ -1383,7 +1383,7 @@ def save_material_rows(
 
     path = Path(path)
     image_format(path / "normal.png", bits)  # checks bits
-    check_output_path(path, force, what="folder")
+    check_output_path(path, force, what="folder", replaces=SIDECAR)
     factor = max(1, -(-max(height, width) // preview_side))
     small = BoxDownsampler(10, height, width, factor)
     with staged_folder(path, force, what="the material") as tmp:

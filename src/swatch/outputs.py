@@ -5,7 +5,10 @@ Every writer in swatch goes through this module, so the rules hold everywhere:
 * :func:`check_output_path` is the one check of an output location, run before any long
   computation: missing parent folders are created (as ``mkdir -p`` does), a file in the way of
   a folder is refused, an existing output is refused without ``force``, and the folder must be
-  writable.
+  writable. An output that is, holds or lies inside one of the command's ``inputs`` is refused
+  even with ``force`` (``-e mat -o mat --force`` would replace the user's material with the
+  result). With ``replaces="material.json"``, ``force`` replaces only an empty folder or a
+  folder swatch wrote (:func:`written_by_swatch`), never an unrelated one.
 * :func:`staged_file` / :func:`write_bytes` / :func:`write_image` write a file into a hidden
   temporary file beside it that replaces the target in one step (``os.replace``), so a full
   disk or a Ctrl-C never leaves a half-written file. The file gets mode 0o666 less the user's
@@ -27,7 +30,7 @@ import os
 import secrets
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -38,18 +41,85 @@ if TYPE_CHECKING:
     import torch
 
 __all__ = [
+    "check_not_an_input",
     "check_output_path",
     "publish",
     "staged_file",
     "staged_folder",
     "write_bytes",
     "write_image",
+    "written_by_swatch",
 ]
 
 _NOTHING_WRITTEN = "check free space and permissions; nothing was written"
 
 
-def check_output_path(path: str | os.PathLike, force: bool, what: str = "file") -> Path:
+# Marker files by which swatch knows a folder it wrote, and the "format" each one states.
+_MARKERS = {"material.json": "swatch-material"}
+_MARKER_BYTES = 16 * 1024 * 1024  # a marker is read only to check its "format"
+
+
+def written_by_swatch(folder: str | os.PathLike, marker: str = "material.json") -> bool:
+    """Whether ``folder`` holds the ``marker`` file swatch writes (e.g. a material's sidecar).
+
+    Args:
+        folder: an existing folder.
+        marker: ``"material.json"``: the folder is a material swatch wrote (its ``format`` is
+            ``swatch-material``).
+    """
+    import json
+
+    if marker not in _MARKERS:
+        raise ValueError(f"marker must be one of {sorted(_MARKERS)}, got {marker!r}")
+    file = Path(folder) / marker
+    try:
+        if not file.is_file() or file.stat().st_size > _MARKER_BYTES:
+            return False
+        doc = json.loads(file.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):  # unreadable or not JSON: not swatch's
+        return False
+    return isinstance(doc, dict) and doc.get("format") == _MARKERS[marker]
+
+
+def check_not_an_input(
+    output: str | os.PathLike, inputs: Iterable[str | os.PathLike | None]
+) -> None:
+    """Refuse an output that is, holds or lies inside one of ``inputs`` (``force`` or not).
+
+    Paths are compared after resolving ``..`` and links, so ``-o ./mat/../mat`` or a link to
+    the exemplar folder is caught too. None entries (an option not given) are skipped.
+
+    Raises:
+        SwatchError: naming the output and the input.
+    """
+    out = Path(os.path.realpath(output))
+    for given in inputs:
+        if given is None:
+            continue
+        inp = Path(os.path.realpath(given))
+        if out == inp:
+            problem = f"is the input {given}"
+        elif out.is_relative_to(inp):
+            problem = f"lies inside the input {given}"
+        elif inp.is_relative_to(out):
+            problem = f"holds the input {given}"
+        else:
+            continue
+        raise SwatchError(
+            f"{problem}; writing there could destroy it, so it is refused even with --force",
+            path=output,
+            fix="choose an output folder apart from the inputs",
+        )
+
+
+def check_output_path(
+    path: str | os.PathLike,
+    force: bool,
+    what: str = "file",
+    *,
+    inputs: Iterable[str | os.PathLike | None] = (),
+    replaces: str | None = None,
+) -> Path:
     """Raise :class:`SwatchError` unless ``path`` can be created (or replaced, with ``force``).
 
     Missing parent folders are created, as ``mkdir -p`` does: a fresh checkout has no ``out/``.
@@ -59,6 +129,10 @@ def check_output_path(path: str | os.PathLike, force: bool, what: str = "file") 
         force: an existing output may be replaced.
         what: ``"file"`` or ``"folder"``: what ``path`` will be (an existing entry of the other
             kind is refused even with ``force``).
+        inputs: the command's input files and folders; an output that is, holds or lies inside
+            one is refused even with ``force`` (:func:`check_not_an_input`).
+        replaces: for a folder, the marker of what ``force`` may replace (``"material.json"``:
+            only an empty folder or one swatch wrote, :func:`written_by_swatch`); None: any.
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -66,6 +140,7 @@ def check_output_path(path: str | os.PathLike, force: bool, what: str = "file") 
     if what not in ("file", "folder"):
         raise ValueError(f"what must be 'file' or 'folder', got {what!r}")
     path = Path(path)
+    check_not_an_input(path, inputs)
     parent = path.parent
     existing = next((p for p in (parent, *parent.parents) if p.exists()), None)
     if existing is not None and not existing.is_dir():
@@ -96,6 +171,13 @@ def check_output_path(path: str | os.PathLike, force: bool, what: str = "file") 
             raise SwatchError("is a folder", path=path, fix="choose a file name")
         if what == "folder" and not path.is_dir():
             raise SwatchError("exists and is not a folder", path=path, fix="choose another name")
+        if replaces is not None and _holds_anything(path) and not written_by_swatch(path, replaces):
+            raise SwatchError(
+                f"exists and is not a folder swatch wrote (no swatch {replaces}), so --force "
+                "does not replace it",
+                path=path,
+                fix="choose a new or empty folder",
+            )
     if not os.access(parent, os.W_OK | os.X_OK):
         raise SwatchError(
             f"folder {parent} is not writable",
@@ -103,6 +185,14 @@ def check_output_path(path: str | os.PathLike, force: bool, what: str = "file") 
             fix="choose a writable folder or fix its permissions",
         )
     return path
+
+
+def _holds_anything(folder: Path) -> bool:
+    try:
+        with os.scandir(folder) as entries:
+            return next(entries, None) is not None
+    except OSError:
+        return True  # unreadable: treat as holding something the user may need
 
 
 def _umask() -> int:
