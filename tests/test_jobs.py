@@ -183,3 +183,64 @@ def test_run_jobs_on_a_running_scheduler(inputs):
         (result,) = run_jobs([job], cluster=cluster.scheduler_address)
     assert result.ok, result.error
     assert load_material(inputs / "remote").width == 48
+
+
+# ---------------------------------------------------------------------- hostile job files
+_LAUGHS = 'a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n' + "".join(
+    f"{b}: &{b} [{', '.join([f'*{a}'] * 9)}]\n" for a, b in zip("abcdef", "bcdefg", strict=True)
+)
+
+
+@pytest.mark.parametrize(
+    "body,says",
+    [
+        # 9^7 ≈ 4.8 million strings from 460 bytes: refused before it is built.
+        (_LAUGHS + "jobs: *g\n", "aliases expand to more than 100000 values"),
+        ("jobs: &r [*r]\n", "an alias refers to the list or mapping that holds it"),
+        ("jobs: " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+    ],
+)
+def test_yaml_alias_bombs_and_cycles_are_refused(tmp_path, body, says, capsys):
+    path = _write(tmp_path / "jobs.yaml", body)
+    with pytest.raises(SwatchError, match=says) as e:
+        load_jobs(path)
+    assert str(e.value).startswith(f"{path}: ")
+    assert main(["run", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and len(err) < 700 and "Traceback" not in err, err[:500]
+
+
+def test_a_mistyped_value_is_quoted_only_in_part(tmp_path):
+    # A small alias bomb under the node cap: the error must not echo the whole expansion.
+    body = (
+        "defaults: {iterations: &x [[[" + ", ".join(['"' + "x" * 200 + '"'] * 30) + "]]]}\n"
+        'jobs: [{photos: ["p"], exemplars: ["e"], output: o}]\n'
+    )
+    with pytest.raises(SwatchError, match=r"jobs\[1\].iterations: must be an integer") as e:
+        load_jobs(_write(tmp_path / "jobs.yaml", body))
+    assert len(str(e.value)) < len(str(tmp_path)) + 200, str(e.value)
+
+
+def test_job_files_over_the_size_cap_are_refused(tmp_path, monkeypatch):
+    import swatch.jobs
+
+    monkeypatch.setattr(swatch.jobs, "MAX_JOB_FILE_BYTES", 100)
+    path = _write(tmp_path / "jobs.toml", "# " + "x" * 200 + "\n[[jobs]]\n")
+    with pytest.raises(SwatchError, match="larger than"):
+        load_jobs(path)
+
+
+def test_a_job_never_writes_over_its_inputs(inputs):
+    from swatch.jobs import job_from_dict, run_job
+
+    ex = inputs / "exemplars" / "ex"
+    before = sorted(p.name for p in ex.iterdir())
+    for output in (ex, ex / "sub", inputs / "exemplars"):
+        job = job_from_dict(
+            {"photos": ["photos/a.png"], "exemplars": ["exemplars/ex"], "output": str(output),
+             "method": "lookup", "force": True},
+            inputs,
+        )  # fmt: skip
+        result = run_job(job)
+        assert not result.ok and "apart from the inputs" in result.error, result.error
+    assert sorted(p.name for p in ex.iterdir()) == before

@@ -36,7 +36,13 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from swatch.defaults import DEFAULT_ITERATIONS
-from swatch.errors import ParameterError, SwatchError
+from swatch.errors import ParameterError, SwatchError, excerpt, shorten
+
+# Job files are small; a bigger one is a mistake or an attack on the parser.
+MAX_JOB_FILE_BYTES = 1024 * 1024
+# YAML nodes a job file may expand to once its aliases are followed: a 460-byte file of nested
+# aliases ("billion laughs") would otherwise expand to gigabytes.
+MAX_YAML_NODES = 100_000
 
 # Choices of the string options, as the library spells them.
 _CHOICES = {
@@ -131,7 +137,7 @@ _PATH_KEYS = ("photos", "exemplars", "output", "weights")
 
 
 def _type_error(key: str, value: object, kind: str) -> ValueError:
-    return ValueError(f"{key}: must be {kind}, got {value!r}")
+    return ValueError(f"{key}: must be {kind}, got {excerpt(value)}")
 
 
 def _paths(key: str, value: object) -> tuple[str, ...]:
@@ -151,7 +157,7 @@ def _text(key: str, value: object) -> str | None:
         raise _type_error(key, value, "a string")
     choices = _CHOICES.get(key)
     if choices and value.lower() not in choices:
-        raise ValueError(f"{key}: must be one of {', '.join(choices)}, got {value!r}")
+        raise ValueError(f"{key}: must be one of {', '.join(choices)}, got {excerpt(value)}")
     return value.lower() if choices else value
 
 
@@ -201,9 +207,11 @@ def job_from_dict(doc: dict, base: Path | None = None) -> JobSpec:
         ValueError: ``key: problem`` for the first unknown, missing or mistyped key.
     """
     known = {f.name for f in fields(JobSpec)}
-    unknown = sorted(set(doc) - known)
+    unknown = sorted(set(doc) - known, key=str)
     if unknown:
-        raise ValueError(f"{unknown[0]}: unknown key — use one of {', '.join(sorted(known))}")
+        raise ValueError(
+            f"{shorten(unknown[0])}: unknown key — use one of {', '.join(sorted(known))}"
+        )
     missing = [k for k in _REQUIRED if k not in doc]
     if missing:
         raise ValueError(f"{missing[0]}: missing")
@@ -220,7 +228,9 @@ def job_from_dict(doc: dict, base: Path | None = None) -> JobSpec:
         targets = (*FORMATS, ALL)
         bad = [f for f in values["export"] if f.lower() not in targets]
         if bad:
-            raise ValueError(f"export: unknown format {bad[0]!r} — use one of {', '.join(targets)}")
+            raise ValueError(
+                f"export: unknown format {excerpt(bad[0])} — use one of {', '.join(targets)}"
+            )
         values["export"] = tuple(f.lower() for f in values["export"])
     if not values.get("name"):
         values["name"] = Path(values["output"]).name
@@ -235,9 +245,11 @@ def load_jobs(path: str | os.PathLike) -> list[JobSpec]:
     """
     path = Path(path)
     doc = _read_document(path)
-    unknown = sorted(set(doc) - {"defaults", "jobs"})
+    unknown = sorted(set(doc) - {"defaults", "jobs"}, key=str)
     if unknown:
-        raise SwatchError(f"{unknown[0]}: unknown key", path=path, fix="use defaults and jobs")
+        raise SwatchError(
+            f"{shorten(unknown[0])}: unknown key", path=path, fix="use defaults and jobs"
+        )
     defaults = doc.get("defaults") or {}
     jobs = doc.get("jobs")
     if not isinstance(defaults, dict):
@@ -259,37 +271,118 @@ def load_jobs(path: str | os.PathLike) -> list[JobSpec]:
     dup = next((n for n in names if names.count(n) > 1), None)
     if dup is not None:
         raise SwatchError(
-            f"two jobs are named {dup!r}", path=path, fix="give each job its own name or output"
+            f"two jobs are named {excerpt(dup)}",
+            path=path,
+            fix="give each job its own name or output",
         )
     return specs
 
 
 def _read_document(path: Path) -> dict:
-    """The job file's top-level mapping."""
+    """The job file's top-level mapping, read under a size cap (and, for YAML, a node cap)."""
     if not path.is_file():
         raise SwatchError("no such job file", path=path, fix="check the path")
     suffix = path.suffix.lower()
     if suffix not in (".toml", ".yaml", ".yml"):
         raise SwatchError("not a job file", path=path, fix="use a .toml or .yaml file")
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_JOB_FILE_BYTES + 1)
+    except OSError as e:
+        raise SwatchError(f"cannot read the job file ({e.strerror or e})", path=path) from None
+    if len(data) > MAX_JOB_FILE_BYTES:
+        raise SwatchError(
+            f"job file is larger than {MAX_JOB_FILE_BYTES // 1024} KiB",
+            path=path,
+            fix="split it into several job files",
+        )
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as e:
         raise SwatchError(f"not a text file: {e}", path=path) from None
-    if suffix == ".toml":
-        try:
-            doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise SwatchError(f"not valid TOML: {e}", path=path) from None
-    else:
-        import yaml
-
-        try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            raise SwatchError(f"not valid YAML: {e}", path=path) from None
+    try:
+        doc = _parse_toml(text, path) if suffix == ".toml" else _parse_yaml(text, path)
+    except RecursionError:  # "[[[[…" nested deeper than the parsers recurse
+        raise SwatchError("is nested too deeply to be a job file", path=path) from None
     if not isinstance(doc, dict):
         raise SwatchError("must be a mapping with a 'jobs' list", path=path)
     return doc
+
+
+def _parse_toml(text: str, path: Path) -> object:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SwatchError(f"not valid TOML: {e}", path=path) from None
+
+
+def _parse_yaml(text: str, path: Path) -> object:
+    """``yaml.safe_load``, refusing documents whose aliases expand past :data:`MAX_YAML_NODES`."""
+    import yaml
+
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        nodes = _expanded_nodes(node)
+        if nodes == float("inf"):
+            raise SwatchError(
+                "an alias refers to the list or mapping that holds it",
+                path=path,
+                fix="write the jobs out without recursive aliases",
+            )
+        if nodes > MAX_YAML_NODES:
+            raise SwatchError(
+                f"its aliases expand to more than {MAX_YAML_NODES} values",
+                path=path,
+                fix="write the jobs out without nested aliases",
+            )
+        return loader.construct_document(node)
+    except yaml.YAMLError as e:
+        raise SwatchError(f"not valid YAML: {e}", path=path) from None
+    finally:
+        loader.dispose()
+
+
+def _expanded_nodes(root: object) -> float:
+    """How many nodes a YAML node graph has with every alias expanded (inf for a cycle).
+
+    Counted over the graph (each node once, memoised), so an alias bomb costs as many steps as
+    the file has nodes, not as many as it expands to.
+    """
+    import yaml
+
+    sizes: dict[int, float] = {}
+    active: set[int] = set()
+    stack: list[tuple[object, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            active.discard(key)
+            sizes[key] = 1 + sum(sizes[id(c)] for c in _children(node))
+            continue
+        if key in sizes:
+            continue
+        if key in active:
+            return float("inf")  # an alias to an enclosing node: a recursive structure
+        if not isinstance(node, yaml.SequenceNode | yaml.MappingNode):
+            sizes[key] = 1
+            continue
+        active.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in _children(node) if id(c) not in sizes)
+    return sizes[id(root)]
+
+
+def _children(node) -> list:
+    """The nodes a YAML sequence or mapping node holds (a mapping's keys and values)."""
+    import yaml
+
+    if isinstance(node, yaml.MappingNode):
+        return [c for pair in node.value for c in pair]
+    return list(node.value)
 
 
 def _one_line(e: BaseException) -> str:
@@ -334,8 +427,9 @@ def _run(job: JobSpec, outputs: list[str]) -> None:
         raise SwatchError(
             "two photos have the same file stem", path=job.output, fix="rename one of them"
         )
+    inputs = [*job.photos, *job.exemplars, job.weights]
     for folder in folders:  # every target is checked before any work
-        check_output_path(folder, job.force, what="folder")
+        check_output_path(folder, job.force, what="folder", inputs=inputs, replaces="material.json")
         for fmt in job.export:
             check_export_options(
                 fmt, _export_target(folder, fmt), name=safe_name(folder.name), force=job.force
