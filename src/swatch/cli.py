@@ -419,7 +419,6 @@ def export_cmd(
     )
     from swatch.export.prepare import safe_name
     from swatch.materials import load_material
-
     from swatch.outputs import check_not_an_input
 
     label = safe_name(name or (material.stem if material.is_file() else material.resolve().name))
