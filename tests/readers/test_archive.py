@@ -113,3 +113,51 @@ def test_broken_empty_and_ambiguous_archives(tmp_path, tmp_material):
     with pytest.raises(SwatchError, match=r"one\.zip/normal\.png: file is truncated") as e:
         load_material_with_report(_zip(tmp_path / "one.zip", mat.path))
     assert "swatch-zip-" not in str(e.value)
+
+
+def _one_line(e: pytest.ExceptionInfo, archive) -> str:
+    line = str(e.value)
+    assert line.startswith(f"{archive}: ") and "\n" not in line, line
+    assert "swatch-zip-" not in line, line  # the archive as given, not the temporary folder
+    return line
+
+
+def test_encrypted_member_is_one_line(tmp_path, tmp_material):
+    mat = tmp_material("generic")
+    archive = _zip(tmp_path / "locked.zip", mat.path)
+    data = bytearray(archive.read_bytes())
+    # Set the "encrypted" flag of every member (local and central headers): what a
+    # password-protected archive carries, and what zipfile refuses with a RuntimeError.
+    for sig, offset in ((b"PK\x03\x04", 6), (b"PK\x01\x02", 8)):
+        at = data.find(sig)
+        while at >= 0:
+            data[at + offset] |= 1
+            at = data.find(sig, at + 4)
+    archive.write_bytes(bytes(data))
+    with pytest.raises(SwatchError, match="is encrypted — extract it with its password") as e:
+        load_material_with_report(archive)
+    _one_line(e, archive)
+
+
+def test_member_name_longer_than_the_file_system_allows(tmp_path, tmp_material):
+    mat = tmp_material("generic")
+    archive = tmp_path / "long.zip"
+    with zipfile.ZipFile(archive, "w") as z:
+        for f in mat.path.iterdir():
+            z.write(f, "m/" + "x" * 300 + f.name)
+    with pytest.raises(SwatchError, match=r"cannot be extracted \(File name too long\)") as e:
+        load_material_with_report(archive)
+    line = _one_line(e, archive)
+    assert len(line) < 400, line  # the 300-character name is quoted in short
+
+
+def test_a_member_that_inflates_like_a_bomb_is_refused(tmp_path):
+    archive = tmp_path / "bomb.zip"
+    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("basecolor.png", b"\0" * 8_000_000)  # ≈ 1000:1
+    dest = tmp_path / "out"
+    dest.mkdir()
+    with pytest.raises(SwatchError, match="inflates more than 100 times"):
+        extract_zip(archive, dest, ArchiveLimits(max_ratio=100))
+    (tmp_path / "out2").mkdir()
+    assert extract_zip(archive, tmp_path / "out2") == ["basecolor.png"]  # the default allows it

@@ -145,3 +145,26 @@ def test_missing_texture_names_file_and_fix(tmp_path, make_relief):
     (out / "T_wall_ORM.png").unlink()
     with pytest.raises(SwatchError, match=r"T_wall_ORM\.png.*missing.*keep the textures"):
         load_material_with_report(out)
+
+
+@pytest.mark.parametrize(
+    "edit,says",
+    [
+        (lambda e: e.update(file=5), "texture entry it cannot read"),
+        (lambda e: e.update(channels={"X": "roughness"}), "texture entry it cannot read"),
+        (lambda e: e.update(channels=["basecolor"]), "texture entry it cannot read"),
+        (lambda e: e.update(file=""), "empty or invalid path"),
+    ],
+)
+def test_hand_edited_manifest_is_one_line(tmp_path, make_relief, edit, says):
+    out = export_material(make_relief(), tmp_path / "ue", "unreal", name="wall")
+    doc = json.loads((out / "export.json").read_text())
+    edit(next(iter(doc["textures"].values())))
+    (out / "export.json").write_text(json.dumps(doc))
+    with pytest.raises(SwatchError) as e:
+        load_material_with_report(out)
+    line = str(e.value)
+    assert line.startswith(f"{out / 'export.json'}: ") and says in line, line
+    (out / "export.json").write_text("[1, 2]")
+    with pytest.raises(SwatchError, match="export.json is not a JSON object"):
+        load_material_with_report(out)

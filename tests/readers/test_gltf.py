@@ -163,3 +163,35 @@ def test_broken_and_unreadable_files_are_one_line(tmp_path, monkeypatch, make_re
     monkeypatch.setitem(sys.modules, "pygltflib", None)
     with pytest.raises(SwatchError, match=r"pygltflib.*pip install 'swatch\[export\]'"):
         load_material_with_report(glb)
+
+
+@pytest.mark.parametrize(
+    "edit,says",
+    [
+        (lambda d: d["textures"][0].update(source=99), "refers to image 99, which it lacks"),
+        (lambda d: d["images"][0].update(bufferView=7), "refers to buffer view 7"),
+        (lambda d: d["bufferViews"][0].update(buffer=-1), "refers to buffer -1"),
+        (lambda d: d["bufferViews"][0].update(byteOffset=-5), "has a broken buffer view"),
+        (lambda d: d["bufferViews"][0].update(byteLength=10**12), "is truncated"),
+        (lambda d: d["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"].update(index=1e9),
+         "refers to texture"),
+        (lambda d: d["materials"][0]["pbrMetallicRoughness"].update(baseColorFactor="red"),
+         "glTF file"),
+        (lambda d: d["textures"][0].update(source="zero"), "not a readable glTF file"),
+    ],
+)  # fmt: skip
+def test_out_of_range_and_mistyped_fields_are_one_line(tmp_path, edit, says):
+    doc = {
+        "asset": {"version": "2.0"},
+        "buffers": [{"uri": "data:application/octet-stream;base64,AAAA", "byteLength": 3}],
+        "bufferViews": [{"buffer": 0, "byteLength": 3}],
+        "images": [{"bufferView": 0, "mimeType": "image/png"}],
+        "textures": [{"source": 0}],
+        "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
+    }
+    edit(doc)
+    path = _write_json(tmp_path / "hand.gltf", doc)
+    with pytest.raises(SwatchError) as e:
+        load_material_with_report(path)
+    line = str(e.value)
+    assert line.startswith(f"{path}: ") and says in line and "\n" not in line, line

@@ -70,3 +70,39 @@ def test_missing_packages_name_the_extra(tmp_path, monkeypatch, module, suffix, 
         SwatchError, match=rf"'{package}', which is not installed — pip install 'swatch\[export\]'"
     ):
         read_material(doc)
+
+
+@pytest.mark.parametrize("where", ["describe", "image"])
+def test_whatever_a_parser_raises_is_one_line_naming_the_file(tmp_path, monkeypatch, where):
+    """The reader boundary: an exception from deep inside a third-party parser (here planted
+    in the glTF reader, and in the image decoder under it) names the file, never a traceback."""
+    pytest.importorskip("pygltflib")
+    import swatch.readers.assemble
+    import swatch.readers.gltf
+
+    def boom(*a, **k):
+        raise IndexError("list index out of range")
+
+    if where == "describe":
+        monkeypatch.setattr(swatch.readers.gltf._Reader, "describe", boom)
+    else:
+        monkeypatch.setattr(swatch.readers.assemble, "read_image_with_info", boom)
+    glb = export_material(load_material(_tiny(tmp_path)), tmp_path / "wall.glb", "gltf")
+    import zipfile
+
+    archive = tmp_path / "wall.zip"
+    with zipfile.ZipFile(archive, "w") as z:
+        z.write(glb, "wall.glb")
+    for path, shown in ((glb, f"{glb}: "), (archive, f"{archive}/wall.glb: ")):
+        with pytest.raises(SwatchError) as e:
+            read_material(path)
+        line = str(e.value)
+        assert line.startswith(shown) and "IndexError: list index out of range" in line, line
+        assert "swatch-" not in line, line  # no temporary folder
+
+
+def _tiny(tmp_path):
+    from swatch.materials import save_material
+    from swatch.synth.procedural import generate
+
+    return save_material(generate(3, 16), tmp_path / "tiny")

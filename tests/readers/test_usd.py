@@ -120,3 +120,22 @@ def test_errors_name_file_and_fix(tmp_path):
     (tmp_path / "steel.usda").write_text(_METAL_WORKFLOW)
     with pytest.raises(SwatchError, match=r"texture base\.png is missing"):
         load_material_with_report(tmp_path / "steel.usda")
+
+
+def test_usdz_without_a_layer_names_the_file(tmp_path):
+    import zipfile
+
+    usdz = tmp_path / "empty.usdz"
+    with zipfile.ZipFile(usdz, "w") as z:
+        z.writestr("basecolor.png", b"not a layer")
+    with pytest.raises(SwatchError) as e:
+        load_material_with_report(usdz)
+    assert str(e.value).startswith(f"{usdz}: holds no USD layer"), str(e.value)
+
+
+def test_parse_errors_say_where_not_which_cpp_function(tmp_path):
+    bad = tmp_path / "bad.usda"
+    bad.write_text('#usda 1.0\ndef Material "M" {{{{\n')
+    with pytest.raises(SwatchError, match=r"bad\.usda: is not a readable USD file \(line 2") as e:
+        load_material_with_report(bad)
+    assert "pxrInternal" not in str(e.value) and ".cpp" not in str(e.value)

@@ -24,6 +24,7 @@ texture is (:func:`swatch.readers.containment.contained`); at most :data:`MAX_LA
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -74,6 +75,17 @@ class _Source:
     value: Any = None
 
 
+def _tf_message(e: BaseException) -> str:
+    """The user's part of a ``pxr.Tf.ErrorException``: the first message, without the C++
+    function, source file and the layer's own path (the error names the file already)."""
+    text = " ".join(str(e).split())
+    m = re.search(r"Error in '[^']*' at line \d+ in file \S+ : '(.*?)'(?: Error in|$)", text)
+    if m:
+        text = m.group(1)
+        text = re.sub(r"^\S+?\.usd[acz]?:(\d+):(\d+):\s*", r"line \1, column \2: ", text)
+    return text[:160]
+
+
 def root_layer_of_usdz(folder: Path, names: list[str], archive: str | Path | None = None) -> Path:
     """The first USD layer of an extracted ``.usdz`` (the package's root, by its spec).
 
@@ -114,7 +126,7 @@ def check_layers(path: Path, label: Path) -> None:
         except Exception as e:  # pxr.Tf.ErrorException on parse errors
             if layer_path == str(path):
                 raise SwatchError(
-                    f"is not a readable USD file ({' '.join(str(e).split())[:120]})",
+                    f"is not a readable USD file ({_tf_message(e)})",
                     path=label,
                     fix=_FIX_BROKEN,
                 ) from None
@@ -138,9 +150,8 @@ class _Reader:
         try:
             self.stage = self.Usd.Stage.Open(str(path))
         except Exception as e:  # pxr.Tf.ErrorException on parse errors
-            detail = " ".join(str(e).split())[:120]
             raise SwatchError(
-                f"is not a readable USD file ({detail})", path=label, fix=_FIX_BROKEN
+                f"is not a readable USD file ({_tf_message(e)})", path=label, fix=_FIX_BROKEN
             ) from None
         if self.stage is None:
             raise SwatchError("is not a readable USD file", path=label, fix=_FIX_BROKEN)
