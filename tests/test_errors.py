@@ -16,3 +16,16 @@ def test_parameter_error_is_a_value_error_naming_the_parameter_and_survives_pick
         e.fix,
         str(e),
     )
+
+
+def test_messages_are_capped_and_values_quoted_in_short():
+    from swatch.errors import MAX_MESSAGE, excerpt
+
+    e = SwatchError("x" * 100_000 + " tail", path="/data/in.yaml", fix="do this")
+    assert len(str(e)) <= MAX_MESSAGE and str(e).startswith("/data/in.yaml: ")
+    assert str(e).endswith("do this") and "…" in str(e)
+    nested: list = ["lol"] * 9
+    for _ in range(8):  # 9^9 strings if it were built whole
+        nested = [nested] * 9
+    assert len(excerpt(nested)) <= 80
+    assert excerpt("short") == "'short'" and excerpt(3.5) == "3.5"

@@ -107,3 +107,55 @@ def test_errors_name_file_and_fix(tmp_path):
     )
     with pytest.raises(SwatchError, match="disney_principled, which swatch does not read"):
         load_material_with_report(other)
+
+
+def _chain(n: int, cycle: bool) -> str:
+    """A graph of ``n`` ``add`` nodes, each fed twice by the next (2^n paths to the end); with
+    ``cycle`` the last feeds the first."""
+    nodes = []
+    for i in range(n):
+        nxt = f"n{i + 1}" if i + 1 < n else ("n0" if cycle else None)
+        if nxt is None:
+            nodes.append(
+                f'<image name="n{i}" type="color3">'
+                '<input name="file" type="filename" value="c.png" /></image>'
+            )
+        else:
+            nodes.append(
+                f'<add name="n{i}" type="color3">'
+                f'<input name="in1" type="color3" nodename="{nxt}" />'
+                f'<input name="in2" type="color3" nodename="{nxt}" /></add>'
+            )
+    return (
+        '<?xml version="1.0"?>\n<materialx version="1.38">\n'
+        '  <standard_surface name="S" type="surfaceshader">\n'
+        '    <input name="base_color" type="color3" nodename="n0" />\n'
+        "  </standard_surface>\n"
+        '  <surfacematerial name="M" type="material">\n'
+        '    <input name="surfaceshader" type="surfaceshader" nodename="S" />\n'
+        "  </surfacematerial>\n  " + "\n  ".join(nodes) + "\n</materialx>\n"
+    )
+
+
+def test_graph_walk_is_linear_and_refuses_cycles(tmp_path, monkeypatch):
+    import swatch.readers.mtlx as mtlx
+
+    real, calls = mtlx._Reader._walk_node, {"n": 0}
+
+    def counted(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] > 1000:  # fail fast instead of walking 2^40 paths
+            raise AssertionError("the graph walk visits nodes more than once")
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(mtlx._Reader, "_walk_node", counted)
+    Image.fromarray(np.full((4, 4, 3), 100, np.uint8)).save(tmp_path / "c.png")
+    dag = tmp_path / "dag.mtlx"
+    dag.write_text(_chain(40, cycle=False))
+    _, report = load_material_with_report(dag)
+    assert report.map("basecolor").file.name == "c.png"
+    assert calls["n"] <= 2 * 40
+    cyc = tmp_path / "cycle.mtlx"
+    cyc.write_text(_chain(40, cycle=True))
+    with pytest.raises(SwatchError, match=r"cycle\.mtlx: node n\d+ feeds back into itself"):
+        load_material_with_report(cyc)

@@ -106,3 +106,13 @@ def _tiny(tmp_path):
     from swatch.synth.procedural import generate
 
     return save_material(generate(3, 16), tmp_path / "tiny")
+
+
+def test_documents_over_the_size_cap_are_refused_unread(tmp_path, monkeypatch):
+    import swatch.readers
+
+    monkeypatch.setattr(swatch.readers, "MAX_DOCUMENT_BYTES", 10)
+    for name in ("wall.gltf", "wall.zip", "wall.usda"):
+        (tmp_path / name).write_text("x" * 11)
+        with pytest.raises(SwatchError, match=f"{name}: is larger than"):
+            read_material(tmp_path / name)

@@ -62,6 +62,8 @@ DOCUMENTS = {
 ARCHIVES = (".zip",)
 EXPORT_MANIFEST = "export.json"
 _FIX_BROKEN = "re-export or re-download it"
+# Largest document or archive read (a .glb may embed its textures; the archive guard's size).
+MAX_DOCUMENT_BYTES = 2 * 1024**3
 # Document kinds in the order a folder holding several is read in.
 _PREFERENCE = ("glTF", "MaterialX", "USD")
 _NOT_READ = {
@@ -223,6 +225,12 @@ def read_material(
         report.choose(f"no colour map in {p.name}: read the document {doc.name}")
         return svbrdf, report
     suffix = p.suffix.lower()
+    if (suffix in ARCHIVES or suffix in DOCUMENTS) and p.stat().st_size > MAX_DOCUMENT_BYTES:
+        raise SwatchError(
+            f"is larger than the {MAX_DOCUMENT_BYTES // 1024**3} GiB a material document may be",
+            path=p,
+            fix="pass the folder of its textures instead",
+        )
     if suffix in ARCHIVES:
         with _reader_errors(p, "zip"):
             return _read_zip(p, size, normal_convention)
