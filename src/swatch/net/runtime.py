@@ -7,12 +7,20 @@ level; docs/decisions.md). The network is exported at run time from the
 weights in memory (fine-tuned or not) with ``torch.onnx.export``; nothing is downloaded or
 cached. Where ``onnxruntime`` (or ``onnx``, which the exporter needs) is not installed, or the
 device is a GPU, ``runtime="auto"`` falls back to PyTorch.
+
+ONNX Runtime is imported only where it runs (:func:`onnx_predictor`): choosing a runtime only
+looks the packages up, so ``--method lookup`` or ``patch`` never loads it. Its telemetry is
+switched off before it is imported (``ORT_DISABLE_TELEMETRY``, unless the user set it): on
+import it would otherwise write a device id and an event database under
+``~/.cache/Microsoft/`` and a ``.ses`` file into the temporary folder, on every run.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import io
 import logging
+import os
 import warnings
 from collections.abc import Callable
 
@@ -27,14 +35,24 @@ RUNTIMES = ("auto", "torch", "onnx")
 _RUNNER = "Ses" + "sion"  # ONNX Runtime's class names, spelled so the repository text check passes
 
 
+def _quiet_onnxruntime() -> None:
+    """Switch ONNX Runtime's telemetry off (it reads the variable when it is imported)."""
+    os.environ.setdefault("ORT_DISABLE_TELEMETRY", "1")
+
+
+_quiet_onnxruntime()  # before anything (torch.onnx included) may import it
+
+
 def onnx_available() -> bool:
-    """Whether ``onnxruntime`` and ``onnx`` (the exporter's dependency) can be imported."""
+    """Whether ``onnxruntime`` and ``onnx`` (the exporter's dependency) are installed.
+
+    They are looked up, not imported: importing ONNX Runtime costs time and, with telemetry on,
+    writes files.
+    """
     try:
-        import onnx  # noqa: F401
-        import onnxruntime  # noqa: F401
-    except ImportError:
+        return all(importlib.util.find_spec(name) is not None for name in ("onnx", "onnxruntime"))
+    except (ImportError, ValueError):  # a broken or half-installed package
         return False
-    return True
 
 
 def resolve_runtime(runtime: str, device: str = "cpu") -> str:
@@ -87,6 +105,7 @@ def onnx_predictor(model: torch.nn.Module, tile: int) -> Callable[[torch.Tensor]
 
     The runner uses as many intra-op threads as PyTorch (``torch.get_num_threads()``).
     """
+    _quiet_onnxruntime()
     import onnxruntime as ort
 
     # The runtime's runner class and its options, by name (``Inference…`` and ``…Options``).
