@@ -244,3 +244,46 @@ def test_a_job_never_writes_over_its_inputs(inputs):
         result = run_job(job)
         assert not result.ok and "apart from the inputs" in result.error, result.error
     assert sorted(p.name for p in ex.iterdir()) == before
+
+
+def test_local_cluster_workers_keep_quiet_at_shutdown(monkeypatch):
+    """The heartbeat traceback a worker logs when the scheduler closes first must not reach the
+    user: the local cluster's workers log only what is critical."""
+    import distributed
+
+    from swatch.jobs import JobResult
+
+    seen = {}
+
+    class Cluster:
+        def __init__(self, **kw):
+            seen.update(kw)
+
+        def close(self):
+            seen["closed"] = True
+
+    class Future:
+        key = "swatch-job-0-a"
+
+        def result(self):
+            return JobResult("a", ok=True)
+
+    class Client:
+        def __init__(self, cluster, **kw):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *a):
+            return False
+
+        def submit(self, *a, **k):
+            return Future()
+
+    monkeypatch.setattr(distributed, "LocalCluster", Cluster)
+    monkeypatch.setattr(distributed, "Client", Client)
+    monkeypatch.setattr(distributed, "as_completed", lambda fs: fs)
+    job = JobSpec(photos=("p",), exemplars=("e",), output="o", name="a")
+    assert [r.ok for r in run_jobs([job], workers=1)] == [True]
+    assert seen["silence_logs"] >= 50 and seen["closed"]  # logging.CRITICAL

@@ -91,6 +91,29 @@ def test_index_image(tmp_path):
         regions_from_image(tmp_path / "i.png", 1)
 
 
+@pytest.mark.parametrize("bits", [8, 16])
+def test_index_image_of_any_bit_depth(tmp_path, bits):
+    import tifffile
+
+    from swatch.images import encode_png16
+
+    idx = np.zeros((H, W), np.uint16 if bits == 16 else np.uint8)
+    idx[:, :10] = 1
+    idx[:, 20:] = 2
+    png = tmp_path / f"i{bits}.png"
+    if bits == 16:  # 1 and 2 of 65535: exemplar indices, not near-black
+        png.write_bytes(encode_png16(idx[..., None]))
+    else:
+        _save(png, idx)
+    tif = tmp_path / f"i{bits}.tif"
+    tifffile.imwrite(tif, idx)
+    for path in (png, tif):
+        r = regions_from_image(path, 2)
+        assert torch.equal(r.weights[0].argmax(0)[:, :10], torch.zeros(H, 10, dtype=torch.long))
+        assert torch.equal(r.weights[0].argmax(0)[:, 20:], torch.ones(H, W - 20, dtype=torch.long))
+        assert float(r.free[0, 0, :, 10:20].min()) == 1.0
+
+
 def test_unknown_colour_is_refused_naming_the_file(tmp_path):
     img = _two_halves()
     img[:, :6] = (128, 128, 128)  # gray: no palette colour and no blend of two

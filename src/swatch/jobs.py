@@ -525,7 +525,11 @@ def run_jobs(
                 threads_per_worker=1,
                 processes=processes,
                 dashboard_address=None,
-                silence_logs=logging.ERROR,
+                # Worker processes log a heartbeat traceback when the scheduler closes first at
+                # shutdown, a race that is harmless. Every job's failure is already a line of
+                # the summary (run_job never raises; a dead worker is its future's error), so
+                # their logs hold nothing the user needs.
+                silence_logs=logging.CRITICAL,
             )
             client = Client(local)
         else:

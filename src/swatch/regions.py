@@ -165,6 +165,17 @@ def _levels(path: str | Path) -> np.ndarray:
     return np.clip(arr, 0, 1) * 255.0
 
 
+def _index_levels(path: str | Path) -> np.ndarray:
+    """The integers an index image stores, whatever its bit depth: 1 in a 16-bit PNG is
+    exemplar 1, not 1/65535 of white (which :func:`_levels` would round to 0, all free)."""
+    from swatch.images import read_image_with_info
+
+    arr, info = read_image_with_info(path)
+    if info.is_float:  # float files hold the indices as they are
+        return arr
+    return np.clip(arr, 0, 1) * float(2**info.bits - 1)
+
+
 def _resampled(weights: torch.Tensor, size: tuple[int, int], source: str) -> torch.Tensor:
     """Weights at the photo's ``size`` (area filter when shrinking, bilinear otherwise)."""
     h, w = weights.shape[-2:]
@@ -300,7 +311,7 @@ def regions_from_image(
     if colour:
         weights = _colour_weights(levels, n_exemplars, str(path))
     else:
-        weights = _index_weights(levels, n_exemplars, str(path))
+        weights = _index_weights(_index_levels(path), n_exemplars, str(path))
     _check_not_empty(weights, [str(path)], colour=True)
     if size is not None:
         weights = _resampled(weights, size, str(path))
