@@ -48,6 +48,7 @@ import sys
 import textwrap
 import time
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -842,11 +843,13 @@ def test_ctrl_c_while_writing_leaves_the_earlier_result(capsys, assets, tmp_path
         return real(*a, **k)
 
     monkeypatch.setattr(swatch.materials, "encode_image", interrupted)
+    # One encoder thread, so the count does not depend on thread timing: the thread that was
+    # interrupted stops the queue itself before it could take the next map. (Side by side, no
+    # write begins after a failure either: tests/test_materials.py.)
+    monkeypatch.setattr(swatch.materials, "_map_encoders", lambda: ThreadPoolExecutor(1))
     rc, _, err = _transfer(capsys, assets, "--force", out=out, iterations=0)
     assert rc == EXIT_INTERRUPTED and "Traceback" not in err
-    # The maps are encoded side by side: the other thread may have begun one more, and the
-    # rest are cancelled.
-    assert 3 <= calls["n"] <= 4
+    assert calls["n"] == 3  # the three maps after it were never begun
     _assert_untouched(out, sentinel)
 
 

@@ -732,3 +732,31 @@ def test_save_material_argument_errors(tmp_path):
     with pytest.raises(SwatchError, match="NaN"):
         save_material(bad, tmp_path / "a")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "missing"]
+
+
+def test_a_failed_map_write_stops_the_queue_at_once():
+    """Side by side: once one write fails, no queued write begins, however late the waiting
+    thread hears of it. Deterministic: the first write holds its thread until the error has
+    reached the caller, so the only free thread is the one that failed."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    release, begun = threading.Event(), []
+
+    def hold():
+        begun.append("hold")
+        assert release.wait(10)
+
+    def fail():
+        begun.append("fail")
+        raise KeyboardInterrupt
+
+    def later(i):
+        begun.append(i)
+
+    calls = [hold, fail, *(lambda i=i: later(i) for i in range(4))]
+    with ThreadPoolExecutor(2) as pool:
+        with pytest.raises(KeyboardInterrupt):
+            materials._all_done(pool, calls)
+        release.set()
+    assert begun == ["hold", "fail"]

@@ -82,12 +82,14 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
 import json
 import logging
 import os
 import re
+import threading
 from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1293,7 +1295,7 @@ def save_material(
                 encode_image(images[name], fh, "PNG", bits)
 
         with _map_encoders() as pool:
-            _all_done([pool.submit(write, name) for name in images])
+            _all_done(pool, [functools.partial(write, name) for name in images])
         (tmp / SIDECAR).write_text(sidecar + "\n", encoding="utf-8")
     logger.info("wrote %s (%dx%d, %d-bit)", path, sv.width, sv.height, bits)
     return path
@@ -1308,13 +1310,36 @@ def _map_encoders() -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max(1, min(len(_MAP_CHANNELS), torch.get_num_threads())))
 
 
-def _all_done(jobs: list[Future]) -> None:
-    """Wait for every job; on the first failure (or Ctrl-C) cancel those not started and re-raise,
-    so a failed write stops the others instead of finishing them."""
+def _all_done(pool: ThreadPoolExecutor, calls: list[Callable[[], None]]) -> None:
+    """Run ``calls`` on ``pool`` and wait for them; the first failure (or Ctrl-C) stops the rest.
+
+    Each call first checks a shared stop flag, and a failing call sets it before its thread
+    can take the next one: so once one write fails, no further write begins — however late
+    the waiting thread learns of it (on a loaded machine that can be after every queued job has
+    started). A Ctrl-C in the waiting thread sets the flag and cancels what has not started.
+    Calls already running finish (the pool's exit waits for them); then the error is re-raised.
+    """
+    stop = threading.Event()
+
+    def guarded(call: Callable[[], None]) -> None:
+        if stop.is_set():
+            return
+        try:
+            call()
+        except BaseException:
+            stop.set()
+            raise
+
+    jobs = [pool.submit(guarded, call) for call in calls]
     try:
+        wait(jobs, return_when=FIRST_EXCEPTION)
+        for job in jobs:
+            if job.done() and job.exception() is not None:
+                raise job.exception()
         for job in jobs:
             job.result()
     except BaseException:
+        stop.set()
         for job in jobs:
             job.cancel()
         raise
@@ -1408,10 +1433,11 @@ def save_material_rows(
                 sv.validate(source=str(path))
                 # Each writer appends to its own file, so the six may run side by side.
                 _all_done(
+                    pool,
                     [
-                        pool.submit(_write_levels, writers[name], img, bits)
+                        functools.partial(_write_levels, writers[name], img, bits)
                         for name, img in _map_images(sv).items()
-                    ]
+                    ],
                 )
                 small.add(y0, block)
                 expected = y0 + block.shape[1]
