@@ -198,6 +198,7 @@ _LAUGHS = 'a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]
         (_LAUGHS + "jobs: *g\n", "aliases expand to more than 100000 values"),
         ("jobs: &r [*r]\n", "an alias refers to the list or mapping that holds it"),
         ("jobs: " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+        ("jobs: [\x00]\n", "not valid YAML: unacceptable character"),  # found by the fuzzer
     ],
 )
 def test_yaml_alias_bombs_and_cycles_are_refused(tmp_path, body, says, capsys):

@@ -320,7 +320,10 @@ def _parse_yaml(text: str, path: Path) -> object:
     """``yaml.safe_load``, refusing documents whose aliases expand past :data:`MAX_YAML_NODES`."""
     import yaml
 
-    loader = yaml.SafeLoader(text)
+    try:
+        loader = yaml.SafeLoader(text)  # its reader already refuses control characters
+    except yaml.YAMLError as e:
+        raise SwatchError(f"not valid YAML: {e}", path=path) from None
     try:
         node = loader.get_single_node()
         if node is None:
