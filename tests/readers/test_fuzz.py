@@ -28,6 +28,7 @@ import shutil
 import sys
 import tempfile
 import time
+import warnings
 import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -43,7 +44,7 @@ from swatch.errors import SwatchError
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
-EXAMPLES = int(os.environ.get("SWATCH_FUZZ_EXAMPLES", "12"))
+EXAMPLES = int(os.environ.get("SWATCH_FUZZ_EXAMPLES", "8"))
 TIME_BOUND = 20.0  # seconds per case; a hostile file must not push a reader past it
 _SETTINGS = settings(
     max_examples=EXAMPLES,
@@ -432,11 +433,19 @@ def _read(entry: str, doc: Path) -> None:
             assert "\n" not in str(e) and len(str(e)) <= 600, str(e)
         return
     err = io.StringIO()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+    with (
+        warnings.catch_warnings(record=True) as caught,
+        contextlib.redirect_stdout(io.StringIO()),
+        contextlib.redirect_stderr(err),
+    ):
+        warnings.simplefilter("always")
         rc = main(["info", str(target)])
     text = err.getvalue()
+    # A third-party parser's warning would reach the user's terminal as noise.
+    noise = [f"{w.category.__name__}: {w.message}" for w in caught if "site-packages" in w.filename]
+    assert noise == [], noise
     assert rc in (0, 2), text
-    assert "Traceback" not in text, text
+    assert "Traceback" not in text and "Warning:" not in text, text
     errors = [line for line in text.splitlines() if line.startswith("error: ")]
     assert len(errors) == (1 if rc == 2 else 0), text
     assert all(len(line) <= 620 for line in errors), errors

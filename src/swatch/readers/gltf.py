@@ -27,6 +27,7 @@ import base64
 import binascii
 import math
 import urllib.parse
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -91,7 +92,11 @@ class _Reader:
         g = _pygltflib()
         self.path, self.tmp = path, tmp
         try:
-            self.doc = g.GLTF2.load(str(path))
+            # pygltflib warns on unknown chunks of a damaged .glb ("please open an issue"): the
+            # user gets the reader's own error or report instead.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self.doc = g.GLTF2.load(str(path))
         except Exception as e:  # pygltflib raises whatever its JSON/struct parsing hits
             detail = " ".join(str(e).split())[:120]
             raise SwatchError(
