@@ -1226,7 +1226,9 @@ def test_a_real_process_prints_one_line_and_no_traceback(tmp_path):
     photo = tmp_path / "photo.png"
     photo.write_bytes(b"")
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "swatch", "transfer", str(photo), "-e", str(tmp_path)]
+    exemplar = tmp_path / "exemplar"  # apart from -o: an output inside an input is refused
+    exemplar.mkdir()
+    cmd = [sys.executable, "-m", "swatch", "transfer", str(photo), "-e", str(exemplar)]
     res = subprocess.run(
         [*cmd, "-o", str(tmp_path / "out")], env=env, capture_output=True, text=True, timeout=120
     )

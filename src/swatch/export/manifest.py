@@ -143,8 +143,12 @@ def read_export(folder: str | Path) -> dict[str, torch.Tensor]:
     manifest = read_manifest(folder)
     convention = manifest.get("normal_convention", "opengl")
     maps: dict[str, torch.Tensor] = {}
+    from swatch.readers.containment import contained
+
     for entry in manifest["textures"].values():
-        t = read_texture(folder / entry["file"], entry["colorspace"])
+        # The rule of every reader: an edited export.json must not name a file elsewhere.
+        file = contained(entry["file"], folder / MANIFEST_NAME, what="the texture")
+        t = read_texture(file, entry["colorspace"])
         channels = entry["channels"]
         if entry.get("alpha") and t.shape[1] in (2, 4):
             maps[entry["alpha"]] = t[:, -1:]
