@@ -117,9 +117,15 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
             fix="export it with `swatch export`",
         )
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise SwatchError(f"export.json is not valid JSON ({e.msg})", path=path) from None
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+        detail = e.msg if isinstance(e, json.JSONDecodeError) else type(e).__name__
+        raise SwatchError(f"export.json is not valid JSON ({detail})", path=path) from None
+    if not isinstance(doc, dict):
+        raise SwatchError(
+            "export.json is not a JSON object", path=path, fix="export the material again"
+        )
+    return doc
 
 
 def read_export(folder: str | Path) -> dict[str, torch.Tensor]:
@@ -137,8 +143,12 @@ def read_export(folder: str | Path) -> dict[str, torch.Tensor]:
     manifest = read_manifest(folder)
     convention = manifest.get("normal_convention", "opengl")
     maps: dict[str, torch.Tensor] = {}
+    from swatch.readers.containment import contained
+
     for entry in manifest["textures"].values():
-        t = read_texture(folder / entry["file"], entry["colorspace"])
+        # The rule of every reader: an edited export.json must not name a file elsewhere.
+        file = contained(entry["file"], folder / MANIFEST_NAME, what="the texture")
+        t = read_texture(file, entry["colorspace"])
         channels = entry["channels"]
         if entry.get("alpha") and t.shape[1] in (2, 4):
             maps[entry["alpha"]] = t[:, -1:]
