@@ -146,10 +146,8 @@ def test_opacity_goes_to_alpha(bpy, tmp_path, material, mode, method):
     assert mat.surface_render_method == method
 
 
-def test_cycles_renders_the_textured_plane(bpy, tmp_path, coloured_specular):
-    """Render 64×64 (CPU, 8 samples) under a sun; the diffuse map's red grows with x."""
-    out = export_material(coloured_specular, tmp_path / "bl", "blend")
-    _, obj = _open(bpy, out)
+def _render(bpy, png) -> np.ndarray:
+    """Render the open file's plane 64×64 (Cycles, CPU, 8 samples) under a sun; RGB in [0, 1]."""
     scene = bpy.context.scene
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
     sun.data.energy = 3.0
@@ -171,17 +169,65 @@ def test_cycles_renders_the_textured_plane(bpy, tmp_path, coloured_specular):
     scene.render.resolution_percentage = 100
     scene.view_settings.view_transform = "Standard"
     scene.render.image_settings.file_format = "PNG"
-    scene.render.filepath = str(tmp_path / "render.png")
+    scene.render.filepath = str(png)
     bpy.ops.render.render(write_still=True)
     from PIL import Image
 
-    img = np.asarray(Image.open(tmp_path / "render.png").convert("RGB"), dtype=np.float64) / 255
+    return np.asarray(Image.open(png).convert("RGB"), dtype=np.float64) / 255
+
+
+def _assert_textured(img: np.ndarray) -> None:
+    """Not blank, not the magenta of missing textures; the diffuse map's red grows with x."""
     assert img.std() > 0.05, f"blank render (std {img.std():.4f})"
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50
     # A missing texture renders magenta; a plane seen from the back or off camera, the world.
     red_minus_blue = img[..., 0] - img[..., 2]
     left, right = red_minus_blue[:, :20].mean(), red_minus_blue[:, -20:].mean()
     assert right > left + 0.1, (left, right)
+
+
+def test_cycles_renders_the_textured_plane(bpy, tmp_path, coloured_specular):
+    out = export_material(coloured_specular, tmp_path / "bl", "blend")
+    _open(bpy, out)
+    _assert_textured(_render(bpy, tmp_path / "render.png"))
+
+
+def test_every_image_reads_one_mapping_node(bpy, tmp_path, coloured_specular):
+    out = export_material(coloured_specular, tmp_path / "bl", "blend")
+    material, _ = _open(bpy, out)
+    images = [n for n in material.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
+    assert len(images) == 5  # diffuse, specular, roughness, normal, height
+    (mapping,) = {_source(n.inputs["Vector"]) for n in images}
+    assert mapping.bl_idname == "ShaderNodeMapping"
+    coords = _source(mapping.inputs["Vector"])
+    assert coords.bl_idname == "ShaderNodeTexCoord"
+    assert mapping.inputs["Vector"].links[0].from_socket.name == "UV"
+    assert tuple(mapping.inputs["Scale"].default_value) == (1.0, 1.0, 1.0)
+
+
+@pytest.mark.parametrize("where", ["relative", "absolute", "parent"])
+def test_blend_from_any_output_path_opens_with_its_textures(
+    bpy, tmp_path, make_material, monkeypatch, where
+):
+    """``-o`` relative (the README's form), absolute or through ``..``: the file is reopened
+    from another working folder and Cycles renders the textures, not magenta."""
+    work = tmp_path / "work"
+    work.mkdir()
+    src = save_material(make_material(fits=False), tmp_path / "result")
+    monkeypatch.chdir(work)
+    target = {"relative": "exp_blend", "absolute": str(tmp_path / "abs"), "parent": "../up"}
+    assert main(["export", str(src), "--format", "blend", "-o", target[where]]) == 0
+    out = (work / target[where]).resolve()
+    assert not list(out.parent.glob(".*staging*"))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    _open(bpy, out)
+    for img in bpy.data.images:
+        assert img.filepath.startswith("//") and "/" not in img.filepath[2:], img.filepath
+        assert tuple(img.size) == (64, 48), img.filepath  # the pixels load
+    _assert_textured(_render(bpy, tmp_path / "render.png"))
 
 
 def test_cli_writes_the_blend_beside_the_textures(bpy, tmp_path, make_material, capsys):

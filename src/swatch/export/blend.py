@@ -29,6 +29,9 @@ Images are linked by paths relative to the ``.blend`` (``//<name>_BaseColor.png`
 the file stays small and the textures stay editable; *File ▸ External Data ▸ Pack Resources* in
 Blender makes it self-contained.
 
+Every Image Texture reads its coordinates from one Mapping node (fed by a Texture Coordinate
+node's UV), so the texture scale is one value to change.
+
 Building the file replaces bpy's current file (as *File ▸ New* does) and resets it afterwards.
 """
 
@@ -110,7 +113,11 @@ def write_blend(
             # otherwise be kept as a "<file>1" backup.
             tmp.unlink()
             with _quiet_stdout():  # Blender prints "Info: Saved as <the hidden temporary name>"
-                bpy.ops.wm.save_as_mainfile(filepath=str(tmp), relative_remap=True, compress=True)
+                # The image links are already relative (``//<file>``); remapping them from the
+                # unsaved file's base (the working folder) would point them elsewhere.
+                bpy.ops.wm.save_as_mainfile(
+                    filepath=str(tmp.resolve()), relative_remap=False, compress=True
+                )
             if not tmp.is_file():
                 raise SwatchError("Blender did not write the .blend file", path=folder / document)
     finally:
@@ -198,15 +205,27 @@ def build_material(
     links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
     extension = "REPEAT" if maps.tileable else "EXTEND"
 
+    coords = nodes.new("ShaderNodeTexCoord")
+    coords.location = (-1250, 0)
+    mapping = nodes.new("ShaderNodeMapping")
+    mapping.name = mapping.label = "Mapping"
+    mapping.location = (-1050, 0)
+    mapping.inputs["Scale"].default_value = (1.0, 1.0, 1.0)
+    links.new(coords.outputs["UV"], mapping.inputs["Vector"])
+
     def image(key: str, row: int):
         entry = entries[key]
-        img = bpy.data.images.load(str(folder / entry["file"]), check_existing=True)
+        # An absolute path to load the pixels, then the link relative to the saved file: the
+        # textures sit beside the .blend in the same (staging, then final) folder.
+        img = bpy.data.images.load(str((folder / entry["file"]).resolve()), check_existing=True)
+        img.filepath = f"//{entry['file']}"
         img.colorspace_settings.name = blender_colorspace(entry)
         node = nodes.new("ShaderNodeTexImage")
         node.name = node.label = key
         node.image = img
         node.extension = extension
         node.location = (-700, 300 - 280 * row)
+        links.new(mapping.outputs["Vector"], node.inputs["Vector"])
         return node
 
     def math(op: str, a, b, x: int, y: int, vector: bool = False):
