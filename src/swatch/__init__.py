@@ -6,7 +6,6 @@ API (docs/api.md): :func:`transfer`, :func:`transfer_many`, :func:`load_material
 """
 
 from swatch.errors import ParameterError, SwatchError
-from swatch.maps import Svbrdf
 
 __all__ = [
     "ParameterError",
@@ -22,8 +21,9 @@ __all__ = [
 __version__ = "0.2.0"
 
 # Imported on first use (docs/design.md §8.5), so that ``import swatch`` (and every CLI start)
-# does not load the network, training or export code.
+# does not load PyTorch, the network, training or export code.
 _LAZY = {
+    "Svbrdf": "swatch.maps",
     "transfer": "swatch.pipeline",
     "transfer_many": "swatch.pipeline",
     "load_material": "swatch.materials",
