@@ -448,6 +448,29 @@ def export_cmd(
         typer.echo(f"wrote {out} ({fmt}, {size_text})")
 
 
+def _largest_image_side(material: Path) -> int:
+    """The longest side among a material folder's images, read from their headers (0 for a
+    document or archive, whose maps are read whole)."""
+    import warnings
+
+    from PIL import Image
+
+    if not material.is_dir():
+        return 0
+    longest = 0
+    for path in material.iterdir():
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                with Image.open(path) as im:
+                    longest = max(longest, *im.size)
+        except Image.DecompressionBombError:
+            return sys.maxsize  # far above any cap
+        except (OSError, ValueError):
+            continue
+    return longest
+
+
 @app.command()
 def view(
     material: Annotated[
@@ -462,7 +485,13 @@ def view(
             "folder is left as it is).",
         ),
     ] = None,
-    size: Annotated[int, typer.Option(help="Long side of the textures in the page.")] = 1024,
+    size: Annotated[
+        int | None,
+        typer.Option(
+            help="Long side of the textures in the page (default: the material's own size, "
+            "downsampled above 4096)."
+        ),
+    ] = None,
     exposure: Annotated[float, typer.Option(help="Initial display exposure in EV.")] = 0.0,
     open_browser: Annotated[
         bool, typer.Option("--open/--no-open", help="Open the page in the default browser.")
@@ -470,13 +499,20 @@ def view(
     force: Annotated[bool, typer.Option(help="Overwrite an existing page.")] = False,
 ) -> None:
     """Write a self-contained relightable WebGL viewer (viewer.html) and open it."""
-    from swatch.export.viewer import read_overlays, write_viewer
+    from swatch.export.viewer import DEFAULT_MAX_SIZE, read_overlays, write_viewer
     from swatch.materials import load_material
     from swatch.outputs import check_output_path
 
     target = output if output is not None else Path(f"{_material_name(material)}_viewer.html")
     check_output_path(target, force)  # fail before reading the material
-    svbrdf = load_material(material, size=size)
+    if size is not None and size < 2:
+        raise SwatchError(f"--size must be at least 2, got {size}")
+    if size is None:  # the material's own size; maps above the cap are box-filtered on reading
+        size = DEFAULT_MAX_SIZE
+        read_size = size if _largest_image_side(material) > size else None
+    else:
+        read_size = size
+    svbrdf = load_material(material, size=read_size)
     name = material.resolve().name
     write_viewer(
         svbrdf,

@@ -105,3 +105,25 @@ def test_overlays_are_read_from_a_transfer_folder_and_resampled(tmp_path, materi
     with pytest.raises(SwatchError, match="unknown viewer overlay"):
         viewer_html(material, overlays={"heatmap": labels})
     assert read_viewer_data_from(viewer_html(material))["overlays"] == []
+
+
+def test_view_shows_a_material_at_its_own_size(tmp_path, make_material, capsys, monkeypatch):
+    """A small material is not upsampled to a fixed size; only sides above the cap shrink."""
+    from swatch.cli import main
+    from swatch.materials import save_material
+
+    src = save_material(make_material(h=40, w=72), tmp_path / "small")
+    page = tmp_path / "small.html"
+    assert main(["view", str(src), "-o", str(page), "--no-open"]) == 0
+    data = read_viewer_data(page)
+    assert (data["width"], data["height"]) == (72, 40)
+    assert "(72x40)" in capsys.readouterr().out
+    monkeypatch.setattr("swatch.export.viewer.DEFAULT_MAX_SIZE", 36)  # a cap below the material
+    assert main(["view", str(src), "-o", str(tmp_path / "capped.html"), "--no-open"]) == 0
+    data = read_viewer_data(tmp_path / "capped.html")
+    assert (data["width"], data["height"]) == (36, 20)
+
+
+def test_viewer_never_upsamples(material):
+    data = read_viewer_data_from(viewer_html(material, max_size=4096))
+    assert (data["width"], data["height"]) == (material.width, material.height)

@@ -156,3 +156,35 @@ def test_overlay_menu_is_hidden_without_overlays(tmp_path, make_material, page):
     assert page.page.evaluate("swatchViewer.overlays") == []
     assert not page.page.locator("#overlay-label").is_visible()
     assert not page.errors
+
+
+def test_menu_labels_fit_and_small_materials_are_enlarged(tmp_path, make_material, page):
+    """Every option of the view and overlay menus fits its box (the text is not clipped), and
+    a 64-px material is shown at least 512 px wide on screen while its canvas stays 64 px."""
+    m = make_material(h=48, w=64)
+    labels = np.zeros((48, 64, 3), np.uint8)
+    path = write_viewer(m, tmp_path / "viewer.html", overlays={"assignment": labels})
+    page.load(path)
+    overflow = page.page.evaluate(
+        """() => {
+          const out = [];
+          for (const id of ["mode", "overlay"]) {
+            const sel = document.getElementById(id);
+            const style = getComputedStyle(sel);
+            const ctx = document.createElement("canvas").getContext("2d");
+            ctx.font = `${style.fontSize} ${style.fontFamily}`;
+            const room = sel.clientWidth - parseFloat(style.paddingLeft) - 24;  // 24: the arrow
+            for (const o of sel.options) {
+              const w = ctx.measureText(o.text).width;
+              if (w > room) out.push(`${id}: ${o.text} (${w.toFixed(0)} > ${room.toFixed(0)} px)`);
+            }
+          }
+          return out;
+        }"""
+    )
+    assert overflow == []
+    box = page.page.evaluate(
+        "(() => { const r = view.getBoundingClientRect(); return [r.width, r.height]; })()"
+    )
+    assert box[0] >= 512 and abs(box[0] / box[1] - 64 / 48) < 0.02
+    assert page.pixels().shape == (48, 64, 3)

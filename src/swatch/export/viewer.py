@@ -28,7 +28,9 @@ from swatch.outputs import write_bytes
 from swatch.render.geometry import CAMERA_DISTANCE
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY
 
-DEFAULT_MAX_SIZE = 1024
+# The page shows a material at its own size, and box-filters only above this long side (a
+# 4096² page is ≈ 40 MB of PNGs; WebGL2 guarantees textures of at least 4096 px).
+DEFAULT_MAX_SIZE = 4096
 # Up-left light at 30° from the normal and the input scene's distance: highlights and relief both show.
 DEFAULT_LIGHT = (
     -INPUT_LIGHT_DISTANCE * math.sin(math.radians(30)) * math.sqrt(0.5),
@@ -133,7 +135,8 @@ def viewer_html(
     Args:
         svbrdf: one material (batch 1).
         name: shown in the title.
-        max_size: resample so the longer side is at most this (keeps the page small).
+        max_size: downsample so the longer side is at most this (keeps the page small);
+            smaller materials are shown at their own size, never upsampled.
         light: initial point light position (world units; the plane spans [−1, 1]).
         intensity: light intensity I (the ambient input scene uses 5).
         exposure: initial exposure in EV.
