@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import imageio.v3 as iio
 import numpy as np
 import pytest
 import torch
@@ -45,7 +44,10 @@ def test_frames_follow_the_light(material):
 
 def test_gif_decodes_to_the_frames(tmp_path, material):
     path = write_animation(material, tmp_path / "r.gif", frames=6, fps=10)
-    video = iio.imread(path, index=None)
+    from PIL import Image, ImageSequence
+
+    with Image.open(path) as im:
+        video = np.stack([np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(im)])
     assert video.shape[0] == 6 and video.shape[1:3] == (48, 64)
     expected = render_frames(material, orbit_lights(6))
     # GIF palettes are 256 colours per frame: close, not exact.
@@ -55,6 +57,7 @@ def test_gif_decodes_to_the_frames(tmp_path, material):
 
 
 def test_mp4(tmp_path, make_material):
+    pytest.importorskip("imageio")
     pytest.importorskip("imageio_ffmpeg")
     m = make_material(h=33, w=47)  # odd sizes are cropped to even for H.264
     path = write_animation(m, tmp_path / "r.mp4", frames=5, fps=5)
@@ -81,7 +84,10 @@ def test_contact_sheet(tmp_path, material):
         <= 1
     )
     path = write_contact_sheet(material, tmp_path / "s.png", tile=32)
-    assert iio.imread(path).shape == sheet.shape
+    from PIL import Image
+
+    with Image.open(path) as im:
+        assert np.asarray(im).shape == sheet.shape
     with pytest.raises(SwatchError, match="png"):
         write_contact_sheet(material, tmp_path / "s.tif")
 

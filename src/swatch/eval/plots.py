@@ -28,8 +28,9 @@ def write_error_grid(case: Case, preds: dict, path: Path) -> None:
 def plot_convergence(curves: dict[str, dict[str, list[dict]]], path: Path) -> None:
     """RMSE vs fine-tune steps (log x), mean over materials: one line per map (left) and the
     re-render (right); solid for the prior init, dashed for the random init."""
-    import matplotlib
+    from swatch.extras import require
 
+    matplotlib = require("matplotlib", "eval", "The evaluation's plots")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -1,5 +1,5 @@
-"""``swatch preview``: an orbiting-light animation (GIF or MP4 via imageio) and a still contact
-sheet (the maps, then renders under the nine fixed novel lights of the evaluation).
+"""``swatch preview``: an orbiting-light animation (GIF via Pillow, MP4 via imageio) and a
+still contact sheet (the maps, then renders under the nine fixed novel lights of the evaluation).
 
 Frames are rendered with :func:`swatch.render.render_point_light` (no sky term, no noise) at a
 fixed exposure, clipped and sRGB-encoded, like the viewer.
@@ -102,20 +102,23 @@ def write_animation(
         # H.264 in yuv420p needs even sizes; drop one row/column rather than rescaling.
         svbrdf = svbrdf.crop(0, 0, svbrdf.height // 2 * 2, svbrdf.width // 2 * 2)
     video = render_frames(svbrdf, orbit_lights(frames, polar_deg), exposure)
-    import imageio.v3 as iio
-
     if suffix == ".gif":
+        from PIL import Image
+
         buf = io.BytesIO()
-        iio.imwrite(buf, video, extension=".gif", duration=1000 / fps, loop=0)
+        first, *rest = (Image.fromarray(frame) for frame in video)
+        first.save(
+            buf, format="GIF", save_all=True, append_images=rest, duration=1000 / fps, loop=0
+        )
         return write_bytes(path, buf.getvalue(), force=force)
     try:
+        import imageio.v2 as iio2
         import imageio_ffmpeg  # noqa: F401
     except ImportError:
         raise SwatchError(
-            "MP4 previews need the imageio-ffmpeg package",
+            "MP4 previews need the packages imageio and imageio-ffmpeg",
             fix="pip install 'swatch[export]' or write a .gif",
         ) from None
-    import imageio.v2 as iio2
 
     with (
         staged_file(path, force, what="the animation") as tmp,
