@@ -117,6 +117,16 @@ def _material_name(material: Path) -> str:
     return safe_name(path.stem if path.is_file() else path.name)
 
 
+def _parse_size_m(text: str) -> tuple[float, float]:
+    """``--size-m WIDTHxHEIGHT`` in metres."""
+    from swatch.realsize import parse_size_m
+
+    try:
+        return parse_size_m(text)
+    except ValueError as e:
+        raise SwatchError(f"--size-m {e}", fix="pass --size-m 2.4x1.2 (metres)") from None
+
+
 def _parse_vec3(text: str, what: str) -> tuple[float, float, float]:
     try:
         parts = tuple(float(p) for p in text.split(","))
@@ -403,6 +413,14 @@ def export_cmd(
             help="Material name; files are NAME_<Map>.<ext> (default: the material's folder or file name)."
         ),
     ] = None,
+    size_m: Annotated[
+        str | None,
+        typer.Option(
+            "--size-m",
+            help="Real-world size WIDTHxHEIGHT in metres (default: the one the material records "
+            "in material.json, export.json, a .mtlx or vendor metadata; else unknown).",
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
 ) -> None:
     """Export a material as glTF, MaterialX, USD/USDZ, .blend, or an Unreal/Unity/HDRP/Blender texture set.
@@ -419,7 +437,9 @@ def export_cmd(
     )
     from swatch.export.prepare import safe_name
     from swatch.materials import load_material
+    from swatch.realsize import read_size_m
 
+    real_size = _parse_size_m(size_m) if size_m is not None else read_size_m(material)
     label = safe_name(name or (material.stem if material.is_file() else material.resolve().name))
     options = {"normal": normal, "texture_format": texture_format, "bits": bits, "force": force}
     check_export_options(fmt, output, name=label, **options)  # before reading the material
@@ -436,9 +456,12 @@ def export_cmd(
         height=height,
         ao=ao,
         vendor=vendor,
+        size_m=real_size,
         **options,
     )
     size_text = f"{svbrdf.width}x{svbrdf.height}{', tileable' if tileable else ''}"
+    if real_size is not None:
+        size_text += f", {real_size[0]:g}x{real_size[1]:g} m"
     if fmt == ALL:
         from swatch.export.manifest import read_manifest
 
@@ -796,6 +819,14 @@ def transfer(
             "in the same order.",
         ),
     ] = None,
+    size_m: Annotated[
+        str | None,
+        typer.Option(
+            "--size-m",
+            help="Real-world size of the photographed surface, WIDTHxHEIGHT in metres (2.4x1.2): "
+            "recorded in material.json and written by every export that has a place for it.",
+        ),
+    ] = None,
     force: Annotated[
         bool, typer.Option(help="Replace an existing output folder / weights file.")
     ] = False,
@@ -814,6 +845,7 @@ def transfer(
 
     if bits not in (8, 16):
         raise SwatchError(f"--bits must be 8 or 16, got {bits}")
+    real_size = _parse_size_m(size_m) if size_m is not None else None
     cfg = FinetuneConfig().updated(
         iterations=iterations,
         seed=seed,
@@ -873,6 +905,7 @@ def transfer(
         model = None
         for source, target, result in zip(photo, targets, results, strict=True):
             meta = _transfer_provenance(source, exemplar, seed)
+            meta["size_m"] = list(real_size) if real_size is not None else None
             save_transfer(result, target, bits=bits, force=force, metadata=meta, started=t0)
             written.append((target, result.info))
             model = result.model
@@ -978,11 +1011,17 @@ def run_cmd(
     A job that fails is one line in the table and the others still run; the exit code is 1 when
     any job failed. The job file's keys are documented in docs/api.md (swatch.jobs).
     """
+    from swatch.extras import installed
     from swatch.jobs import load_jobs, run_jobs
 
     jobs = load_jobs(job_file)  # every key checked before anything runs
     if workers < 0:
         raise SwatchError(f"--workers must be ≥ 0, got {workers}", fix="use --workers 1")
+    if (workers or cluster) and not installed("distributed"):
+        raise SwatchError(
+            "a dask cluster needs the Python package 'distributed', which is not installed",
+            fix="pip install 'swatch[jobs]', or pass --workers 0 to run the jobs here",
+        )
     with _progress() as bar:
         task = bar.add_task("jobs", total=len(jobs), extra="")
         finished = []
@@ -1211,6 +1250,10 @@ def evaluate(
         raise SwatchError(f"--jobs must be ≥ 1, got {jobs}", fix="pass --jobs 1 to run in-process")
     check_output_path(output, force, what="folder")
     steps = ints(convergence, "--convergence")
+    if steps:  # fail now, not after hours of fine-tuning
+        from swatch.extras import require
+
+        require("matplotlib", "eval", "--convergence's plot")
     cfg = EvalConfig(
         photo_size=photo_size,
         lighting=lighting,

@@ -74,6 +74,9 @@ class JobSpec:
         overlap: tile overlap in pixels.
         weights: network weights (default: the shipped ambient prior).
         bits: bits per channel of the written maps, 8 or 16.
+        size_m: the surface's real-world ``(width, height)`` in metres (``"2.4x1.2"`` or
+            ``[2.4, 1.2]`` in the file), recorded in ``material.json`` and the exports;
+            ``None``: unknown.
         force: replace existing outputs.
     """
 
@@ -97,6 +100,7 @@ class JobSpec:
     overlap: int = 256
     weights: str | None = None
     bits: int = 8
+    size_m: tuple[float, float] | None = None
     force: bool = False
 
     def material_folders(self) -> list[Path]:
@@ -173,6 +177,21 @@ def _exposure(key: str, value: object) -> str | float:
     return value
 
 
+def _size_m(key: str, value: object) -> tuple[float, float] | None:
+    from swatch.realsize import check_size_m, parse_size_m
+
+    if value is None:
+        return None
+    try:
+        if isinstance(value, str):
+            return parse_size_m(value)
+        if isinstance(value, list) and not any(isinstance(v, bool) for v in value):
+            return check_size_m(value)
+    except ValueError as e:
+        raise ValueError(f"{key}: {e}") from None
+    raise _type_error(key, value, 'WIDTHxHEIGHT in metres like "2.4x1.2" or [2.4, 1.2]')
+
+
 def _integer(key: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise _type_error(key, value, "an integer")
@@ -186,6 +205,7 @@ _CHECKS: dict[str, Callable[[str, object], object]] = {
     **dict.fromkeys(("finetune", "augment", "force"), _flag),
     "exemplar_scale": _number,
     "exposure": _exposure,
+    "size_m": _size_m,
 }
 
 
@@ -368,6 +388,7 @@ def _run(job: JobSpec, outputs: list[str]) -> None:
             "photo": photo,
             "exemplar_paths": list(job.exemplars),
             "seed": job.seed,
+            "size_m": list(job.size_m) if job.size_m is not None else None,
         }
         save_transfer(
             result, folder, bits=job.bits, force=job.force, metadata=meta, started=started
@@ -379,6 +400,7 @@ def _run(job: JobSpec, outputs: list[str]) -> None:
                 _export_target(folder, fmt),
                 fmt,
                 name=safe_name(folder.name),
+                size_m=job.size_m,
                 force=job.force,
             )
             outputs.append(str(out))
@@ -420,6 +442,9 @@ def run_jobs(
             results.append(run_job(job))
             done(results[-1])
         return results
+    from swatch.extras import require
+
+    require("distributed", "jobs", "Running jobs on a dask cluster")
     from distributed import Client, LocalCluster, as_completed
 
     threads = max(1, (os.cpu_count() or 1) // workers) if processes and cluster is None else None

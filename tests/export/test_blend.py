@@ -258,3 +258,20 @@ def test_missing_bpy_is_one_clear_error(tmp_path, material, monkeypatch, capsys)
     assert main(["export", str(src), "--format", "blend", "-o", str(tmp_path / "o")]) == 2
     err_text = capsys.readouterr().err
     assert err_text.count("\n") == 1 and "pip install 'swatch[blender]'" in err_text
+
+
+def test_real_world_size_sets_the_plane_and_the_mapping_scale(bpy, tmp_path, coloured_specular):
+    out = export_material(coloured_specular, tmp_path / "bl", "blend", size_m=(2.4, 1.2))
+    material, obj = _open(bpy, out)
+    assert tuple(obj.dimensions)[:2] == pytest.approx((2.4, 1.2))
+    (mapping,) = [n for n in material.node_tree.nodes if n.bl_idname == "ShaderNodeMapping"]
+    scale = tuple(mapping.inputs["Scale"].default_value)
+    assert scale == pytest.approx((1 / 2.4, 1 / 1.2, 1.0))
+    # UVs in metres: the size read back from the file is 1 / scale.
+    uvs = [tuple(d.uv) for d in obj.data.uv_layers["UVMap"].data]
+    assert max(u for u, _ in uvs) == pytest.approx(2.4) and max(v for _, v in uvs) == pytest.approx(
+        1.2
+    )
+    assert json.loads((out / "export.json").read_text())["size_m"] == [2.4, 1.2]
+    assert "2.4 × 1.2 m" in (out / "BLENDER.md").read_text()
+    _assert_textured(_render(bpy, tmp_path / "render.png"))  # UV × scale = 0–1: still textured

@@ -100,6 +100,7 @@ def export_material(
     height: bool = True,
     ao: bool = False,
     vendor: VendorMaps | None = None,
+    size_m: tuple[float, float] | None = None,
     force: bool = False,
 ) -> Path:
     """Export one material.
@@ -122,6 +123,8 @@ def export_material(
         ao: derive ambient occlusion from the height where the vendor ships none.
         vendor: the material folder's own AO, height and opacity maps
             (:func:`~swatch.export.vendor.read_vendor_maps`), used instead of derived ones.
+        size_m: the material's real-world ``(width, height)`` in metres, written where each
+            format has a place for it (``None``: unknown; :mod:`swatch.realsize`).
         force: replace an existing output.
 
     Returns:
@@ -147,6 +150,7 @@ def export_material(
             height=height,
             ao=ao,
             vendor=vendor,
+            size_m=size_m,
             force=force,
         )
         return Path(output)
@@ -154,7 +158,13 @@ def export_material(
         fmt, output, name=name, normal=normal, texture_format=texture_format, bits=bits, force=force
     )
     maps = prepare_maps(
-        svbrdf, name, tileable=tileable, height=height and fmt != "gltf", ao=ao, vendor=vendor
+        svbrdf,
+        name,
+        tileable=tileable,
+        height=height and fmt != "gltf",
+        ao=ao,
+        vendor=vendor,
+        size_m=size_m,
     )
     return _write(maps, fmt, target, texture_format, bits, normal, force)
 
@@ -233,6 +243,7 @@ def export_all(
     height: bool = True,
     ao: bool = False,
     vendor: VendorMaps | None = None,
+    size_m: tuple[float, float] | None = None,
     force: bool = False,
 ) -> dict[str, Path]:
     """Every target of :data:`FORMATS` into ``output/<format>/``, as one atomic folder.
@@ -259,7 +270,9 @@ def export_all(
         sub = output / fmt
         target = sub / f"{name}{_FILE_SUFFIXES[fmt][0]}" if fmt in _FILE_SUFFIXES else sub
         checked[fmt] = (fmt, fmt_normal, fmt_bits, target)
-    maps = prepare_maps(svbrdf, name, tileable=tileable, height=height, ao=ao, vendor=vendor)
+    maps = prepare_maps(
+        svbrdf, name, tileable=tileable, height=height, ao=ao, vendor=vendor, size_m=size_m
+    )
     written: dict[str, Path] = {}
     with atomic_dir(output, force=force) as tmp:
         for fmt, (_, fmt_normal, fmt_bits, target) in checked.items():

@@ -8,7 +8,10 @@ target, and ``<name>.blend`` with:
 
 * a mesh plane ``<name>`` in the XY plane facing +Z (Blender is Z up), 2 units across its longer
   side like Blender's own plane, with UVs from the bottom-left corner (Blender's image origin),
-  so the MikkTSpace tangent is +X and the bitangent +Y, as an OpenGL normal map needs;
+  so the MikkTSpace tangent is +X and the bitangent +Y, as an OpenGL normal map needs; where
+  the real-world size is known the plane is that many metres across, its UVs are in metres and
+  the Mapping node's scale is 1/size (so the texture keeps its size on any mesh UV-mapped in
+  metres);
 * a material ``<name>`` (kept with a fake user, so it survives deleting the plane) whose
   Principled BSDF takes *Base Color* (sRGB image), *Roughness* (Non-Color; Blender squares it,
   α = r², as swatch does), *Metallic* (Non-Color) and *Normal* through a Normal Map node
@@ -46,7 +49,12 @@ from pathlib import Path
 from typing import Any
 
 from swatch.errors import SwatchError
-from swatch.export.engines import blender_note, export_metadata, write_blender_textures
+from swatch.export.engines import (
+    blender_note,
+    export_metadata,
+    size_note,
+    write_blender_textures,
+)
 from swatch.export.manifest import write_manifest
 from swatch.export.prepare import ExportMaps
 from swatch.outputs import staged_file, write_bytes
@@ -122,10 +130,14 @@ def write_blend(
                 raise SwatchError("Blender did not write the .blend file", path=folder / document)
     finally:
         bpy.ops.wm.read_factory_settings(use_empty=True)
-    note = blender_note(maps, w.entries, normal) + _BLEND_NOTE.format(
-        document=document,
-        base=w.entries["basecolor"]["file"],
-        dx=" The DirectX normal map is turned back to OpenGL there." if normal == "dx" else "",
+    note = (
+        blender_note(maps, w.entries, normal)
+        + _BLEND_NOTE.format(
+            document=document,
+            base=w.entries["basecolor"]["file"],
+            dx=" The DirectX normal map is turned back to OpenGL there." if normal == "dx" else "",
+        )
+        + size_note(maps.size_m, "BLENDER.md")
     )
     write_bytes(folder / "BLENDER.md", note.encode(), force=True)
     meta = export_metadata(maps, "blend", normal, document=document)
@@ -152,12 +164,14 @@ def build_scene(
         folder: where the textures are, and where the ``.blend`` will be saved.
         normal: the convention of the written normal map.
     """
-    longest = max(maps.width, maps.height_px)
-    hx, hy = maps.width / longest, maps.height_px / longest
+    hx, hy = maps.plane_half_size()
     mesh = bpy.data.meshes.new(maps.name)
     mesh.from_pydata([(-hx, -hy, 0), (hx, -hy, 0), (hx, hy, 0), (-hx, hy, 0)], [], [(0, 1, 2, 3)])
     uv = mesh.uv_layers.new(name=_UV_MAP)
-    for loop, coord in zip(mesh.loops, ((0, 0), (1, 0), (1, 1), (0, 1)), strict=True):
+    # UVs in metres where the real-world size is known (the Mapping node then scales by
+    # 1/size), else 0–1 across the plane.
+    su, sv = maps.size_m if maps.size_m is not None else (1.0, 1.0)
+    for loop, coord in zip(mesh.loops, ((0, 0), (su, 0), (su, sv), (0, sv)), strict=True):
         uv.data[loop.index].uv = coord
     mesh.update()
     obj = bpy.data.objects.new(maps.name, mesh)
@@ -210,7 +224,10 @@ def build_material(
     mapping = nodes.new("ShaderNodeMapping")
     mapping.name = mapping.label = "Mapping"
     mapping.location = (-1050, 0)
-    mapping.inputs["Scale"].default_value = (1.0, 1.0, 1.0)
+    # One texture per metre-sized UV span of the real-world size (1 where it is unknown): on any
+    # mesh with UVs in metres the texture then has its real size.
+    su, sv = maps.size_m if maps.size_m is not None else (1.0, 1.0)
+    mapping.inputs["Scale"].default_value = (1.0 / su, 1.0 / sv, 1.0)
     links.new(coords.outputs["UV"], mapping.inputs["Vector"])
 
     def image(key: str, row: int):

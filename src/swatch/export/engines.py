@@ -54,6 +54,8 @@ def export_metadata(maps: ExportMaps, fmt: str, normal: str, **extra: Any) -> di
         "metal_rough_fits": maps.fits_metal_rough,
         "metal_rough_tolerance": round(METAL_ROUGH_TOLERANCE, 6),
         "tileable": maps.tileable,
+        # The texture's real-world width and height in metres (null: unknown).
+        "size_m": list(maps.size_m) if maps.size_m is not None else None,
     }
     if maps.height is not None:
         meta["height"] = {
@@ -286,7 +288,7 @@ def write_blender(
 ) -> list[str]:
     """Blender preset: separate maps and ``BLENDER.md`` with the node wiring."""
     w = write_blender_textures(maps, folder, fmt, bits, normal)
-    _write_notes(folder, "BLENDER.md", blender_note(maps, w.entries, normal), None)
+    _write_notes(folder, "BLENDER.md", blender_note(maps, w.entries, normal), None, maps.size_m)
     write_manifest(folder, export_metadata(maps, "blender", normal), w.entries)
     return sorted(e["file"] for e in w.entries.values())
 
@@ -368,7 +370,39 @@ def blender_note(maps: ExportMaps, entries: dict[str, dict[str, Any]], normal: s
     return "\n".join(lines) + "\n"
 
 
-def _write_notes(folder: Path, name: str, text: str, maps: ExportMaps | None) -> None:
+# How each tool gives a texture its real-world size (``{w}``, ``{h}``: metres; ``_cm``: cm).
+_SIZE_HOWTO = {
+    "UNREAL.md": "Unreal's unit is the centimetre: one texture spans {w_cm:g} × {h_cm:g} units "
+    "(a World Aligned Texture node with Texture Size ({w_cm:g}, {h_cm:g}), or UVs scaled to it).",
+    "UNITY.md": "Unity's unit is the metre: a quad {w:g} × {h:g} units with Tiling (1, 1), or "
+    "Tiling = object size / ({w:g}, {h:g}) on a larger surface.",
+    "HDRP.md": "Unity's unit is the metre: a quad {w:g} × {h:g} units with Tiling (1, 1), or "
+    "Tiling = object size / ({w:g}, {h:g}); HDRP's Planar/Triplanar UV mapping takes a World "
+    "Scale of (1/{w:g}, 1/{h:g}).",
+    "BLENDER.md": "In Blender (metres): a Mapping node with Scale (1/{w:g}, 1/{h:g}, 1) on UVs in "
+    "metres, or a {w:g} × {h:g} m plane with UVs 0–1.",
+}
+
+
+def size_note(size_m: tuple[float, float] | None, notes_name: str) -> str:
+    """The notes' paragraph on the texture's real-world size (or that it is unknown)."""
+    if size_m is None:
+        return (
+            "\nReal-world size: unknown (pass `swatch transfer --size-m WIDTHxHEIGHT` to record "
+            "it).\n"
+        )
+    w, h = size_m
+    howto = _SIZE_HOWTO[notes_name].format(w=w, h=h, w_cm=100 * w, h_cm=100 * h)
+    return f"\nReal-world size: one texture spans {w:g} × {h:g} m. {howto}\n"
+
+
+def _write_notes(
+    folder: Path,
+    name: str,
+    text: str,
+    maps: ExportMaps | None,
+    size_m: tuple[float, float] | None = None,
+) -> None:
     from swatch.outputs import write_bytes
 
     if maps is not None and not maps.fits_metal_rough:
@@ -376,6 +410,7 @@ def _write_notes(folder: Path, name: str, text: str, maps: ExportMaps | None) ->
             f"\nNote: this material's specular does not fit metal-rough exactly (error {maps.fit_error:.3f});"
             " base colour and metalness are the closest fit.\n"
         )
+    text += size_note(maps.size_m if maps is not None else size_m, name)
     write_bytes(folder / name, text.encode(), force=True)
 
 

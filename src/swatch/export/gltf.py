@@ -2,7 +2,8 @@
 or as a ``.gltf`` JSON with its buffer (``.bin``) and textures (``<name>_BaseColor.png`` ...)
 as separate files beside it.
 
-Geometry: the plane [−w/L, w/L] × [−h/L, h/L] (L = the longer side, as in ``swatch.render``) at
+Geometry: the plane [−w/L, w/L] × [−h/L, h/L] (L = the longer side, as in ``swatch.render``),
+or, where the material's real-world size is known, that many metres across (glTF's unit), at
 z = 0 facing +Z, so glTF's default view (looking down −Z, +Y up) shows it as swatch renders it.
 UVs run left→right and top→bottom (glTF's image origin is the top-left corner); explicit
 tangents (+X, w = +1) make the bitangent +Y, which is what an OpenGL normal map (glTF's
@@ -50,10 +51,17 @@ def _pad4(data: bytes, fill: bytes = b"\x00") -> bytes:
     return data + fill * (-len(data) % 4)
 
 
-def plane_geometry(width: int, height: int) -> dict[str, np.ndarray]:
-    """Vertex arrays of the textured plane (4 vertices, 2 triangles, counter-clockwise from +Z)."""
-    longest = max(width, height)
-    hx, hy = width / longest, height / longest
+def plane_geometry(
+    width: int, height: int, size_m: tuple[float, float] | None = None
+) -> dict[str, np.ndarray]:
+    """Vertex arrays of the textured plane (4 vertices, 2 triangles, counter-clockwise from +Z):
+    ``size_m`` metres across where the real-world size is known (glTF's unit is the metre),
+    else 2 units across the longer side."""
+    if size_m is not None:
+        hx, hy = size_m[0] / 2, size_m[1] / 2
+    else:
+        longest = max(width, height)
+        hx, hy = width / longest, height / longest
     pos = np.array([[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0]], np.float32)
     uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
     normal = np.tile(np.array([0, 0, 1], np.float32), (4, 1))
@@ -136,7 +144,7 @@ def build_document(
     _check(texture_format, normal)
     fits = maps.fits_metal_rough
     images = _images(maps, texture_format, bits)
-    geo = plane_geometry(maps.width, maps.height_px)
+    geo = plane_geometry(maps.width, maps.height_px, maps.size_m)
     blob = b""
     views: list[Any] = []
     accessors: list[Any] = []
@@ -213,6 +221,7 @@ def build_document(
             "tileable": maps.tileable,
             "roughness": "perceptual r, GGX alpha = r^2",
             "maps": dict(maps.sources),
+            "size_m": list(maps.size_m) if maps.size_m is not None else None,
         }
     }
     from swatch import __version__

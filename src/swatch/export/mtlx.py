@@ -4,7 +4,10 @@ with the ``materialx`` package against its standard libraries.
 Maps: ``base_color`` (sRGB, colorspace ``srgb_texture``), ``metalness``, ``specular_roughness``
 (standard_surface squares it, α = r², like swatch), ``normal`` through a ``normalmap`` node
 (tangent space, OpenGL; a DirectX file is flipped back in the graph), and the height through a
-``displacement`` node whose scale is the height range for a texture 1 unit wide.
+``displacement`` node whose scale is the height range for a texture 1 unit wide. Where the
+material's real-world size is known, the images are ``tiledimage`` nodes whose
+``realworldimagesize`` and ``realworldtilesize`` are that size in metres (one image per 0–1 UV
+tile); otherwise ``image`` nodes.
 
 Files are named ``<name>_BaseColor``, ``<name>_Roughness`` ... An opacity map (a vendor's) feeds
 ``opacity`` (colour3, from the gray file). Colour textures are ``srgb_texture`` in PNG/JPEG and
@@ -53,24 +56,36 @@ def _texture_colorspace(entry: dict[str, Any], type_: str) -> str | None:
     return "srgb_texture" if entry["colorspace"] == "srgb" else "lin_rec709"
 
 
+def _image_node(mx, ng, maps: ExportMaps, key: str, entry: dict[str, Any], type_: str) -> Any:
+    """One texture's node: ``image`` (clamped, or periodic for a tileable material), or where the
+    real-world size is known ``tiledimage`` with it (one image per 0–1 UV tile)."""
+    category = "image" if maps.size_m is None else "tiledimage"
+    node = ng.addNode(category, f"{key}_image", type_)
+    file_input = node.setInputValue("file", entry["file"], "filename")
+    colorspace = _texture_colorspace(entry, type_)
+    if colorspace is not None:
+        file_input.setColorSpace(colorspace)
+    if maps.size_m is None:
+        address = "periodic" if maps.tileable else "clamp"
+        node.setInputValue("uaddressmode", address)
+        node.setInputValue("vaddressmode", address)
+        return node
+    for size_input in ("realworldimagesize", "realworldtilesize"):
+        inp = node.setInputValue(size_input, mx.Vector2(*maps.size_m), "vector2")
+        inp.setUnitType("distance")
+        inp.setUnit("meter")
+    return node
+
+
 def build_document(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: str = "gl"):
     """The MaterialX document for textures already written (``files`` = manifest entries)."""
     mx = _mx()
     doc = mx.createDocument()
     name = maps.name
-    address = "periodic" if maps.tileable else "clamp"
     ng = doc.addNodeGraph(f"NG_{name}")
 
     def image(key: str, type_: str) -> Any:
-        entry = files[key]
-        node = ng.addNode("image", f"{key}_image", type_)
-        file_input = node.setInputValue("file", entry["file"], "filename")
-        colorspace = _texture_colorspace(entry, type_)
-        if colorspace is not None:
-            file_input.setColorSpace(colorspace)
-        node.setInputValue("uaddressmode", address)
-        node.setInputValue("vaddressmode", address)
-        return node
+        return _image_node(mx, ng, maps, key, files[key], type_)
 
     def node(category: str, node_name: str, type_: str, **inputs: Any) -> Any:
         n = ng.addNode(category, node_name, type_)
@@ -188,7 +203,7 @@ def read_mtlx_textures(path: str | Path) -> dict[str, dict[str, str]]:
     def upstream_image(out) -> dict[str, str] | None:
         for edge in out.traverseGraph():
             elem = edge.getUpstreamElement()
-            if elem.isA(mx.Node) and elem.getCategory() == "image":
+            if elem.isA(mx.Node) and elem.getCategory() in ("image", "tiledimage"):
                 file_input = elem.getInput("file")
                 return {
                     "file": file_input.getValueString(),

@@ -53,6 +53,8 @@ class ExportMaps:
             ``vendor (FILE)``, ``derived`` or ``none``.
         tileable: whether all maps wrap around seamlessly (made so, or found so); writers then
             ask for repeating texture addressing.
+        size_m: the texture's real-world ``(width, height)`` in metres, ``None`` if unknown
+            (:mod:`swatch.realsize`).
     """
 
     name: str
@@ -70,6 +72,16 @@ class ExportMaps:
     alpha_mode: str = "OPAQUE"
     sources: dict[str, str] = field(default_factory=dict)
     tileable: bool = False
+    size_m: tuple[float, float] | None = None
+
+    def plane_half_size(self) -> tuple[float, float]:
+        """Half the width and height of the plane the documents put the texture on: its
+        real-world size in metres where known, else 2 units across the longer side (the plane
+        of ``swatch.render``)."""
+        if self.size_m is not None:
+            return self.size_m[0] / 2, self.size_m[1] / 2
+        longest = max(self.width, self.height_px)
+        return self.width / longest, self.height_px / longest
 
     @property
     def fits_metal_rough(self) -> bool:
@@ -167,6 +179,19 @@ def vendor_height_range(vendor_height: torch.Tensor, derived_px: torch.Tensor) -
     return max(float((v * d).mean()) / var, 0.0) if var > 0 else 0.0
 
 
+def _checked_size(size_m: object) -> tuple[float, float] | None:
+    """``size_m`` as two positive floats (or ``None``), or a :class:`ParameterError`."""
+    if size_m is None:
+        return None
+    from swatch.errors import ParameterError
+    from swatch.realsize import check_size_m
+
+    try:
+        return check_size_m(size_m)
+    except ValueError as e:
+        raise ParameterError("size_m", str(e)) from None
+
+
 def prepare_maps(
     svbrdf: Svbrdf,
     name: str = "material",
@@ -176,6 +201,7 @@ def prepare_maps(
     ao: bool = False,
     ao_radius: float | None = None,
     vendor: VendorMaps | None = None,
+    size_m: tuple[float, float] | None = None,
 ) -> ExportMaps:
     """Compute everything the writers need from one material.
 
@@ -189,7 +215,12 @@ def prepare_maps(
         ao_radius: AO search radius in pixels (default: 1/32 of the texture width, at least 4).
         vendor: the material folder's own AO, height and opacity maps, at the material's size
             (:func:`~swatch.export.vendor.read_vendor_maps`).
+        size_m: the material's real-world ``(width, height)`` in metres (``None``: unknown).
+
+    Raises:
+        ParameterError: ``size_m`` is not two positive numbers.
     """
+    size_m = _checked_size(size_m)
     if svbrdf.batch != 1:
         raise SwatchError(f"exports take one material, got a batch of {svbrdf.batch}")
     svbrdf = svbrdf.detach().to("cpu", torch.float32)
@@ -220,6 +251,7 @@ def prepare_maps(
         opacity=vendor.opacity,
         alpha_mode=alpha_mode(vendor.opacity),
         sources=map_sources(vendor, height=height, ao=ao),
+        size_m=size_m,
     )
     if out.alpha_mode == "OPAQUE":
         out.opacity = None  # an all-opaque map is no opacity

@@ -10,8 +10,9 @@ every USD renderer supports; otherwise its specular workflow (``useSpecularWorkf
 [−1, 1] by the UsdUVTexture's ``scale``/``bias`` (with the green flip for ``--normal dx``),
 ``displacement`` takes the height in UV units.
 
-Stage: Y up, one unit = 1 m as in glTF (the plane is 2 m across its longer side: the material's
-real size is unknown, scale the prim to it), plane in the XY plane facing +Z like the glTF
+Stage: Y up, one unit = 1 m as in glTF: the plane is the material's real-world size where it is
+known (also in the root prim's ``customData["swatch:size_m"]``), else 2 m across its longer side
+(scale the prim to the real size), plane in the XY plane facing +Z like the glTF
 export; ``st`` has USD's bottom-left origin.
 """
 
@@ -42,8 +43,9 @@ def build_stage(maps: ExportMaps, files: dict[str, dict[str, Any]], normal: str 
     root = UsdGeom.Xform.Define(stage, f"/{maps.name}")
     stage.SetDefaultPrim(root.GetPrim())
 
-    longest = max(maps.width, maps.height_px)
-    hx, hy = maps.width / longest, maps.height_px / longest
+    hx, hy = maps.plane_half_size()
+    if maps.size_m is not None:
+        root.GetPrim().SetCustomDataByKey("swatch:size_m", Gf.Vec2d(*maps.size_m))
     mesh = UsdGeom.Mesh.Define(stage, f"/{maps.name}/Plane")
     mesh.CreatePointsAttr([(-hx, -hy, 0), (hx, -hy, 0), (hx, hy, 0), (-hx, hy, 0)])
     mesh.CreateFaceVertexCountsAttr([4])
