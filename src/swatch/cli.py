@@ -127,6 +127,20 @@ def _parse_size_m(text: str) -> tuple[float, float]:
         raise SwatchError(f"--size-m {e}", fix="pass --size-m 2.4x1.2 (metres)") from None
 
 
+def _parse_crop(text: str) -> tuple[int, int, int, int]:
+    """``--tile-crop X,Y,W,H`` in pixels."""
+    try:
+        parts = tuple(int(p) for p in text.split(","))
+    except ValueError:
+        parts = ()
+    if len(parts) != 4 or min(parts) < 0:
+        raise SwatchError(
+            f"--tile-crop must be four non-negative integers X,Y,W,H, got {text!r}",
+            fix="pass --tile-crop 0,0,512,512",
+        )
+    return parts  # type: ignore[return-value]
+
+
 def _parse_vec3(text: str, what: str) -> tuple[float, float, float]:
     try:
         parts = tuple(float(p) for p in text.split(","))
@@ -391,9 +405,19 @@ def export_cmd(
     tileable: Annotated[
         bool,
         typer.Option(
-            "--tileable", help="Make the material seamless for use as a repeating texture."
+            "--tileable",
+            help="Make the material seamless for use as a repeating texture (with --tile-crop: "
+            "a minimum-error cut across an overlap beyond the crop; without: an offset blend).",
         ),
     ] = False,
+    tile_crop: Annotated[
+        str | None,
+        typer.Option(
+            "--tile-crop",
+            help="Export only the region X,Y,W,H (pixels of the material as loaded, after "
+            "--size), e.g. a swatch to tile with --tileable.",
+        ),
+    ] = None,
     height: Annotated[
         bool,
         typer.Option(
@@ -440,6 +464,7 @@ def export_cmd(
     from swatch.realsize import read_size_m
 
     real_size = _parse_size_m(size_m) if size_m is not None else read_size_m(material)
+    crop = _parse_crop(tile_crop) if tile_crop is not None else None
     label = safe_name(name or (material.stem if material.is_file() else material.resolve().name))
     options = {"normal": normal, "texture_format": texture_format, "bits": bits, "force": force}
     check_export_options(fmt, output, name=label, **options)  # before reading the material
@@ -457,11 +482,16 @@ def export_cmd(
         ao=ao,
         vendor=vendor,
         size_m=real_size,
+        tile_crop=crop,
         **options,
     )
-    size_text = f"{svbrdf.width}x{svbrdf.height}{', tileable' if tileable else ''}"
+    shown = (crop[2], crop[3]) if crop is not None else (svbrdf.width, svbrdf.height)
+    size_text = f"{shown[0]}x{shown[1]}{', tileable' if tileable else ''}"
     if real_size is not None:
-        size_text += f", {real_size[0]:g}x{real_size[1]:g} m"
+        w_m, h_m = real_size
+        if crop is not None:
+            w_m, h_m = w_m * crop[2] / svbrdf.width, h_m * crop[3] / svbrdf.height
+        size_text += f", {w_m:g}x{h_m:g} m"
     if fmt == ALL:
         from swatch.export.manifest import read_manifest
 
@@ -1274,7 +1304,13 @@ def evaluate(
 
 
 # Parameters whose flag is not ``--`` + the name with dashes.
-_FLAGS = {"exemplars": "--exemplar", "ev": "--exposure", "fmt": "--format", "masks": "--mask"}
+_FLAGS = {
+    "exemplars": "--exemplar",
+    "ev": "--exposure",
+    "fmt": "--format",
+    "masks": "--mask",
+    "crop": "--tile-crop",
+}
 # ``name=value`` in a library message (``use tile_batch=1``, ``device='cpu'``).
 _ASSIGNMENT = re.compile(r"\b([a-z][a-z0-9_]*)=(['\"]?)([^\s,'\"]*)\2")
 

@@ -101,6 +101,7 @@ def export_material(
     ao: bool = False,
     vendor: VendorMaps | None = None,
     size_m: tuple[float, float] | None = None,
+    tile_crop: tuple[int, int, int, int] | None = None,
     force: bool = False,
 ) -> Path:
     """Export one material.
@@ -125,6 +126,9 @@ def export_material(
             (:func:`~swatch.export.vendor.read_vendor_maps`), used instead of derived ones.
         size_m: the material's real-world ``(width, height)`` in metres, written where each
             format has a place for it (``None``: unknown; :mod:`swatch.realsize`).
+        tile_crop: ``(x, y, width, height)``: export only that region of the material; with
+            ``tileable`` it is made seamless by a minimum-error cut across an overlap
+            (:mod:`swatch.export.tiles`) instead of the offset blend.
         force: replace an existing output.
 
     Returns:
@@ -151,6 +155,7 @@ def export_material(
             ao=ao,
             vendor=vendor,
             size_m=size_m,
+            tile_crop=tile_crop,
             force=force,
         )
         return Path(output)
@@ -165,6 +170,7 @@ def export_material(
         ao=ao,
         vendor=vendor,
         size_m=size_m,
+        crop=tile_crop,
     )
     return _write(maps, fmt, target, texture_format, bits, normal, force)
 
@@ -244,6 +250,7 @@ def export_all(
     ao: bool = False,
     vendor: VendorMaps | None = None,
     size_m: tuple[float, float] | None = None,
+    tile_crop: tuple[int, int, int, int] | None = None,
     force: bool = False,
 ) -> dict[str, Path]:
     """Every target of :data:`FORMATS` into ``output/<format>/``, as one atomic folder.
@@ -271,7 +278,14 @@ def export_all(
         target = sub / f"{name}{_FILE_SUFFIXES[fmt][0]}" if fmt in _FILE_SUFFIXES else sub
         checked[fmt] = (fmt, fmt_normal, fmt_bits, target)
     maps = prepare_maps(
-        svbrdf, name, tileable=tileable, height=height, ao=ao, vendor=vendor, size_m=size_m
+        svbrdf,
+        name,
+        tileable=tileable,
+        height=height,
+        ao=ao,
+        vendor=vendor,
+        size_m=size_m,
+        crop=tile_crop,
     )
     written: dict[str, Path] = {}
     with atomic_dir(output, force=force) as tmp:

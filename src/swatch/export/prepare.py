@@ -192,6 +192,28 @@ def _checked_size(size_m: object) -> tuple[float, float] | None:
         raise ParameterError("size_m", str(e)) from None
 
 
+def _cut(
+    svbrdf: Svbrdf,
+    vendor: VendorMaps,
+    crop: tuple[int, int, int, int],
+    tileable: bool,
+    size_m: tuple[float, float] | None,
+) -> tuple[Svbrdf, VendorMaps, tuple[float, float] | None]:
+    """The region ``crop`` of the material and its vendor maps (seamless if ``tileable``), and
+    the real-world size scaled to it."""
+    from swatch.export.tiles import tile_crop
+
+    extra = {r: t for r in ("ao", "height", "opacity") if (t := vendor.get(r)) is not None}
+    full_w, full_h = svbrdf.width, svbrdf.height
+    svbrdf, cut = tile_crop(svbrdf, crop, tileable=tileable, extra=extra)
+    out = VendorMaps(files=dict(vendor.files))
+    for role, t in cut.items():
+        setattr(out, role, t.clamp(0, 1))
+    if size_m is not None:
+        size_m = (size_m[0] * svbrdf.width / full_w, size_m[1] * svbrdf.height / full_h)
+    return svbrdf, out, size_m
+
+
 def prepare_maps(
     svbrdf: Svbrdf,
     name: str = "material",
@@ -202,6 +224,7 @@ def prepare_maps(
     ao_radius: float | None = None,
     vendor: VendorMaps | None = None,
     size_m: tuple[float, float] | None = None,
+    crop: tuple[int, int, int, int] | None = None,
 ) -> ExportMaps:
     """Compute everything the writers need from one material.
 
@@ -216,6 +239,10 @@ def prepare_maps(
         vendor: the material folder's own AO, height and opacity maps, at the material's size
             (:func:`~swatch.export.vendor.read_vendor_maps`).
         size_m: the material's real-world ``(width, height)`` in metres (``None``: unknown).
+        crop: ``(x, y, width, height)`` in pixels: export only that region; with ``tileable``
+            it is made seamless by a minimum-error cut (:func:`~swatch.export.tiles.tile_crop`)
+            rather than the offset blend. ``size_m`` is the whole material's and is scaled to
+            the region.
 
     Raises:
         ParameterError: ``size_m`` is not two positive numbers.
@@ -232,7 +259,9 @@ def prepare_maps(
                 f"vendor {role} map is {list(t.shape)}, the material "
                 f"[1, 1, {svbrdf.height}, {svbrdf.width}]"
             )
-    if tileable:
+    if crop is not None:
+        svbrdf, vendor, size_m = _cut(svbrdf, vendor, crop, tileable, size_m)
+    elif tileable:
         svbrdf = make_tileable(svbrdf)
         vendor = vendor.tileable()
     periodic = True if tileable else is_periodic_height(svbrdf.normal)
