@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import struct
 import zlib
 from collections.abc import Callable
@@ -404,3 +405,19 @@ def relief_material(h: int = 48, w: int = 64, *, fits: bool = True, seed: int = 
 def make_relief() -> Callable:
     """Factory: :func:`relief_material` (``h``, ``w``, ``fits``, ``seed``)."""
     return relief_material
+
+
+NODE_TOOLS = Path(__file__).resolve().parent / "export" / "node"
+GLTF_VALIDATOR = NODE_TOOLS / "node_modules" / "gltf-validator"
+
+
+@pytest.fixture(scope="session")
+def gltf_validator() -> list[str]:
+    """The command that runs the Khronos glTF-Validator (npm ``gltf-validator``), or skip.
+
+    Installed by ``npm ci --prefix tests/export/node`` (``.ci/run`` does this).
+    """
+    node = shutil.which("node")
+    if node is None or not GLTF_VALIDATOR.is_dir():
+        pytest.skip("glTF validator not installed (npm ci --prefix tests/export/node)")
+    return [node, str(NODE_TOOLS / "validate_gltf.mjs")]

@@ -76,7 +76,8 @@ RULES = (
         "nothing below the command line imports it",
         ("swatch",),
         ("swatch.cli",),
-        allowed=("swatch.cli", "swatch.__main__"),
+        # `swatch app`'s worker process runs command lines, as `python -m swatch` does.
+        allowed=("swatch.cli", "swatch.__main__", "swatch.app.worker"),
     ),
     Rule(
         "the package does not import the repository's scripts",

@@ -16,6 +16,7 @@ USER_ORDER = [
     "transfer",
     "capture",
     "view",
+    "app",
     "export",
     "run",
     "info",

@@ -9,7 +9,9 @@ that need no third-party writer. Each extra adds what a few commands need:
 * ``export`` — the glTF, MaterialX and USD writers, imageio and imageio-ffmpeg for MP4 previews,
   OpenEXR, Playwright;
 * ``scipy`` — SciPy's k-d tree, an alternative index of the patch method (``index="kdtree"``);
-* ``blender`` — bpy, for ``.blend`` files; ``exr`` — OpenEXR alone; ``app`` — ``swatch app``.
+* ``blender`` — bpy, for ``.blend`` files; ``exr`` — OpenEXR alone.
+
+``swatch app`` needs no extra: its server is the standard library's.
 """
 
 from __future__ import annotations

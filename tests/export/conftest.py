@@ -1,17 +1,11 @@
-"""Fixtures for the export tests: the shared relief material under export names, and tool
-discovery."""
+"""Fixtures for the export tests: the shared relief material under export names (the glTF
+validator's fixture is in tests/conftest.py, which the app tests share)."""
 
 from __future__ import annotations
-
-import shutil
-from pathlib import Path
 
 import pytest
 
 from swatch.maps import Svbrdf
-
-NODE_TOOLS = Path(__file__).resolve().parent / "node"
-GLTF_VALIDATOR = NODE_TOOLS / "node_modules" / "gltf-validator"
 
 
 @pytest.fixture
@@ -24,18 +18,6 @@ def material(make_relief) -> Svbrdf:
 def coloured_specular(make_relief) -> Svbrdf:
     """A coloured specular that no metal-rough pair can produce."""
     return make_relief(fits=False)
-
-
-@pytest.fixture(scope="session")
-def gltf_validator() -> list[str]:
-    """The command that runs the Khronos glTF-Validator (npm ``gltf-validator``), or skip.
-
-    Installed by ``npm ci --prefix tests/export/node`` (``.ci/run`` does this).
-    """
-    node = shutil.which("node")
-    if node is None or not GLTF_VALIDATOR.is_dir():
-        pytest.skip("glTF validator not installed (npm ci --prefix tests/export/node)")
-    return [node, str(NODE_TOOLS / "validate_gltf.mjs")]
 
 
 @pytest.fixture
