@@ -38,6 +38,7 @@ COMMAND_ORDER = (
     "transfer",
     "capture",
     "view",
+    "app",
     "export",
     "run",
     "info",
@@ -115,6 +116,30 @@ def _material_name(material: Path) -> str:
 
     path = material.resolve()
     return safe_name(path.stem if path.is_file() else path.name)
+
+
+def _parse_size_m(text: str) -> tuple[float, float]:
+    """``--size-m WIDTHxHEIGHT`` in metres."""
+    from swatch.realsize import parse_size_m
+
+    try:
+        return parse_size_m(text)
+    except ValueError as e:
+        raise SwatchError(f"--size-m {e}", fix="pass --size-m 2.4x1.2 (metres)") from None
+
+
+def _parse_crop(text: str) -> tuple[int, int, int, int]:
+    """``--tile-crop X,Y,W,H`` in pixels."""
+    try:
+        parts = tuple(int(p) for p in text.split(","))
+    except ValueError:
+        parts = ()
+    if len(parts) != 4 or min(parts) < 0:
+        raise SwatchError(
+            f"--tile-crop must be four non-negative integers X,Y,W,H, got {text!r}",
+            fix="pass --tile-crop 0,0,512,512",
+        )
+    return parts  # type: ignore[return-value]
 
 
 def _parse_vec3(text: str, what: str) -> tuple[float, float, float]:
@@ -390,9 +415,19 @@ def export_cmd(
     tileable: Annotated[
         bool,
         typer.Option(
-            "--tileable", help="Make the material seamless for use as a repeating texture."
+            "--tileable",
+            help="Make the material seamless for use as a repeating texture (with --tile-crop: "
+            "a minimum-error cut across an overlap beyond the crop; without: an offset blend).",
         ),
     ] = False,
+    tile_crop: Annotated[
+        str | None,
+        typer.Option(
+            "--tile-crop",
+            help="Export only the region X,Y,W,H (pixels of the material as loaded, after "
+            "--size), e.g. a swatch to tile with --tileable.",
+        ),
+    ] = None,
     height: Annotated[
         bool,
         typer.Option(
@@ -412,6 +447,14 @@ def export_cmd(
             help="Material name; files are NAME_<Map>.<ext> (default: the material's folder or file name)."
         ),
     ] = None,
+    size_m: Annotated[
+        str | None,
+        typer.Option(
+            "--size-m",
+            help="Real-world size WIDTHxHEIGHT in metres (default: the one the material records "
+            "in material.json, export.json, a .mtlx or vendor metadata; else unknown).",
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
 ) -> None:
     """Export a material as glTF, MaterialX, USD/USDZ, .blend, or an Unreal/Unity/HDRP/Blender texture set.
@@ -429,7 +472,10 @@ def export_cmd(
     from swatch.export.prepare import safe_name
     from swatch.materials import load_material
     from swatch.outputs import check_not_an_input
+    from swatch.realsize import read_size_m
 
+    real_size = _parse_size_m(size_m) if size_m is not None else read_size_m(material)
+    crop = _parse_crop(tile_crop) if tile_crop is not None else None
     label = safe_name(name or (material.stem if material.is_file() else material.resolve().name))
     options = {"normal": normal, "texture_format": texture_format, "bits": bits, "force": force}
     check_not_an_input(output, [material])
@@ -447,9 +493,17 @@ def export_cmd(
         height=height,
         ao=ao,
         vendor=vendor,
+        size_m=real_size,
+        tile_crop=crop,
         **options,
     )
-    size_text = f"{svbrdf.width}x{svbrdf.height}{', tileable' if tileable else ''}"
+    shown = (crop[2], crop[3]) if crop is not None else (svbrdf.width, svbrdf.height)
+    size_text = f"{shown[0]}x{shown[1]}{', tileable' if tileable else ''}"
+    if real_size is not None:
+        w_m, h_m = real_size
+        if crop is not None:
+            w_m, h_m = w_m * crop[2] / svbrdf.width, h_m * crop[3] / svbrdf.height
+        size_text += f", {w_m:g}x{h_m:g} m"
     if fmt == ALL:
         from swatch.export.manifest import read_manifest
 
@@ -457,6 +511,29 @@ def export_cmd(
             typer.echo(f"wrote {out / rel} ({each}, {size_text})")
     else:
         typer.echo(f"wrote {out} ({fmt}, {size_text})")
+
+
+def _largest_image_side(material: Path) -> int:
+    """The longest side among a material folder's images, read from their headers (0 for a
+    document or archive, whose maps are read whole)."""
+    import warnings
+
+    from PIL import Image
+
+    if not material.is_dir():
+        return 0
+    longest = 0
+    for path in material.iterdir():
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                with Image.open(path) as im:
+                    longest = max(longest, *im.size)
+        except Image.DecompressionBombError:
+            return sys.maxsize  # far above any cap
+        except (OSError, ValueError):
+            continue
+    return longest
 
 
 @app.command()
@@ -473,7 +550,13 @@ def view(
             "folder is left as it is).",
         ),
     ] = None,
-    size: Annotated[int, typer.Option(help="Long side of the textures in the page.")] = 1024,
+    size: Annotated[
+        int | None,
+        typer.Option(
+            help="Long side of the textures in the page (default: the material's own size, "
+            "downsampled above 4096)."
+        ),
+    ] = None,
     exposure: Annotated[float, typer.Option(help="Initial display exposure in EV.")] = 0.0,
     open_browser: Annotated[
         bool, typer.Option("--open/--no-open", help="Open the page in the default browser.")
@@ -481,13 +564,20 @@ def view(
     force: Annotated[bool, typer.Option(help="Overwrite an existing page.")] = False,
 ) -> None:
     """Write a self-contained relightable WebGL viewer (viewer.html) and open it."""
-    from swatch.export.viewer import read_overlays, write_viewer
+    from swatch.export.viewer import DEFAULT_MAX_SIZE, read_overlays, write_viewer
     from swatch.materials import load_material
     from swatch.outputs import check_output_path
 
     target = output if output is not None else Path(f"{_material_name(material)}_viewer.html")
     check_output_path(target, force)  # fail before reading the material
-    svbrdf = load_material(material, size=size)
+    if size is not None and size < 2:
+        raise SwatchError(f"--size must be at least 2, got {size}")
+    if size is None:  # the material's own size; maps above the cap are box-filtered on reading
+        size = DEFAULT_MAX_SIZE
+        read_size = size if _largest_image_side(material) > size else None
+    else:
+        read_size = size
+    svbrdf = load_material(material, size=read_size)
     name = material.resolve().name
     write_viewer(
         svbrdf,
@@ -503,6 +593,56 @@ def view(
         import webbrowser
 
         webbrowser.open(target.resolve().as_uri())
+
+
+@app.command("app")
+def serve_app(
+    work: Annotated[
+        Path | None,
+        typer.Option(
+            help="Work folder for the workspaces' uploads, runs and exports (default: a new "
+            "temporary folder); the app reads and writes nothing outside it."
+        ),
+    ] = None,
+    port: Annotated[int, typer.Option(help="Port on 127.0.0.1 (0: any free port).")] = 0,
+    max_upload_mb: Annotated[
+        float, typer.Option(help="Largest file the page may upload, in MiB.")
+    ] = 512.0,
+    open_browser: Annotated[
+        bool, typer.Option("--open/--no-open", help="Open the page in the default browser.")
+    ] = True,
+) -> None:
+    """A local web app: drop a photo and exemplars, paint regions, run, relight, export.
+
+    Serves on 127.0.0.1 only, until Ctrl-C. Each browser tab is a workspace of its own.
+    """
+    import tempfile
+    import time
+
+    from swatch.app.server import serve
+
+    if max_upload_mb <= 0:
+        raise SwatchError(f"--max-upload-mb must be positive, got {max_upload_mb}")
+    folder = work if work is not None else Path(tempfile.mkdtemp(prefix="swatch-app-"))
+    try:
+        server = serve(folder, port=port, max_upload_mb=max_upload_mb)
+    except OSError as e:
+        raise SwatchError(
+            f"cannot serve on port {port}: {e.strerror}", fix="pick another --port"
+        ) from None
+    typer.echo(f"swatch app on {server.url} (work folder {folder}); Ctrl-C stops it")
+    if open_browser:
+        import webbrowser
+
+        webbrowser.open(server.url)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        typer.echo("stopping: cancelling running jobs", err=True)
+    finally:
+        server.shutdown_jobs()
+        server.shutdown()
 
 
 @app.command()
@@ -772,6 +912,14 @@ def transfer(
             "in the same order.",
         ),
     ] = None,
+    size_m: Annotated[
+        str | None,
+        typer.Option(
+            "--size-m",
+            help="Real-world size of the photographed surface, WIDTHxHEIGHT in metres (2.4x1.2): "
+            "recorded in material.json and written by every export that has a place for it.",
+        ),
+    ] = None,
     force: Annotated[
         bool, typer.Option(help="Replace an existing output folder / weights file.")
     ] = False,
@@ -790,6 +938,7 @@ def transfer(
 
     if bits not in (8, 16):
         raise SwatchError(f"--bits must be 8 or 16, got {bits}")
+    real_size = _parse_size_m(size_m) if size_m is not None else None
     cfg = FinetuneConfig().updated(
         iterations=iterations,
         seed=seed,
@@ -851,6 +1000,7 @@ def transfer(
         model = None
         for source, target, result in zip(photo, targets, results, strict=True):
             meta = _transfer_provenance(source, exemplar, seed)
+            meta["size_m"] = list(real_size) if real_size is not None else None
             save_transfer(result, target, bits=bits, force=force, metadata=meta, started=t0)
             written.append((target, result.info))
             model = result.model
@@ -971,11 +1121,17 @@ def run_cmd(
     A job that fails is one line in the table and the others still run; the exit code is 1 when
     any job failed. The job file's keys are documented in docs/api.md (swatch.jobs).
     """
+    from swatch.extras import installed
     from swatch.jobs import load_jobs, run_jobs
 
     jobs = load_jobs(job_file)  # every key checked before anything runs
     if workers < 0:
         raise SwatchError(f"--workers must be ≥ 0, got {workers}", fix="use --workers 1")
+    if (workers or cluster) and not installed("distributed"):
+        raise SwatchError(
+            "a dask cluster needs the Python package 'distributed', which is not installed",
+            fix="pip install 'swatch[jobs]', or pass --workers 0 to run the jobs here",
+        )
     with _progress() as bar:
         task = bar.add_task("jobs", total=len(jobs), extra="")
         finished = []
@@ -1204,6 +1360,10 @@ def evaluate(
         raise SwatchError(f"--jobs must be ≥ 1, got {jobs}", fix="pass --jobs 1 to run in-process")
     check_output_path(output, force, what="folder")
     steps = ints(convergence, "--convergence")
+    if steps:  # fail now, not after hours of fine-tuning
+        from swatch.extras import require
+
+        require("matplotlib", "eval", "--convergence's plot")
     cfg = EvalConfig(
         photo_size=photo_size,
         lighting=lighting,
@@ -1224,7 +1384,13 @@ def evaluate(
 
 
 # Parameters whose flag is not ``--`` + the name with dashes.
-_FLAGS = {"exemplars": "--exemplar", "ev": "--exposure", "fmt": "--format", "masks": "--mask"}
+_FLAGS = {
+    "exemplars": "--exemplar",
+    "ev": "--exposure",
+    "fmt": "--format",
+    "masks": "--mask",
+    "crop": "--tile-crop",
+}
 # ``name=value`` in a library message (``use tile_batch=1``, ``device='cpu'``).
 _ASSIGNMENT = re.compile(r"\b([a-z][a-z0-9_]*)=(['\"]?)([^\s,'\"]*)\2")
 
