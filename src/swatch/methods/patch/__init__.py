@@ -82,8 +82,9 @@ def match_features(
     For measuring nearest-neighbour libraries on real data (``benchmarks/bench_patch.py``).
     """
     m = _matcher(photo, exemplars, config or PatchConfig())
-    q = m.features(0, photo.shape[2])
-    return torch.from_numpy(m.lib.features), torch.from_numpy(q.reshape(-1, q.shape[-1]))
+    h, w = photo.shape[-2:]
+    q = m.queries(m.features(0, h), np.arange(h), np.arange(w), m.place(0))
+    return torch.from_numpy(m.lib.features), torch.from_numpy(q)
 
 
 @torch.no_grad()

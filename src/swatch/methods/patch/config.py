@@ -40,12 +40,12 @@ class PatchConfig:
     """``guess``: input-scene point lights on a ring, besides the frontal one."""
     guess_polar_deg: float = 30.0
     """``guess``: polar angle of the ring of lights, in degrees."""
-    coherence: float = 0.5
+    coherence: float = 0.25
     """A match taken over from a neighbour wins unless its distance is (1 + this) × worse."""
     query_stride: int = 4
     """The index is searched for every ``query_stride``-th pixel in each direction; the others
     start from those matches and propagation refines them (1: search every pixel)."""
-    candidates: int = 1
+    candidates: int = 8
     """Nearest indexed matches kept per searched pixel (each pixel starts from the best of its
     four surrounding searched pixels' candidates)."""
     propagation_passes: int = 2

@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from swatch.maps import Svbrdf
 from swatch.methods.patch import kernels
 from swatch.methods.patch.config import AUTO_SCALES, PatchConfig
-from swatch.methods.patch.library import Index, Library, build_library, gaussian, log_image, plane_xy
+from swatch.methods.patch.library import Index, Library, build_library, gaussian, log_image
 from swatch.methods.patch.light import FittedLight, fit_light
 
 # About this many photo pixels are matched per band (≈ 80 MB of features).
@@ -124,23 +124,38 @@ class PatchMatcher:
         return now
 
     # ------------------------------------------------------------------ features
-    def features(
-        self, ya: int, yb: int, lib: Library | None = None, position_weight: float | None = None
-    ) -> np.ndarray:
-        """``[yb − ya, W, D']`` matching features of photo rows ``ya … yb − 1``."""
+    def features(self, ya: int, yb: int, lib: Library | None = None) -> np.ndarray:
+        """``[yb − ya, W, D]`` matching features of photo rows ``ya … yb − 1`` (without the place
+        on the plane: see :meth:`place`)."""
         lib = lib or self.lib
-        if position_weight is None:
-            position_weight = self.cfg.position_weight
         h, w = self.hw
         r = self.r
         log = log_image(self.rows(_reflect(np.arange(ya - r, yb + r), h)))
         if self.fitted is not None:
             log = log - self.fitted.log_exposure
-        f = lib.features_of(F.pad(log, (r, r, 0, 0), mode="reflect"))
-        if self.fitted is not None:
-            xy = plane_xy(np.arange(ya, yb), w, self.hw) * position_weight
-            f = torch.cat([f, xy], -1)
-        return f.numpy()
+        return lib.features_of(F.pad(log, (r, r, 0, 0), mode="reflect")).numpy()
+
+    def place(self, ya: int, position_weight: float | None = None) -> tuple[float, ...]:
+        """``(row, cx, cy, pitch)`` that put band pixels on the plane as the library's last two
+        feature columns (see :mod:`~swatch.methods.patch.kernels`)."""
+        if position_weight is None:
+            position_weight = self.cfg.position_weight
+        h, w = self.hw
+        pitch = 2 / max(max(h, w) - 1, 1) * position_weight
+        return (float(ya), (w - 1) / 2, (h - 1) / 2, pitch)
+
+    def queries(self, q: np.ndarray, rows: np.ndarray, cols: np.ndarray, place) -> np.ndarray:
+        """Full feature vectors (with the place on the plane when the library has it) of the
+        band pixels ``q[rows][:, cols]``, ``[len(rows)·len(cols), D']``."""
+        sub = q[rows][:, cols]
+        n = sub.shape[0] * sub.shape[1]
+        if self.lib.features.shape[1] == q.shape[2]:
+            return sub.reshape(n, -1)
+        row0, cx, cy, pitch = place
+        px = (cols - cx) * pitch
+        py = (cy - (row0 + rows)) * pitch
+        xy = np.stack(np.broadcast_arrays(px[None, :], py[:, None]), -1).astype(np.float32)
+        return np.concatenate([sub, xy], -1).reshape(n, -1)
 
     # ------------------------------------------------------------------ scales
     def _choose_scales(
@@ -167,7 +182,9 @@ class PatchMatcher:
         q = []
         for k in range(strips):
             y = min(max(0, round((k + 0.5) * h / strips) - 16), max(0, h - 32))
-            q.append(self.features(y, min(h, y + 32), lib, 0.0)[::4, ::4].reshape(-1, lib.features.shape[1]))
+            f = self.features(y, min(h, y + 32), lib)
+            rows, cols = np.arange(0, f.shape[0], 4), np.arange(0, w, 4)
+            q.append(self.queries(f, rows, cols, self.place(y, 0.0)))
         q = np.concatenate(q)
         # Only textured neighbourhoods vote: a smooth one is matched about as well by an
         # exemplar at any scale, and best by a blurred (enlarged) one.
@@ -191,15 +208,15 @@ class PatchMatcher:
         return scales, report
 
     # ------------------------------------------------------------------ matching
-    def _grid(self, q: np.ndarray, ya: int, yb: int) -> tuple[np.ndarray, ...]:
+    def _grid(self, q: np.ndarray, ya: int, yb: int, place) -> tuple[np.ndarray, ...]:
         """Index matches of the grid pixels (rows and columns that are multiples of the
-        stride) among band rows ``ya … yb − 1``: ``(b, y, x)`` ``[gh, gw]`` and the first grid
-        row, band-local."""
+        stride) among band rows ``ya … yb − 1``: ``(b, y, x)`` ``[gh, gw, k]`` and the first
+        grid row, band-local."""
         s = self.cfg.query_stride
         row0 = -ya % s
-        grid_q = q[row0::s, ::s]
-        gh, gw = grid_q.shape[:2]
-        flat = grid_q.reshape(gh * gw, -1)
+        rows, cols = np.arange(row0, yb - ya, s), np.arange(0, self.hw[1], s)
+        gh, gw = len(rows), len(cols)
+        flat = self.queries(q, rows, cols, place)
         k = self.cfg.candidates
         entry = np.empty((gh * gw, k), np.int64)
         if self.allowed is None:
@@ -223,12 +240,13 @@ class PatchMatcher:
         clock = time.perf_counter()
         q = self.features(ya, yb)
         clock = self._lap("features_s", clock)
-        gb, gy, gx, row0 = self._grid(q, ya, yb)
+        place = self.place(ya)
+        gb, gy, gx, row0 = self._grid(q, ya, yb, place)
         clock = self._lap("search_s", clock)
         allowed = np.zeros((0, 0), np.int8) if self.allowed is None else self.allowed[ya:yb]
         fb, fy, fx, fd = kernels.match_band(
-            q, gb, gy, gx, row0, cfg.query_stride, lib.features, lib.base, lib.bh, lib.bw,
-            lib.bex, allowed, 1.0 / (1.0 + cfg.coherence), cfg.propagation_passes,
+            q, gb, gy, gx, row0, cfg.query_stride, place, lib.features, lib.base, lib.bh,
+            lib.bw, lib.bex, allowed, 1.0 / (1.0 + cfg.coherence), cfg.propagation_passes,
         )
         clock = self._lap("propagate_s", clock)
         maps = kernels.vote_band(

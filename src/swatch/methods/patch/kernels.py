@@ -9,7 +9,9 @@ the first run on a machine pays the compilation.
 
 Library layout (see :mod:`swatch.methods.patch.library`): entry ``base[b] + y·bw[b] + x`` is the
 neighbourhood centred at ``(y + r, x + r)`` of block ``b``'s render, whose maps are the map
-image ``bmap[b]``: rows ``moff[m] + row·mw[m] + col`` of ``table`` (``[P, 10]``).
+image ``bmap[b]``: rows ``moff[m] + row·mw[m] + col`` of ``table`` (``[P, 10]``). A photo
+pixel's features are ``q[i, j]`` followed, when the library has two more columns, by its place
+on the plane: ``((j − cx)·pitch, (cy − row)·pitch)`` with ``row`` its photo row.
 """
 
 from __future__ import annotations
@@ -18,47 +20,42 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
-def _sqdist(q: np.ndarray, i: int, j: int, feats: np.ndarray, e: int) -> float:
+@nb.njit(cache=True, nogil=True, inline="always", fastmath=True)
+def _sqdist(q, i, j, feats, e, px, py) -> float:
     d = np.float32(0.0)
-    for k in range(q.shape[2]):
+    n = q.shape[2]
+    for k in range(n):
         t = q[i, j, k] - feats[e, k]
+        d += t * t
+    if feats.shape[1] > n:
+        t = px - feats[e, n]
+        d += t * t
+        t = py - feats[e, n + 1]
         d += t * t
     return d
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _allowed(allowed: np.ndarray, i: int, j: int, ex: int) -> bool:
+def _allowed(allowed, i, j, ex) -> bool:
     if allowed.shape[0] == 0:
         return True
     a = allowed[i, j]
     return a < 0 or a == ex
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def match_band(
-    q: np.ndarray,
-    grid_b: np.ndarray,
-    grid_y: np.ndarray,
-    grid_x: np.ndarray,
-    grid_row0: int,
-    stride: int,
-    feats: np.ndarray,
-    base: np.ndarray,
-    bh: np.ndarray,
-    bw: np.ndarray,
-    bex: np.ndarray,
-    allowed: np.ndarray,
-    bonus: float,
-    passes: int,
+    q, grid_b, grid_y, grid_x, grid_row0, stride, place, feats, base, bh, bw, bex, allowed,
+    bonus, passes,
 ):
     """Nearest-neighbour field of a band: ``(b, y, x, dist)``, each ``[h, w]``.
 
     Args:
         q: ``[h, w, D]`` float32 features of the band's pixels.
         grid_b, grid_y, grid_x: ``[gh, gw, k]`` int32: the ``k`` nearest indexed matches of the
-            grid pixels (band rows ``grid_row0 + a·stride``, columns ``c·stride``); block −1:
-            none.
+            grid pixels (band rows ``grid_row0 + a·stride``, columns ``c·stride``), best first;
+            block −1: none.
+        place: ``(row of the band's first line, cx, cy, pitch)`` of the place on the plane.
         allowed: ``[h, w]`` int8 exemplar each pixel may copy from (−1: any), or ``[0, 0]``.
         bonus: a match taken over from a neighbour wins when ``bonus · its distance`` is below
             the current score (coherence).
@@ -66,22 +63,28 @@ def match_band(
     """
     h, w = q.shape[0], q.shape[1]
     gh, gw, nk = grid_b.shape
+    row_off, cx, cy, pitch = place
     fb = np.zeros((h, w), np.int32)
     fy = np.zeros((h, w), np.int32)
     fx = np.zeros((h, w), np.int32)
     fd = np.full((h, w), np.inf, np.float32)
     fs = np.full((h, w), np.inf, np.float32)
-    # 1. Every pixel starts from the best of its (up to) four surrounding grid pixels' matches,
-    # moved by its offset from that grid pixel.
+    # 1. Every pixel starts from the best of the matches of its four surrounding grid pixels,
+    # moved by its offset from each: all candidates of the nearest one, the best of the others.
     for i in range(h):
+        py = (cy - (row_off + i)) * pitch
         a0 = (i - grid_row0) // stride
+        near_a = 1 if (i - grid_row0) - a0 * stride > stride // 2 else 0
         for j in range(w):
+            px = (j - cx) * pitch
             c0 = j // stride
+            near_c = 1 if j - c0 * stride > stride // 2 else 0
             for da in range(2):
                 a = min(max(a0 + da, 0), gh - 1)
                 for dc in range(2):
                     c = min(c0 + dc, gw - 1)
-                    for n in range(nk):
+                    top = nk if (da == near_a and dc == near_c) else 1
+                    for n in range(top):
                         b = grid_b[a, c, n]
                         if b < 0 or not _allowed(allowed, i, j, bex[b]):
                             continue
@@ -89,20 +92,23 @@ def match_band(
                         x = grid_x[a, c, n] + j - c * stride
                         y = min(max(y, 0), bh[b] - 1)
                         x = min(max(x, 0), bw[b] - 1)
-                        d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x)
+                        d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x, px, py)
                         if d < fs[i, j]:
                             fb[i, j], fy[i, j], fx[i, j], fd[i, j], fs[i, j] = b, y, x, d, d
     # 2. PatchMatch propagation in scan order (Barnes et al. 2009): a pixel tries the match of
     # the neighbour just visited, shifted by one pixel, so coherent runs grow across the band.
     for p in range(passes):
         step = 1 if p % 2 == 0 else -1
-        i_range = range(h) if step == 1 else range(h - 1, -1, -1)
-        for i in i_range:
-            j_range = range(w) if step == 1 else range(w - 1, -1, -1)
-            for j in j_range:
+        for ii in range(h):
+            i = ii if step == 1 else h - 1 - ii
+            py = (cy - (row_off + i)) * pitch
+            for jj in range(w):
+                j = jj if step == 1 else w - 1 - jj
+                px = (j - cx) * pitch
                 for k in range(2):
-                    ni, nj = (i, j - step) if k == 0 else (i - step, j)
-                    if ni < 0 or ni >= h or nj < 0 or nj >= w or not np.isfinite(fd[ni, nj]):
+                    ni = i if k == 0 else i - step
+                    nj = j - step if k == 0 else j
+                    if ni < 0 or ni >= h or nj < 0 or nj >= w or not fd[ni, nj] < np.inf:
                         continue
                     b = fb[ni, nj]
                     y = fy[ni, nj] + (i - ni)
@@ -111,7 +117,7 @@ def match_band(
                         continue
                     if not _allowed(allowed, i, j, bex[b]):
                         continue
-                    d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x)
+                    d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x, px, py)
                     s = d * bonus
                     if s < fs[i, j]:
                         fb[i, j], fy[i, j], fx[i, j], fd[i, j], fs[i, j] = b, y, x, d, s
@@ -119,19 +125,7 @@ def match_band(
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def vote_band(
-    fb: np.ndarray,
-    fy: np.ndarray,
-    fx: np.ndarray,
-    row0: int,
-    rows: int,
-    bmap: np.ndarray,
-    moff: np.ndarray,
-    mw: np.ndarray,
-    table: np.ndarray,
-    radius: int,
-    weights: np.ndarray,
-) -> np.ndarray:
+def vote_band(fb, fy, fx, row0, rows, bmap, moff, mw, table, radius, weights):
     """``[10, rows, w]`` maps of band rows ``row0 … row0 + rows − 1``: every pixel averages, with
     ``weights`` (``[2v+1, 2v+1]``), the maps that the matches of the neighbourhoods covering it
     propose; normals renormalised, the rest clamped to [0, 1]."""
@@ -144,6 +138,8 @@ def vote_band(
         for j in range(w):
             acc[:] = 0.0
             total = np.float32(0.0)
+            last = -1
+            pending = np.float32(0.0)
             for oy in range(-v, v + 1):
                 ni = i - oy
                 if ni < 0 or ni >= h:
@@ -158,9 +154,19 @@ def vote_band(
                     m = bmap[b]
                     row = moff[m] + (fy[ni, nj] + radius + oy) * mw[m] + fx[ni, nj] + radius + ox
                     g = weights[oy + v, ox + v]
-                    for c in range(10):
-                        acc[c] += g * table[row, c]
                     total += g
+                    # Coherent neighbours propose the same exemplar pixel: sum their weights
+                    # and read the maps once.
+                    if row == last:
+                        pending += g
+                        continue
+                    if last >= 0:
+                        for c in range(10):
+                            acc[c] += pending * table[last, c]
+                    last, pending = row, g
+            if last >= 0:
+                for c in range(10):
+                    acc[c] += pending * table[last, c]
             inv = 1.0 / max(total, 1e-12)
             n0, n1, n2 = acc[0] * inv, acc[1] * inv, acc[2] * inv
             norm = max(np.sqrt(n0 * n0 + n1 * n1 + n2 * n2), 1e-12)

@@ -69,11 +69,15 @@ class Features:
     def __call__(self, log: torch.Tensor) -> torch.Tensor:
         """``[H − k + 1, W − k + 1, D + 1]`` features of an (already padded) ``[1, 3, H, W]`` log
         image: texture and chroma with the local mean luminance removed, then the level."""
-        out = F.conv2d(log, self.filters)[0]  # [D + 1, H', W']
-        level = out[-1:]
-        out = out - level * self.offsets[:, None, None] - self.centre[:, None, None]
-        out[-1:] *= self.level_weight
-        return out.permute(1, 2, 0).contiguous()
+        # Channels-last in and out: the result is already pixel-major, and oneDNN's direct
+        # convolution is fastest on this layout (docs/benchmarks.md).
+        cl = torch.channels_last
+        out = F.conv2d(log.contiguous(memory_format=cl), self.filters.contiguous(memory_format=cl))
+        out = out[0].permute(1, 2, 0)  # [H', W', D + 1], contiguous
+        level = out[..., -1:].clone()
+        out.sub_(level * self.offsets).sub_(self.centre)
+        out[..., -1:] *= self.level_weight
+        return out
 
 
 def fit_features(
@@ -110,16 +114,6 @@ def fit_features(
     offsets = torch.cat([pca.sum((1, 2, 3)), torch.zeros(1)])
     centre = torch.cat([basis @ mu.float(), torch.tensor([level_ref])])
     return Features(filters, offsets, centre, cfg.level_weight)
-
-
-def plane_xy(rows: np.ndarray, width: int, photo_hw: tuple[int, int]) -> torch.Tensor:
-    """``[len(rows), width, 2]`` plane coordinates of photo pixels (the long side spans [−1, 1];
-    see :mod:`swatch.render.geometry`)."""
-    h, w = photo_hw
-    pitch = 2 / max(max(h, w) - 1, 1)
-    x = (torch.arange(width, dtype=torch.float32) - (w - 1) / 2) * pitch
-    y = -(torch.from_numpy(rows.astype(np.float32)) - (h - 1) / 2) * pitch
-    return torch.stack(torch.broadcast_tensors(x[None, :], y[:, None]), -1)
 
 
 @dataclass
