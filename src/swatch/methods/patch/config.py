@@ -60,9 +60,10 @@ class PatchConfig:
     """``faiss``: inverted lists visited per query (more: slower and closer to exact)."""
     kdtree_eps: float = 2.0
     """``kdtree``: a match may be (1 + this) × farther than the nearest (0: exact, very slow)."""
-    exemplar_scale: float | None = None
+    exemplar_scale: float | None = 1.0
     """Photo pixels per exemplar pixel (0.5: the exemplars are 2× close-ups), the same for every
-    exemplar; ``None`` chooses each exemplar's among :data:`AUTO_SCALES` by matching."""
+    exemplar; ``None`` chooses each exemplar's among :data:`AUTO_SCALES` by matching (on tuning
+    materials it picks a wrong scale often enough to cost the same-scale case, docs/methods.md)."""
     seed: int = 0
     """Seed of the library subsample, PCA sample and index training."""
 

@@ -36,6 +36,8 @@ PREVIEW_SIDE = 1024
 SCALE_QUERIES = 30_000
 # The share of them, the most textured, whose matches vote.
 SCALE_VOTE_SHARE = 0.25
+# How many times more votes another scale needs than 1 to be chosen.
+SCALE_MARGIN = 1.5
 
 Rows = Callable[[np.ndarray], torch.Tensor]
 """``rows(index)``: the linear, exposure-corrected ``[1, 3, len(index), W]`` photo rows."""
@@ -144,12 +146,15 @@ class PatchMatcher:
         pitch = 2 / max(max(h, w) - 1, 1) * position_weight
         return (float(ya), (w - 1) / 2, (h - 1) / 2, pitch)
 
-    def queries(self, q: np.ndarray, rows: np.ndarray, cols: np.ndarray, place) -> np.ndarray:
+    def queries(
+        self, q: np.ndarray, rows: np.ndarray, cols: np.ndarray, place, lib: Library | None = None
+    ) -> np.ndarray:
         """Full feature vectors (with the place on the plane when the library has it) of the
         band pixels ``q[rows][:, cols]``, ``[len(rows)·len(cols), D']``."""
+        lib = lib or self.lib
         sub = q[rows][:, cols]
         n = sub.shape[0] * sub.shape[1]
-        if self.lib.features.shape[1] == q.shape[2]:
+        if lib.features.shape[1] == q.shape[2]:
             return sub.reshape(n, -1)
         row0, cx, cy, pitch = place
         px = (cols - cx) * pitch
@@ -184,7 +189,7 @@ class PatchMatcher:
             y = min(max(0, round((k + 0.5) * h / strips) - 16), max(0, h - 32))
             f = self.features(y, min(h, y + 32), lib)
             rows, cols = np.arange(0, f.shape[0], 4), np.arange(0, w, 4)
-            q.append(self.queries(f, rows, cols, self.place(y, 0.0)))
+            q.append(self.queries(f, rows, cols, self.place(y, 0.0), lib))
         q = np.concatenate(q)
         # Only textured neighbourhoods vote: a smooth one is matched about as well by an
         # exemplar at any scale, and best by a blurred (enlarged) one.
@@ -203,6 +208,11 @@ class PatchMatcher:
             counts = votes[mine]
             sc = lib.map_scale[mine]
             best = max(range(len(mine)), key=lambda j: (counts[j], -abs(math.log(sc[j]))))
+            same = np.flatnonzero(sc == 1.0)
+            # Another scale must win clearly: the vote leans towards enlarged (smoother)
+            # exemplars, which match a photo's smooth neighbourhoods at any scale.
+            if same.size and counts[best] < SCALE_MARGIN * counts[same[0]]:
+                best = int(same[0])
             scales.append(float(sc[best]))
             report.append({"scale": float(sc[best]), "votes": dict(zip(sc.tolist(), counts.tolist()))})
         return scales, report
