@@ -34,7 +34,7 @@ are not images are ignored and listed in the report.
 
 **Normal convention.** A file name with a GL/DX token, a ``material.json`` sidecar, or the
 loaders' ``normal_convention="gl"|"dx"`` decides. Otherwise the map itself does:
-:mod:`swatch.readers.convention` measures how curl-free its slope field is read each way and
+:mod:`swatch.convention` measures how curl-free its slope field is read each way and
 reports the score; weak evidence falls back to OpenGL with a warning, and a name contradicted
 by strong evidence is warned about.
 
@@ -98,6 +98,7 @@ import torch
 import torch.nn.functional as F
 
 from swatch.color import linear_to_srgb, srgb_to_linear
+from swatch.convention import ConventionChoice, check_convention, choose_convention
 from swatch.errors import SwatchError
 from swatch.images import (
     IMAGE_SUFFIXES,
@@ -113,7 +114,6 @@ from swatch.maps import (
     metal_rough_to_diffuse_specular,
 )
 from swatch.outputs import check_output_path, staged_folder
-from swatch.readers.convention import ConventionChoice, check_convention, choose_convention
 
 logger = logging.getLogger(__name__)
 
@@ -301,7 +301,7 @@ class MapSource:
         convention: for normals, ``"OpenGL (...)"`` or ``"DirectX (green flipped; ...)"``
             with what decided it and the measured score.
         note: defaults used, channels ignored, ICC profiles ignored ...
-        convention_score: for normals, :func:`swatch.readers.convention.normal_convention_score`
+        convention_score: for normals, :func:`swatch.convention.normal_convention_score`
             of the file as stored (> 0: OpenGL), None when not measured.
     """
 

@@ -31,7 +31,7 @@ user gave it (:func:`read_material`, never a temporary path); and archives, laye
 node graphs have bounds a hostile file cannot push past.
 
 This package's ``__init__`` imports nothing from :mod:`swatch.materials` at module level, so
-that :mod:`swatch.materials` can import :mod:`swatch.readers.convention`.
+that :mod:`swatch.materials` can import it.
 """
 
 from __future__ import annotations
@@ -193,7 +193,7 @@ def read_material(
         path: the file or folder.
         size: resample to this many pixels on the long side; None keeps the colour map's size.
         normal_convention: ``"auto"``, ``"gl"`` or ``"dx"`` (see
-            :func:`swatch.readers.convention.choose_convention`).
+            :func:`swatch.convention.choose_convention`).
 
     Returns:
         ``(svbrdf, report)`` as :func:`swatch.materials.load_material_with_report` gives them.
@@ -201,7 +201,7 @@ def read_material(
     Raises:
         SwatchError: unknown file types, broken files, missing textures or packages.
     """
-    from swatch.readers.convention import check_convention
+    from swatch.convention import check_convention
 
     p = Path(path)
     normal_convention = check_convention(normal_convention)

@@ -11,7 +11,7 @@ module turns that into the maps, exactly like a renderer of that document would 
   reflectance (0.04 unless the document gives a specular input or an IOR).
 * diffuse-specular (USD's specular workflow, glTF's spec-gloss, swatch's own model): used as is.
 * normals: decoded (n+1)/2, green flipped for DirectX; which convention is decided by
-  :func:`swatch.readers.convention.choose_convention` (the document's statement, checked
+  :func:`swatch.convention.choose_convention` (the document's statement, checked
   against the map).
 
 All maps are resampled to the colour texture's size (with a warning where a texture differs),
@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from swatch.color import srgb_to_linear
+from swatch.convention import choose_convention
 from swatch.errors import SwatchError
 from swatch.images import ImageInfo, read_image_with_info
 from swatch.maps import DIELECTRIC_F0, Svbrdf
@@ -38,7 +39,6 @@ from swatch.materials import (
     normal_source,
     resample,
 )
-from swatch.readers.convention import choose_convention
 
 # Side of the maps of a material that has no texture at all (constants only).
 CONSTANT_SIDE = 64
@@ -301,7 +301,7 @@ def assemble(
         desc: what the document connects (see :class:`MaterialDesc`).
         size: resample to this many pixels on the long side; None keeps the colour map's size.
         normal_convention: ``auto``, ``gl`` or ``dx`` (see
-            :func:`~swatch.readers.convention.choose_convention`).
+            :func:`~swatch.convention.choose_convention`).
     """
     report = MaterialReport(desc.path, layout=desc.layout, model=desc.model)
     report.ignored.extend(desc.ignored)

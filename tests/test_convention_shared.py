@@ -11,9 +11,9 @@ from __future__ import annotations
 import pytest
 import torch
 
+from swatch.convention import ConventionConfig, normal_convention_score
 from swatch.images import read_image
 from swatch.materials import load_material_with_report
-from swatch.readers.convention import ConventionConfig, normal_convention_score
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

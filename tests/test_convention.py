@@ -7,8 +7,7 @@ import math
 import pytest
 import torch
 
-from swatch.errors import SwatchError
-from swatch.readers.convention import (
+from swatch.convention import (
     ConventionConfig,
     NormalConventionScore,
     check_convention,
@@ -17,6 +16,7 @@ from swatch.readers.convention import (
     detect_normal_convention,
     normal_convention_score,
 )
+from swatch.errors import SwatchError
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
