@@ -16,8 +16,8 @@ from pathlib import Path
 
 from swatch.eval.metrics import map_rmse
 from swatch.eval.protocol import make_case
-from swatch.materials import load_material
 from swatch.pipeline import exposure_gain, run_transfer
+from swatch.readers import load_material
 from swatch.train.finetune import FinetuneConfig
 
 ap = argparse.ArgumentParser()

@@ -12,7 +12,7 @@ import torch
 from swatch.eval.cases import convergence_curve
 from swatch.eval.config import EvalConfig
 from swatch.eval.protocol import make_case
-from swatch.materials import load_material
+from swatch.readers import load_material
 
 KEYS = ("normal", "diffuse", "roughness", "specular", "render_rmse")
 

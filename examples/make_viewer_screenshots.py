@@ -41,7 +41,7 @@ PAGE_LIGHT = (-1.1, 1.1, 1.55)
 
 
 def _materials(args) -> list[tuple[str, object]]:
-    from swatch.materials import load_material
+    from swatch.readers import load_material
 
     if args.material:
         return [

@@ -29,8 +29,9 @@ from swatch import regions as reg
 from swatch.cli import main as swatch_main
 from swatch.color import linear_to_srgb
 from swatch.demo import build_regions_scene, build_scene
-from swatch.materials import load_material, save_material
+from swatch.materials import save_material
 from swatch.outputs import write_image
+from swatch.readers import load_material
 
 ERODE_PX = 8  # region interiors: this far from the boundary (feathering reaches ≈ 6 px at 384)
 

@@ -1,6 +1,8 @@
 """The import rules of docs/architecture.md, read from the source with ``ast``.
 
 Each rule names who may not import what; a violation lists the module, the line and the import.
+No module may reach itself through imports, counting those inside functions: a cycle lists its
+modules.
 """
 
 from __future__ import annotations
@@ -44,9 +46,21 @@ class Rule:
 
 RULES = (
     Rule(
-        "the maths (maps, colour, renderer, tiling) touches no files",
-        ("swatch.maps", "swatch.color", "swatch.render", "swatch.tiling", "swatch.errors"),
+        "the maths (maps, colour, normal convention, renderer, tiling) touches no files",
+        (
+            "swatch.maps",
+            "swatch.color",
+            "swatch.convention",
+            "swatch.render",
+            "swatch.tiling",
+            "swatch.errors",
+        ),
         FILE_IO,
+    ),
+    Rule(
+        "readers are the front door and never import the export writers",
+        ("swatch.readers",),
+        ("swatch.export",),
     ),
     Rule(
         "the network knows no renderer, training or evaluation",
@@ -98,7 +112,10 @@ def module_name(path: Path, src: Path = SRC) -> str:
 
 
 def imports(path: Path, src: Path = SRC) -> list[tuple[int, str]]:
-    """``(line, imported module)`` for every import in ``path``, relative ones resolved."""
+    """``(line, imported name)`` for every import in ``path``, relative ones resolved.
+
+    ``from a.b import c`` gives ``a.b.c``: the module ``a.b.c``, or the name ``c`` in ``a.b``.
+    """
     out = []
     package = module_name(path, src).split(".")
     if path.name != "__init__.py":
@@ -110,9 +127,10 @@ def imports(path: Path, src: Path = SRC) -> list[tuple[int, str]]:
             base = node.module or ""
             if node.level:
                 base = ".".join(package[: len(package) - node.level + 1] + ([base] if base else []))
-            out.append((node.lineno, base))
             # `from swatch import eval` imports the package swatch.eval.
-            out += [(node.lineno, f"{base}.{a.name}") for a in node.names]
+            out += [
+                (node.lineno, base if a.name == "*" else f"{base}.{a.name}") for a in node.names
+            ]
     return out
 
 
@@ -129,6 +147,59 @@ def violations(src: Path = SRC, rules: tuple[Rule, ...] = RULES) -> list[str]:
                     seen.add(line)
                     found.append(f"{path.relative_to(src)}:{line}: imports {name} ({rule.name})")
     return found
+
+
+def import_graph(src: Path = SRC) -> dict[str, set[str]]:
+    """Each module of the package under ``src`` → the package's modules it imports.
+
+    Every import counts, at the top of the file or inside a function. An imported name that is
+    not a module counts as an import of the module holding it (``from swatch.readers import
+    reader_for`` imports ``swatch.readers``; ``from swatch.readers import folder`` imports
+    ``swatch.readers.folder``).
+    """
+    files = {module_name(path, src): path for path in sorted(src.rglob("*.py"))}
+
+    def module_of(name: str) -> str | None:
+        while name and name not in files:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph = {}
+    for module, path in files.items():
+        targets = (module_of(name) for _, name in imports(path, src))
+        graph[module] = {t for t in targets if t is not None and t != module}
+    return graph
+
+
+def import_cycles(src: Path = SRC) -> list[list[str]]:
+    """The groups of modules that import one another in a circle (strongly connected
+    components of :func:`import_graph` with more than one module), each sorted."""
+    graph = import_graph(src)
+    order: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles = []
+
+    def visit(v: str) -> None:  # Tarjan's algorithm
+        order[v] = low[v] = len(order)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in order:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], order[w])
+        if low[v] == order[v]:
+            group = []
+            while not group or group[-1] != v:
+                group.append(stack.pop())
+            if len(group) > 1:
+                cycles.append(sorted(group))
+
+    for v in sorted(graph):
+        if v not in order:
+            visit(v)
+    return sorted(cycles)
 
 
 def test_the_package_keeps_its_import_rules():
@@ -151,6 +222,9 @@ def test_the_package_keeps_its_import_rules():
         ("pipeline.py", "from swatch import eval\n", "lean on the evaluation"),
         ("train/loop.py", "from ..cli import main\n", "imports it"),
         ("eval/prior.py", "from tools.prior_report import main\n", "repository's scripts"),
+        ("convention.py", "from swatch.images import read_image\n", "touches no files"),
+        ("readers/folder.py", "from swatch.export.textures import encode\n", "never import"),
+        ("readers/gltf.py", "def f():\n    from swatch import export\n", "never import"),
     ],
 )
 def test_a_deliberate_violation_fails_the_check(tmp_path, module, source, rule):
@@ -166,8 +240,59 @@ def test_allowed_imports_pass(tmp_path):
         ("cli.py", "import typer\nfrom swatch.eval import runner\n"),
         ("demo.py", "from swatch.eval.metrics import all_metrics\n"),
         ("render/scenes.py", "from swatch.color import linear_to_srgb\nimport torch\n"),
+        ("export/manifest.py", "from swatch.readers.names import MANIFEST_NAME\n"),
+        ("export/prepare.py", "from swatch.readers.vendor import VendorMaps\n"),
     ]:
         path = tmp_path / "swatch" / module
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(source)
     assert violations(tmp_path) == []
+
+
+def test_the_package_has_no_import_cycles():
+    cycles = import_cycles()
+    assert not cycles, "modules that import one another in a circle:\n" + "\n".join(
+        " <-> ".join(c) for c in cycles
+    )
+
+
+def _fake_package(root: Path, files: dict[str, str]) -> Path:
+    for module, source in files.items():
+        path = root / "swatch" / module
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(source)
+    return root
+
+
+def test_a_planted_cycle_fails_the_check(tmp_path):
+    """A circle of three, closed by an import inside a function, is found; so is one through a
+    package's ``__init__``."""
+    src = _fake_package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "a.py": "from swatch import b\n",
+            "b.py": "from swatch.c import helper\n",
+            "c.py": "def helper():\n    from swatch.a import thing\n",
+            "pkg/__init__.py": "from swatch.pkg.inner import run\n",
+            "pkg/inner.py": "from swatch.pkg import CONSTANT\n",
+            "leaf.py": "from swatch import a\nimport swatch.pkg.inner\n",
+        },
+    )
+    assert import_cycles(src) == [
+        ["swatch.a", "swatch.b", "swatch.c"],
+        ["swatch.pkg", "swatch.pkg.inner"],
+    ]
+
+
+def test_importing_a_sibling_through_the_package_is_no_cycle(tmp_path):
+    src = _fake_package(
+        tmp_path,
+        {
+            "pkg/__init__.py": "from swatch.pkg import one, two\n",
+            "pkg/one.py": "from swatch.pkg import two\n",
+            "pkg/two.py": "from . import three\n",
+            "pkg/three.py": "",
+        },
+    )
+    assert import_cycles(src) == []

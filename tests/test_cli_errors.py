@@ -509,7 +509,7 @@ def test_output_that_is_or_holds_an_input_is_refused_even_with_force(
     extra: list = ["--regions", regions]
     if where == "document":
         from swatch.export import export_material
-        from swatch.materials import load_material
+        from swatch.readers import load_material
 
         exemplar = export_material(load_material(exemplar), root / "wall.glb", "gltf")
     out = {

@@ -246,7 +246,7 @@ def test_info_reads_documents_and_archives(capsys, tmp_path, tmp_material):
     import zipfile
 
     from swatch.export import export_material
-    from swatch.materials import load_material
+    from swatch.readers import load_material
 
     mat = tmp_material("ambientcg")
     glb = export_material(load_material(mat.path), tmp_path / "m.glb", "gltf", name="m")

@@ -13,7 +13,7 @@ import torch
 
 from swatch.convention import ConventionConfig, normal_convention_score
 from swatch.images import read_image
-from swatch.materials import load_material_with_report
+from swatch.readers import load_material_with_report
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

@@ -13,8 +13,9 @@ from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export.gltf import read_glb
 from swatch.jobs import JobSpec, load_jobs, run_jobs
-from swatch.materials import load_material, save_material
+from swatch.materials import save_material
 from swatch.outputs import write_image
+from swatch.readers import load_material
 from swatch.render import render_input
 from swatch.synth.procedural import generate
 from swatch.train.losses import make_loss

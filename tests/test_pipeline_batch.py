@@ -13,8 +13,9 @@ import swatch.pipeline
 import swatch.train.finetune
 from swatch.cli import main
 from swatch.color import linear_to_srgb
-from swatch.materials import load_material, save_material
+from swatch.materials import save_material
 from swatch.outputs import write_image
+from swatch.readers import load_material
 from swatch.render import render_input
 from swatch.synth.procedural import generate
 from swatch.train.losses import make_loss

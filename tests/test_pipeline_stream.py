@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from swatch.images import read_image
-from swatch.materials import load_material, save_material, save_material_rows
+from swatch.materials import save_material, save_material_rows
 from swatch.outputs import write_image
 from swatch.pipeline import run_transfer
+from swatch.readers import load_material
 from swatch.render.scenes import render_input
 from swatch.synth.procedural import generate
 
@@ -73,13 +74,13 @@ def test_unknown_runtime_is_refused_naming_the_parameter(photo_file):
 
 
 def test_large_maps_read_for_a_small_size_are_box_filtered(tmp_path, monkeypatch):
-    import swatch.materials as materials
+    import swatch.readers.folder as folder_reader
     from swatch.maps import Svbrdf
 
     sv = generate(5, size=(256, 192))
     save_material(sv, tmp_path / "m")
     full = load_material(tmp_path / "m", size=32)
-    monkeypatch.setattr(materials, "SHRINK_ON_READ_PIXELS", 1000)
+    monkeypatch.setattr(folder_reader, "SHRINK_ON_READ_PIXELS", 1000)
     shrunk = load_material(tmp_path / "m", size=32)
     assert isinstance(shrunk, Svbrdf) and (shrunk.height, shrunk.width) == (full.height, full.width)
     # Box-filtering the encoded values first differs from resampling linear values by little.

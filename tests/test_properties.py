@@ -36,8 +36,8 @@ from swatch.maps import (
     normal_dx_to_gl,
     normal_gl_to_dx,
 )
-from swatch.materials import load_material
 from swatch.net.unet import NetConfig, SvbrdfUNet
+from swatch.readers import load_material
 from swatch.render import PointLight
 from swatch.render.scenes import (
     render_flash_input,

@@ -11,7 +11,7 @@ set to each of ``--values`` (JSON literals). A setting is a dotted path (``optim
 ``FinetuneConfig.settings()``. One fine-tune per (material, value), scored after
 each of ``--steps`` on the whole photo. Prints one JSON line per (material, seed, value, step);
 a seed sets the crop position, the photo light and the fine-tune's draws, as in ``swatch evaluate``.
-A MATERIAL ending in ``.png`` is read as a Deschaintre-style strip (``swatch.materials.load_strip``).
+A MATERIAL ending in ``.png`` is read as a Deschaintre-style strip (``swatch.readers.load_exemplars``).
 Pick materials that no evaluation uses (the quality bar's six stay out of design decisions).
 """
 
@@ -27,12 +27,12 @@ def one(job: tuple) -> None:
 
     from swatch.eval.metrics import all_metrics
     from swatch.eval.protocol import make_case, run_snapshots
-    from swatch.materials import load_material, load_strip
+    from swatch.readers import load_exemplars, load_material
 
     torch.set_num_threads(1)
     path, field, value, steps, size, fixed, seed, weights, condition, lighting = job
     # A .png is a Deschaintre-style strip of renderings and maps (its first material).
-    gt = load_strip(path)[0] if path.endswith(".png") else load_material(path)
+    gt = load_exemplars(path)[0] if path.endswith(".png") else load_material(path)
     name = path.rstrip("/").split("/")[-1].removesuffix(".png")
     case = make_case(name, gt, size, seed=seed, lighting=lighting)
 

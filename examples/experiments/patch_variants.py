@@ -25,9 +25,9 @@ KEYS = ("normal", "diffuse", "roughness", "specular", "render_rmse")
 def one(path: str, size: int, seed: int, lighting: str, scale: float, cfg) -> dict:
     from swatch.eval.metrics import all_metrics
     from swatch.eval.protocol import make_case
-    from swatch.materials import load_material
     from swatch.methods.patch import patch_transfer
     from swatch.methods.patch.library import scaled
+    from swatch.readers import load_material
 
     gt = load_material(path)
     name = path.rstrip("/").split("/")[-1]
@@ -57,7 +57,9 @@ def main() -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--photo-size", type=int, default=768)
     p.add_argument("--lightings", nargs="+", default=["ambient"])
-    p.add_argument("--scale", type=float, nargs="+", default=[1.0], help="exemplar close-up factor⁻¹")
+    p.add_argument(
+        "--scale", type=float, nargs="+", default=[1.0], help="exemplar close-up factor⁻¹"
+    )
     p.add_argument("--threads", type=int, default=2)
     args = p.parse_args()
     torch.set_num_threads(args.threads)
@@ -77,10 +79,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for (lighting, scale, value), rows in means.items():
         avg = {k: sum(r[k] for r in rows) / len(rows) for k in rows[0] if k in KEYS + ("seconds",)}
-        cells = " | ".join(
-            f"{avg[k]:.4f}"
-            for k in KEYS
-        )
+        cells = " | ".join(f"{avg[k]:.4f}" for k in KEYS)
         print(f"| {lighting} | {scale} | {value} | {cells} | {avg['seconds']:.1f} |")
 
 

@@ -26,7 +26,7 @@ __version__ = "0.2.0"
 _LAZY = {
     "transfer": "swatch.pipeline",
     "transfer_many": "swatch.pipeline",
-    "load_material": "swatch.materials",
+    "load_material": "swatch.readers",
     "save_material": "swatch.materials",
     "export_material": "swatch.export",
 }

@@ -155,8 +155,8 @@ def render(
     import torch
 
     from swatch.color import linear_to_srgb
-    from swatch.materials import load_material
     from swatch.outputs import write_image
+    from swatch.readers import load_material
     from swatch.render.scenes import render_scene_photo
 
     if scene not in ("ambient", "flash"):
@@ -299,7 +299,7 @@ def info(
     """
     import logging
 
-    from swatch.materials import load_exemplars_with_report
+    from swatch.readers import load_exemplars_with_report
 
     # The report lists every warning; keep the loader's log records from printing them twice.
     quiet = logging.NullHandler()
@@ -424,11 +424,11 @@ def export_cmd(
         export_material,
         export_sources,
         format_sources,
-        read_vendor_maps,
     )
     from swatch.export.prepare import safe_name
-    from swatch.materials import load_material
     from swatch.outputs import check_not_an_input
+    from swatch.readers import load_material
+    from swatch.readers.vendor import read_vendor_maps
 
     label = safe_name(name or (material.stem if material.is_file() else material.resolve().name))
     options = {"normal": normal, "texture_format": texture_format, "bits": bits, "force": force}
@@ -451,7 +451,7 @@ def export_cmd(
     )
     size_text = f"{svbrdf.width}x{svbrdf.height}{', tileable' if tileable else ''}"
     if fmt == ALL:
-        from swatch.export.manifest import read_manifest
+        from swatch.readers.export_folder import read_manifest
 
         for each, rel in read_manifest(out)["targets"].items():
             typer.echo(f"wrote {out / rel} ({each}, {size_text})")
@@ -482,8 +482,8 @@ def view(
 ) -> None:
     """Write a self-contained relightable WebGL viewer (viewer.html) and open it."""
     from swatch.export.viewer import read_overlays, write_viewer
-    from swatch.materials import load_material
     from swatch.outputs import check_output_path
+    from swatch.readers import load_material
 
     target = output if output is not None else Path(f"{_material_name(material)}_viewer.html")
     check_output_path(target, force)  # fail before reading the material
@@ -523,8 +523,8 @@ def preview(
 ) -> None:
     """Render an orbiting-light animation and a still contact sheet of a material."""
     from swatch.export.previews import write_animation, write_contact_sheet
-    from swatch.materials import load_material
     from swatch.outputs import check_output_path
+    from swatch.readers import load_material
 
     sheet_path = None if no_sheet else (sheet or output.with_name(f"{output.stem}_sheet.png"))
     check_output_path(output, force)  # fail before rendering anything

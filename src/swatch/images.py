@@ -48,6 +48,7 @@ import torch
 from swatch.color import srgb_to_linear
 from swatch.defaults import MAX_PIXELS, MAX_PIXELS_LABEL
 from swatch.errors import SwatchError
+from swatch.optional import require
 
 logger = logging.getLogger(__name__)
 
@@ -405,19 +406,17 @@ def _read_tiff(path: Path) -> tuple[np.ndarray, ImageInfo] | None:
 
 # ---------------------------------------------------------------------- EXR
 def _read_exr(path: Path) -> tuple[np.ndarray, ImageInfo]:
+    openexr = require(
+        "OpenEXR",
+        "reading EXR files",
+        path=path,
+        fix="pip install openexr, or convert the file to a float TIFF or 16-bit PNG",
+    )
     try:
-        import OpenEXR
-    except ImportError:
-        raise SwatchError(
-            "reading EXR files needs the OpenEXR package",
-            path=path,
-            fix="pip install openexr, or convert the file to a float TIFF or 16-bit PNG",
-        ) from None
-    try:
-        with OpenEXR.File(str(path), header_only=True) as f:
+        with openexr.File(str(path), header_only=True) as f:
             (x0, y0), (x1, y1) = (tuple(int(v) for v in p) for p in f.header()["dataWindow"])
         _check_size(path, x1 - x0 + 1, y1 - y0 + 1)
-        with OpenEXR.File(str(path), separate_channels=True) as f:
+        with openexr.File(str(path), separate_channels=True) as f:
             channels = {name: ch.pixels for name, ch in f.channels().items()}
     except SwatchError:
         raise

@@ -265,17 +265,42 @@ def normal_gl_to_dx(normal: torch.Tensor) -> torch.Tensor:
 normal_dx_to_gl = normal_gl_to_dx
 
 
+def _unit_or_flat(n: torch.Tensor) -> torch.Tensor:
+    """Unit vectors along dim 1; zero-length ones become (0, 0, 1).
+
+    Written out because ``Tensor.norm(dim=1)`` (and so ``F.normalize``) is tens of times
+    slower than this on CPU for ``[B, 3, H, W]`` maps.
+    """
+    length = (n * n).sum(1, keepdim=True).sqrt()
+    flat = torch.zeros_like(n)
+    flat[:, 2] = 1
+    return torch.where(length > 1e-6, n / length.clamp_min(1e-6), flat)
+
+
 def decode_normal(encoded: torch.Tensor) -> torch.Tensor:
     """Map a stored normal image (n+1)/2 in [0, 1] to unit vectors.
 
     Zero-length vectors (e.g. black pixels) become (0, 0, 1).
     """
     _check_bchw("normal map", encoded, 3)
+    return _unit_or_flat(encoded * 2 - 1)
+
+
+def normal_from_encoded(encoded: torch.Tensor, directx: bool = False) -> tuple[torch.Tensor, float]:
+    """Stored (n+1)/2 ``[B,3,H,W]`` → unit OpenGL normals, and the fraction that pointed inwards.
+
+    The decoding of :func:`decode_normal`, green flipped first for a DirectX map. Normals with
+    n_z < 0 (compression noise, bad exports) are folded onto the surface plane before
+    renormalising, because the renderer and :meth:`Svbrdf.validate` need n_z ≥ 0.
+    """
+    _check_bchw("normal map", encoded, 3)
     n = encoded * 2 - 1
-    length = (n * n).sum(1, keepdim=True).sqrt()
-    flat = torch.zeros_like(n)
-    flat[:, 2] = 1
-    return torch.where(length > 1e-6, n / length.clamp_min(1e-6), flat)
+    if directx:
+        n = n * torch.tensor([1.0, -1.0, 1.0], dtype=n.dtype).view(1, 3, 1, 1)
+    frac = float((n[:, 2] < 0).float().mean())
+    if frac > 0:
+        n = torch.cat([n[:, :2], n[:, 2:3].clamp_min(0)], 1)
+    return _unit_or_flat(n), frac
 
 
 def encode_normal(normal: torch.Tensor) -> torch.Tensor:
@@ -359,3 +384,20 @@ def luminance(rgb: torch.Tensor) -> torch.Tensor:
 def normal_slope_degrees(normal: torch.Tensor) -> torch.Tensor:
     """Tilt of each normal from the surface normal, in degrees (for statistics)."""
     return torch.rad2deg(torch.acos(normal[:, 2].clamp(-1, 1)))
+
+
+def resample(t: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Area-average when shrinking both sides, bilinear otherwise (``[B, C, H, W]``)."""
+    if t.shape[-2:] == (height, width):
+        return t
+    if height <= t.shape[-2] and width <= t.shape[-1]:
+        return F.interpolate(t, size=(height, width), mode="area")
+    return F.interpolate(t, size=(height, width), mode="bilinear", align_corners=False)
+
+
+def long_side_size(height: int, width: int, size: int) -> tuple[int, int]:
+    """``(h, w)`` with the long side ``size`` and the aspect ratio kept (at least 1 px)."""
+    if size < 1:
+        raise SwatchError(f"size must be a positive number of pixels, got {size}")
+    scale = size / max(height, width)
+    return max(1, round(height * scale)), max(1, round(width * scale))

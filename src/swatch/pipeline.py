@@ -189,7 +189,7 @@ def load_network(
 
 
 def _as_exemplars(exemplars, normal_convention: str = "auto") -> list[Svbrdf]:
-    from swatch.materials import load_exemplars
+    from swatch.readers import load_exemplars
 
     out: list[Svbrdf] = []
     for e in exemplars:

@@ -16,7 +16,8 @@ import pytest
 from swatch.cli import main
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.materials import load_material, save_material
+from swatch.materials import save_material
+from swatch.readers import load_material
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -130,7 +131,7 @@ def test_metal_rough_material_uses_basecolor_and_metallic(bpy, tmp_path, materia
 def test_opacity_goes_to_alpha(bpy, tmp_path, material, mode, method):
     import torch
 
-    from swatch.export.vendor import VendorMaps
+    from swatch.readers.vendor import VendorMaps
 
     x = torch.linspace(0, 1, material.width).expand(1, 1, material.height, -1)
     alpha = (x > 0.5).float() if mode == "MASK" else 0.2 + 0.8 * x

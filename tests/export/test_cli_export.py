@@ -8,9 +8,11 @@ import pytest
 
 from swatch.cli import main
 from swatch.color import linear_to_srgb
-from swatch.export import FORMATS, read_export
+from swatch.export import FORMATS
 from swatch.export.gltf import read_glb
-from swatch.materials import load_material, save_material
+from swatch.materials import save_material
+from swatch.readers import load_material
+from swatch.readers.export_folder import read_export
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

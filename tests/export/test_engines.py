@@ -9,10 +9,11 @@ import torch
 
 from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
-from swatch.export import export_material, read_export
+from swatch.export import export_material
 from swatch.export.prepare import prepare_maps
-from swatch.export.textures import read_texture
 from swatch.maps import decode_normal, metal_rough_to_diffuse_specular
+from swatch.readers.decode import read_texture
+from swatch.readers.export_folder import read_export
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -190,7 +191,7 @@ def test_hdrp_mask_map_carries_ao(tmp_path, material):
 
 
 def test_hdrp_folder_reads_back_without_its_manifest(tmp_path, material):
-    from swatch.materials import load_material_with_report
+    from swatch.readers import load_material_with_report
 
     out = export_material(material, tmp_path / "hdrp", "hdrp", name="Wall")
     (out / "export.json").unlink()

@@ -141,7 +141,7 @@ def test_errors(tmp_path, material):
 
 @pytest.mark.parametrize("fits", [True, False])
 def test_gltf_writes_json_with_separate_textures(tmp_path, make_material, fits):
-    from swatch.materials import load_material_with_report
+    from swatch.readers import load_material_with_report
 
     m = make_material(fits=fits)
     out = export_material(m, tmp_path / "scene" / "wall.gltf", "gltf", name="Wall")
@@ -181,7 +181,7 @@ def test_gltf_refuses_to_overwrite_any_of_its_files(tmp_path, material):
 
 
 def test_khronos_validator_accepts_a_gltf_with_files(tmp_path, make_material, gltf_validator):
-    from swatch.export.vendor import VendorMaps
+    from swatch.readers.vendor import VendorMaps
 
     files = [
         export_material(make_material(fits=fits), tmp_path / f"f{fits}" / "m.gltf", "gltf")
@@ -203,8 +203,8 @@ def test_khronos_validator_accepts_a_gltf_with_files(tmp_path, make_material, gl
 
 
 def test_opacity_goes_into_base_colour_alpha(tmp_path, material):
-    from swatch.export.textures import read_texture
-    from swatch.export.vendor import VendorMaps
+    from swatch.readers.decode import read_texture
+    from swatch.readers.vendor import VendorMaps
 
     x = torch.linspace(0, 1, material.width).view(1, 1, 1, -1).expand(1, 1, material.height, -1)
     for alpha, mode in (((x > 0.5).float(), "MASK"), (0.2 + 0.8 * x, "BLEND")):

@@ -10,10 +10,11 @@ import torch
 
 from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
-from swatch.export import export_material, read_export
+from swatch.export import export_material
 from swatch.export.mtlx import read_mtlx_textures, standard_libraries, validate_document
-from swatch.export.textures import read_texture
 from swatch.maps import metal_rough_to_diffuse_specular
+from swatch.readers.decode import read_texture
+from swatch.readers.export_folder import read_export
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 mx = pytest.importorskip("MaterialX")

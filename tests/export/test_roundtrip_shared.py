@@ -11,11 +11,12 @@ import pytest
 import torch
 
 from swatch.color import linear_to_srgb
-from swatch.export import FORMATS, export_material, read_export
+from swatch.export import FORMATS, export_material
 from swatch.export.gltf import read_glb
 from swatch.export.prepare import prepare_maps
 from swatch.maps import metal_rough_to_diffuse_specular
-from swatch.materials import load_material
+from swatch.readers import load_material
+from swatch.readers.export_folder import read_export
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

@@ -13,9 +13,9 @@ from swatch.export.textures import (
     atomic_dir,
     check_texture_format,
     encode_texture,
-    read_texture,
 )
 from swatch.outputs import write_bytes
+from swatch.readers.decode import read_texture
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

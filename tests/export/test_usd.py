@@ -9,12 +9,13 @@ import pytest
 import torch
 
 from swatch.color import linear_to_srgb
-from swatch.export import export_material, read_export
+from swatch.export import export_material
 from swatch.export.prepare import prepare_maps
-from swatch.export.textures import read_texture
 from swatch.export.usd import read_usd_textures
 from swatch.maps import decode_normal
-from swatch.materials import load_material
+from swatch.readers import load_material
+from swatch.readers.decode import read_texture
+from swatch.readers.export_folder import read_export
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 pxr = pytest.importorskip("pxr")
@@ -95,7 +96,7 @@ def _compliance_errors(path) -> list[str]:
 
 @pytest.mark.parametrize("fits", [True, False])
 def test_usdz_package_is_compliant_and_reads_back(tmp_path, make_material, fits):
-    from swatch.materials import load_material_with_report
+    from swatch.readers import load_material_with_report
 
     m = make_material(fits=fits)
     out = export_material(m, tmp_path / "m.usdz", "usdz", name="pattern", ao=True)

@@ -11,10 +11,11 @@ from PIL import Image
 
 from swatch.cli import main
 from swatch.errors import SwatchError
-from swatch.export import FORMATS, export_material, read_export
+from swatch.export import FORMATS, export_material
 from swatch.export.prepare import prepare_maps
-from swatch.export.vendor import find_vendor_files, read_vendor_maps
-from swatch.materials import load_material
+from swatch.readers import load_material
+from swatch.readers.export_folder import read_export
+from swatch.readers.vendor import find_vendor_files, read_vendor_maps
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

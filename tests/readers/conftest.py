@@ -1,10 +1,15 @@
-"""Fixtures for the reader tests: map comparisons in stored units (``make_relief`` is shared)."""
+"""Fixtures for the reader tests: map comparisons in stored units, the checks every material read
+must pass (``make_relief`` is shared)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
+import numpy as np
 import pytest
+import torch
+from PIL import Image
 
 from swatch.color import linear_to_srgb
 from swatch.export.prepare import prepare_maps
@@ -51,3 +56,33 @@ def same_maps() -> Callable[..., None]:
 @pytest.fixture
 def metal_rough_of() -> Callable[[Svbrdf], Svbrdf]:
     return metal_rough_view
+
+
+def read_u8(path: Path) -> torch.Tensor:
+    """An 8-bit image as a ``[1, C, H, W]`` float tensor of value/255, read with Pillow."""
+    with Image.open(path) as im:
+        a = np.asarray(im).astype(np.float32) / 255
+    if a.ndim == 2:
+        a = a[..., None]
+    return torch.from_numpy(a).permute(2, 0, 1).unsqueeze(0)
+
+
+def check_valid(m: Svbrdf) -> None:
+    """Batch 1, float32, unit normals facing out, every other map in [0, 1]."""
+    assert m.batch == 1 and m.dtype == torch.float32
+    length = (m.normal * m.normal).sum(1).sqrt()  # Tensor.norm(dim=1) is very slow on CPU
+    assert float((length - 1).abs().max()) < 1e-4
+    assert float(m.normal[:, 2].min()) >= 0
+    for name in ("diffuse", "roughness", "specular"):
+        t = getattr(m, name)
+        assert float(t.min()) >= 0 and float(t.max()) <= 1, name
+
+
+@pytest.fixture
+def u8() -> Callable[[Path], torch.Tensor]:
+    return read_u8
+
+
+@pytest.fixture
+def check_material() -> Callable[[Svbrdf], None]:
+    return check_valid

@@ -9,7 +9,7 @@ import torch
 
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.materials import load_exemplars_with_report, load_material, load_material_with_report
+from swatch.readers import load_exemplars_with_report, load_material, load_material_with_report
 from swatch.readers.archive import ArchiveLimits, extract_zip
 
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -19,7 +19,7 @@ from PIL import Image
 
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.materials import load_material_with_report
+from swatch.readers import load_material_with_report
 from swatch.readers.containment import archive_root, contained
 
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -11,7 +11,7 @@ import torch
 from swatch.color import linear_to_srgb
 from swatch.export import export_material
 from swatch.maps import Svbrdf
-from swatch.materials import load_exemplars, load_material
+from swatch.readers import load_exemplars, load_material
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

@@ -8,7 +8,7 @@ import pytest
 
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.materials import load_exemplars_with_report, load_material_with_report
+from swatch.readers import load_exemplars_with_report, load_material_with_report
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

@@ -425,7 +425,7 @@ def _read(entry: str, doc: Path) -> None:
             load_jobs(doc)
         return
     if entry == "exemplars":
-        from swatch.materials import load_exemplars_with_report
+        from swatch.readers import load_exemplars_with_report
 
         try:
             load_exemplars_with_report(target, size=16)

@@ -13,7 +13,7 @@ from PIL import Image
 from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.materials import load_exemplars_with_report, load_material_with_report
+from swatch.readers import load_exemplars_with_report, load_material_with_report
 
 pygltflib = pytest.importorskip("pygltflib")
 pytestmark = [

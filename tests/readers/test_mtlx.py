@@ -10,7 +10,7 @@ from PIL import Image
 from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.materials import load_material_with_report
+from swatch.readers import load_material_with_report
 
 pytest.importorskip("MaterialX")
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -1,41 +1,63 @@
-"""Which reader takes which input, and that the convention override reaches transfer."""
+"""The front door: which reader takes which input, its errors, and that the convention override
+reaches transfer."""
 
 from __future__ import annotations
 
 import sys
 
+import numpy as np
 import pytest
 import torch
+from PIL import Image
 
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.materials import load_material
 from swatch.pipeline import _as_exemplars
-from swatch.readers import find_document, handles, read_material
+from swatch.readers import (
+    FOLDER_READER,
+    READERS,
+    STRIP_READER,
+    find_document,
+    load_exemplars,
+    load_material,
+    load_material_with_report,
+    reader_for,
+)
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
 
-def test_handles(tmp_path, tmp_material):
+def test_each_input_has_its_reader(tmp_path, tmp_material):
     mat = tmp_material("generic")
-    assert not handles(mat.path)  # plain folder of maps: the folder loader
-    assert not handles(mat.path / mat.files["color"])  # an image: a strip
+    assert reader_for(mat.path) is FOLDER_READER  # plain folder of maps
+    assert reader_for(mat.path / mat.files["color"]) is STRIP_READER  # an image: a strip
     (mat.path / "wall.mtlx").write_text("<materialx/>")
-    assert not handles(mat.path)  # it has a colour map, which wins
+    assert reader_for(mat.path) is FOLDER_READER  # it has a colour map, which wins
     doc_only = tmp_path / "doc_only"
     doc_only.mkdir()
     (doc_only / "a.usda").write_text("#usda 1.0\n")
     (doc_only / "b.gltf").write_text("{}")
-    assert handles(doc_only) and find_document(doc_only).name == "b.gltf"
-    for name in ("x.zip", "x.glb", "x.sbsar", "x.txt"):
+    assert reader_for(doc_only).name == "folder of a document"
+    assert find_document(doc_only).name == "b.gltf"
+    (doc_only / "export.json").write_text("{}")
+    assert reader_for(doc_only).name == "swatch export folder"
+    for name, kind in [
+        ("x.zip", "zip archive"),
+        ("x.glb", "glTF"),
+        ("x.mtlx", "MaterialX"),
+        ("x.usdz", "USD"),
+        ("x.sbsar", "file of another kind"),
+        ("x.txt", "file of another kind"),
+    ]:
         (tmp_path / name).write_bytes(b"?")
-        assert handles(tmp_path / name)
+        assert reader_for(tmp_path / name).name == kind
+    assert len({r.name for r in READERS}) == len(READERS)
     with pytest.raises(SwatchError, match=r"x\.sbsar: is a Substance archive"):
-        read_material(tmp_path / "x.sbsar")
+        load_material_with_report(tmp_path / "x.sbsar")
     with pytest.raises(SwatchError, match=r"x\.txt: is a \.txt file, which swatch does not read"):
-        read_material(tmp_path / "x.txt")
+        load_exemplars(tmp_path / "x.txt")
     with pytest.raises(SwatchError, match="normal_convention must be"):
-        read_material(tmp_path / "x.glb", normal_convention="up")
+        load_material_with_report(tmp_path / "x.glb", normal_convention="up")
 
 
 def test_transfer_exemplars_take_the_override(tmp_path, make_relief):
@@ -69,7 +91,7 @@ def test_missing_packages_name_the_extra(tmp_path, monkeypatch, module, suffix, 
     with pytest.raises(
         SwatchError, match=rf"'{package}', which is not installed — pip install 'swatch\[export\]'"
     ):
-        read_material(doc)
+        load_material_with_report(doc)
 
 
 @pytest.mark.parametrize("where", ["describe", "image"])
@@ -95,7 +117,7 @@ def test_whatever_a_parser_raises_is_one_line_naming_the_file(tmp_path, monkeypa
         z.write(glb, "wall.glb")
     for path, shown in ((glb, f"{glb}: "), (archive, f"{archive}/wall.glb: ")):
         with pytest.raises(SwatchError) as e:
-            read_material(path)
+            load_material_with_report(path)
         line = str(e.value)
         assert line.startswith(shown) and "IndexError: list index out of range" in line, line
         assert "swatch-" not in line, line  # no temporary folder
@@ -115,4 +137,32 @@ def test_documents_over_the_size_cap_are_refused_unread(tmp_path, monkeypatch):
     for name in ("wall.gltf", "wall.zip", "wall.usda"):
         (tmp_path / name).write_text("x" * 11)
         with pytest.raises(SwatchError, match=f"{name}: is larger than"):
-            read_material(tmp_path / name)
+            load_material_with_report(tmp_path / name)
+
+
+def test_load_exemplars_folder(shared_data, check_material):
+    folder = shared_data / "ambientcg_via_simonwadsack/onyx"
+    if not folder.is_dir():
+        pytest.skip(
+            "onyx not in shared data — put the sample materials at ../shared/data beside the repository (or set SWATCH_TEST_DATA)"
+        )
+    (m,) = load_exemplars(folder, size=64)
+    check_material(m)
+
+
+def test_missing_path_and_file_instead_of_folder(tmp_path, tmp_material):
+    with pytest.raises(SwatchError, match="no such material folder"):
+        load_material(tmp_path / "nope")
+    mat = tmp_material("generic")
+    with pytest.raises(SwatchError, match="not a material folder"):
+        load_material(mat.path / "albedo.png")
+    with pytest.raises(SwatchError, match="no such exemplar"):
+        load_exemplars(tmp_path / "nope")
+    odd = tmp_path / "odd.png"
+    Image.fromarray(np.zeros((24, 30, 3), np.uint8)).save(odd)
+    with pytest.raises(SwatchError, match="not a Deschaintre strip"):
+        load_exemplars(odd)  # 30 px wide: not four square tiles
+    # 32x24 fits 3 rows of 8 px tiles, but its "normal" tiles are a colour map: refused.
+    with pytest.raises(SwatchError, match="does not look like a normal map") as e:
+        load_exemplars(mat.path / "albedo.png")
+    assert "albedo.png" in str(e.value)

@@ -9,7 +9,7 @@ from PIL import Image
 
 from swatch.errors import SwatchError
 from swatch.export import export_material
-from swatch.materials import load_exemplars_with_report, load_material_with_report
+from swatch.readers import load_exemplars_with_report, load_material_with_report
 
 pytest.importorskip("pxr")
 pytestmark = pytest.mark.usefixtures("single_thread")

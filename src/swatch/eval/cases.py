@@ -144,7 +144,7 @@ def evaluate_case(
         ``({condition: metrics}, {init: curve rows})``; curves only for the conditions of
         :data:`CURVE_INITS`, and only with ``cfg.convergence``.
     """
-    from swatch.materials import load_material
+    from swatch.readers import load_material
 
     gt = load_material(material) if gt is None else gt
     name = case_name(material, seed)

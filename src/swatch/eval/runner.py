@@ -57,7 +57,7 @@ def _run_todo(
     log: Callable[[str], None],
 ) -> None:
     """Fill ``results[i]`` for every ``i`` of ``todo``: in workers, or here one after another."""
-    from swatch.materials import load_material
+    from swatch.readers import load_material
 
     if cfg.jobs > 1 and len(todo) > 1:
         done = run_parallel(

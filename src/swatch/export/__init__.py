@@ -29,7 +29,6 @@ from swatch.export.height import (
     normals_from_height,
     seam_ratio,
 )
-from swatch.export.manifest import read_export
 from swatch.export.prepare import (
     ExportMaps,
     format_sources,
@@ -38,9 +37,9 @@ from swatch.export.prepare import (
     safe_name,
 )
 from swatch.export.textures import atomic_dir, check_texture_format
-from swatch.export.vendor import VendorMaps, read_vendor_maps
 from swatch.maps import Svbrdf
 from swatch.outputs import check_output_path, write_bytes
+from swatch.readers.vendor import VendorMaps
 
 FORMATS = ("gltf", "mtlx", "usd", "usdz", "unreal", "unity", "hdrp", "blender")
 # ``--format all`` writes every one of FORMATS into OUT/<format>/.
@@ -68,7 +67,6 @@ __all__ = [
     "FORMATS",
     "OPTIONAL_FORMATS",
     "ExportMaps",
-    "VendorMaps",
     "ambient_occlusion",
     "check_export_options",
     "export_all",
@@ -81,8 +79,6 @@ __all__ = [
     "map_sources",
     "normals_from_height",
     "prepare_maps",
-    "read_export",
-    "read_vendor_maps",
     "seam_ratio",
 ]
 
@@ -121,7 +117,7 @@ def export_material(
         height: export a height map, the vendor's or derived (not in glTF, which has no slot).
         ao: derive ambient occlusion from the height where the vendor ships none.
         vendor: the material folder's own AO, height and opacity maps
-            (:func:`~swatch.export.vendor.read_vendor_maps`), used instead of derived ones.
+            (:func:`~swatch.readers.vendor.read_vendor_maps`), used instead of derived ones.
         force: replace an existing output.
 
     Returns:
@@ -346,7 +342,7 @@ def _check_options(
     fmt: str, normal: str | None, texture_format: str, bits: int | None
 ) -> tuple[str, str, int]:
     """The checks of :func:`check_export_options` that do not depend on the output path."""
-    from swatch.export.textures import require
+    from swatch.optional import require
 
     if fmt not in FORMATS and fmt not in OPTIONAL_FORMATS:
         raise ParameterError(

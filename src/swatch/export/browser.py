@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from swatch.errors import SwatchError
-from swatch.export.textures import require
+from swatch.optional import require
 
 # Headless, offline and reproducible: no first-run UI, no background network traffic (the
 # machine has no network), and WebGL on SwiftShader through ANGLE.
@@ -95,7 +95,7 @@ def chromium_page(width: int = 1100, height: int = 760) -> Iterator[ViewerPage]:
         raise SwatchError(
             "Chromium not found", fix="apt-get install chromium (or set SWATCH_CHROMIUM)"
         )
-    require("playwright", "Browser checks")
+    require("playwright", "the browser check")
     from playwright.sync_api import sync_playwright
 
     with tempfile.TemporaryDirectory(prefix="swatch-chromium-") as profile, sync_playwright() as pw:

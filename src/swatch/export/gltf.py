@@ -36,8 +36,9 @@ from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export.manifest import encode_normal_for
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import encode_texture, require
+from swatch.export.textures import encode_texture
 from swatch.maps import DIELECTRIC_F0, decode_normal, metal_rough_to_diffuse_specular
+from swatch.optional import require
 from swatch.outputs import write_bytes
 
 SPECULAR_EXTENSION = "KHR_materials_specular"

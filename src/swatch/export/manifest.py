@@ -1,5 +1,7 @@
-"""Folder exports: a texture writer that records what it wrote in ``export.json``, and the
-reader that loads any such folder back into maps (the round-trip the tests check).
+"""Folder exports: a texture writer that records what it wrote in ``export.json``.
+
+:func:`swatch.readers.export_folder.read_export` loads any such folder back into maps (the
+round-trip the tests check).
 
 ``export.json`` states, for each texture file, its colour space, bit depth and which map each
 channel holds (``{"R": "ao", "G": "roughness", "B": "metallic"}`` for Unreal's ORM, ``"A":
@@ -16,19 +18,13 @@ from pathlib import Path
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 
 from swatch.errors import SwatchError
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import (
-    MANIFEST_NAME,
-    encode_texture,
-    read_texture,
-    stored_colorspace,
-    texture_suffix,
-)
-from swatch.maps import decode_normal, encode_normal, normal_gl_to_dx
+from swatch.export.textures import encode_texture, stored_colorspace, texture_suffix
+from swatch.maps import encode_normal, normal_gl_to_dx
 from swatch.outputs import write_bytes
+from swatch.readers.names import MANIFEST_NAME
 
 MANIFEST_VERSION = 1
 NORMAL_CONVENTIONS = {"gl": "opengl", "dx": "directx"}
@@ -106,68 +102,6 @@ def write_manifest(folder: Path, data: dict[str, Any], textures: dict[str, dict[
     body = {"swatch_export": MANIFEST_VERSION, **data, "textures": textures}
     text = json.dumps(body, indent=2, sort_keys=True) + "\n"
     return write_bytes(folder / MANIFEST_NAME, text.encode(), force=True)
-
-
-def read_manifest(folder: str | Path) -> dict[str, Any]:
-    path = Path(folder) / MANIFEST_NAME
-    if not path.is_file():
-        raise SwatchError(
-            "not a swatch export (no export.json)",
-            path=folder,
-            fix="export it with `swatch export`",
-        )
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
-        detail = e.msg if isinstance(e, json.JSONDecodeError) else type(e).__name__
-        raise SwatchError(f"export.json is not valid JSON ({detail})", path=path) from None
-    if not isinstance(doc, dict):
-        raise SwatchError(
-            "export.json is not a JSON object", path=path, fix="export the material again"
-        )
-    return doc
-
-
-def read_export(folder: str | Path) -> dict[str, torch.Tensor]:
-    """Load an exported folder back into linear maps using its ``export.json``.
-
-    Channel packings are undone (ORM, smoothness in alpha → roughness = 1 − smoothness) and
-    DirectX normals are flipped back, so the result is in the swatch convention.
-
-    Returns:
-        maps ``[1, C, H, W]`` by name: ``normal`` (unit, OpenGL), ``basecolor``, ``metallic``,
-        ``roughness``, ``diffuse``/``specular`` (where written), ``height``, ``ao``,
-        ``opacity`` and ``detail_mask`` (HDRP) where written.
-    """
-    folder = Path(folder)
-    manifest = read_manifest(folder)
-    convention = manifest.get("normal_convention", "opengl")
-    maps: dict[str, torch.Tensor] = {}
-    from swatch.readers.containment import contained
-
-    for entry in manifest["textures"].values():
-        # The rule of every reader: an edited export.json must not name a file elsewhere.
-        file = contained(entry["file"], folder / MANIFEST_NAME, what="the texture")
-        t = read_texture(file, entry["colorspace"])
-        channels = entry["channels"]
-        if entry.get("alpha") and t.shape[1] in (2, 4):
-            maps[entry["alpha"]] = t[:, -1:]
-        if isinstance(channels, str):
-            maps[channels] = t[:, :3] if t.shape[1] >= 3 else t[:, :1]
-            continue
-        for letter, what in channels.items():
-            idx = "RGBA".index(letter)
-            if idx >= t.shape[1]:
-                raise SwatchError(f"{entry['file']} has no {letter} channel", path=folder)
-            c = t[:, idx : idx + 1]
-            if what == "smoothness":
-                maps["roughness"] = 1 - c
-            else:
-                maps[what] = c
-    if "normal" in maps:
-        n = decode_normal(maps["normal"])
-        maps["normal"] = F.normalize(normal_gl_to_dx(n), dim=1) if convention == "directx" else n
-    return maps
 
 
 def write_document_textures(

@@ -25,7 +25,7 @@ from swatch.errors import SwatchError
 from swatch.export.engines import export_metadata
 from swatch.export.manifest import write_document_textures, write_manifest
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import require
+from swatch.optional import require
 from swatch.outputs import write_bytes
 
 # Keeps the IOR finite and the tint bounded where a texel's specular is black.

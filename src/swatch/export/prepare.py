@@ -19,12 +19,13 @@ from swatch.export.height import (
     ambient_occlusion,
     height_from_normals,
     is_periodic_height,
+    make_map_tileable,
     make_tileable,
     material_is_tileable,
     normalize_height,
 )
-from swatch.export.vendor import VendorMaps
 from swatch.maps import Svbrdf, diffuse_specular_to_metal_rough, metal_rough_to_diffuse_specular
+from swatch.readers.vendor import VENDOR_ROLES, VendorMaps
 
 # Metal-rough "fits" when re-deriving diffuse/specular from it is off by at most this (linear,
 # 99.9th percentile of all pixels and channels): about one 8-bit sRGB step in the mid-tones.
@@ -167,6 +168,15 @@ def vendor_height_range(vendor_height: torch.Tensor, derived_px: torch.Tensor) -
     return max(float((v * d).mean()) / var, 0.0) if var > 0 else 0.0
 
 
+def _tileable(vendor: VendorMaps) -> VendorMaps:
+    """The vendor maps made seamless like the material (:func:`make_map_tileable`)."""
+    out = VendorMaps(files=dict(vendor.files))
+    for role in VENDOR_ROLES:
+        t = vendor.get(role)
+        setattr(out, role, None if t is None else make_map_tileable(t))
+    return out
+
+
 def prepare_maps(
     svbrdf: Svbrdf,
     name: str = "material",
@@ -188,7 +198,7 @@ def prepare_maps(
             map is always passed through).
         ao_radius: AO search radius in pixels (default: 1/32 of the texture width, at least 4).
         vendor: the material folder's own AO, height and opacity maps, at the material's size
-            (:func:`~swatch.export.vendor.read_vendor_maps`).
+            (:func:`~swatch.readers.vendor.read_vendor_maps`).
     """
     if svbrdf.batch != 1:
         raise SwatchError(f"exports take one material, got a batch of {svbrdf.batch}")
@@ -203,7 +213,7 @@ def prepare_maps(
             )
     if tileable:
         svbrdf = make_tileable(svbrdf)
-        vendor = vendor.tileable()
+        vendor = _tileable(vendor)
     periodic = True if tileable else is_periodic_height(svbrdf.normal)
     seamless = True if tileable else material_is_tileable(svbrdf)
     base, metal, err = metal_rough_fit(svbrdf)

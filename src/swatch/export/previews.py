@@ -18,6 +18,7 @@ from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export.height import height_from_normals, normalize_height
 from swatch.maps import Svbrdf, encode_normal
+from swatch.optional import require
 from swatch.outputs import check_output_path, staged_file, write_bytes
 from swatch.render import PointLight, novel_light_views, render_point_light
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY
@@ -108,13 +109,12 @@ def write_animation(
         buf = io.BytesIO()
         iio.imwrite(buf, video, extension=".gif", duration=1000 / fps, loop=0)
         return write_bytes(path, buf.getvalue(), force=force)
-    try:
-        import imageio_ffmpeg  # noqa: F401
-    except ImportError:
-        raise SwatchError(
-            "MP4 previews need the imageio-ffmpeg package",
-            fix="pip install 'swatch[export]' or write a .gif",
-        ) from None
+    require(
+        "imageio_ffmpeg",
+        "writing MP4 previews",
+        package="imageio-ffmpeg",
+        fix="pip install 'swatch[export]' or write a .gif",
+    )
     import imageio.v2 as iio2
 
     with (

@@ -1,5 +1,5 @@
-"""Texture files for exports: PNG (8/16-bit), JPEG (8-bit) and OpenEXR (half/float), and a
-reader that gives the stored values back bit-exactly.
+"""Texture files for exports: PNG (8/16-bit), JPEG (8-bit) and OpenEXR (half/float), written
+so that :func:`swatch.readers.decode.read_texture` gives the stored values back bit-exactly.
 
 Why not Pillow alone: Pillow and imageio neither write nor read 16-bit RGB(A) PNGs (they
 reduce them to 8 bits), and 16-bit normals and heights are the point of ``--bits 16``. 16-bit
@@ -20,10 +20,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from swatch.color import linear_to_srgb, srgb_to_linear
+from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
-from swatch.images import decode_png16, encode_png16
+from swatch.images import encode_png16
+from swatch.optional import require
 from swatch.outputs import check_output_path, staged_folder
+from swatch.readers.names import MANIFEST_NAME
 
 TEXTURE_FORMATS = ("png", "jpg", "exr")
 _SUFFIX = {"png": ".png", "jpg": ".jpg", "exr": ".exr"}
@@ -103,7 +105,7 @@ def encode_texture(image: torch.Tensor, fmt: str, bits: int, colorspace: str) ->
 
 
 def _encode_exr(hwc: np.ndarray, bits: int) -> bytes:
-    openexr = require("OpenEXR", "EXR textures")
+    openexr = require("OpenEXR", "writing EXR textures")
     dtype = np.float16 if bits == 16 else np.float32
     c = hwc.shape[2]
     names = {1: "Y", 3: "RGB", 4: "RGBA"}[c]
@@ -116,63 +118,7 @@ def _encode_exr(hwc: np.ndarray, bits: int) -> bytes:
         return Path(path).read_bytes()
 
 
-def read_texture(path: str | Path, colorspace: str = "linear") -> torch.Tensor:
-    """Read a texture back to linear ``[1, C, H, W]`` float32 values (alpha kept).
-
-    Args:
-        path: a PNG (8/16-bit), JPEG or EXR file.
-        colorspace: ``srgb`` to decode the sRGB curve from the colour channels (ignored for EXR,
-            which is linear by convention).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise SwatchError("texture not found", path=path)
-    if path.suffix.lower() == ".exr":
-        openexr = require("OpenEXR", "EXR textures")
-        with openexr.File(str(path)) as f:
-            ch = f.channels()
-            name = next(iter(ch))
-            arr = np.asarray(ch[name].pixels, dtype=np.float32)
-        if arr.ndim == 2:
-            arr = arr[..., None]
-        return torch.from_numpy(arr.copy()).permute(2, 0, 1).unsqueeze(0)
-    data = path.read_bytes()
-    arr = decode_png16(data)
-    if arr is not None:
-        x = arr.astype(np.float32) / 65535.0
-    else:
-        from PIL import Image
-
-        with Image.open(io.BytesIO(data)) as im:
-            if im.mode not in ("L", "RGB", "RGBA", "I;16", "I;16B", "LA"):
-                im = im.convert("RGBA" if "A" in im.getbands() else "RGB")
-            a = np.asarray(im)
-        x = a.astype(np.float32) / (65535.0 if a.dtype == np.uint16 else 255.0)
-        if x.ndim == 2:
-            x = x[..., None]
-    t = torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1).unsqueeze(0)
-    if colorspace == "srgb":
-        t = torch.cat([srgb_to_linear(t[:, :3]), t[:, 3:]], dim=1)
-    return t
-
-
-# --------------------------------------------------------------------- optional packages, folders
-def require(module: str, purpose: str):
-    """Import an optional dependency or raise a one-line :class:`SwatchError` naming the extra."""
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ImportError:
-        raise SwatchError(
-            f"{purpose} need the Python package {module!r}, which is not installed",
-            fix="pip install 'swatch[export]'",
-        ) from None
-
-
-MANIFEST_NAME = "export.json"
-
-
+# --------------------------------------------------------------------- folders
 @contextlib.contextmanager
 def atomic_dir(target: str | Path, force: bool = False) -> Iterator[Path]:
     """Yield a fresh folder that becomes ``target`` on success (a staged folder, as elsewhere).

@@ -23,7 +23,7 @@ from typing import Any
 from swatch.export.engines import export_metadata
 from swatch.export.manifest import write_document_textures, write_manifest
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import require
+from swatch.optional import require
 
 
 def _pxr():

@@ -31,14 +31,8 @@ from swatch.convention import choose_convention
 from swatch.errors import SwatchError
 from swatch.images import ImageInfo, read_image_with_info
 from swatch.maps import DIELECTRIC_F0, Svbrdf
-from swatch.materials import (
-    MapSource,
-    MaterialReport,
-    decode_normals,
-    long_side_size,
-    normal_source,
-    resample,
-)
+from swatch.readers.decode import Fit, decode_normals, with_alpha
+from swatch.readers.report import MapSource, MaterialReport
 
 # Side of the maps of a material that has no texture at all (constants only).
 CONSTANT_SIDE = 64
@@ -151,16 +145,7 @@ def _read_texture(tex: Texture) -> tuple[np.ndarray, ImageInfo]:
                 path=tex.path,
                 fix="re-export it with its alpha channel",
             )
-        from swatch.export.textures import read_texture
-
-        alpha = read_texture(tex.path)[0, -1].numpy()
-        if alpha.shape != arr.shape[:2]:
-            raise SwatchError(
-                "alpha channel and colour channels differ in size",
-                path=tex.path,
-                fix="re-export the file without an orientation tag",
-            )
-        arr = np.concatenate([arr, alpha[..., None]], axis=2)
+        arr = with_alpha(arr, tex.path)
     return arr, info
 
 
@@ -191,30 +176,14 @@ def _vec(value: tuple[float, ...] | float, channels: int) -> torch.Tensor:
 
 
 class _Assembler:
-    def __init__(self, desc: MaterialDesc, size: int | None, report: MaterialReport) -> None:
-        self.desc, self.size, self.report = desc, size, report
-        self.ref: tuple[int, int] | None = None
-        self.target: tuple[int, int] | None = None
-
-    def set_reference(self, h: int, w: int) -> None:
-        self.ref = (h, w)
-        self.target = long_side_size(h, w, self.size) if self.size is not None else (h, w)
-
-    def fit(self, t: torch.Tensor, label: str, name: str) -> torch.Tensor:
-        assert self.ref is not None and self.target is not None
-        h, w = self.ref
-        if tuple(t.shape[-2:]) != (h, w):
-            self.report.warn(
-                f"{label}: {name} is {t.shape[-1]}x{t.shape[-2]}, resampled to the colour "
-                f"map's {w}x{h}"
-            )
-        return resample(t, *self.target).contiguous()
+    def __init__(self, desc: MaterialDesc, fit: Fit, report: MaterialReport) -> None:
+        self.desc, self.fit, self.report = desc, fit, report
+        self.target = fit.target
 
     def slot(self, name: str, slot: Slot, channels: int) -> tuple[torch.Tensor, MapSource]:
         tex = slot.texture
         factor = _vec(slot.factor, channels)
         if tex is None:
-            assert self.target is not None
             value = factor.expand(1, channels, *self.target).clone()
             shown = ", ".join(f"{v:.3g}" for v in slot.factor[:channels])
             src = MapSource(name, None, "-", "-", note=f"constant {shown} ({slot.what})".strip())
@@ -251,7 +220,6 @@ class _Assembler:
 
     def normal(self, requested: str) -> tuple[torch.Tensor, MapSource]:
         tex = self.desc.normal
-        assert self.target is not None
         if tex is None:
             self.report.choose("no normal texture: flat normals")
             flat = Svbrdf.constant(1, *self.target).normal
@@ -276,7 +244,7 @@ class _Assembler:
         note = ""
         if self.desc.normal_scale != 1.0:
             note = f"normal scale {self.desc.normal_scale:g}"
-        src = normal_source(tex.shown or tex.path, info, choice, note)
+        src = MapSource.of_normal(tex.shown or tex.path, info, choice, note)
         enc = self.fit(encoded.float().contiguous(), tex.label, "normal")
         if self.desc.normal_scale != 1.0:
             s = self.desc.normal_scale
@@ -309,15 +277,15 @@ def assemble(
         report.choose(c)
     for w in desc.warnings:
         report.warn(w)
-    asm = _Assembler(desc, size, report)
     ref_tex = desc.color.texture or _first_texture(desc)
     if ref_tex is not None:
         arr, _ = _read_texture(ref_tex)
-        asm.set_reference(arr.shape[0], arr.shape[1])
+        ref = (arr.shape[0], arr.shape[1])
     else:
         side = size or CONSTANT_SIDE
-        asm.set_reference(side, side)
+        ref = (side, side)
         report.choose(f"no textures: constant maps of {side}x{side} px")
+    asm = _Assembler(desc, Fit.to_size(ref, size, report), report)
     colour_name = "diffuse" if desc.model == "diffuse-specular" else "basecolor"
     colour, csrc = asm.slot(colour_name, desc.color, 3)
     normal, nsrc = asm.normal(normal_convention)

@@ -16,25 +16,98 @@ names must lie inside the folder (:func:`swatch.readers.containment.contained`).
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
-from swatch.errors import SwatchError, excerpt
-from swatch.readers.assemble import MaterialDesc, Slot, Texture
-from swatch.readers.containment import contained
+import torch
+import torch.nn.functional as F
 
-MANIFEST = "export.json"
+from swatch.errors import SwatchError, excerpt
+from swatch.maps import Svbrdf, decode_normal, normal_gl_to_dx
+from swatch.readers.assemble import MaterialDesc, Slot, Texture, assemble
+from swatch.readers.boundary import reader_errors
+from swatch.readers.containment import contained
+from swatch.readers.decode import read_texture
+from swatch.readers.names import MANIFEST_NAME
+from swatch.readers.report import MaterialReport
+
 _CONVENTIONS = {"opengl": "gl", "gl": "gl", "directx": "dx", "dx": "dx"}
 
 
-def _manifest(folder: Path) -> dict[str, Any]:
-    from swatch.export.manifest import read_manifest
+def read_manifest(folder: str | Path) -> dict[str, Any]:
+    """The ``export.json`` of a ``swatch export`` folder, as a dict.
 
+    Raises:
+        SwatchError: the folder has no ``export.json``, or it is not a JSON object.
+    """
+    path = Path(folder) / MANIFEST_NAME
+    if not path.is_file():
+        raise SwatchError(
+            "not a swatch export (no export.json)",
+            path=folder,
+            fix="export it with `swatch export`",
+        )
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+        detail = e.msg if isinstance(e, json.JSONDecodeError) else type(e).__name__
+        raise SwatchError(f"export.json is not valid JSON ({detail})", path=path) from None
+    if not isinstance(doc, dict):
+        raise SwatchError(
+            "export.json is not a JSON object", path=path, fix="export the material again"
+        )
+    return doc
+
+
+def read_export(folder: str | Path) -> dict[str, torch.Tensor]:
+    """Load an exported folder back into linear maps using its ``export.json``.
+
+    Channel packings are undone (ORM, smoothness in alpha → roughness = 1 − smoothness) and
+    DirectX normals are flipped back, so the result is in the swatch convention.
+
+    Returns:
+        maps ``[1, C, H, W]`` by name: ``normal`` (unit, OpenGL), ``basecolor``, ``metallic``,
+        ``roughness``, ``diffuse``/``specular`` (where written), ``height``, ``ao``,
+        ``opacity`` and ``detail_mask`` (HDRP) where written.
+    """
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    convention = manifest.get("normal_convention", "opengl")
+    maps: dict[str, torch.Tensor] = {}
+    for entry in manifest["textures"].values():
+        # The rule of every reader: an edited export.json must not name a file elsewhere.
+        file = contained(entry["file"], folder / MANIFEST_NAME, what="the texture")
+        t = read_texture(file, entry["colorspace"])
+        channels = entry["channels"]
+        if entry.get("alpha") and t.shape[1] in (2, 4):
+            maps[entry["alpha"]] = t[:, -1:]
+        if isinstance(channels, str):
+            maps[channels] = t[:, :3] if t.shape[1] >= 3 else t[:, :1]
+            continue
+        for letter, what in channels.items():
+            idx = "RGBA".index(letter)
+            if idx >= t.shape[1]:
+                raise SwatchError(f"{entry['file']} has no {letter} channel", path=folder)
+            c = t[:, idx : idx + 1]
+            if what == "smoothness":
+                maps["roughness"] = 1 - c
+            else:
+                maps[what] = c
+    if "normal" in maps:
+        n = decode_normal(maps["normal"])
+        maps["normal"] = F.normalize(normal_gl_to_dx(n), dim=1) if convention == "directx" else n
+    return maps
+
+
+def _manifest(folder: Path) -> dict[str, Any]:
     doc = read_manifest(folder)
     textures = doc.get("textures")
     if not isinstance(textures, dict) or not textures:
         raise SwatchError(
-            "export.json lists no textures", path=folder / MANIFEST, fix="export the material again"
+            "export.json lists no textures",
+            path=folder / MANIFEST_NAME,
+            fix="export the material again",
         )
     return doc
 
@@ -54,7 +127,7 @@ def _maps_of_textures(folder: Path, doc: dict[str, Any], ignored: list[tuple[str
     """Which texture file (and channel) holds each map, the first entry winning; alpha
     channels that hold an unused map go to ``ignored``."""
     found: _Found = {}
-    manifest = folder / MANIFEST
+    manifest = folder / MANIFEST_NAME
     for entry in doc["textures"].values():
         if not isinstance(entry, dict) or "file" not in entry or "channels" not in entry:
             raise SwatchError(
@@ -114,7 +187,7 @@ def _roughness(folder: Path, found: _Found) -> Slot:
     if "smoothness" in found:
         return Slot(_texture(folder, found, "smoothness", "gray", False), (1.0,))
     raise SwatchError(
-        "export.json names no roughness texture", path=folder / MANIFEST, fix="export again"
+        "export.json names no roughness texture", path=folder / MANIFEST_NAME, fix="export again"
     )
 
 
@@ -140,15 +213,13 @@ def _colour(
         )
         return "metal-rough", color, metal, None
     raise SwatchError(
-        "export.json names no colour texture", path=folder / MANIFEST, fix="export again"
+        "export.json names no colour texture", path=folder / MANIFEST_NAME, fix="export again"
     )
 
 
 def describe(folder: str | Path) -> MaterialDesc:
     """The :class:`~swatch.readers.assemble.MaterialDesc` of a ``swatch export`` folder."""
     folder = Path(folder)
-    from swatch.export.manifest import read_manifest
-
     if read_manifest(folder).get("format") == "all":
         raise SwatchError(
             "holds one export per target (swatch export --format all)",
@@ -166,7 +237,7 @@ def describe(folder: str | Path) -> MaterialDesc:
     if stated is None:
         raise SwatchError(
             f"export.json has an unknown normal_convention {doc.get('normal_convention')!r}",
-            path=folder / MANIFEST,
+            path=folder / MANIFEST_NAME,
             fix="use opengl or directx",
         )
     normal = _texture(folder, found, "normal", "RGB", False) if "normal" in found else None
@@ -182,7 +253,14 @@ def describe(folder: str | Path) -> MaterialDesc:
         specular=spec,
         normal=normal,
         normal_stated=stated,
-        normal_stated_by=MANIFEST,
+        normal_stated_by=MANIFEST_NAME,
         ignored=ignored,
         choices=choices,
     )
+
+
+def read(folder: Path, size: int | None, normal_convention: str) -> tuple[Svbrdf, MaterialReport]:
+    """Read a ``swatch export`` folder as its ``export.json`` states (see :func:`describe`;
+    ``size`` and ``normal_convention`` as in :func:`~swatch.readers.assemble.assemble`)."""
+    with reader_errors(folder / MANIFEST_NAME, "swatch export manifest"):
+        return assemble(describe(folder), size, normal_convention)

@@ -26,32 +26,29 @@ from __future__ import annotations
 import base64
 import binascii
 import math
+import tempfile
 import urllib.parse
 import warnings
 from pathlib import Path
 from typing import Any
 
 from swatch.errors import SwatchError, excerpt
-from swatch.readers.assemble import MaterialDesc, Slot, Texture
+from swatch.maps import Svbrdf
+from swatch.optional import require
+from swatch.readers.assemble import MaterialDesc, Slot, Texture, assemble
+from swatch.readers.boundary import FIX_BROKEN, errors_name, reader_errors
 from swatch.readers.containment import contained
+from swatch.readers.report import MaterialReport
 
 SPECULAR = "KHR_materials_specular"
 IOR = "KHR_materials_ior"
 SPEC_GLOSS = "KHR_materials_pbrSpecularGlossiness"
 TRANSFORM = "KHR_texture_transform"
 _SUFFIX = {"image/png": ".png", "image/jpeg": ".jpg", "image/webp": ".webp"}
-_FIX_BROKEN = "re-export or re-download it"
 
 
 def _pygltflib():
-    try:
-        import pygltflib
-    except ImportError:
-        raise SwatchError(
-            "reading glTF needs the Python package 'pygltflib', which is not installed",
-            fix="pip install 'swatch[export]'",
-        ) from None
-    return pygltflib
+    return require("pygltflib", "reading glTF")
 
 
 def f0_from_ior(ior: float) -> float:
@@ -84,7 +81,7 @@ def _data_uri(uri: str, path: Path) -> bytes:
             else urllib.parse.unquote_to_bytes(data)
         )
     except (binascii.Error, ValueError):
-        raise SwatchError("has a broken data: URI", path=path, fix=_FIX_BROKEN) from None
+        raise SwatchError("has a broken data: URI", path=path, fix=FIX_BROKEN) from None
 
 
 class _Reader:
@@ -102,10 +99,10 @@ class _Reader:
             raise SwatchError(
                 f"is not a readable glTF file ({type(e).__name__}: {detail})",
                 path=path,
-                fix=_FIX_BROKEN,
+                fix=FIX_BROKEN,
             ) from None
         if self.doc is None:
-            raise SwatchError("is not a readable glTF file", path=path, fix=_FIX_BROKEN)
+            raise SwatchError("is not a readable glTF file", path=path, fix=FIX_BROKEN)
         self.warnings: list[str] = []
         self.ignored: list[tuple[str, str]] = []
         self._buffers: dict[int, bytes] = {}
@@ -120,18 +117,18 @@ class _Reader:
             raise SwatchError(
                 f"refers to buffer {excerpt(index)}, which it lacks",
                 path=self.path,
-                fix=_FIX_BROKEN,
+                fix=FIX_BROKEN,
             )
         uri = buffers[index].uri
         if uri is None:
             data = self.doc.binary_blob()
             if data is None:
                 raise SwatchError(
-                    "has no binary chunk for its buffer", path=self.path, fix=_FIX_BROKEN
+                    "has no binary chunk for its buffer", path=self.path, fix=FIX_BROKEN
                 )
         elif not isinstance(uri, str):
             raise SwatchError(
-                f"buffer {index} has a uri that is not text", path=self.path, fix=_FIX_BROKEN
+                f"buffer {index} has a uri that is not text", path=self.path, fix=FIX_BROKEN
             )
         elif uri.startswith("data:"):
             data = _data_uri(uri, self.path)
@@ -156,13 +153,13 @@ class _Reader:
             raise SwatchError(
                 f"refers to image {excerpt(index)}, which it lacks",
                 path=self.path,
-                fix=_FIX_BROKEN,
+                fix=FIX_BROKEN,
             )
         img = images[index]
         name = str(img.name or f"image{index}")
         if img.uri is not None and not isinstance(img.uri, str):
             raise SwatchError(
-                f"image {index} has a uri that is not text", path=self.path, fix=_FIX_BROKEN
+                f"image {index} has a uri that is not text", path=self.path, fix=FIX_BROKEN
             )
         if img.uri is not None and not img.uri.startswith("data:"):
             rel = urllib.parse.unquote(img.uri)
@@ -173,27 +170,27 @@ class _Reader:
                 mime = img.uri[5:].split(";")[0].split(",")[0] or img.mimeType
             else:
                 if img.bufferView is None:
-                    raise SwatchError(f"image {index} has no data", path=self.path, fix=_FIX_BROKEN)
+                    raise SwatchError(f"image {index} has no data", path=self.path, fix=FIX_BROKEN)
                 if _index(img.bufferView, self.doc.bufferViews) is None:
                     raise SwatchError(
                         f"image {index} refers to buffer view {excerpt(img.bufferView)}, which "
                         "the file lacks",
                         path=self.path,
-                        fix=_FIX_BROKEN,
+                        fix=FIX_BROKEN,
                     )
                 view = self.doc.bufferViews[img.bufferView]
                 blob = self.buffer(view.buffer)
                 start, length = view.byteOffset or 0, view.byteLength
                 if not all(isinstance(v, int) and v >= 0 for v in (start, length)):
                     raise SwatchError(
-                        f"image {index} has a broken buffer view", path=self.path, fix=_FIX_BROKEN
+                        f"image {index} has a broken buffer view", path=self.path, fix=FIX_BROKEN
                     )
                 data = blob[start : start + length]
                 if len(data) != length:
                     raise SwatchError(
                         "is truncated (an image runs past its buffer)",
                         path=self.path,
-                        fix=_FIX_BROKEN,
+                        fix=FIX_BROKEN,
                     )
                 mime = img.mimeType
             suffix = _SUFFIX.get(str(mime), ".png")
@@ -215,7 +212,7 @@ class _Reader:
             raise SwatchError(
                 f"{what} refers to texture {excerpt(index)}, which it lacks",
                 path=self.path,
-                fix=_FIX_BROKEN,
+                fix=FIX_BROKEN,
             )
         tex = textures[index]
         source = tex.source
@@ -363,3 +360,19 @@ def describe(path: str | Path, tmp: str | Path) -> MaterialDesc:
         tmp: a folder for embedded images; it must live until the material is assembled.
     """
     return _Reader(Path(path), Path(tmp)).describe()
+
+
+def read(path: Path, size: int | None, normal_convention: str) -> tuple[Svbrdf, MaterialReport]:
+    """Read a ``.glb`` or ``.gltf`` material (embedded images go to a temporary folder).
+
+    Args:
+        path: the document.
+        size: resample to this many pixels on the long side; None keeps the colour map's size.
+        normal_convention: ``"auto"``, ``"gl"`` or ``"dx"``.
+    """
+    with (
+        tempfile.TemporaryDirectory(prefix="swatch-gltf-") as tmp,
+        errors_name(Path(tmp), f"{path}#"),
+        reader_errors(path, "glTF"),
+    ):
+        return assemble(describe(path, tmp), size, normal_convention)

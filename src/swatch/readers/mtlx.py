@@ -33,9 +33,12 @@ from pathlib import Path
 from typing import Any
 
 from swatch.errors import SwatchError
-from swatch.readers.assemble import MaterialDesc, Slot, Texture
+from swatch.maps import Svbrdf
+from swatch.optional import require
+from swatch.readers.assemble import MaterialDesc, Slot, Texture, assemble
 from swatch.readers.containment import contained
 from swatch.readers.gltf import f0_from_ior
+from swatch.readers.report import MaterialReport
 
 _FIX_BROKEN = "re-export or re-download it"
 _MAX_DEPTH = 64
@@ -92,14 +95,7 @@ _SHADERS = {
 
 
 def _mx():
-    try:
-        import MaterialX as mx
-    except ImportError:
-        raise SwatchError(
-            "reading MaterialX needs the Python package 'materialx', which is not installed",
-            fix="pip install 'swatch[export]'",
-        ) from None
-    return mx
+    return require("MaterialX", "reading MaterialX", package="materialx")
 
 
 @dataclass
@@ -419,3 +415,9 @@ class _Reader:
 def describe(path: str | Path) -> MaterialDesc:
     """The :class:`~swatch.readers.assemble.MaterialDesc` of a ``.mtlx`` document."""
     return _Reader(Path(path)).describe()
+
+
+def read(path: Path, size: int | None, normal_convention: str) -> tuple[Svbrdf, MaterialReport]:
+    """Read a ``.mtlx`` material (see :func:`describe`; ``size`` and ``normal_convention`` as
+    in :func:`~swatch.readers.assemble.assemble`)."""
+    return assemble(describe(path), size, normal_convention)

@@ -25,14 +25,20 @@ texture is (:func:`swatch.readers.containment.contained`); at most :data:`MAX_LA
 from __future__ import annotations
 
 import re
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from swatch.errors import SwatchError
-from swatch.readers.assemble import MaterialDesc, Slot, Texture
-from swatch.readers.containment import contained
+from swatch.maps import Svbrdf
+from swatch.optional import require
+from swatch.readers.archive import extract_zip
+from swatch.readers.assemble import MaterialDesc, Slot, Texture, assemble
+from swatch.readers.boundary import errors_name, reader_errors, relabel
+from swatch.readers.containment import archive_root, contained
 from swatch.readers.gltf import f0_from_ior
+from swatch.readers.report import MaterialReport
 
 _FIX_BROKEN = "re-export or re-download it"
 _DEFAULTS: dict[str, Any] = {
@@ -49,13 +55,9 @@ MAX_LAYERS = 256
 
 
 def _pxr():
-    try:
-        from pxr import Usd, UsdGeom, UsdShade
-    except ImportError:
-        raise SwatchError(
-            "reading USD needs the Python package 'usd-core', which is not installed",
-            fix="pip install 'swatch[export]'",
-        ) from None
+    require("pxr", "reading USD", package="usd-core")
+    from pxr import Usd, UsdGeom, UsdShade
+
     return Usd, UsdGeom, UsdShade
 
 
@@ -313,3 +315,22 @@ def describe(path: str | Path, label: str | Path | None = None) -> MaterialDesc:
     """
     path = Path(path)
     return _Reader(path, Path(label) if label is not None else path).describe()
+
+
+def read(path: Path, size: int | None, normal_convention: str) -> tuple[Svbrdf, MaterialReport]:
+    """Read a ``.usd``/``.usda``/``.usdc`` material, or a ``.usdz`` (extracted first).
+
+    Args:
+        path: the document.
+        size: resample to this many pixels on the long side; None keeps the colour map's size.
+        normal_convention: ``"auto"``, ``"gl"`` or ``"dx"``.
+    """
+    if path.suffix.lower() != ".usdz":
+        return assemble(describe(path), size, normal_convention)
+    with tempfile.TemporaryDirectory(prefix="swatch-usdz-") as tmp:
+        with errors_name(Path(tmp), f"{path}/"), archive_root(tmp), reader_errors(path, "USD"):
+            names = extract_zip(path, tmp)
+            root = root_layer_of_usdz(Path(tmp), names, archive=path)
+            svbrdf, report = assemble(describe(root, label=path), size, normal_convention)
+        relabel(report, Path(tmp), path)
+        return svbrdf, report

@@ -199,9 +199,9 @@ def _candidate_folders(root: Path) -> list[Path]:
 
 
 def load_real(root: Path, size: int) -> tuple[list[Svbrdf], list[str]]:
-    """Every material under ``root`` that :mod:`swatch.materials` reads: material folders, and
+    """Every material under ``root`` that :mod:`swatch.readers` reads: material folders, and
     Deschaintre strip files (K materials each). Photos and partial sets are skipped."""
-    from swatch.materials import load_material, load_strip
+    from swatch.readers import load_exemplars, load_material
 
     mats, names = [], []
     for folder in _candidate_folders(root):
@@ -215,7 +215,7 @@ def load_real(root: Path, size: int) -> tuple[list[Svbrdf], list[str]]:
             if f.suffix.lower() not in _IMAGE_EXT:
                 continue
             try:
-                strip = load_strip(f, size=size)
+                strip = load_exemplars(f, size=size)
             except SwatchError:
                 continue
             mats.extend(strip)

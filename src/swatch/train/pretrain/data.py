@@ -46,7 +46,7 @@ class MaterialStream:
         self.rank = rank
         self.real: list[Svbrdf] = []
         if cfg.material_dirs and cfg.real_fraction > 0:
-            from swatch.materials import load_material
+            from swatch.readers import load_material
 
             for d in cfg.material_dirs:
                 # A folder is a material itself or a collection of material folders.

@@ -1,11 +1,11 @@
 """Maps a material folder ships besides the four swatch models: ambient occlusion, height
 (displacement) and opacity.
 
-The material loader ignores them (``swatch info`` lists them as ignored), but an export should
+The material readers ignore them (``swatch info`` lists them as ignored), but an export should
 not throw them away: a vendor's AO and displacement are usually baked from the real geometry
 and better than what :mod:`swatch.export.height` derives from the normals, and opacity cannot
-be derived at all. :func:`read_vendor_maps` finds them with the loader's file-name rules
-(:func:`swatch.materials.classify_extra`) and resamples them to the material's size;
+be derived at all. :func:`read_vendor_maps` finds them with the file-name rules
+(:func:`swatch.readers.names.classify_extra`) and resamples them to the material's size;
 :func:`swatch.export.prepare.prepare_maps` then uses them instead of derived maps.
 """
 
@@ -18,6 +18,10 @@ from pathlib import Path
 import torch
 
 from swatch.errors import SwatchError
+from swatch.images import IMAGE_SUFFIXES, read_image_with_info
+from swatch.maps import resample
+from swatch.readers import FOLDER_READER, reader_for
+from swatch.readers.names import classify_extra
 
 VENDOR_ROLES = ("ao", "height", "opacity")
 
@@ -39,17 +43,8 @@ class VendorMaps:
     files: dict[str, Path] = field(default_factory=dict)
 
     def get(self, role: str) -> torch.Tensor | None:
+        """The map of ``role`` (``ao``, ``height`` or ``opacity``), or None."""
         return getattr(self, role)
-
-    def tileable(self) -> VendorMaps:
-        """The same maps made seamless like the material (:func:`make_map_tileable`)."""
-        from swatch.export.height import make_map_tileable
-
-        out = VendorMaps(files=dict(self.files))
-        for role in VENDOR_ROLES:
-            t = self.get(role)
-            setattr(out, role, None if t is None else make_map_tileable(t))
-        return out
 
 
 def find_vendor_files(folder: str | os.PathLike) -> dict[str, Path]:
@@ -58,12 +53,8 @@ def find_vendor_files(folder: str | os.PathLike) -> dict[str, Path]:
     Documents, archives and ``swatch export`` folders give ``{}`` (their extra maps are not
     passed through). Two files for one role is an error naming both, as in the loader.
     """
-    from swatch import readers
-    from swatch.images import IMAGE_SUFFIXES
-    from swatch.materials import classify_extra
-
     folder = Path(folder)
-    if not folder.is_dir() or readers.handles(folder):
+    if not folder.is_dir() or reader_for(folder) is not FOLDER_READER:
         return {}
     found: dict[str, list[Path]] = {}
     for p in sorted(folder.iterdir(), key=lambda p: p.name.lower()):
@@ -94,9 +85,6 @@ def read_vendor_maps(folder: str | os.PathLike, height: int, width: int) -> Vend
         Integer files are read as linear data (AO, height and opacity are not colours); a
         float height outside [0, 1] is rescaled to it.
     """
-    from swatch.images import read_image_with_info
-    from swatch.materials import resample
-
     out = VendorMaps()
     for role, path in find_vendor_files(folder).items():
         arr, _ = read_image_with_info(path)
