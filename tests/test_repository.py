@@ -1,4 +1,5 @@
-"""The repository itself: it speaks only of the software, and its shipped weights rebuild.
+"""The repository itself: it speaks only of the software, its committed results hold no machine's
+absolute paths, and its shipped weights rebuild.
 
 Reads the tracked files through git, so it checks what a clone gets; skips outside a git
 checkout (e.g. an installed sdist).
@@ -78,6 +79,61 @@ def test_the_check_can_fail(tmp_path):
     (tmp_path / "notes.md").write_text(f"fine\n{said}\n{fixture}\n")
     (tmp_path / "w.bin").write_bytes(b"\0" + WORK_PERIOD.encode())
     assert forbidden_lines(tmp_path, ["notes.md", "w.bin"]) == [f"notes.md:2: {said}"]
+
+
+# ---------------------------------------------------------------------- committed results
+# Where results and weights are committed; their JSON records paths relative to the repository
+# (or ``../shared/...`` beside it), never one machine's absolute paths.
+RECORDED = ("docs", "weights")
+# An absolute path inside a string: POSIX (``/data/x``), home (``~/x``) or a Windows drive.
+ABSOLUTE = re.compile(r"(?:^|[\s\"'=(,:;])(?:/[\w.-]+)+/?|(?:^|\s)~/|(?:^|\s)[A-Za-z]:[\\/]")
+
+
+def _strings(value, where: str):
+    """``(key path, string)`` for every string in a JSON value, keys included."""
+    if isinstance(value, str):
+        yield where, value
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _strings(v, f"{where}[{i}]")
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            yield f"{where}.{k} (key)", k
+            yield from _strings(v, f"{where}.{k}")
+
+
+def absolute_paths(root: Path, paths: list[str]) -> list[str]:
+    """``file: key: string`` for every string holding an absolute path in the JSON files of
+    :data:`RECORDED` among ``paths``."""
+    hits = []
+    for path in paths:
+        if not path.endswith(".json") or Path(path).parts[0] not in RECORDED:
+            continue
+        doc = json.loads((root / path).read_text(encoding="utf-8"))
+        hits += [f"{path}: {k}: {v[:100]}" for k, v in _strings(doc, "") if ABSOLUTE.search(v)]
+    return hits
+
+
+def test_committed_results_record_no_absolute_paths():
+    hits = absolute_paths(ROOT, _tracked())
+    assert not hits, f"{len(hits)} absolute paths in committed results:\n" + "\n".join(hits)
+
+
+def test_the_absolute_path_check_can_fail(tmp_path):
+    (tmp_path / "docs" / "results").mkdir(parents=True)
+    doc = {
+        "materials": ["../shared/data/bark", "runs/x", "/data/run/bark"],
+        "cmd": "python -m swatch --json ~/out.json",
+        "C:\\results": 1,
+        "note": "values (n+1)/2, 1/255, R/G/B",
+    }
+    (tmp_path / "docs" / "results" / "m.json").write_text(json.dumps(doc))
+    (tmp_path / "src.json").write_text(json.dumps(["/data/elsewhere"]))  # not a results folder
+    assert absolute_paths(tmp_path, ["docs/results/m.json", "src.json"]) == [
+        "docs/results/m.json: .materials[2]: /data/run/bark",
+        "docs/results/m.json: .cmd: python -m swatch --json ~/out.json",
+        "docs/results/m.json: .C:\\results (key): C:\\results",
+    ]
 
 
 # ---------------------------------------------------------------------- weights rebuild

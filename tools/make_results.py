@@ -359,7 +359,9 @@ def run(cmd: list[str], threads: int | None) -> None:
     expanded = []
     for a in argv:
         if "*" in a:  # material folders written by an earlier command of the section
-            expanded += sorted(p for p in glob.glob(os.path.join(ROOT, a)) if os.path.isdir(p))
+            found = (p for p in glob.glob(os.path.join(ROOT, a)) if os.path.isdir(p))
+            # Relative to the repository (the commands run there), as results record them.
+            expanded += sorted(os.path.relpath(p, ROOT) for p in found)
         else:
             expanded.append(a)
     env = dict(os.environ)

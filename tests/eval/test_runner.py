@@ -102,3 +102,12 @@ def test_evaluate_prior_vs_random(tmp_path, tiny_weights, single_thread, count_f
     text = (tmp_path / "r" / "prior_vs_random.md").read_text()
     assert "| steps | Normals (prior) | Normals (random) |" in text
     assert "| gt_s0 |" in text and text.count("\n| 2 |") == 1
+
+
+def test_materials_are_recorded_relative_to_the_working_directory(tmp_path, monkeypatch):
+    from swatch.eval.runner import recorded_path
+
+    monkeypatch.chdir(tmp_path)
+    assert recorded_path(tmp_path / "runs" / "m1") == "runs/m1"
+    assert recorded_path("../shared/data/bark") == "../shared/data/bark"  # as given
+    assert recorded_path("/elsewhere/bark") == "/elsewhere/bark"  # outside: as given

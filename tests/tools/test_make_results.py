@@ -89,3 +89,12 @@ def test_per_case_table_bolds_the_lowest_and_counts_the_network_s_wins():
     assert "| material | ours | patch |" in lines  # pretrained is not a method a user picks
     assert "| a_s0 | **0.0200** | 0.0300 |" in lines and "| b_s0 | 0.0500 | **0.0400** |" in lines
     assert "ours is lowest on 1 of 2 rows." in lines
+
+
+def test_expanded_material_folders_are_relative_to_the_repository(monkeypatch):
+    """The procedural section's ``*`` argument expands to folders the results then record: they
+    must be named from the repository, not by this machine's absolute path."""
+    ran = []
+    monkeypatch.setattr(mr.subprocess, "run", lambda argv, **kw: ran.append(argv))
+    mr.run(["swatch", "evaluate", "src/swatch/read*", "-o", "out"], threads=None)
+    assert ran[0][-3:] == ["src/swatch/readers", "-o", "out"]

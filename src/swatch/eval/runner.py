@@ -24,6 +24,7 @@ Metrics are ``normal``, ``diffuse``, ``roughness``, ``specular`` (map RMSE), ``r
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import time
@@ -77,6 +78,16 @@ def _run_todo(
             loaded = {m: load_material(m)}
         result_path, grid = paths[i]
         results[i] = evaluate_case(m, seed, cfg, grid, log, gt=loaded[m], result_path=result_path)
+
+
+def recorded_path(path: str | Path) -> str:
+    """``path`` as ``metrics.json`` records it: relative to the working directory when inside it
+    (so results written in a repository hold no machine's absolute paths), else as given."""
+    p = Path(path)
+    if p.is_absolute():
+        with contextlib.suppress(ValueError):
+            return str(p.relative_to(Path.cwd()))
+    return str(p)
 
 
 def _merge(
@@ -160,7 +171,7 @@ def evaluate(
         per_material, curves, grid_of = _merge(tasks, [g for _, g in paths], results)
         doc = {
             "config": asdict(cfg),
-            "materials": [str(p) for p in materials],
+            "materials": [recorded_path(p) for p in materials],
             "summary": _summary(per_material, cfg.conditions),
             "per_material": per_material,
             "convergence_steps": curve_steps(cfg) if curves else [],
