@@ -221,6 +221,14 @@ def _read_map(path: Path) -> tuple[np.ndarray, ImageInfo]:
     return arr, info
 
 
+def _read_rgb(cand: _Candidate, problem: str, fix: str) -> tuple[np.ndarray, ImageInfo]:
+    """A map that must be RGB; ``problem`` and ``fix`` make the error when it is not."""
+    arr, info = _read_map(cand.path)
+    if arr.shape[2] != 3:
+        raise SwatchError(problem, path=cand.path, fix=fix)
+    return arr, info
+
+
 def _data_note(info: ImageInfo, report: MaterialReport, what: str) -> str:
     notes = []
     if info.had_alpha:
@@ -267,13 +275,11 @@ def _normal_map(
     fit: Fit,
     normal_convention: str = "auto",
 ) -> tuple[torch.Tensor, MapSource]:
-    arr, info = _read_map(cand.path)
-    if arr.shape[2] != 3:
-        raise SwatchError(
-            "normal map has a single channel (is it a height or bump map?)",
-            path=cand.path,
-            fix="use the RGB normal map, or rename this file",
-        )
+    arr, info = _read_rgb(
+        cand,
+        "normal map has a single channel (is it a height or bump map?)",
+        "use the RGB normal map, or rename this file",
+    )
     stated, stated_by = {"normal_gl": "gl", "normal_dx": "dx"}.get(cand.role), "file name"
     convention = str(sidecar.get("normal_convention", "")).lower()
     if stated is None and convention in ("directx", "dx", "opengl", "gl"):
@@ -301,13 +307,9 @@ _PACKED = {
 
 
 def _packed(cand: _Candidate, report: MaterialReport) -> tuple[np.ndarray, ImageInfo]:
-    arr, info = _read_map(cand.path)
-    if arr.shape[2] != 3:
-        raise SwatchError(
-            "packed metal-rough map must be RGB (G = roughness, B = metal)",
-            path=cand.path,
-            fix="export it as RGB",
-        )
+    arr, info = _read_rgb(
+        cand, "packed metal-rough map must be RGB (G = roughness, B = metal)", "export it as RGB"
+    )
     if cand.role in ("metal_smooth", "hdrp_mask"):
         if not info.had_alpha:
             raise SwatchError(
