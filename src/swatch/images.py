@@ -48,7 +48,7 @@ import torch
 from swatch.color import srgb_to_linear
 from swatch.defaults import MAX_PIXELS, MAX_PIXELS_LABEL
 from swatch.errors import SwatchError
-from swatch.optional import require
+from swatch.extras import require
 
 logger = logging.getLogger(__name__)
 
@@ -408,6 +408,7 @@ def _read_tiff(path: Path) -> tuple[np.ndarray, ImageInfo] | None:
 def _read_exr(path: Path) -> tuple[np.ndarray, ImageInfo]:
     openexr = require(
         "OpenEXR",
+        "exr",
         "reading EXR files",
         path=path,
         fix="pip install openexr, or convert the file to a float TIFF or 16-bit PNG",

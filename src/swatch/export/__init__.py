@@ -96,6 +96,8 @@ def export_material(
     height: bool = True,
     ao: bool = False,
     vendor: VendorMaps | None = None,
+    size_m: tuple[float, float] | None = None,
+    tile_crop: tuple[int, int, int, int] | None = None,
     force: bool = False,
 ) -> Path:
     """Export one material.
@@ -118,6 +120,11 @@ def export_material(
         ao: derive ambient occlusion from the height where the vendor ships none.
         vendor: the material folder's own AO, height and opacity maps
             (:func:`~swatch.readers.vendor.read_vendor_maps`), used instead of derived ones.
+        size_m: the material's real-world ``(width, height)`` in metres, written where each
+            format has a place for it (``None``: unknown; :mod:`swatch.realsize`).
+        tile_crop: ``(x, y, width, height)``: export only that region of the material; with
+            ``tileable`` it is made seamless by a minimum-error cut across an overlap
+            (:mod:`swatch.export.tiles`) instead of the offset blend.
         force: replace an existing output.
 
     Returns:
@@ -143,6 +150,8 @@ def export_material(
             height=height,
             ao=ao,
             vendor=vendor,
+            size_m=size_m,
+            tile_crop=tile_crop,
             force=force,
         )
         return Path(output)
@@ -150,7 +159,14 @@ def export_material(
         fmt, output, name=name, normal=normal, texture_format=texture_format, bits=bits, force=force
     )
     maps = prepare_maps(
-        svbrdf, name, tileable=tileable, height=height and fmt != "gltf", ao=ao, vendor=vendor
+        svbrdf,
+        name,
+        tileable=tileable,
+        height=height and fmt != "gltf",
+        ao=ao,
+        vendor=vendor,
+        size_m=size_m,
+        crop=tile_crop,
     )
     return _write(maps, fmt, target, texture_format, bits, normal, force)
 
@@ -229,6 +245,8 @@ def export_all(
     height: bool = True,
     ao: bool = False,
     vendor: VendorMaps | None = None,
+    size_m: tuple[float, float] | None = None,
+    tile_crop: tuple[int, int, int, int] | None = None,
     force: bool = False,
 ) -> dict[str, Path]:
     """Every target of :data:`FORMATS` into ``output/<format>/``, as one atomic folder.
@@ -255,7 +273,16 @@ def export_all(
         sub = output / fmt
         target = sub / f"{name}{_FILE_SUFFIXES[fmt][0]}" if fmt in _FILE_SUFFIXES else sub
         checked[fmt] = (fmt, fmt_normal, fmt_bits, target)
-    maps = prepare_maps(svbrdf, name, tileable=tileable, height=height, ao=ao, vendor=vendor)
+    maps = prepare_maps(
+        svbrdf,
+        name,
+        tileable=tileable,
+        height=height,
+        ao=ao,
+        vendor=vendor,
+        size_m=size_m,
+        crop=tile_crop,
+    )
     written: dict[str, Path] = {}
     with atomic_dir(output, force=force) as tmp:
         for fmt, (_, fmt_normal, fmt_bits, target) in checked.items():
@@ -342,7 +369,7 @@ def _check_options(
     fmt: str, normal: str | None, texture_format: str, bits: int | None
 ) -> tuple[str, str, int]:
     """The checks of :func:`check_export_options` that do not depend on the output path."""
-    from swatch.optional import require
+    from swatch.extras import require
 
     if fmt not in FORMATS and fmt not in OPTIONAL_FORMATS:
         raise ParameterError(
@@ -361,7 +388,7 @@ def _check_options(
     package = {"gltf": "pygltflib", "mtlx": "MaterialX", "usd": "pxr", "usdz": "pxr"}
     if fmt in package:
         what = {"gltf": "glTF", "mtlx": "MaterialX", "usd": "USD", "usdz": "USDZ"}[fmt]
-        require(package[fmt], f"{what} export")
+        require(package[fmt], "export", f"{what} export")
     elif fmt == "blend":
         from swatch.export.blend import require_bpy
 

@@ -1,5 +1,5 @@
-"""``swatch preview``: an orbiting-light animation (GIF or MP4 via imageio) and a still contact
-sheet (the maps, then renders under the nine fixed novel lights of the evaluation).
+"""``swatch preview``: an orbiting-light animation (GIF via Pillow, MP4 via imageio) and a
+still contact sheet (the maps, then renders under the nine fixed novel lights of the evaluation).
 
 Frames are rendered with :func:`swatch.render.render_point_light` (no sky term, no noise) at a
 fixed exposure, clipped and sRGB-encoded, like the viewer.
@@ -17,8 +17,8 @@ import torch
 from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export.height import height_from_normals, normalize_height
+from swatch.extras import require
 from swatch.maps import Svbrdf, encode_normal
-from swatch.optional import require
 from swatch.outputs import check_output_path, staged_file, write_bytes
 from swatch.render import PointLight, novel_light_views, render_point_light
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY
@@ -103,19 +103,18 @@ def write_animation(
         # H.264 in yuv420p needs even sizes; drop one row/column rather than rescaling.
         svbrdf = svbrdf.crop(0, 0, svbrdf.height // 2 * 2, svbrdf.width // 2 * 2)
     video = render_frames(svbrdf, orbit_lights(frames, polar_deg), exposure)
-    import imageio.v3 as iio
-
     if suffix == ".gif":
+        from PIL import Image
+
         buf = io.BytesIO()
-        iio.imwrite(buf, video, extension=".gif", duration=1000 / fps, loop=0)
+        first, *rest = (Image.fromarray(frame) for frame in video)
+        first.save(
+            buf, format="GIF", save_all=True, append_images=rest, duration=1000 / fps, loop=0
+        )
         return write_bytes(path, buf.getvalue(), force=force)
-    require(
-        "imageio_ffmpeg",
-        "writing MP4 previews",
-        package="imageio-ffmpeg",
-        fix="pip install 'swatch[export]' or write a .gif",
-    )
-    import imageio.v2 as iio2
+    fix = "pip install 'swatch[export]' or write a .gif"
+    iio2 = require("imageio.v2", "export", "writing MP4 previews", package="imageio", fix=fix)
+    require("imageio_ffmpeg", "export", "writing MP4 previews", package="imageio-ffmpeg", fix=fix)
 
     with (
         staged_file(path, force, what="the animation") as tmp,

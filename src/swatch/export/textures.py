@@ -22,8 +22,8 @@ import torch
 
 from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
+from swatch.extras import require
 from swatch.images import encode_png16
-from swatch.optional import require
 from swatch.outputs import check_output_path, staged_folder
 from swatch.readers.names import MANIFEST_NAME
 
@@ -105,7 +105,7 @@ def encode_texture(image: torch.Tensor, fmt: str, bits: int, colorspace: str) ->
 
 
 def _encode_exr(hwc: np.ndarray, bits: int) -> bytes:
-    openexr = require("OpenEXR", "writing EXR textures")
+    openexr = require("OpenEXR", "export", "writing EXR textures")
     dtype = np.float16 if bits == 16 else np.float32
     c = hwc.shape[2]
     names = {1: "Y", 3: "RGB", 4: "RGBA"}[c]

@@ -28,7 +28,7 @@ Every reader gives validated batch-1 :class:`~swatch.maps.Svbrdf` (float32, line
 normals) and a :class:`~swatch.readers.report.MaterialReport`. Document readers describe the
 material as a :class:`~swatch.readers.assemble.MaterialDesc` and
 :func:`~swatch.readers.assemble.assemble` builds it. The optional packages are imported only
-when their format is read (:func:`swatch.optional.require`).
+when their format is read (:func:`swatch.extras.require`).
 
 Documents are files other people author, so every reader keeps to three rules: a document
 reads only what it contains (:mod:`swatch.readers.containment`); whatever a third-party parser

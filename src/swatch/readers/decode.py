@@ -17,9 +17,9 @@ import torch
 
 from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
+from swatch.extras import require
 from swatch.images import decode_png16
 from swatch.maps import long_side_size, normal_from_encoded, resample
-from swatch.optional import require
 from swatch.readers.report import MaterialReport
 
 # Fraction of normals pointing into the surface above which a reader warns (JPEG noise gives a
@@ -55,7 +55,7 @@ def read_texture(path: str | Path, colorspace: str = "linear") -> torch.Tensor:
     if not path.is_file():
         raise SwatchError("texture not found", path=path)
     if path.suffix.lower() == ".exr":
-        openexr = require("OpenEXR", "reading EXR textures")
+        openexr = require("OpenEXR", "export", "reading EXR textures")
         with openexr.File(str(path)) as f:
             ch = f.channels()
             name = next(iter(ch))

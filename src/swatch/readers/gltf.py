@@ -33,8 +33,8 @@ from pathlib import Path
 from typing import Any
 
 from swatch.errors import SwatchError, excerpt
+from swatch.extras import require
 from swatch.maps import Svbrdf
-from swatch.optional import require
 from swatch.readers.assemble import MaterialDesc, Slot, Texture, assemble
 from swatch.readers.boundary import FIX_BROKEN, errors_name, reader_errors
 from swatch.readers.containment import contained
@@ -48,7 +48,7 @@ _SUFFIX = {"image/png": ".png", "image/jpeg": ".jpg", "image/webp": ".webp"}
 
 
 def _pygltflib():
-    return require("pygltflib", "reading glTF")
+    return require("pygltflib", "export", "reading glTF")
 
 
 def f0_from_ior(ior: float) -> float:

@@ -33,8 +33,8 @@ from pathlib import Path
 from typing import Any
 
 from swatch.errors import SwatchError
+from swatch.extras import require
 from swatch.maps import Svbrdf
-from swatch.optional import require
 from swatch.readers.assemble import MaterialDesc, Slot, Texture, assemble
 from swatch.readers.containment import contained
 from swatch.readers.gltf import f0_from_ior
@@ -95,7 +95,7 @@ _SHADERS = {
 
 
 def _mx():
-    return require("MaterialX", "reading MaterialX", package="materialx")
+    return require("MaterialX", "export", "reading MaterialX", package="materialx")
 
 
 @dataclass

@@ -31,8 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from swatch.errors import SwatchError
+from swatch.extras import require
 from swatch.maps import Svbrdf
-from swatch.optional import require
 from swatch.readers.archive import extract_zip
 from swatch.readers.assemble import MaterialDesc, Slot, Texture, assemble
 from swatch.readers.boundary import errors_name, reader_errors, relabel
@@ -55,7 +55,7 @@ MAX_LAYERS = 256
 
 
 def _pxr():
-    require("pxr", "reading USD", package="usd-core")
+    require("pxr", "export", "reading USD", package="usd-core")
     from pxr import Usd, UsdGeom, UsdShade
 
     return Usd, UsdGeom, UsdShade
