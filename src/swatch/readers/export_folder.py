@@ -12,6 +12,9 @@ the metal-rough fit.
 
 ``export.json`` may have been edited by hand: every entry is type-checked, and every file it
 names must lie inside the folder (:func:`swatch.readers.containment.contained`).
+
+:func:`read_manifest` reads ``export.json`` itself; :func:`read_export` loads every map an
+export holds (AO, height, opacity too) back into linear tensors, as the round-trip tests check.
 """
 
 from __future__ import annotations
