@@ -25,6 +25,23 @@ def test_require_names_the_extra(monkeypatch):
     assert require("json", "eval", "JSON") is sys.modules["json"]
 
 
+def test_require_names_the_package_and_the_file(monkeypatch, tmp_path):
+    """Where the package's name differs from its import name, the line names the package; a
+    reader names the file it was reading; a fix may replace the extra's."""
+    monkeypatch.setitem(sys.modules, "pxr", None)
+    with pytest.raises(SwatchError) as err:
+        require("pxr", "export", "reading USD", package="usd-core", path=tmp_path / "m.usda")
+    assert str(err.value) == (
+        f"{tmp_path / 'm.usda'}: reading USD needs the Python package 'usd-core', which is not "
+        "installed — pip install 'swatch[export]'"
+    )
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
+    with pytest.raises(SwatchError, match=r"^writing MP4 .*'imageio-ffmpeg'.* — or a \.gif$"):
+        require(
+            "imageio_ffmpeg", "export", "writing MP4", package="imageio-ffmpeg", fix="or a .gif"
+        )
+
+
 def test_swatch_run_on_a_cluster_without_dask_is_one_line(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "distributed", None)
     (tmp_path / "ex").mkdir()

@@ -180,8 +180,8 @@ def render(
     import torch
 
     from swatch.color import linear_to_srgb
-    from swatch.materials import load_material
     from swatch.outputs import write_image
+    from swatch.readers import load_material
     from swatch.render.scenes import render_scene_photo
 
     if scene not in ("ambient", "flash"):
@@ -324,7 +324,7 @@ def info(
     """
     import logging
 
-    from swatch.materials import load_exemplars_with_report
+    from swatch.readers import load_exemplars_with_report
 
     # The report lists every warning; keep the loader's log records from printing them twice.
     quiet = logging.NullHandler()
@@ -467,11 +467,11 @@ def export_cmd(
         export_material,
         export_sources,
         format_sources,
-        read_vendor_maps,
     )
     from swatch.export.prepare import safe_name
-    from swatch.materials import load_material
     from swatch.outputs import check_not_an_input
+    from swatch.readers import load_material
+    from swatch.readers.vendor import read_vendor_maps
     from swatch.realsize import read_size_m
 
     real_size = _parse_size_m(size_m) if size_m is not None else read_size_m(material)
@@ -505,7 +505,7 @@ def export_cmd(
             w_m, h_m = w_m * crop[2] / svbrdf.width, h_m * crop[3] / svbrdf.height
         size_text += f", {w_m:g}x{h_m:g} m"
     if fmt == ALL:
-        from swatch.export.manifest import read_manifest
+        from swatch.readers.export_folder import read_manifest
 
         for each, rel in read_manifest(out)["targets"].items():
             typer.echo(f"wrote {out / rel} ({each}, {size_text})")
@@ -565,8 +565,8 @@ def view(
 ) -> None:
     """Write a self-contained relightable WebGL viewer (viewer.html) and open it."""
     from swatch.export.viewer import DEFAULT_MAX_SIZE, read_overlays, write_viewer
-    from swatch.materials import load_material
     from swatch.outputs import check_output_path
+    from swatch.readers import load_material
 
     target = output if output is not None else Path(f"{_material_name(material)}_viewer.html")
     check_output_path(target, force)  # fail before reading the material
@@ -663,8 +663,8 @@ def preview(
 ) -> None:
     """Render an orbiting-light animation and a still contact sheet of a material."""
     from swatch.export.previews import write_animation, write_contact_sheet
-    from swatch.materials import load_material
     from swatch.outputs import check_output_path
+    from swatch.readers import load_material
 
     sheet_path = None if no_sheet else (sheet or output.with_name(f"{output.stem}_sheet.png"))
     check_output_path(output, force)  # fail before rendering anything

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
 import sys
 
 from swatch.errors import SwatchError
@@ -31,13 +32,27 @@ def installed(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-def require(module: str, extra: str, purpose: str):
+def require(
+    module: str,
+    extra: str,
+    purpose: str,
+    *,
+    package: str | None = None,
+    fix: str | None = None,
+    path: str | os.PathLike | None = None,
+):
     """Import ``module`` or raise a one-line :class:`SwatchError` naming the extra to install.
+
+    Every reader and writer of an optional format imports its package through this, so a
+    missing package is always the same one line.
 
     Args:
         module: the import name (``"distributed"``).
         extra: the extra of swatch that installs it (``"jobs"``).
         purpose: what needs it, as the start of a sentence (``"swatch run on a cluster"``).
+        package: the package's name where it differs from the import name (``"usd-core"``).
+        fix: what to run instead of ``pip install 'swatch[EXTRA]'``.
+        path: the file being read or written, when there is one.
 
     Returns:
         The imported module.
@@ -49,6 +64,7 @@ def require(module: str, extra: str, purpose: str):
         if top not in sys.modules and importlib.util.find_spec(top) is not None:
             raise  # installed but broken: the real error says more
         raise SwatchError(
-            f"{purpose} needs the Python package {module!r}, which is not installed",
-            fix=f"pip install 'swatch[{extra}]'",
+            f"{purpose} needs the Python package {package or module!r}, which is not installed",
+            path=path,
+            fix=fix or f"pip install 'swatch[{extra}]'",
         ) from None

@@ -15,7 +15,8 @@ import torch
 from swatch.cli import main
 from swatch.errors import ParameterError
 from swatch.export import export_material
-from swatch.materials import load_material, save_material
+from swatch.materials import save_material
+from swatch.readers import load_material
 from swatch.realsize import read_size_m
 
 pytestmark = pytest.mark.usefixtures("single_thread")

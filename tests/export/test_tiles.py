@@ -15,7 +15,8 @@ from swatch.errors import ParameterError
 from swatch.export import export_material
 from swatch.export.height import SEAM_RATIO_TILEABLE, make_tileable, seam_ratio
 from swatch.export.tiles import min_error_path, patch_coherence_error, tile_crop
-from swatch.materials import load_material, save_material
+from swatch.materials import save_material
+from swatch.readers import load_material
 from swatch.synth.procedural import generate
 
 pytestmark = pytest.mark.usefixtures("single_thread")

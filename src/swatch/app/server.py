@@ -170,7 +170,7 @@ class Workspace:
 
 def exemplar_report(path: Path) -> dict:
     """``{"report": swatch info's text, "ok": bool}`` for one uploaded exemplar."""
-    from swatch.materials import load_exemplars_with_report
+    from swatch.readers import load_exemplars_with_report
 
     try:
         materials, report = load_exemplars_with_report(path, size=256)

@@ -37,7 +37,8 @@ from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
 from swatch.export.manifest import encode_normal_for
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import encode_texture, require
+from swatch.export.textures import encode_texture
+from swatch.extras import require
 from swatch.maps import DIELECTRIC_F0, decode_normal, metal_rough_to_diffuse_specular
 from swatch.outputs import write_bytes
 
@@ -140,7 +141,7 @@ def build_document(
         ``(document, buffer bytes, {file name: bytes})``: the files are the textures of a
         ``.gltf`` (empty for a ``.glb``).
     """
-    g = require("pygltflib", "glTF export")
+    g = require("pygltflib", "export", "glTF export")
     _check(texture_format, normal)
     fits = maps.fits_metal_rough
     images = _images(maps, texture_format, bits)

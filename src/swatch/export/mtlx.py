@@ -28,7 +28,7 @@ from swatch.errors import SwatchError
 from swatch.export.engines import export_metadata
 from swatch.export.manifest import write_document_textures, write_manifest
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import require
+from swatch.extras import require
 from swatch.outputs import write_bytes
 
 # Keeps the IOR finite and the tint bounded where a texel's specular is black.
@@ -36,7 +36,7 @@ _MIN_F0 = 1e-4
 
 
 def _mx():
-    return require("MaterialX", "MaterialX export")
+    return require("MaterialX", "export", "MaterialX export")
 
 
 @lru_cache(maxsize=1)

@@ -19,12 +19,13 @@ from swatch.export.height import (
     ambient_occlusion,
     height_from_normals,
     is_periodic_height,
+    make_map_tileable,
     make_tileable,
     material_is_tileable,
     normalize_height,
 )
-from swatch.export.vendor import VendorMaps
 from swatch.maps import Svbrdf, diffuse_specular_to_metal_rough, metal_rough_to_diffuse_specular
+from swatch.readers.vendor import VENDOR_ROLES, VendorMaps
 
 # Metal-rough "fits" when re-deriving diffuse/specular from it is off by at most this (linear,
 # 99.9th percentile of all pixels and channels): about one 8-bit sRGB step in the mid-tones.
@@ -179,6 +180,15 @@ def vendor_height_range(vendor_height: torch.Tensor, derived_px: torch.Tensor) -
     return max(float((v * d).mean()) / var, 0.0) if var > 0 else 0.0
 
 
+def _tileable(vendor: VendorMaps) -> VendorMaps:
+    """The vendor maps made seamless like the material (:func:`make_map_tileable`)."""
+    out = VendorMaps(files=dict(vendor.files))
+    for role in VENDOR_ROLES:
+        t = vendor.get(role)
+        setattr(out, role, None if t is None else make_map_tileable(t))
+    return out
+
+
 def _checked_size(size_m: object) -> tuple[float, float] | None:
     """``size_m`` as two positive floats (or ``None``), or a :class:`ParameterError`."""
     if size_m is None:
@@ -237,7 +247,7 @@ def prepare_maps(
             map is always passed through).
         ao_radius: AO search radius in pixels (default: 1/32 of the texture width, at least 4).
         vendor: the material folder's own AO, height and opacity maps, at the material's size
-            (:func:`~swatch.export.vendor.read_vendor_maps`).
+            (:func:`~swatch.readers.vendor.read_vendor_maps`).
         size_m: the material's real-world ``(width, height)`` in metres (``None``: unknown).
         crop: ``(x, y, width, height)`` in pixels: export only that region; with ``tileable``
             it is made seamless by a minimum-error cut (:func:`~swatch.export.tiles.tile_crop`)
@@ -263,7 +273,7 @@ def prepare_maps(
         svbrdf, vendor, size_m = _cut(svbrdf, vendor, crop, tileable, size_m)
     elif tileable:
         svbrdf = make_tileable(svbrdf)
-        vendor = vendor.tileable()
+        vendor = _tileable(vendor)
     periodic = True if tileable else is_periodic_height(svbrdf.normal)
     seamless = True if tileable else material_is_tileable(svbrdf)
     base, metal, err = metal_rough_fit(svbrdf)

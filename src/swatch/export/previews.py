@@ -17,6 +17,7 @@ import torch
 from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.export.height import height_from_normals, normalize_height
+from swatch.extras import require
 from swatch.maps import Svbrdf, encode_normal
 from swatch.outputs import check_output_path, staged_file, write_bytes
 from swatch.render import PointLight, novel_light_views, render_point_light
@@ -111,14 +112,9 @@ def write_animation(
             buf, format="GIF", save_all=True, append_images=rest, duration=1000 / fps, loop=0
         )
         return write_bytes(path, buf.getvalue(), force=force)
-    try:
-        import imageio.v2 as iio2
-        import imageio_ffmpeg  # noqa: F401
-    except ImportError:
-        raise SwatchError(
-            "MP4 previews need the packages imageio and imageio-ffmpeg",
-            fix="pip install 'swatch[export]' or write a .gif",
-        ) from None
+    fix = "pip install 'swatch[export]' or write a .gif"
+    iio2 = require("imageio.v2", "export", "writing MP4 previews", package="imageio", fix=fix)
+    require("imageio_ffmpeg", "export", "writing MP4 previews", package="imageio-ffmpeg", fix=fix)
 
     with (
         staged_file(path, force, what="the animation") as tmp,

@@ -24,11 +24,11 @@ from typing import Any
 from swatch.export.engines import export_metadata
 from swatch.export.manifest import write_document_textures, write_manifest
 from swatch.export.prepare import ExportMaps
-from swatch.export.textures import require
+from swatch.extras import require
 
 
 def _pxr():
-    require("pxr", "USD export")
+    require("pxr", "export", "USD export")
     from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
 
     return Gf, Sdf, Usd, UsdGeom, UsdShade
