@@ -17,7 +17,7 @@ import pytorch_msssim
 import torch
 
 import swatch.train.losses as losses_module
-from swatch.pipeline import load_network
+from swatch.methods.net import load_network
 from swatch.synth import generate
 from swatch.train.finetune import FinetuneConfig, finetune
 

@@ -58,7 +58,19 @@ def _run(capsys, *args) -> tuple[int, str, str]:
 
 
 def _transfer_args(photo, exemplar, out, weights, *extra) -> list:
-    return ["transfer", photo, "-e", exemplar, "-o", out, "--weights", weights, *extra]
+    return [
+        "transfer",
+        photo,
+        "-e",
+        exemplar,
+        "-o",
+        out,
+        "--method",
+        "net",
+        "--weights",
+        weights,
+        *extra,
+    ]
 
 
 def _meta(folder: Path) -> dict:
@@ -263,7 +275,7 @@ def test_swatch_transfer_is_the_python_api(tiny_weights, scene):
     _, exemplar, material = scene
     photo = render_input(material, torch.Generator().manual_seed(0))
     assert swatch.transfer is swatch.pipeline.transfer and "transfer" in swatch.__all__
-    out = swatch.transfer(photo, [exemplar], iterations=0, weights=tiny_weights())
+    out = swatch.transfer(photo, [exemplar], iterations=0, method="net", weights=tiny_weights())
     assert isinstance(out, Svbrdf) and (out.height, out.width) == (SIZE, SIZE)
     out.validate()
 

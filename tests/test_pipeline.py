@@ -20,7 +20,9 @@ def scene():
 
 def test_transfer_api_returns_full_size_svbrdf(scene, tiny_weights, single_thread):
     gt, photo, ex = scene
-    out = transfer(photo, ex, iterations=2, weights=tiny_weights(), tile=256, overlap=128)
+    out = transfer(
+        photo, ex, iterations=2, method="net", weights=tiny_weights(), tile=256, overlap=128
+    )
     assert isinstance(out, Svbrdf) and (out.height, out.width) == (96, 160)
     out.validate()
 
@@ -34,13 +36,16 @@ def test_lookup_and_pretrained_normals(scene, tiny_weights, single_thread):
         photo,
         ex,
         finetune_config=cfg,
+        method="net",
         weights=tiny_weights(),
         tile=256,
         overlap=128,
         keep_pretrained_normals="on",
     )
     assert r.info["normals_from"] == "pretrained"
-    base = run_transfer(photo, ex, do_finetune=False, weights=tiny_weights(), tile=256, overlap=128)
+    base = run_transfer(
+        photo, ex, do_finetune=False, method="net", weights=tiny_weights(), tile=256, overlap=128
+    )
     assert torch.allclose(r.svbrdf.normal, base.svbrdf.normal, atol=1e-6)
 
 
@@ -74,7 +79,7 @@ def test_a_collapsed_fine_tune_is_reported(scene, tiny_weights, single_thread, m
 
     monkeypatch.setattr(pipeline, "finetune", collapsed)
     gt, photo, ex = scene
-    r = run_transfer(photo, ex, weights=tiny_weights(), tile=256, overlap=128)
+    r = run_transfer(photo, ex, method="net", weights=tiny_weights(), tile=256, overlap=128)
     assert r.info["finetune"]["rollbacks"] == [420]
     assert any("collapsed at step(s) [420]" in n for n in r.info["notices"])
 
@@ -167,7 +172,7 @@ def test_transfer_maps_flat_fine_tune_keywords_into_the_groups(scene, tiny_weigh
 
     monkeypatch.setattr(pipeline, "finetune", capture)
     gt, photo, ex = scene
-    kw = {"weights": tiny_weights(), "tile": 256, "overlap": 128}
+    kw = {"method": "net", "weights": tiny_weights(), "tile": 256, "overlap": 128}
     transfer(photo, ex, iterations=3, seed=7, augment=False, exemplar_scale=1.5, lr=1e-3, **kw)
     cfg = seen[-1]
     assert (cfg.iterations, cfg.seed, cfg.optim.lr) == (3, 7, 1e-3)
@@ -208,7 +213,7 @@ def test_library_errors_name_the_python_parameter_not_a_flag(
     monkeypatch.setattr(pipeline, "finetune", no_work)
     gt, photo, ex = scene
     with pytest.raises(ParameterError) as caught:
-        transfer(photo, ex, weights=tiny_weights(), **LIBRARY_ERRORS[parameter])
+        transfer(photo, ex, method="net", weights=tiny_weights(), **LIBRARY_ERRORS[parameter])
     e = caught.value
     assert isinstance(e, ValueError) and e.parameter == parameter
     assert str(e).startswith(f"{parameter} "), str(e)
@@ -216,7 +221,7 @@ def test_library_errors_name_the_python_parameter_not_a_flag(
 
 
 def test_keep_pretrained_normals_modes():
-    from swatch.pipeline import resolve_keep_pretrained_normals as keep
+    from swatch.methods.net import resolve_keep_pretrained_normals as keep
 
     assert keep("auto", 2, 2) and not keep("auto", 1, 2) and not keep("auto", 2, 2, "random")
     assert keep("ON", 0, 2) and not keep("off", 2, 2) and keep(True, 0, 1) and not keep(False, 1, 1)

@@ -57,7 +57,7 @@ def photos(tmp_path):
 
 def test_transfer_many_fine_tunes_once(photos, tiny_weights, finetunes):
     paths, exemplar = photos
-    kw = {"weights": tiny_weights(), "tile": 256, "overlap": 128, "iterations": 2}
+    kw = {"method": "net", "weights": tiny_weights(), "tile": 256, "overlap": 128, "iterations": 2}
     out = swatch.transfer_many(paths, [exemplar], **kw)
     assert len(finetunes) == 1
     assert [(m.height, m.width) for m in out] == [(40, 48), (48, 40), (32, 64)]
@@ -78,7 +78,7 @@ def test_iter_transfer_records_each_photo_and_the_shared_fine_tune(photos, tiny_
 
 def test_each_material_of_a_batch_is_that_photo_s_single_transfer(photos, tiny_weights):
     paths, exemplar = photos
-    kw = {"weights": tiny_weights(), "tile": 256, "overlap": 128, "iterations": 2}
+    kw = {"method": "net", "weights": tiny_weights(), "tile": 256, "overlap": 128, "iterations": 2}
     many = swatch.transfer_many(paths, [exemplar], **kw)
     for i in (0, 2):  # the same fine-tune (same seed), so the same maps
         one = swatch.transfer(paths[i], [exemplar], **kw)

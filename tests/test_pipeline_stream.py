@@ -31,7 +31,14 @@ def test_streamed_transfer_writes_the_in_memory_maps(
     photo_file, tiny_weights, tmp_path, single_thread, keep
 ):
     photo, ex = photo_file
-    kw = dict(do_finetune=False, weights=tiny_weights(), tile=256, overlap=128, runtime="torch")
+    kw = dict(
+        do_finetune=False,
+        method="net",
+        weights=tiny_weights(),
+        tile=256,
+        overlap=128,
+        runtime="torch",
+    )
     kw |= dict(keep_pretrained_normals=keep)
     whole = run_transfer(photo, ex, stream_pixels=None, **kw)
     streamed = run_transfer(photo, ex, stream_pixels=1000, **kw)  # threshold lowered
@@ -57,7 +64,7 @@ def test_onnx_runtime_gives_the_torch_maps_within_one_level(photo_file, tiny_wei
     pytest.importorskip("onnxruntime")
     pytest.importorskip("onnx")
     photo, ex = photo_file
-    kw = dict(do_finetune=False, weights=tiny_weights(), tile=256, overlap=128)
+    kw = dict(do_finetune=False, method="net", weights=tiny_weights(), tile=256, overlap=128)
     a = run_transfer(photo, ex, runtime="torch", **kw)
     b = run_transfer(photo, ex, runtime="onnx", **kw)
     assert b.info["runtime"] == "onnx"

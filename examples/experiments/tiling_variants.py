@@ -23,7 +23,7 @@ def one(job: tuple) -> None:
     from swatch.color import log_encode
     from swatch.eval.metrics import all_metrics
     from swatch.eval.protocol import make_case
-    from swatch.pipeline import load_network
+    from swatch.methods.net import load_network
     from swatch.readers import load_material
     from swatch.tiling import predict_tiled, seam_ratio
     from swatch.train.finetune import FinetuneConfig, finetune

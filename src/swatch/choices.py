@@ -41,9 +41,9 @@ class TextureFormat(StrEnum):
 class Method(StrEnum):
     """Transfer methods (:data:`swatch.methods.METHODS`)."""
 
+    PATCH = "patch"
     NET = "net"
     LOOKUP = "lookup"
-    PATCH = "patch"
 
 
 class Init(StrEnum):

@@ -46,7 +46,7 @@ MAX_YAML_NODES = 100_000
 
 # Choices of the string options, as the library spells them.
 _CHOICES = {
-    "method": ("net", "lookup", "patch"),
+    "method": ("patch", "net", "lookup"),
     "init": ("prior", "random"),
     "keep_pretrained_normals": ("auto", "on", "off"),
     "normal_convention": ("auto", "gl", "dx"),
@@ -67,7 +67,7 @@ class JobSpec:
             ``<material>_export/<format>/`` (``swatch export``'s formats).
         iterations: fine-tuning steps.
         seed: seed of fine-tuning (or of the patch method).
-        method: ``net``, ``lookup`` or ``patch``.
+        method: ``patch`` (the default), ``net`` or ``lookup``.
         finetune: fine-tune the network (``false``: run it as loaded).
         augment: mix exemplar pairs through a Perlin mask while fine-tuning.
         crop_size: fine-tune crop in pixels (a multiple of 256).
@@ -93,7 +93,7 @@ class JobSpec:
     export: tuple[str, ...] = ()
     iterations: int = DEFAULT_ITERATIONS
     seed: int = 0
-    method: str = "net"
+    method: str = "patch"
     finetune: bool = True
     augment: bool = True
     crop_size: int = 256
@@ -464,6 +464,8 @@ def _run(job: JobSpec, outputs: list[str]) -> None:
         augment=job.augment,
         exemplar_scale=job.exemplar_scale,
     )
+    from swatch.methods.patch import PatchConfig
+
     results = iter_transfer(
         list(job.photos),
         list(job.exemplars),
@@ -477,6 +479,7 @@ def _run(job: JobSpec, outputs: list[str]) -> None:
         init=job.init,
         method=job.method,
         weights=job.weights,
+        patch_config=PatchConfig(seed=job.seed, exemplar_scale=job.exemplar_scale),
     )
     started = time.perf_counter()
     for photo, folder, result in zip(job.photos, folders, results, strict=True):

@@ -1,9 +1,11 @@
-"""Guided material transfer end to end (paper Fig. 2): photo + exemplars → large SVBRDF.
+"""Material transfer end to end: photo + exemplars → large SVBRDF.
 
 1. decode the photo to linear, correct its exposure against the exemplars (``exposure``);
-2. fine-tune the pre-trained ambient network on augmented renders of the exemplars;
-3. run it tile by tile over the whole photo and blend (:mod:`swatch.tiling`);
-4. optionally take the normals from the pre-trained network instead (paper §4).
+2. read the user's regions, if any (:mod:`swatch.regions`);
+3. prepare the method on the exemplars once (:mod:`swatch.methods`: the network fine-tunes),
+   then run it on each photo — whole, or band by band while the maps are written for photos
+   above :data:`STREAM_PIXELS`;
+4. decide which exemplar each pixel shows (``assignment.png``) and write the material folder.
 
 :func:`transfer` is the Python API; :func:`run_transfer` returns the details the CLI writes
 into ``material.json``.
@@ -17,36 +19,33 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-from swatch.color import log_encode
 from swatch.defaults import MAX_PIXELS, MAX_PIXELS_LABEL
 from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf, luminance
-from swatch.methods import METHODS
-from swatch.methods.lookup import nearest_colour_lookup
-from swatch.methods.patch import PatchConfig, patch_transfer
-from swatch.net.runtime import predictor, resolve_runtime
-from swatch.net.unet import PRESETS, SvbrdfUNet
-from swatch.net.weights import file_sha256, load_weights, shipped_weights
-from swatch.regions import RegionConfig, Regions, load_regions
+from swatch.methods import DEFAULT_METHOD, MethodOptions, MethodOutput, method_class
+from swatch.methods.net import check_init, keeps_pretrained_normals
+from swatch.methods.patch import PatchConfig
+from swatch.net.runtime import resolve_runtime
+from swatch.regions import RegionConfig, Regions, allowed_exemplars, load_regions
 from swatch.render.scenes import render_input
-from swatch.tiling import blend_rows, predict_tiled
-from swatch.train.finetune import FinetuneConfig, FinetuneHistory, finetune
+from swatch.train.finetune import FinetuneConfig, FinetuneHistory
 
-# A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
-# the fine-tuned net output flat normals; use the pre-trained net's normals instead).
-FLAT_NORMAL_DEGREES = 1.5
+if TYPE_CHECKING:
+    from swatch.net.unet import SvbrdfUNet
+
 # Below this many pixels on a side a "photo" holds no texture to transfer (a 1x1 file is a
 # placeholder or a mistake, not a surface); refuse it instead of writing a 1-pixel material.
 MIN_PHOTO_SIDE = 8
 MAX_EXPOSURE_GAIN = 16.0
 MAX_EXPOSURE_EV = 16.0  # an explicit exposure EV beyond this is a typo, not a photo
 # With ``stream_pixels=STREAM_PIXELS`` (what ``swatch transfer`` passes), photos above this many
-# pixels are never held whole as floats: read as stored samples, inferred row band by row band
-# and written as strips (memory stays near that of a 2048² photo whatever the size).
+# pixels are never held whole as floats: read as stored samples, run band by band and written
+# as strips (memory stays near that of a 2048² photo whatever the size).
 STREAM_PIXELS = 2048 * 2048
 # The long side of the photo kept for previews of a streamed transfer.
 PREVIEW_PHOTO_SIDE = 1024
@@ -135,59 +134,6 @@ def exposure_gain(mode: str | float, photo: torch.Tensor, exemplars: list[Svbrdf
     return float(min(max(gain, 1 / MAX_EXPOSURE_GAIN), MAX_EXPOSURE_GAIN))
 
 
-def mean_normal_tilt_degrees(svbrdf: Svbrdf) -> float:
-    return float(torch.rad2deg(torch.acos(svbrdf.normal[:, 2].clamp(-1, 1))).mean())
-
-
-def resolve_keep_pretrained_normals(
-    mode: bool | str, n_flat: int, n_exemplars: int, init: str = "prior"
-) -> bool:
-    """Whether the output takes its normals from the pre-trained net instead of the fine-tuned one.
-
-    Fine-tuning on exemplars whose normals are all flat teaches the net to draw no relief, even
-    where the photo shows it; the prior still reads relief from shading, so with ``"auto"`` its
-    normals are kept exactly when every exemplar is flat (Deschaintre et al. 2020, §4) and the
-    net starts from the prior (a random init has no relief to keep).
-
-    Args:
-        mode: ``True``/``"on"``, ``False``/``"off"``, or ``"auto"``.
-        n_flat: how many exemplars have flat normals.
-        n_exemplars: how many exemplars there are.
-        init: ``"prior"`` or ``"random"``.
-
-    Raises:
-        ValueError: ``mode`` is none of these.
-    """
-    if isinstance(mode, str):
-        key = mode.lower()
-        if key not in ("auto", "on", "off"):
-            raise ValueError(
-                f"keep_pretrained_normals must be True, False, 'auto', 'on' or 'off', got {mode!r}"
-            )
-        if key != "auto":
-            return key == "on"
-        return init == "prior" and n_exemplars > 0 and n_flat == n_exemplars
-    if isinstance(mode, bool):
-        return mode
-    raise ValueError(f"keep_pretrained_normals must be a bool or 'auto', got {mode!r}")
-
-
-def load_network(
-    weights: str | Path | None, init: str, seed: int, device: str
-) -> tuple[SvbrdfUNet, dict]:
-    """The ambient prior (or ``weights``), or a randomly initialised net of the same preset."""
-    path = Path(weights) if weights is not None else shipped_weights("ambient")
-    _check_init(init)
-    model, info = load_weights(path, device=device)
-    info = {**info, "path": str(path), "sha256": info.get("sha256") or file_sha256(path)}
-    if init == "random":
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)
-            model = SvbrdfUNet(model.config).to(device).eval()
-        info = {"init": "random", "net": model.config.to_dict(), "preset_of": str(path)}
-    return model, info
-
-
 def _as_exemplars(exemplars, normal_convention: str = "auto") -> list[Svbrdf]:
     from swatch.readers import load_exemplars
 
@@ -242,9 +188,9 @@ def _as_photo(photo, gamma: float | None) -> torch.Tensor:
 def run_transfer(photo, exemplars, **kwargs) -> TransferResult:
     """Transfer the exemplars' reflectance onto the photo; see module docstring.
 
-    ``method`` is ``net`` (fine-tune and run the network), ``lookup`` or ``patch``
-    (:mod:`swatch.methods`; ``patch_config`` and ``on_progress`` are for ``patch``). The
-    keywords are those of :func:`iter_transfer`.
+    ``method`` is ``patch`` (the default: patch-based image analogy, ``patch_config`` and
+    ``on_progress``), ``net`` (fine-tune and run the network, the paper's method) or ``lookup``
+    (:mod:`swatch.methods`). The keywords are those of :func:`iter_transfer`.
 
     Raises:
         ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
@@ -266,7 +212,7 @@ def iter_transfer(
     normal_convention: str = "auto",
     exposure: str | float = "auto",
     init: str = "prior",
-    method: str = "net",
+    method: str = DEFAULT_METHOD,
     weights: str | Path | None = None,
     gamma: float | None = None,
     on_step: Callable[[int, float], None] | None = None,
@@ -329,7 +275,7 @@ def iter_transfer(
     timings: dict[str, float] = {}
     # Regions constrain the whole result at once, so a photo with regions is not streamed.
     with_regions = regions is not None or bool(masks)
-    stream = stream_pixels if method == "net" and not with_regions else None
+    stream = stream_pixels if method_class(method).streams and not with_regions else None
     source = _photo_rows(photos[0], gamma, stream)
     linear, ex, info = _load_inputs(
         photos[0] if source is None else source,
@@ -353,22 +299,31 @@ def iter_transfer(
             on_regions(user)
     rcfg = region_config or RegionConfig()
     info["method"] = method
-    keep = keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
-    model = pretrained = history = None  # model: _Predictors of the net (method "net")
-    if method == "net":
-        model, pretrained, history = _prepare_network(
-            ex, cfg, do_finetune, weights, init, device, keep, on_step, info, timings
+    runner = method_class(method)(
+        MethodOptions(
+            device=device,
+            settings={
+                "finetune_config": cfg,
+                "do_finetune": do_finetune,
+                "weights": weights,
+                "init": init,
+                "keep_pretrained_normals": keep_pretrained_normals,
+                "tile": tile,
+                "overlap": overlap,
+                "tile_batch": tile_batch,
+                "runtime": runtime,
+                "patch_config": pcfg,
+            },
+            on_step=on_step,
+            on_tile=on_tile,
+            on_progress=on_progress,
         )
-        if history is not None and len(photos) > 1:
-            info["finetune"]["shared_by_photos"] = len(photos)
-        info["runtime"] = runtime
-        t = time.perf_counter()
-        model = _Predictors(
-            model,
-            predictor(model, tile, runtime, device),
-            None if pretrained is None else predictor(pretrained.eval(), tile, runtime, device),
-        )
-        timings["export_s"] = time.perf_counter() - t
+    )
+    if method != "net":
+        keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
+    runner.prepare(ex, info, timings)
+    if runner.history is not None and len(photos) > 1:
+        info["finetune"]["shared_by_photos"] = len(photos)
     # Copied now: a caller may add to the first result's info before the next photo is read.
     shared = copy.deepcopy(
         {k: v for k, v in info.items() if k not in ("photo_size", "exposure", "streamed")}
@@ -385,36 +340,20 @@ def iter_transfer(
             info = {**copy.deepcopy(shared), **exposure_info}
         if on_photo is not None:
             on_photo(i, len(photos))
-        sources: dict = {}
-        if source is not None:
-            streamed = _streamed_maps(
-                model, source, info, tile, overlap, tile_batch, device, on_tile, timings
-            )
-            info["timings"] = timings
-            result = TransferResult(None, info, model.net, history, linear, streamed)
-            # The assignment of a streamed photo is made at its preview size.
-            yield _finish(result, ex, None, rcfg, sources)
-            continue
-        svbrdf = _transfer_one(
-            linear,
-            ex,
-            method,
-            model,
-            pretrained,
-            pcfg,
-            tile,
-            overlap,
-            tile_batch,
-            device,
-            on_tile,
-            on_progress,
-            info,
-            timings,
-            sources,
-        )
         info["timings"] = timings
-        result = TransferResult(svbrdf, info, None if model is None else model.net, history, linear)
-        yield _finish(result, ex, user, rcfg, sources)
+        if source is not None:
+            out = runner.run_streamed(source, info["exposure"]["gain"], info, timings)
+            streamed = StreamedMaps(source.height, source.width, out.rows)
+            result = TransferResult(None, info, runner.model, runner.history, linear, streamed)
+            # The assignment of a streamed photo is made at its preview size.
+            yield _finish(result, ex, None, rcfg, out)
+            continue
+        allowed = None
+        if user is not None and runner.constrains_regions:
+            allowed = allowed_exemplars(user)
+        out = runner.run(linear, info, timings, allowed)
+        result = TransferResult(out.svbrdf, info, runner.model, runner.history, linear)
+        yield _finish(result, ex, user, rcfg, out)
 
 
 def _checked_patch_config(patch_config: PatchConfig | None, method: str) -> PatchConfig:
@@ -423,7 +362,7 @@ def _checked_patch_config(patch_config: PatchConfig | None, method: str) -> Patc
         try:
             pcfg.check()
         except ValueError as e:
-            raise ParameterError("patch_config", str(e)) from None
+            raise ParameterError("patch_config", str(e).split(" — ")[0]) from None
     return pcfg
 
 
@@ -438,107 +377,27 @@ def _checked_photos(photos) -> list:
     return photos
 
 
-def _prepare_network(
-    ex: list[Svbrdf],
-    cfg: FinetuneConfig,
-    do_finetune: bool,
-    weights: str | Path | None,
-    init: str,
-    device: str,
-    keep: bool,
-    on_step: Callable[[int, float], None] | None,
-    info: dict,
-    timings: dict,
-) -> tuple[SvbrdfUNet, SvbrdfUNet | None, FinetuneHistory | None]:
-    """The network fine-tuned on the exemplars (once), and the prior when its normals are kept."""
-    model, winfo = load_network(weights, init, cfg.seed, device)
-    info["weights"] = {
-        k: winfo.get(k) for k in ("path", "sha256", "init", "scene", "steps") if k in winfo
-    }
-    info["preset"] = next(
-        (k for k, v in PRESETS.items() if v == model.config), f"ngf{model.config.ngf}"
-    )
-    pretrained = copy.deepcopy(model) if keep else None
-    history = None
-    if do_finetune and cfg.iterations > 0:
-        history = _run_finetune(model, ex, cfg, device, on_step, info, timings)
-    else:
-        info["finetune"] = None
-    return model.eval(), pretrained, history
-
-
-@dataclass
-class _Predictors:
-    """The fine-tuned net, and tile predictors of it and of the prior (when its normals are kept)
-    in the chosen runtime."""
-
-    net: SvbrdfUNet
-    predict: Callable[[torch.Tensor], Svbrdf]
-    base_predict: Callable[[torch.Tensor], Svbrdf] | None
-
-
-def _transfer_one(
-    linear: torch.Tensor,
-    ex: list[Svbrdf],
-    method: str,
-    model: _Predictors | None,
-    pretrained: SvbrdfUNet | None,
-    pcfg: PatchConfig,
-    tile: int,
-    overlap: int,
-    tile_batch: int,
-    device: str,
-    on_tile: Callable[[int, int], None] | None,
-    on_progress: Callable[[int, int], None] | None,
-    info: dict,
-    timings: dict,
-    sources: dict,
-) -> Svbrdf:
-    """One photo's maps by ``method``; records what it did in ``info`` and ``timings``, and in
-    ``sources`` the exemplar each pixel copied from (``lookup``, ``patch``)."""
-    t = time.perf_counter()
-    if method == "lookup":
-        svbrdf = nearest_colour_lookup(linear, ex, info=sources)
-        timings["lookup_s"] = time.perf_counter() - t
-        return svbrdf
-    if method == "patch":
-        found: dict = {}
-        try:
-            svbrdf = patch_transfer(linear, ex, pcfg, on_progress=on_progress, info=found)
-        except ValueError as e:  # e.g. an exemplar smaller than the patch
-            raise SwatchError(f"patch method: {e}") from None
-        timings["patch_s"] = time.perf_counter() - t
-        sources["source_exemplar"] = found.pop("source_exemplar", None)
-        info["patch"] = {**pcfg.to_dict(), **found}
-        return svbrdf
-    assert model is not None
-    encoded = log_encode(linear).to(device)
-    svbrdf = predict_tiled(model.predict, encoded, tile, overlap, tile_batch, on_tile=on_tile)
-    if model.base_predict is not None:
-        base = predict_tiled(model.base_predict, encoded, tile, overlap, tile_batch)
-        svbrdf.normal = base.normal
-        info["normals_from"] = "pretrained"
-    timings["inference_s"] = time.perf_counter() - t
-    return svbrdf
-
-
 def _finish(
     result: TransferResult,
     ex: list[Svbrdf],
     user: Regions | None,
     rcfg: RegionConfig,
-    found: dict,
+    out: MethodOutput,
 ) -> TransferResult:
-    """Constrain the result by the user's regions and attach what swatch decided where
-    (``assignment``, ``confidence``, ``info["regions"]``)."""
+    """Constrain the result by the user's regions (unless the method did) and attach what swatch
+    decided where (``assignment``, ``confidence``, ``info["regions"]``)."""
     from swatch import regions as reg
 
     t = time.perf_counter()
     info = result.info
-    result.source = found.get("source_exemplar")
+    result.source = out.source
     if user is not None:
-        result.svbrdf, matched = reg.match_region_statistics(result.svbrdf, ex, user, rcfg)
-        info["regions"] = {"user": user.to_dict(), "config": rcfg.to_dict(), "matched": matched}
+        info["regions"] = {"user": user.to_dict(), "config": rcfg.to_dict()}
+        if out.constrained:
+            info["regions"]["constraint"] = "matching"
+        else:
+            result.svbrdf, matched = reg.match_region_statistics(result.svbrdf, ex, user, rcfg)
+            info["regions"] |= {"constraint": "statistics", "matched": matched}
     # Measured on the demo wall (docs/decisions.md, "How the assignment is decided"): what a
     # method copied from is truer than the result's map statistics, and for the network the
     # nearest exemplar by appearance is.
@@ -564,13 +423,6 @@ def _finish(
     return result
 
 
-def _check_init(init: str) -> None:
-    if init not in ("prior", "random"):
-        raise ParameterError(
-            "init", f"must be prior or random, got {init!r}", fix="use init='prior'"
-        )
-
-
 def _check_device(device: str) -> None:
     if device != "cpu" and not (device == "cuda" or device.startswith("cuda:")):
         # torch would accept "meta" or "mps" here and fail later with a traceback.
@@ -592,7 +444,7 @@ def check_transfer_options(
     tile_batch: int = 1,
     device: str = "cpu",
     init: str = "prior",
-    method: str = "net",
+    method: str = DEFAULT_METHOD,
     gamma: float | None = None,
 ) -> None:
     """Refuse bad :func:`run_transfer` options before minutes of fine-tuning.
@@ -610,13 +462,8 @@ def check_transfer_options(
         raise ParameterError(
             "gamma", f"must be a positive number, got {gamma}", fix="use gamma=2.2 or leave it out"
         )
-    if method not in METHODS:
-        raise ParameterError(
-            "method",
-            f"must be {', '.join(METHODS[:-1])} or {METHODS[-1]}, got {method!r}",
-            fix="use method='net'",
-        )
-    _check_init(init)
+    method_class(method)
+    check_init(init)
     _check_device(device)
 
 
@@ -684,79 +531,6 @@ def _correct_streamed_exposure(source, ex: list[Svbrdf], exposure) -> tuple[torc
         "streamed": True,
     }
     return small, info
-
-
-def _streamed_maps(
-    model: _Predictors, source, info, tile, overlap, tile_batch, device, on_tile, timings
-) -> StreamedMaps:
-    """The deferred tiled inference of a streamed transfer (see :class:`StreamedMaps`)."""
-    gain = info["exposure"]["gain"]
-    if model.base_predict is not None:
-        info["normals_from"] = "pretrained"
-
-    def predict(batch: torch.Tensor) -> Svbrdf:
-        out = model.predict(batch)
-        if model.base_predict is not None:  # blending is per channel: swapping per tile is same
-            out.normal = model.base_predict(batch).normal
-        return out
-
-    def encoded_rows(index: np.ndarray) -> torch.Tensor:
-        return log_encode((source.rows(index) * gain).clamp(0, 1)).to(device)
-
-    def rows(progress: Callable[[int, int], None] | None = None):
-        t = time.perf_counter()
-        h, w = source.height, source.width
-        yield from blend_rows(
-            predict, encoded_rows, h, w, tile, overlap, tile_batch, on_tile=progress or on_tile
-        )
-        timings["inference_s"] = time.perf_counter() - t
-
-    return StreamedMaps(source.height, source.width, rows)
-
-
-def keeps_pretrained_normals(
-    ex: list[Svbrdf], mode: bool | str, init: str, method: str, info: dict
-) -> bool:
-    """Whether the output keeps the pre-trained net's normals; records why in ``info``."""
-    flat = [i for i, e in enumerate(ex) if mean_normal_tilt_degrees(e) < FLAT_NORMAL_DEGREES]
-    keep = resolve_keep_pretrained_normals(mode, len(flat), len(ex), init)
-    info["keep_pretrained_normals"] = {
-        "mode": str(mode).lower(),
-        "kept": keep,
-        "flat_exemplars": [i + 1 for i in flat],
-    }
-    if flat and not keep and method == "net":
-        info["hint"] = (
-            f"exemplar(s) {[i + 1 for i in flat]} have flat normals: consider keep_pretrained_normals='on'"
-        )
-    return keep
-
-
-def _run_finetune(
-    model: SvbrdfUNet,
-    ex: list[Svbrdf],
-    cfg: FinetuneConfig,
-    device: str,
-    on_step: Callable[[int, float], None] | None,
-    info: dict,
-    timings: dict,
-) -> FinetuneHistory:
-    """Fine-tune ``model`` in place and record the run in ``info["finetune"]``."""
-    t = time.perf_counter()
-    history = finetune(model, [e.to(device) for e in ex], cfg, on_step=on_step)
-    timings["finetune_s"] = time.perf_counter() - t
-    info["finetune"] = {
-        **cfg.to_dict(),
-        "final_loss": history.losses[-1] if history.losses else None,
-        "skipped_steps": history.skipped_steps,
-        "rollbacks": history.rollbacks,
-    }
-    if history.rollbacks:
-        info.setdefault("notices", []).append(
-            f"fine-tuning collapsed at step(s) {history.rollbacks}; resumed from the last "
-            "healthy snapshot at half the learning rate"
-        )
-    return history
 
 
 def transfer(photo, exemplars, **kwargs) -> Svbrdf:

@@ -724,6 +724,15 @@ def load_regions(
 
 
 # ---------------------------------------------------------------------------- masks used
+def allowed_exemplars(regions: Regions) -> torch.Tensor:
+    """``[H, W]`` int8: the exemplar (0-based) each pixel's region gives it, −1 where the pixel
+    is mostly free — what a method that honours regions while matching may copy from there.
+    A soft edge goes to the larger share; the method's vote blends across it."""
+    w = regions.weights[0]
+    shares = torch.cat([regions.free[0], w])  # [1 + K, H, W]
+    return (shares.argmax(0) - 1).to(torch.int8)
+
+
 def feather(weights: torch.Tensor, sigma: float) -> torch.Tensor:
     """Blur ``[1, K, H, W]`` weights (and the free share with them, so sums stay ≤ 1) with a
     separable Gaussian of ``sigma`` pixels; ``sigma`` < 0.5 returns them as they are."""

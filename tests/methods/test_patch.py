@@ -115,7 +115,7 @@ def test_fit_light_finds_the_side_the_light_is_on():
             torch.tensor([[[x, y, 2.0]]]), torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY)
         )
         photo = render_input(m, None, light=light, noise=False)
-        pos, _ = fit_light(photo, [m])
+        pos = fit_light(photo, [m]).position
         assert pos[0] * x + pos[1] * y > 0.5, (x, y, pos)
 
 
@@ -131,7 +131,9 @@ def test_fit_light_finds_the_side_the_light_is_on():
         ("lights", "sun"),
         ("windows", 0),
         ("query_stride", 0),
-        ("propagation_steps", -1),
+        ("propagation_passes", -1),
+        ("candidates", 0),
+        ("exemplar_scale", 0.0),
         ("vote_size", 9),
         ("vote_size", 2),
         ("library_size", 0),
@@ -158,11 +160,65 @@ def test_bad_inputs_name_the_parameter():
 
 
 def test_large_exemplars_get_fewer_places_on_the_plane(monkeypatch):
-    import swatch.methods.patch as patch
+    import swatch.methods.patch.library as library
 
     m = generate(2, size=32)
     cfg = PatchConfig(windows=3)
-    assert len(patch._views((128, 128), m, cfg, [0.0, 0.0, 2.0])) == 9
-    monkeypatch.setattr(patch, "MAX_LIBRARY_ENTRIES", 4 * 32 * 32)
-    assert len(patch._views((128, 128), m, cfg, [0.0, 0.0, 2.0])) == 4
-    assert len(patch._views((128, 128), m, cfg, [0.0, 0.0, 2.0], n_exemplars=4)) == 1
+    assert len(library._views((128, 128), m, cfg, [0.0, 0.0, 2.0])) == 9
+    monkeypatch.setattr(library, "MAX_LIBRARY_ENTRIES", 4 * 32 * 32)
+    assert len(library._views((128, 128), m, cfg, [0.0, 0.0, 2.0])) == 4
+    assert len(library._views((128, 128), m, cfg, [0.0, 0.0, 2.0], n_exemplars=4)) == 1
+
+
+def test_bands_match_the_whole_photo_read_at_once(two_materials, single_thread, monkeypatch):
+    """A photo matched in many bands gives the maps of one band within a level away from the
+    band seams (matches propagate in scan order, so a band's start shows a little)."""
+    import swatch.methods.patch.engine as engine
+
+    gt, photo, exemplars = two_materials
+    tall = torch.cat([photo, photo.flip(2), photo], 2)  # 192 × 128
+    cfg = PatchConfig(**FAST)
+    whole = patch_transfer(tall, exemplars, cfg)
+    monkeypatch.setattr(engine, "BAND_PIXELS", 40 * tall.shape[3])  # bands of 40 rows
+    monkeypatch.setattr(engine, "MARGIN", 16)
+    banded = patch_transfer(tall, exemplars, cfg)
+    assert engine.band_rows(192, 128, cfg.query_stride) == 64
+    diff = (whole.diffuse - banded.diffuse).abs()
+    away = torch.ones(192, dtype=torch.bool)
+    for seam in (64, 128):
+        away[seam - 8 : seam + 8] = False
+    assert float(diff[..., away, :].pow(2).mean().sqrt()) < 1 / 255
+    assert float(diff.pow(2).mean().sqrt()) < 2 / 255
+    assert float(diff.pow(2).mean()) > 0  # the monkeypatch took: there were seams
+
+
+def test_regions_constrain_what_each_pixel_copies(two_materials, single_thread):
+    gt, photo, exemplars = two_materials
+    allowed = torch.full((64, 128), 1, dtype=torch.int8)
+    allowed[:, :64] = 0  # the left (shiny) half may copy only exemplar 0
+    info: dict = {}
+    pred = patch_transfer(
+        photo, exemplars[::-1], PatchConfig(**FAST), info=info, allowed=1 - allowed
+    )
+    source = info["source_exemplar"][0, 0]
+    assert torch.equal(source, (1 - allowed).long())
+    # against the exemplars' order: forcing the wrong exemplar on each half shows in the maps
+    wrong = patch_transfer(photo, exemplars, PatchConfig(**FAST), allowed=1 - allowed)
+    assert float(pred.roughness[..., :64].mean()) < float(wrong.roughness[..., :64].mean())
+
+
+def test_close_up_exemplars_are_matched_at_the_photo_scale(two_materials, single_thread):
+    from swatch.methods.patch.library import scaled
+
+    gt, photo, exemplars = two_materials
+    close = [scaled(e, 2.0) for e in exemplars]  # 2x close-ups: 128 px for 64
+    info: dict = {}
+    fixed = patch_transfer(photo, close, PatchConfig(**FAST, exemplar_scale=0.5), info=info)
+    assert info["exemplar_scales"] == [0.5, 0.5]
+    unscaled = patch_transfer(photo, close, PatchConfig(**FAST))
+    same = patch_transfer(photo, exemplars, PatchConfig(**FAST))
+    err = {
+        k: _region_errors(v, gt)["roughness"]
+        for k, v in (("fixed", fixed), ("unscaled", unscaled), ("same", same))
+    }
+    assert err["fixed"] < 1.5 * err["same"], err

@@ -188,7 +188,7 @@ def run_snapshots(
             dotted path (e.g. ``lr`` or ``optim.lr``; see ``FinetuneConfig.updated``).
     """
     from swatch.color import log_encode
-    from swatch.pipeline import keeps_pretrained_normals, load_network
+    from swatch.methods.net import keeps_pretrained_normals, load_network
     from swatch.tiling import check_tiling, predict_tiled
     from swatch.train.finetune import FinetuneConfig, finetune
 

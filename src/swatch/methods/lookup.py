@@ -7,11 +7,14 @@ texture and not only hue decides. It is a preview and the floor the other method
 
 from __future__ import annotations
 
+import time
+
 import torch
 import torch.nn.functional as F
 
 from swatch.color import log_encode
 from swatch.maps import Svbrdf, normalize
+from swatch.methods.base import MethodOutput, TransferMethod, register
 from swatch.render.lights import PointLight
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY, render_input
 
@@ -92,3 +95,17 @@ def nearest_colour_lookup(
         info["source_exemplar"] = torch.cat(source)[torch.from_numpy(nearest)].view(1, 1, h, w)
     t = out.T.reshape(1, 10, h, w)
     return Svbrdf(normalize(t[:, 0:3]), t[:, 3:6], t[:, 6:7], t[:, 7:10])
+
+
+@register
+class LookupMethod(TransferMethod):
+    """Nearest-colour lookup (``--method lookup``): instant, a preview and a floor."""
+
+    name = "lookup"
+
+    def run(self, photo, info, timings, allowed=None) -> MethodOutput:
+        t = time.perf_counter()
+        found: dict = {}
+        svbrdf = nearest_colour_lookup(photo, self.exemplars, info=found)
+        timings["lookup_s"] = time.perf_counter() - t
+        return MethodOutput(svbrdf=svbrdf, source=found.get("source_exemplar"))

@@ -214,7 +214,12 @@ class PatchMatcher:
             if same.size and counts[best] < SCALE_MARGIN * counts[same[0]]:
                 best = int(same[0])
             scales.append(float(sc[best]))
-            report.append({"scale": float(sc[best]), "votes": dict(zip(sc.tolist(), counts.tolist()))})
+            report.append(
+                {
+                    "scale": float(sc[best]),
+                    "votes": dict(zip(sc.tolist(), counts.tolist(), strict=True)),
+                }
+            )
         return scales, report
 
     # ------------------------------------------------------------------ matching
@@ -255,12 +260,34 @@ class PatchMatcher:
         clock = self._lap("search_s", clock)
         allowed = np.zeros((0, 0), np.int8) if self.allowed is None else self.allowed[ya:yb]
         fb, fy, fx, fd = kernels.match_band(
-            q, gb, gy, gx, row0, cfg.query_stride, place, lib.features, lib.base, lib.bh,
-            lib.bw, lib.bex, allowed, 1.0 / (1.0 + cfg.coherence), cfg.propagation_passes,
+            q,
+            gb,
+            gy,
+            gx,
+            row0,
+            cfg.query_stride,
+            place,
+            lib.features,
+            lib.base,
+            lib.bh,
+            lib.bw,
+            lib.bex,
+            allowed,
+            1.0 / (1.0 + cfg.coherence),
+            cfg.propagation_passes,
         )
         clock = self._lap("propagate_s", clock)
         maps = kernels.vote_band(
-            fb, fy, fx, y0 - ya, y1 - y0, lib.bmap, lib.moff, lib.mw, lib.table, self.r,
+            fb,
+            fy,
+            fx,
+            y0 - ya,
+            y1 - y0,
+            lib.bmap,
+            lib.moff,
+            lib.mw,
+            lib.table,
+            self.r,
             self.weights,
         )
         self._lap("vote_s", clock)

@@ -44,9 +44,22 @@ def _allowed(allowed, i, j, ex) -> bool:
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def match_band(
-    q, grid_b, grid_y, grid_x, grid_row0, stride, place, feats, base, bh, bw, bex, allowed,
-    bonus, passes,
+def match_band(  # noqa: C901 (one compiled loop nest: splitting it costs calls per pixel)
+    q,
+    grid_b,
+    grid_y,
+    grid_x,
+    grid_row0,
+    stride,
+    place,
+    feats,
+    base,
+    bh,
+    bw,
+    bex,
+    allowed,
+    bonus,
+    passes,
 ):
     """Nearest-neighbour field of a band: ``(b, y, x, dist)``, each ``[h, w]``.
 
@@ -125,7 +138,9 @@ def match_band(
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def vote_band(fb, fy, fx, row0, rows, bmap, moff, mw, table, radius, weights):
+def vote_band(  # noqa: C901 (one compiled loop nest)
+    fb, fy, fx, row0, rows, bmap, moff, mw, table, radius, weights
+):
     """``[10, rows, w]`` maps of band rows ``row0 … row0 + rows − 1``: every pixel averages, with
     ``weights`` (``[2v+1, 2v+1]``), the maps that the matches of the neighbourhoods covering it
     propose; normals renormalised, the rest clamped to [0, 1]."""

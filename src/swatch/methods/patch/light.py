@@ -138,4 +138,3 @@ def fit_light(
     if err[i] < best[0]:
         best = (float(err[i]), pos[i], float(off[i]))
     return FittedLight([float(v) for v in best[1]], best[2])
-

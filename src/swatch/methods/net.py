@@ -1,0 +1,230 @@
+"""The paper's method (``--method net``): guided fine-tuning of the pre-trained network.
+
+The ambient prior (or other weights) is fine-tuned once on augmented renders of the exemplars
+(:mod:`swatch.train.finetune`), then run tile by tile over each photo (:mod:`swatch.tiling`) in
+PyTorch or ONNX Runtime (:mod:`swatch.net.runtime`); photos too large to hold are inferred one
+row of tiles at a time while their maps are written. Where every exemplar's normals are flat,
+the output keeps the pre-trained network's normals (Deschaintre et al. 2020, §4).
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from swatch.color import log_encode
+from swatch.errors import ParameterError
+from swatch.maps import Svbrdf
+from swatch.methods.base import MethodOutput, TransferMethod, register
+
+# A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
+# the fine-tuned net output flat normals; use the pre-trained net's normals instead).
+FLAT_NORMAL_DEGREES = 1.5
+
+
+def check_init(init: str) -> None:
+    if init not in ("prior", "random"):
+        raise ParameterError(
+            "init", f"must be prior or random, got {init!r}", fix="use init='prior'"
+        )
+
+
+def load_network(weights: str | Path | None, init: str, seed: int, device: str):
+    """The ambient prior (or ``weights``), or a randomly initialised net of the same preset;
+    ``(model, info)``."""
+    from swatch.net.unet import SvbrdfUNet
+    from swatch.net.weights import file_sha256, load_weights, shipped_weights
+
+    path = Path(weights) if weights is not None else shipped_weights("ambient")
+    check_init(init)
+    model, info = load_weights(path, device=device)
+    info = {**info, "path": str(path), "sha256": info.get("sha256") or file_sha256(path)}
+    if init == "random":
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            model = SvbrdfUNet(model.config).to(device).eval()
+        info = {"init": "random", "net": model.config.to_dict(), "preset_of": str(path)}
+    return model, info
+
+
+def mean_normal_tilt_degrees(svbrdf: Svbrdf) -> float:
+    return float(torch.rad2deg(torch.acos(svbrdf.normal[:, 2].clamp(-1, 1))).mean())
+
+
+def resolve_keep_pretrained_normals(
+    mode: bool | str, n_flat: int, n_exemplars: int, init: str = "prior"
+) -> bool:
+    """Whether the output takes its normals from the pre-trained net instead of the fine-tuned one.
+
+    Fine-tuning on exemplars whose normals are all flat teaches the net to draw no relief, even
+    where the photo shows it; the prior still reads relief from shading, so with ``"auto"`` its
+    normals are kept exactly when every exemplar is flat (Deschaintre et al. 2020, §4) and the
+    net starts from the prior (a random init has no relief to keep).
+
+    Args:
+        mode: ``True``/``"on"``, ``False``/``"off"``, or ``"auto"``.
+        n_flat: how many exemplars have flat normals.
+        n_exemplars: how many exemplars there are.
+        init: ``"prior"`` or ``"random"``.
+
+    Raises:
+        ValueError: ``mode`` is none of these.
+    """
+    if isinstance(mode, str):
+        key = mode.lower()
+        if key not in ("auto", "on", "off"):
+            raise ValueError(
+                f"keep_pretrained_normals must be True, False, 'auto', 'on' or 'off', got {mode!r}"
+            )
+        if key != "auto":
+            return key == "on"
+        return init == "prior" and n_exemplars > 0 and n_flat == n_exemplars
+    if isinstance(mode, bool):
+        return mode
+    raise ValueError(f"keep_pretrained_normals must be a bool or 'auto', got {mode!r}")
+
+
+def keeps_pretrained_normals(
+    ex: list[Svbrdf], mode: bool | str, init: str, method: str, info: dict
+) -> bool:
+    """Whether the output keeps the pre-trained net's normals; records why in ``info``."""
+    flat = [i for i, e in enumerate(ex) if mean_normal_tilt_degrees(e) < FLAT_NORMAL_DEGREES]
+    keep = resolve_keep_pretrained_normals(mode, len(flat), len(ex), init)
+    info["keep_pretrained_normals"] = {
+        "mode": str(mode).lower(),
+        "kept": keep,
+        "flat_exemplars": [i + 1 for i in flat],
+    }
+    if flat and not keep and method == "net":
+        info["hint"] = (
+            f"exemplar(s) {[i + 1 for i in flat]} have flat normals: consider keep_pretrained_normals='on'"
+        )
+    return keep
+
+
+@dataclass
+class _Predictors:
+    """Tile predictors of the fine-tuned net and of the prior (when its normals are kept) in the
+    chosen runtime."""
+
+    predict: Callable[[torch.Tensor], Svbrdf]
+    base_predict: Callable[[torch.Tensor], Svbrdf] | None
+
+
+@register
+class NetMethod(TransferMethod):
+    """Guided fine-tuning of the pre-trained network (the paper's method).
+
+    Settings (``options.settings``): ``finetune_config``, ``do_finetune``, ``weights``,
+    ``init``, ``keep_pretrained_normals``, ``tile``, ``overlap``, ``tile_batch``, ``runtime``.
+    """
+
+    name = "net"
+    streams = True
+
+    def prepare(self, exemplars: list[Svbrdf], info: dict, timings: dict) -> None:
+        from swatch.net.runtime import predictor
+        from swatch.net.unet import PRESETS
+
+        super().prepare(exemplars, info, timings)
+        s, device = self.options.settings, self.options.device
+        cfg = s["finetune_config"]
+        keep = keeps_pretrained_normals(
+            exemplars, s["keep_pretrained_normals"], s["init"], self.name, info
+        )
+        model, winfo = load_network(s["weights"], s["init"], cfg.seed, device)
+        info["weights"] = {
+            k: winfo.get(k) for k in ("path", "sha256", "init", "scene", "steps") if k in winfo
+        }
+        info["preset"] = next(
+            (k for k, v in PRESETS.items() if v == model.config), f"ngf{model.config.ngf}"
+        )
+        pretrained = copy.deepcopy(model) if keep else None
+        if s["do_finetune"] and cfg.iterations > 0:
+            self.history = self._finetune(model, exemplars, cfg, info, timings)
+        else:
+            info["finetune"] = None
+        self.model = model.eval()
+        info["runtime"] = s["runtime"]
+        t = time.perf_counter()
+        tile, runtime = s["tile"], s["runtime"]
+        self.predictors = _Predictors(
+            predictor(self.model, tile, runtime, device),
+            None if pretrained is None else predictor(pretrained.eval(), tile, runtime, device),
+        )
+        timings["export_s"] = time.perf_counter() - t
+
+    def _finetune(self, model, exemplars, cfg, info: dict, timings: dict):
+        """Fine-tune ``model`` in place and record the run in ``info["finetune"]``."""
+        from swatch.train.finetune import finetune
+
+        t = time.perf_counter()
+        device = self.options.device
+        history = finetune(
+            model, [e.to(device) for e in exemplars], cfg, on_step=self.options.on_step
+        )
+        timings["finetune_s"] = time.perf_counter() - t
+        info["finetune"] = {
+            **cfg.to_dict(),
+            "final_loss": history.losses[-1] if history.losses else None,
+            "skipped_steps": history.skipped_steps,
+            "rollbacks": history.rollbacks,
+        }
+        if history.rollbacks:
+            info.setdefault("notices", []).append(
+                f"fine-tuning collapsed at step(s) {history.rollbacks}; resumed from the last "
+                "healthy snapshot at half the learning rate"
+            )
+        return history
+
+    def run(self, photo, info, timings, allowed=None) -> MethodOutput:
+        from swatch.tiling import predict_tiled
+
+        s, p = self.options.settings, self.predictors
+        t = time.perf_counter()
+        encoded = log_encode(photo).to(self.options.device)
+        tiling = (s["tile"], s["overlap"], s["tile_batch"])
+        svbrdf = predict_tiled(p.predict, encoded, *tiling, on_tile=self.options.on_tile)
+        if p.base_predict is not None:
+            svbrdf.normal = predict_tiled(p.base_predict, encoded, *tiling).normal
+            info["normals_from"] = "pretrained"
+        timings["inference_s"] = time.perf_counter() - t
+        return MethodOutput(svbrdf=svbrdf)
+
+    def run_streamed(self, source, gain: float, info: dict, timings: dict) -> MethodOutput:
+        from swatch.tiling import blend_rows
+
+        s, p, device = self.options.settings, self.predictors, self.options.device
+        if p.base_predict is not None:
+            info["normals_from"] = "pretrained"
+
+        def predict(batch: torch.Tensor) -> Svbrdf:
+            out = p.predict(batch)
+            if p.base_predict is not None:  # blending is per channel: swapping per tile is same
+                out.normal = p.base_predict(batch).normal
+            return out
+
+        def encoded_rows(index: np.ndarray) -> torch.Tensor:
+            return log_encode((source.rows(index) * gain).clamp(0, 1)).to(device)
+
+        def rows(progress: Callable[[int, int], None] | None = None):
+            t = time.perf_counter()
+            yield from blend_rows(
+                predict,
+                encoded_rows,
+                source.height,
+                source.width,
+                s["tile"],
+                s["overlap"],
+                s["tile_batch"],
+                on_tile=progress or self.options.on_tile,
+            )
+            timings["inference_s"] = time.perf_counter() - t
+
+        return MethodOutput(rows=rows)
