@@ -36,7 +36,14 @@ def test_settings_are_grouped_and_saved_as_nested_json():
         "ssim_views",
         "compile_render",
     }
-    assert set(doc["guard"]) == {"collapse_factor", "collapse_patience", "snapshot_every"}
+    assert set(doc["guard"]) == {
+        "collapse_factor",
+        "collapse_patience",
+        "snapshot_every",
+        "plateau_factor",
+        "plateau_patience",
+        "saturation_share",
+    }
 
 
 def test_updated_takes_names_and_dotted_paths_and_leaves_the_original_alone():
@@ -87,6 +94,9 @@ BAD_SETTINGS = [
     (GuardConfig, {"collapse_factor": -1.0}, "collapse_factor", "≥ 0"),
     (GuardConfig, {"collapse_patience": 0}, "collapse_patience", "≥ 1"),
     (GuardConfig, {"snapshot_every": 0}, "snapshot_every", "≥ 1"),
+    (GuardConfig, {"plateau_factor": 1.0}, "plateau_factor", "> 1"),
+    (GuardConfig, {"plateau_patience": 0}, "plateau_patience", "≥ 1"),
+    (GuardConfig, {"saturation_share": 1.5}, "saturation_share", "[0, 1]"),
 ]
 
 
@@ -166,6 +176,87 @@ def test_divergence_guard_restores_the_last_healthy_snapshot_after_a_collapse():
     assert guard.after_step(65, 9.0)  # ... and stays dead for collapse_patience steps
     torch.testing.assert_close(model.weight, at_snapshot)
     assert guard.lr_scale == 0.5
+
+
+def _healthy_guard(cfg: GuardConfig, steps: int = 60) -> tuple[_DivergenceGuard, torch.nn.Module]:
+    """A guard after ``steps`` healthy steps (loss ≈ 2.2) whose weights moved every step."""
+    model = torch.nn.Linear(2, 2)
+    guard = _DivergenceGuard(cfg, model, torch.optim.Adam(model.parameters()))
+    for step in range(1, steps + 1):
+        with torch.no_grad():
+            model.weight.add_(1.0)
+        assert not guard.after_step(step, 2.2 + 0.1 * (step % 3), saturated=0.01)
+    return guard, model
+
+
+def test_divergence_guard_catches_a_plateau_below_the_spike_factor():
+    # A fine-tune at too high a rate: the loss jumps from ≈ 2.2 to 9 (4× — under the spike
+    # factor 5) and stays there, every output saturated.
+    guard, model = _healthy_guard(GuardConfig(saturation_share=0))
+    at_snapshot = model.weight.detach() - 10.0  # the weights of step 50
+    with torch.no_grad():
+        model.weight.mul_(100.0)
+    step = 61
+    while not guard.after_step(step, 9.0):
+        step += 1
+    assert step - 61 == GuardConfig().plateau_patience - 1  # the 10th step at 4×
+    torch.testing.assert_close(model.weight, at_snapshot)
+    assert guard.lr_scale == 0.5
+    # The spike test alone (the guard as it was) never fires on it.
+    guard, _ = _healthy_guard(GuardConfig(plateau_factor=0, saturation_share=0))
+    assert not any(guard.after_step(step, 9.0) for step in range(61, 200))
+
+
+def test_divergence_guard_catches_saturated_outputs_whatever_the_loss():
+    guard, _ = _healthy_guard(GuardConfig())
+    assert not guard.after_step(61, 2.2, saturated=0.99)
+    assert not guard.after_step(62, 2.2, saturated=0.99)
+    assert guard.after_step(63, 2.2, saturated=0.99)
+    assert guard.lr_scale == 0.5
+
+
+def test_divergence_guard_restores_a_snapshot_only_once_healthy_steps_followed_it():
+    # The collapse begins 3 steps after the step-50 snapshot: that one is suspect, so the
+    # rollback goes back to step 0's state.
+    model = torch.nn.Linear(2, 2)
+    start = model.weight.detach().clone()
+    guard = _DivergenceGuard(GuardConfig(), model, torch.optim.Adam(model.parameters()))
+    for step in range(1, 54):
+        with torch.no_grad():
+            model.weight.add_(1.0)
+        assert not guard.after_step(step, 2.2 + 0.1 * (step % 3))
+    assert [guard.after_step(step, 30.0) for step in (54, 55, 56)] == [False, False, True]
+    torch.testing.assert_close(model.weight, start)
+
+
+def test_finetune_rolls_back_a_planted_plateau_and_lowers_the_rate(monkeypatch):
+    import swatch.train.finetune as ft
+
+    lrs = []
+
+    def plateau_step(model, opt, loss_fn, exemplars, cfg, generator, history):
+        lr = opt.param_groups[0]["lr"]
+        lrs.append(lr)
+        # Healthy at first; from step 40 the loss sits at 4× with every output saturated,
+        # until the rate is lowered.
+        if len(lrs) >= 40 and lr == cfg.optim.lr:
+            return 9.0, 1.0
+        return 2.2 + 0.1 * (len(lrs) % 3), 0.0
+
+    monkeypatch.setattr(ft, "_train_step", plateau_step)
+    torch.manual_seed(0)
+    model = SvbrdfUNet(NetConfig(ngf=4))
+    cfg = FinetuneConfig(iterations=60).updated(saturation_share=0.0)  # the plateau test alone
+    history = finetune(model, [generate(1, 64)], cfg)
+    first_bad = 40
+    assert history.rollbacks == [first_bad + cfg.guard.plateau_patience - 1]
+    assert lrs[-1] == cfg.optim.lr / 2 and max(history.losses[-10:]) < 3
+    # The saturation test alone catches it sooner.
+    lrs.clear()
+    history = finetune(
+        model, [generate(1, 64)], FinetuneConfig(iterations=60).updated(plateau_factor=0)
+    )
+    assert history.rollbacks == [first_bad + cfg.guard.collapse_patience - 1]
 
 
 def test_divergence_guard_can_be_turned_off():

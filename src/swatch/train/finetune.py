@@ -143,16 +143,30 @@ class LossConfig:
 
 @dataclass(frozen=True)
 class GuardConfig:
-    """Divergence guard: a run whose loss stays far above its recent median is rolled back.
+    """Divergence guard: a run that collapses is rolled back to its last healthy snapshot.
 
-    If the loss stays above ``collapse_factor`` × the median of the last healthy losses for
-    ``collapse_patience`` steps, the last healthy snapshot is restored and the learning rate
-    halved. A collapsed net (saturated outputs, zero gradient) would otherwise return grey maps.
+    Three signs of a collapse, each counted over consecutive steps:
+
+    * a *spike*: the loss above ``collapse_factor`` × the median of the last healthy losses for
+      ``collapse_patience`` steps;
+    * a *plateau*: the loss above ``plateau_factor`` × that median for ``plateau_patience``
+      steps (a net whose outputs have saturated sits at a few times its healthy loss, not
+      always above ``collapse_factor`` ×);
+    * *saturated outputs*: at least ``saturation_share`` of the network's tanh outputs within
+      1e-3 of ±1 for ``collapse_patience`` steps (a state Adam never leaves: no gradient).
+
+    Then the last healthy snapshot is restored and the learning rate halved. A snapshot only
+    counts as healthy once ``plateau_patience`` healthy steps have followed it, so a snapshot
+    taken as a collapse begins is not the one restored. A collapsed net would otherwise return
+    grey maps.
     """
 
     collapse_factor: float = 5.0  # loss / healthy median that counts as collapsed; 0: guard off
     collapse_patience: int = 3  # collapsed steps in a row before the rollback
     snapshot_every: int = 50  # steps between snapshots of a healthy run
+    plateau_factor: float = 2.5  # loss / healthy median that counts as a plateau; 0: not tested
+    plateau_patience: int = 10  # plateau steps in a row before the rollback
+    saturation_share: float = 0.9  # share of saturated outputs that counts as collapsed; 0: off
 
     def __post_init__(self) -> None:
         if not (_finite(self.collapse_factor) and self.collapse_factor >= 0):
@@ -161,7 +175,21 @@ class GuardConfig:
                 f"must be a finite number ≥ 0, got {self.collapse_factor}",
                 fix="use collapse_factor=0 to turn the guard off",
             )
-        for name in ("collapse_patience", "snapshot_every"):
+        if not (
+            _finite(self.plateau_factor) and (self.plateau_factor == 0 or self.plateau_factor > 1)
+        ):
+            raise ParameterError(
+                "plateau_factor",
+                f"must be 0 or a finite number > 1, got {self.plateau_factor}",
+                fix="use plateau_factor=2.5, or 0 to leave plateaus untested",
+            )
+        if not (_finite(self.saturation_share) and 0 <= self.saturation_share <= 1):
+            raise ParameterError(
+                "saturation_share",
+                f"must lie in [0, 1], got {self.saturation_share}",
+                fix="use saturation_share=0.9, or 0 to leave saturation untested",
+            )
+        for name in ("collapse_patience", "snapshot_every", "plateau_patience"):
             value = getattr(self, name)
             if not (_whole(value) and value >= 1):
                 raise ParameterError(name, f"must be a whole number ≥ 1, got {value!r}")
@@ -295,6 +323,14 @@ def prepare_exemplars(exemplars: list[Svbrdf], crop_size: int) -> list[Svbrdf]:
     return out
 
 
+SATURATION_MARGIN = 1e-3  # a tanh output within this of ±1 counts as saturated
+
+
+def saturated_share(out: torch.Tensor) -> float:
+    """Share of the network's tanh outputs within :data:`SATURATION_MARGIN` of ±1."""
+    return float((out.detach().abs() > 1 - SATURATION_MARGIN).float().mean())
+
+
 class _DivergenceGuard:
     """Snapshots of a healthy run and the test that it has collapsed (see :class:`GuardConfig`)."""
 
@@ -303,37 +339,49 @@ class _DivergenceGuard:
     def __init__(self, cfg: GuardConfig, model: torch.nn.Module, opt: torch.optim.Optimizer):
         self.cfg, self.model, self.opt = cfg, model, opt
         self.healthy: list[float] = []
-        self.bad = 0
-        self.snapshot = None
+        self.spike = self.plateau = 0  # bad steps in a row, by kind
+        self.snapshot = None  # the state restored on a rollback
+        self.pending: tuple[int, tuple] | None = None  # (step, state) not yet followed long enough
         self.lr_scale = 1.0
         if cfg.collapse_factor > 0:
-            self._take_snapshot()  # the starting point is healthy by definition
+            self.snapshot = self._state()  # the starting point is healthy by definition
 
-    def _take_snapshot(self) -> None:
-        self.snapshot = (
-            copy.deepcopy(self.model.state_dict()),
-            copy.deepcopy(self.opt.state_dict()),
-        )
+    def _state(self) -> tuple:
+        return copy.deepcopy(self.model.state_dict()), copy.deepcopy(self.opt.state_dict())
 
-    def after_step(self, step: int, loss: float) -> bool:
-        """Record ``loss``; True if the run was rolled back to its last snapshot."""
-        if self.cfg.collapse_factor == 0:
+    def _rollback(self) -> None:
+        model_state, opt_state = self.snapshot
+        self.model.load_state_dict(model_state)
+        self.opt.load_state_dict(opt_state)
+        self.lr_scale *= 0.5
+        self.spike = self.plateau = 0
+        self.pending = None
+
+    def after_step(self, step: int, loss: float, saturated: float = 0.0) -> bool:
+        """Record a step's ``loss`` and the share of its outputs that were ``saturated``; True if
+        the run was rolled back to its last healthy snapshot."""
+        cfg = self.cfg
+        if cfg.collapse_factor == 0:
             return False
         reference = statistics.median(self.healthy) if len(self.healthy) >= 10 else None
-        if reference is not None and not loss <= self.cfg.collapse_factor * reference:
-            self.bad += 1
-            if self.bad >= self.cfg.collapse_patience:
-                model_state, opt_state = self.snapshot
-                self.model.load_state_dict(model_state)
-                self.opt.load_state_dict(opt_state)
-                self.lr_scale *= 0.5
-                self.bad = 0
+        spiked = reference is not None and not loss <= cfg.collapse_factor * reference
+        high = reference is not None and cfg.plateau_factor > 0
+        high = high and not loss <= cfg.plateau_factor * reference
+        dead = cfg.saturation_share > 0 and saturated >= cfg.saturation_share
+        if spiked or high or dead:
+            self.pending = None  # the steps before a collapse are suspect
+            self.spike = self.spike + 1 if spiked or dead else 0
+            self.plateau = self.plateau + 1 if high or spiked else 0
+            if self.spike >= cfg.collapse_patience or self.plateau >= cfg.plateau_patience:
+                self._rollback()
                 return True
             return False
-        self.bad = 0
+        self.spike = self.plateau = 0
         self.healthy = (self.healthy + [loss])[-self.WINDOW :]
-        if step % self.cfg.snapshot_every == 0:
-            self._take_snapshot()
+        if self.pending is not None and step - self.pending[0] >= cfg.plateau_patience:
+            self.snapshot, self.pending = self.pending[1], None
+        if step % cfg.snapshot_every == 0:
+            self.pending = (step, self._state())
         return False
 
 
@@ -377,21 +425,23 @@ def _train_step(
     cfg: FinetuneConfig,
     generator: torch.Generator,
     history: FinetuneHistory,
-) -> float:
-    """Draw a target, render it, take one Adam step; returns the step's loss."""
+) -> tuple[float, float]:
+    """Draw a target, render it, take one Adam step; returns the step's loss and the share of
+    the network's outputs that were saturated (:func:`saturated_share`)."""
     s, lc = cfg.sampling, cfg.loss
     target = exemplar_sample(
         exemplars, s.crop_size, generator, s.augment, s.scale_bounds, s.rotate, s.single_probability
     )
     inputs = log_encode(render_training_input(target, cfg.lighting, generator))
-    pred = Svbrdf.from_network(model(inputs))
+    out = model(inputs)
+    pred = Svbrdf.from_network(out)
     views = sample_loss_views(1, generator, lc.n_diffuse, lc.n_specular)
     terms = loss_fn(pred, target, views, True, lc.ssim_views, lc.map_weight)
     opt.zero_grad(set_to_none=True)
     terms.total.backward()
     if _finite_gradients(opt, history):
         opt.step()
-    return float(terms.total.detach())
+    return float(terms.total.detach()), saturated_share(out)
 
 
 def finetune(
@@ -423,9 +473,9 @@ def finetune(
         model.train()
         for step in range(1, cfg.iterations + 1):
             opt.param_groups[0]["lr"] = cfg.optim.lr * guard.lr_scale
-            value = _train_step(model, opt, loss_fn, exemplars, cfg, g, history)
+            value, saturated = _train_step(model, opt, loss_fn, exemplars, cfg, g, history)
             history.losses.append(value)
-            if guard.after_step(step, value):
+            if guard.after_step(step, value, saturated):
                 history.rollbacks.append(step)
             if on_step is not None:
                 on_step(step, value)
