@@ -97,6 +97,7 @@ class SamplingConfig:
     rotate: bool = True  # random quarter turns and flips of the exemplars
     single_probability: float = 0.1  # chance that a step uses one exemplar without a mask
     crops_per_step: int = 1  # training crops in each step's batch
+    tile_exemplars: bool = False  # mirror-tile exemplars so scales below 1 are not capped at 1
 
     def __post_init__(self) -> None:
         if not (_whole(self.crops_per_step) and self.crops_per_step >= 1):
@@ -478,6 +479,7 @@ def _train_step(
             s.scale_bounds,
             s.rotate,
             s.single_probability,
+            s.tile_exemplars,
         )
         targets.append(target)
         renders.append(render_training_input(target, cfg.lighting, generator))
