@@ -177,6 +177,10 @@ def run_one(scene: str, variant: str, args) -> dict:
     seconds = time.perf_counter() - t0
     model.dropout.p = model.config.dropout
     model.eval()
+    if args.save_dir:
+        name = f"{scene.rstrip('/').split('/')[-1]}_{variant}_s{args.seed}_{args.steps}.pt"
+        Path(args.save_dir).mkdir(parents=True, exist_ok=True)
+        torch.save(model.state_dict(), Path(args.save_dir) / name.replace("/", "_"))
     encoded = log_encode(photo.clamp(0, 1))
     with torch.no_grad():
         pred = predict_tiled(model.predict, encoded, 512, 256)
@@ -251,6 +255,7 @@ def main() -> None:
     p.add_argument("--whole-image", action="store_true")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default="runs/fit_diagnosis.jsonl")
+    p.add_argument("--save-dir", default=None, help="save each fine-tuned net's weights here")
     p.add_argument("--report", action="store_true", help="print the tables of --out and stop")
     args = p.parse_args()
     if args.report:
