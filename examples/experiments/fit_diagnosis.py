@@ -25,7 +25,8 @@ Maps are scored as ``swatch.eval.metrics.map_rmse`` does (normals as (n + 1)/2, 
 roughness). ``specular_high`` is the specular RMSE over the pixels whose true specular exceeds
 0.3 (bare metal; ``share_high`` says how many there are, in the exemplar and in the training
 crops). ``saturated`` is the share of each map's tanh outputs beyond ±0.95 on the training
-renders (where tanh's slope is below 0.1). Each row also holds the loss of every step and the
+renders (where tanh's slope is below 0.1), ``bias`` the mean signed error of each map there.
+Each row also holds the loss of every step and the
 guard's rollbacks. One JSON line per (scene, variant, seed) is appended to ``--out``; rows
 already there are skipped, so an interrupted sweep resumes. ``--whole-image`` also scores one
 pass of the net over the whole photo (when its sides are multiples of 256) and
@@ -115,6 +116,7 @@ def train_render_scores(
     (ex,) = prepare_exemplars([exemplar], s.crop_size)
     g = torch.Generator().manual_seed(10_000 + seed)  # not a stream the fine-tune used
     sums = dict.fromkeys(MAPS, 0.0)
+    bias = dict.fromkeys(MAPS, 0.0)
     sat = dict.fromkeys(MAPS, 0.0)
     high = high_err = 0.0
     channels = {"normal": slice(0, 2), "diffuse": slice(2, 5), "roughness": slice(5, 6)}
@@ -126,6 +128,7 @@ def train_render_scores(
         p, t = encoded_maps(pred), encoded_maps(target)
         for name in MAPS:
             sums[name] += float(((p[name].double() - t[name].double()) ** 2).mean())
+            bias[name] += float((p[name].double() - t[name].double()).mean())
             sat[name] += float((out[:, channels[name]].abs() > 0.95).double().mean())
         hi = target.specular.mean(1, keepdim=True) > HIGH_SPECULAR
         high += float(hi.double().mean())
@@ -138,6 +141,7 @@ def train_render_scores(
         out["specular_high"] = math.sqrt(high_err / (high * npix))
     out["share_high"] = high / renders
     out["saturated"] = {name: round(v / renders, 4) for name, v in sat.items()}
+    out["bias"] = {name: round(v / renders, 4) for name, v in bias.items()}
     return out
 
 
