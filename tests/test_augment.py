@@ -59,23 +59,3 @@ def test_scale_crop_and_random_transform_shapes_and_determinism():
     assert torch.equal(a.diffuse, b.diffuse)
     assert not torch.equal(a.diffuse, c.diffuse)
     a.validate()
-
-
-def test_mirror_tiling_lets_a_random_scale_zoom_out_past_the_material():
-    from swatch.augment import mirror_tile
-
-    m = _bumpy(32, seed=3)
-    tiled = mirror_tile(m, 64, 80)
-    assert (tiled.height, tiled.width) == (64, 80)
-    assert torch.equal(tiled.crop(0, 0, 32, 32).diffuse, m.diffuse)
-    # The copy below is mirrored top↔bottom, its normals' y negated.
-    assert torch.equal(tiled.diffuse[:, :, 32:64, :32], m.diffuse.flip(2))
-    assert torch.allclose(tiled.normal[:, 1, 32:64, :32], -m.normal[:, 1].flip(1))
-    # A scale of 0.5 from a 32-px material into a 32-px crop needs a 64-px window: capped at 1
-    # without tiling (the crop is the material itself), a zoomed-out view with it.
-    capped = random_transform(m, 32, torch.Generator().manual_seed(0), (0.5, 0.5), rotate=False)
-    assert torch.allclose(capped.diffuse, m.diffuse)
-    g = torch.Generator().manual_seed(0)
-    zoomed = random_transform(m, 32, g, (0.5, 0.5), rotate=False, tile=True)
-    want = mirror_tile(m, 64, 64).resize(32, 32)
-    assert torch.allclose(zoomed.diffuse, want.diffuse)

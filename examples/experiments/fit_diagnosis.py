@@ -122,7 +122,7 @@ def train_render_scores(
     channels = {"normal": slice(0, 2), "diffuse": slice(2, 5), "roughness": slice(5, 6)}
     channels["specular"] = slice(6, 9)
     for _ in range(renders):
-        target = random_transform(ex, s.crop_size, g, s.scale_bounds, s.rotate, s.tile_exemplars)
+        target = random_transform(ex, s.crop_size, g, s.scale_bounds, s.rotate)
         out = net(log_encode(render_input(target, g)))
         pred = Svbrdf.from_network(out)
         p, t = encoded_maps(pred), encoded_maps(target)

@@ -50,42 +50,20 @@ def scale_crop(svbrdf: Svbrdf, scale: float, top: int, left: int, size: int) -> 
     return svbrdf.crop(top, left, src, src).resize(size, size)
 
 
-def mirror_tile(svbrdf: Svbrdf, height: int, width: int) -> Svbrdf:
-    """The material repeated with alternate copies mirrored (so every seam is continuous, normals
-    mirrored with the pixels), cropped to ``height`` × ``width``."""
-
-    def joined(a: Svbrdf, b: Svbrdf, dim: int) -> Svbrdf:
-        return Svbrdf(**{n: torch.cat([t, getattr(b, n)], dim) for n, t in a.items()})
-
-    out = svbrdf
-    while out.height < height:
-        out = joined(out, flip(out, horizontal=False), 2)
-    while out.width < width:
-        out = joined(out, flip(out, horizontal=True), 3)
-    return out.crop(0, 0, height, width)
-
-
 def random_transform(
     svbrdf: Svbrdf,
     size: int,
     generator: torch.Generator,
     scale_range: tuple[float, float] = (1.0, 1.0),
     rotate: bool = True,
-    tile: bool = False,
 ) -> Svbrdf:
     """Random log-uniform scale, crop, 90° rotation and flip of a batch-1 material.
 
-    The scale is capped so the source window fits inside the material, unless ``tile``: then a
-    window larger than the material (a scale below ``size`` / its short side) is cut from the
-    material mirror-tiled (:func:`mirror_tile`).
+    The scale is capped so the source window fits inside the material.
     """
     lo, hi = scale_range
     u = float(torch.rand((), generator=generator))
     scale = float(torch.exp(torch.tensor(lo).log() * (1 - u) + torch.tensor(hi).log() * u))
-    if tile:
-        need = max(1, round(size / scale))
-        if need > min(svbrdf.height, svbrdf.width):
-            svbrdf = mirror_tile(svbrdf, max(need, svbrdf.height), max(need, svbrdf.width))
     scale = max(scale, size / min(svbrdf.height, svbrdf.width))
     src = min(max(1, round(size / scale)), svbrdf.height, svbrdf.width)
     top = int(torch.randint(0, svbrdf.height - src + 1, (), generator=generator))
@@ -106,7 +84,6 @@ def exemplar_sample(
     scale_range: tuple[float, float] = (0.5, 2.0),
     rotate: bool = True,
     single_probability: float = 0.1,
-    tile: bool = False,
 ) -> Svbrdf:
     """One fine-tuning target (paper §3.4): a random pair of exemplars, each randomly scaled,
     cropped, rotated and flipped, composed through a thresholded low-frequency Perlin mask.
@@ -114,8 +91,7 @@ def exemplar_sample(
     With one exemplar only scale and crop are applied (paper §3.4: "when only one exemplar is
     provided, we only augment it with scaling and cropping"); with probability
     ``single_probability`` of K ≥ 2 one transformed exemplar is used without a mask. With
-    ``augment=False`` (the paper's ablation) it is a plain random crop of one exemplar. ``tile``:
-    scales below 1 are not capped (see :func:`random_transform`).
+    ``augment=False`` (the paper's ablation) it is a plain random crop of one exemplar.
     """
     from swatch.synth.mixing import perlin_mask
 
@@ -124,14 +100,14 @@ def exemplar_sample(
         src = exemplars[int(torch.randint(k, (), generator=generator))]
         return random_transform(src, size, generator, scale_range=(1.0, 1.0), rotate=False)
     if k == 1:
-        return random_transform(exemplars[0], size, generator, scale_range, False, tile)
+        return random_transform(exemplars[0], size, generator, scale_range, rotate=False)
     i = int(torch.randint(k, (), generator=generator))
-    a = random_transform(exemplars[i], size, generator, scale_range, rotate, tile)
+    a = random_transform(exemplars[i], size, generator, scale_range, rotate)
     if float(torch.rand((), generator=generator)) < single_probability:
         return a
     j = int(torch.randint(k - 1, (), generator=generator))
     j = j + 1 if j >= i else j
-    b = random_transform(exemplars[j], size, generator, scale_range, rotate, tile)
+    b = random_transform(exemplars[j], size, generator, scale_range, rotate)
     mask = perlin_mask(size, size, generator)
     return _switch(a, b, mask)
 

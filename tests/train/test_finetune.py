@@ -27,11 +27,10 @@ from swatch.train.finetune import (
 def test_settings_are_grouped_and_saved_as_nested_json():
     doc = json.loads(json.dumps(FinetuneConfig().to_dict()))
     assert set(doc) == {"iterations", "seed", "optim", "sampling", "lighting", "loss", "guard"}
-    assert doc["optim"] == {"lr": 3e-4, "beta1": 0.5, "schedule": "constant", "warmup_steps": 0}
+    assert doc["optim"] == {"lr": 3e-4, "beta1": 0.5}
     assert doc["sampling"]["scale_range"] == [0.5, 2.0] and doc["sampling"]["augment"] is True
     assert set(doc["loss"]) == {
         "map_weight",
-        "map_form",
         "n_diffuse",
         "n_specular",
         "ssim_views",
@@ -81,10 +80,6 @@ BAD_SETTINGS = [
     (OptimConfig, {"lr": 0.0}, "lr", "positive finite"),
     (OptimConfig, {"lr": math.nan}, "lr", "positive finite"),
     (OptimConfig, {"beta1": 1.0}, "beta1", "[0, 1)"),
-    (OptimConfig, {"schedule": "linear"}, "schedule", "constant, cosine"),
-    (OptimConfig, {"warmup_steps": -1}, "warmup_steps", "≥ 0"),
-    (SamplingConfig, {"crops_per_step": 0}, "crops_per_step", "≥ 1"),
-    (LossConfig, {"map_form": "huber"}, "map_form", "l1, l2, normalised"),
     (SamplingConfig, {"crop_size": 300}, "crop_size", "multiple of 256"),
     (SamplingConfig, {"crop_size": 0}, "crop_size", "multiple of 256"),
     (SamplingConfig, {"scale_range": (2.0, 0.5)}, "scale_range", "low ≤ high"),
@@ -141,29 +136,6 @@ def test_the_same_seed_gives_the_same_weights_and_another_seed_others():
         runs[name] = model.state_dict()
     assert all(torch.equal(runs["a"][k], runs["b"][k]) for k in runs["a"])
     assert any(not torch.equal(runs["a"][k], runs["c"][k]) for k in runs["a"])
-
-
-def test_the_cosine_schedule_warms_up_then_decays_to_zero():
-    cfg = OptimConfig(lr=1e-3, schedule="cosine", warmup_steps=10)
-    rates = [cfg.rate(step, 110) for step in range(1, 111)]
-    assert rates[0] == pytest.approx(1e-4) and rates[9] == pytest.approx(1e-3)
-    assert rates[59] == pytest.approx(5e-4) and rates[-1] == pytest.approx(0.0, abs=1e-12)
-    assert all(OptimConfig(lr=1e-3).rate(s, 110) == 1e-3 for s in (1, 50, 110))
-
-
-def test_several_crops_per_step_make_one_batch(monkeypatch):
-    import swatch.train.finetune as ft
-
-    shapes = []
-    real = ft.Svbrdf.from_network
-    monkeypatch.setattr(
-        ft.Svbrdf, "from_network", staticmethod(lambda out: shapes.append(out.shape) or real(out))
-    )
-    torch.manual_seed(0)
-    model = SvbrdfUNet(NetConfig(ngf=4))
-    cfg = FinetuneConfig(iterations=1).updated(crops_per_step=2, compile_render=False)
-    history = finetune(model, [generate(1, 64), generate(2, 64)], cfg)
-    assert shapes == [torch.Size([2, 9, 256, 256])] and math.isfinite(history.losses[0])
 
 
 def _optimiser_with_grads(*grads: list[float]) -> torch.optim.Optimizer:

@@ -44,26 +44,3 @@ def test_a_failing_compiler_falls_back_to_the_eager_renders(monkeypatch):
         first = render(target, views)
     assert torch.equal(first, render_loss_views(target, views))
     assert torch.equal(render(target, views), first)  # and stays eager without a new warning
-
-
-def test_map_term_forms():
-    from swatch.maps import Svbrdf
-
-    target = generate(1, 32)
-    rough = target.roughness + 0.1
-    pred = Svbrdf(target.normal, target.diffuse, rough, target.specular)
-    # Only the roughness differs, by 0.1: ×2 in its [−1, 1] space.
-    assert float(losses.map_loss(pred, target)) == pytest.approx(0.2, rel=1e-4)
-    assert float(losses.map_loss(pred, target, form="l2")) == pytest.approx(0.04, rel=1e-4)
-    scales = {"normal": 1.0, "diffuse": 1.0, "roughness": 0.5, "specular": 1.0}
-    normalised = losses.map_loss(pred, target, form="normalised", scales=scales)
-    assert float(normalised) == pytest.approx(0.4, rel=1e-4)
-    with pytest.raises(ValueError, match="needs scales"):
-        losses.map_loss(pred, target, form="normalised")
-    # The divisors: each map's spread in the term's encoding, never below the floor.
-    flat = Svbrdf.constant(1, 8, 8, roughness=0.5)
-    assert set(losses.map_scales([flat]).values()) == {losses.SCALE_FLOOR}
-    spread = losses.map_scales([target])["roughness"]
-    assert spread == pytest.approx(
-        max(2 * float(target.roughness.std(unbiased=False)), 0.1), rel=1e-3
-    )

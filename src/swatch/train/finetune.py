@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import math
 import statistics
 import time
@@ -32,7 +31,7 @@ from swatch.maps import Svbrdf
 from swatch.net.unet import SvbrdfUNet
 from swatch.render.photo_lighting import PhotoLightingConfig, render_photo_lighting
 from swatch.render.scenes import render_input, sample_loss_views
-from swatch.train.losses import MAP_FORMS, make_loss, map_scales
+from swatch.train.losses import make_loss
 
 
 def _finite(value: float) -> bool:
@@ -43,38 +42,14 @@ def _whole(value: int) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-SCHEDULES = ("constant", "cosine")
-
-
 @dataclass(frozen=True)
 class OptimConfig:
     """Adam's settings for the fine-tune."""
 
-    lr: float = 3e-4  # learning rate (the peak of a schedule)
+    lr: float = 3e-4  # learning rate, constant over the run
     beta1: float = 0.5  # Adam's first-moment decay (the second is 0.999)
-    schedule: str = "constant"  # "constant", or "cosine": warm-up, then a cosine decay to 0
-    warmup_steps: int = 0  # steps of the linear ramp up to lr ("cosine" only)
-
-    def rate(self, step: int, iterations: int) -> float:
-        """The learning rate of step ``step`` (1-based) of a run of ``iterations`` steps."""
-        if self.schedule == "constant":
-            return self.lr
-        if step <= self.warmup_steps:
-            return self.lr * step / self.warmup_steps
-        progress = (step - self.warmup_steps) / max(1, iterations - self.warmup_steps)
-        return self.lr * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
 
     def __post_init__(self) -> None:
-        if self.schedule not in SCHEDULES:
-            raise ParameterError(
-                "schedule",
-                f"must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}",
-                fix='use schedule="constant"',
-            )
-        if not (_whole(self.warmup_steps) and self.warmup_steps >= 0):
-            raise ParameterError(
-                "warmup_steps", f"must be a whole number ≥ 0, got {self.warmup_steps!r}"
-            )
         if not (_finite(self.lr) and self.lr > 0):
             raise ParameterError(
                 "lr", f"must be a positive finite number, got {self.lr}", fix="use lr=3e-4"
@@ -96,16 +71,8 @@ class SamplingConfig:
     exemplar_scale: float = 1.0  # known photo/exemplar pixel-scale ratio; centres scale_range
     rotate: bool = True  # random quarter turns and flips of the exemplars
     single_probability: float = 0.1  # chance that a step uses one exemplar without a mask
-    crops_per_step: int = 1  # training crops in each step's batch
-    tile_exemplars: bool = False  # mirror-tile exemplars so scales below 1 are not capped at 1
 
     def __post_init__(self) -> None:
-        if not (_whole(self.crops_per_step) and self.crops_per_step >= 1):
-            raise ParameterError(
-                "crops_per_step",
-                f"must be a whole number ≥ 1, got {self.crops_per_step!r}",
-                fix="use crops_per_step=1",
-            )
         if not (_whole(self.crop_size) and self.crop_size > 0 and self.crop_size % 256 == 0):
             raise ParameterError(
                 "crop_size",
@@ -148,8 +115,7 @@ class SamplingConfig:
 class LossConfig:
     """The rendering loss of each step (:func:`swatch.train.losses.make_loss`)."""
 
-    map_weight: float = 1.0  # weight of the direct term on the exemplar maps
-    map_form: str = "l1"  # that term's form: "l1", "l2" or "normalised" (train.losses.map_loss)
+    map_weight: float = 1.0  # weight of the direct L1 term on the exemplar maps
     n_diffuse: int = 3  # render views with a random light and view direction
     n_specular: int = 6  # render views in a mirror configuration (light and view reflected)
     ssim_views: int = 3  # how many of those views also enter MS-SSIM (0: none)
@@ -161,12 +127,6 @@ class LossConfig:
                 "map_weight",
                 f"must be a finite number ≥ 0, got {self.map_weight}",
                 fix="use map_weight=1.0",
-            )
-        if self.map_form not in MAP_FORMS:
-            raise ParameterError(
-                "map_form",
-                f"must be one of {', '.join(MAP_FORMS)}, got {self.map_form!r}",
-                fix='use map_form="l1"',
             )
         for name in ("n_diffuse", "n_specular", "ssim_views"):
             value = getattr(self, name)
@@ -469,25 +429,13 @@ def _train_step(
     """Draw a target, render it, take one Adam step; returns the step's loss and the share of
     the network's outputs that were saturated (:func:`saturated_share`)."""
     s, lc = cfg.sampling, cfg.loss
-    targets, renders = [], []
-    for _ in range(s.crops_per_step):
-        target = exemplar_sample(
-            exemplars,
-            s.crop_size,
-            generator,
-            s.augment,
-            s.scale_bounds,
-            s.rotate,
-            s.single_probability,
-            s.tile_exemplars,
-        )
-        targets.append(target)
-        renders.append(render_training_input(target, cfg.lighting, generator))
-    target = targets[0] if len(targets) == 1 else Svbrdf.cat(targets)
-    inputs = log_encode(renders[0] if len(renders) == 1 else torch.cat(renders))
+    target = exemplar_sample(
+        exemplars, s.crop_size, generator, s.augment, s.scale_bounds, s.rotate, s.single_probability
+    )
+    inputs = log_encode(render_training_input(target, cfg.lighting, generator))
     out = model(inputs)
     pred = Svbrdf.from_network(out)
-    views = sample_loss_views(len(targets), generator, lc.n_diffuse, lc.n_specular)
+    views = sample_loss_views(1, generator, lc.n_diffuse, lc.n_specular)
     terms = loss_fn(pred, target, views, True, lc.ssim_views, lc.map_weight)
     opt.zero_grad(set_to_none=True)
     terms.total.backward()
@@ -517,9 +465,6 @@ def finetune(
         return history
     opt = make_optimizer(model, cfg.optim)
     loss_fn = make_loss(compile_render=cfg.loss.compile_render)
-    if cfg.loss.map_form != "l1":
-        scales = map_scales(exemplars) if cfg.loss.map_form == "normalised" else None
-        loss_fn = functools.partial(loss_fn, map_form=cfg.loss.map_form, map_scales=scales)
     g = torch.Generator().manual_seed(cfg.seed)
     guard = _DivergenceGuard(cfg.guard, model, opt)
     t0 = time.perf_counter()
@@ -527,7 +472,7 @@ def finetune(
         torch.manual_seed(cfg.seed)
         model.train()
         for step in range(1, cfg.iterations + 1):
-            opt.param_groups[0]["lr"] = cfg.optim.rate(step, cfg.iterations) * guard.lr_scale
+            opt.param_groups[0]["lr"] = cfg.optim.lr * guard.lr_scale
             value, saturated = _train_step(model, opt, loss_fn, exemplars, cfg, g, history)
             history.losses.append(value)
             if guard.after_step(step, value, saturated):

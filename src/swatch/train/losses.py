@@ -47,53 +47,8 @@ class LossTerms:
         return {k: float(getattr(self, k).detach()) for k in ("total", "render", "ssim", "maps")}
 
 
-MAP_FORMS = ("l1", "l2", "normalised")
-MAP_TERMS = ("normal", "diffuse", "roughness", "specular")
-SCALE_FLOOR = 0.1  # the least spread a normalised map term is divided by (its own encoding)
-
-
-def map_terms(pred: Svbrdf, target: Svbrdf) -> dict[str, torch.Tensor]:
-    """Each map's difference in the encoding the map term compares it in: normal vectors, log
-    albedos, roughness ×2 (its [−1, 1] space)."""
-
-    def ln(t: torch.Tensor) -> torch.Tensor:
-        return torch.log(t + MAP_LOG_EPS)
-
-    return {
-        "normal": pred.normal - target.normal,
-        "diffuse": ln(pred.diffuse) - ln(target.diffuse),
-        "roughness": 2 * (pred.roughness - target.roughness),
-        "specular": ln(pred.specular) - ln(target.specular),
-    }
-
-
-def map_scales(exemplars: list[Svbrdf]) -> dict[str, float]:
-    """Each map's spread over ``exemplars`` in the map term's encoding, floored at
-    :data:`SCALE_FLOOR` (the divisors of the ``normalised`` map term)."""
-    out = {}
-    for name in MAP_TERMS:
-        flat = []
-        for e in exemplars:
-            t = {
-                "normal": e.normal,
-                "diffuse": torch.log(e.diffuse + MAP_LOG_EPS),
-                "roughness": 2 * e.roughness,
-                "specular": torch.log(e.specular + MAP_LOG_EPS),
-            }[name]
-            flat.append(t.detach().flatten(2))
-        x = torch.cat(flat, 2)
-        spread = float((x - x.mean(2, keepdim=True)).square().mean().sqrt())
-        out[name] = max(spread, SCALE_FLOOR)
-    return out
-
-
 def map_loss(
-    pred: Svbrdf,
-    target: Svbrdf,
-    normal_weight: float = 1.0,
-    normal_l2_weight: float = 0.0,
-    form: str = "l1",
-    scales: dict[str, float] | None = None,
+    pred: Svbrdf, target: Svbrdf, normal_weight: float = 1.0, normal_l2_weight: float = 0.0
 ) -> torch.Tensor:
     """Sum of four mean L1 terms (normals, log diffuse, roughness ×2 for [−1,1] space, log specular).
 
@@ -104,31 +59,17 @@ def map_loss(
             pulls each normal towards the median of what the photo allows, which for relief a
             single light leaves inside-out ambiguous is one of the two readings; L2 pulls it
             towards their mean, the estimate with the lowest RMSE.
-        form: ``"l1"`` (the paper's), ``"l2"`` (mean squared differences in the same
-            encodings) or ``"normalised"`` (each L1 term divided by ``scales[map]``, see
-            :func:`map_scales`).
-        scales: the divisors of the ``normalised`` form.
     """
-    if form not in MAP_FORMS:
-        raise ValueError(f"map form must be one of {MAP_FORMS}, got {form!r}")
-    if form == "l1":
-        ln = torch.log
-        d_normal = pred.normal - target.normal
-        l2 = normal_l2_weight * d_normal.square().mean() if normal_l2_weight else 0.0
-        return (
-            l2
-            + normal_weight * d_normal.abs().mean()
-            + (ln(pred.diffuse + MAP_LOG_EPS) - ln(target.diffuse + MAP_LOG_EPS)).abs().mean()
-            + 2 * (pred.roughness - target.roughness).abs().mean()
-            + (ln(pred.specular + MAP_LOG_EPS) - ln(target.specular + MAP_LOG_EPS)).abs().mean()
-        )
-    d = map_terms(pred, target)
-    weight = {"normal": normal_weight}
-    if form == "l2":
-        return sum(weight.get(n, 1.0) * t.square().mean() for n, t in d.items())
-    if scales is None:
-        raise ValueError("the normalised map term needs scales (map_scales of the exemplars)")
-    return sum(weight.get(n, 1.0) * t.abs().mean() / scales[n] for n, t in d.items())
+    ln = torch.log
+    d_normal = pred.normal - target.normal
+    l2 = normal_l2_weight * d_normal.square().mean() if normal_l2_weight else 0.0
+    return (
+        l2
+        + normal_weight * d_normal.abs().mean()
+        + (ln(pred.diffuse + MAP_LOG_EPS) - ln(target.diffuse + MAP_LOG_EPS)).abs().mean()
+        + 2 * (pred.roughness - target.roughness).abs().mean()
+        + (ln(pred.specular + MAP_LOG_EPS) - ln(target.specular + MAP_LOG_EPS)).abs().mean()
+    )
 
 
 RenderFn = Callable[[Svbrdf, LossViews], torch.Tensor]
@@ -163,8 +104,6 @@ def svbrdf_loss(
     normal_weight: float = 1.0,
     normal_l2_weight: float = 0.0,
     render_fn: RenderFn = render_loss_views,
-    map_form: str = "l1",
-    map_scales: dict[str, float] | None = None,
 ) -> LossTerms:
     """The full loss for one batch; ``views`` must be drawn once and shared by both renders.
 
@@ -175,7 +114,6 @@ def svbrdf_loss(
         normal_l2_weight: weight of the squared normal error in the map term (see :func:`map_loss`).
         render_fn: the function that renders the views (:func:`compiled_render` or the eager
             :func:`swatch.render.scenes.render_loss_views`).
-        map_form, map_scales: the map term's form and divisors (see :func:`map_loss`).
     """
     lp = log_renders(pred, views, render_fn)
     with torch.no_grad():
@@ -190,7 +128,7 @@ def svbrdf_loss(
         ssim = 1 - ms_ssim(flat_p, flat_t, data_range=1.0)
     else:
         ssim = torch.zeros((), dtype=lp.dtype, device=lp.device)
-    maps = map_loss(pred, target, normal_weight, normal_l2_weight, map_form, map_scales)
+    maps = map_loss(pred, target, normal_weight, normal_l2_weight)
     return LossTerms(render + ssim + map_weight * maps, render, ssim, maps)
 
 
