@@ -1174,15 +1174,28 @@ def demo(
         Path | None, typer.Option(help="Network weights; default: the shipped ambient prior.")
     ] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
+    method: Annotated[
+        Method,
+        typer.Option(
+            case_sensitive=False,
+            help="patch (default; compared with lookup and the mean material) or net (the "
+            "paper's fine-tune, compared with the pre-trained network alone; minutes).",
+        ),
+    ] = Method.PATCH,
 ) -> None:
     """Bundled example end to end: a procedural wall, its photo, exemplars, and the transfer."""
     from swatch.demo import format_summary, run_demo
     from swatch.outputs import check_output_path
 
     check_output_path(output, force, what="folder")
+    net = method == Method.NET
     with _progress() as bar:
-        steps = bar.add_task("fine-tune", total=iterations, extra="")
-        tiles = bar.add_task("tiles", total=None, extra="")
+        steps = bar.add_task("fine-tune", total=iterations if net else 0, extra="")
+        tiles = bar.add_task("tiles" if net else "bands", total=None, extra="")
+
+        def progress(done: int, total: int) -> None:
+            bar.update(tiles, completed=done, total=total)
+
         summary = run_demo(
             output,
             iterations=iterations,
@@ -1190,12 +1203,13 @@ def demo(
             weights=weights,
             force=force,
             on_step=lambda s, loss: bar.update(steps, completed=s, extra=f"loss {loss:.3f}"),
-            on_tile=lambda d, t: bar.update(tiles, completed=d, total=t),
+            on_tile=progress,
+            method=method.value,
+            on_progress=progress,
         )
     typer.echo(format_summary(summary))
-    typer.echo(
-        f"wrote {output} (photo.png, exemplars/, truth/, pretrained/, finetuned/, summary.json)"
-    )
+    folders = "pretrained/, finetuned/" if net else f"lookup/, {method.value}/"
+    typer.echo(f"wrote {output} (photo.png, exemplars/, truth/, {folders}, summary.json)")
 
 
 @app.command()

@@ -24,6 +24,7 @@ from swatch.color import linear_to_srgb
 from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.eval.metrics import all_metrics
 from swatch.maps import Svbrdf
+from swatch.methods.base import DEFAULT_METHOD, method_class
 from swatch.outputs import staged_folder, write_image
 
 # (family, seed) of the three materials of the wall: rough brick, shiny painted metal, tiles.
@@ -140,32 +141,56 @@ def run_demo(
     force: bool = False,
     on_step: Callable[[int, float], None] | None = None,
     on_tile: Callable[[int, int], None] | None = None,
+    method: str = DEFAULT_METHOD,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> dict:
-    """Build the scene, run pre-trained-only and fine-tuned transfer, write everything."""
+    """Build the scene, run ``method`` and what it is compared with, write everything.
+
+    ``patch`` (the default) and ``lookup`` are compared with each other and with the mean
+    material (every pixel the exemplars' average maps; scored, not written); ``net`` runs the
+    pre-trained network alone and fine-tuned (the paper's comparison).
+    """
+    from swatch.eval.baselines import mean_material
     from swatch.materials import save_material
+    from swatch.methods.patch import PatchConfig
     from swatch.pipeline import run_transfer
     from swatch.regions import write_region_outputs
     from swatch.result_previews import write_previews
     from swatch.train.finetune import FinetuneConfig
 
     cfg = FinetuneConfig(iterations=iterations, seed=seed)  # bad values fail now, not later
+    method_class(method)
     t0 = time.perf_counter()
     scene = build_scene(seed)
     ex = [e for _, e in scene.exemplars]
     runs = {}
-    pre = run_transfer(scene.photo, ex, do_finetune=False, weights=weights)
-    runs["pretrained"] = pre
-    ours = run_transfer(
-        scene.photo, ex, finetune_config=cfg, weights=weights, on_step=on_step, on_tile=on_tile
-    )
-    runs["finetuned"] = ours
-    summary = {
-        "iterations": iterations,
-        "seed": seed,
-        "size": list(DEMO_SIZE[::-1]),
-        "metrics": {},
-        "timings": {},
-    }
+    summary = {"method": method, "seed": seed, "size": list(DEMO_SIZE[::-1])}
+    summary |= {"metrics": {}, "timings": {}}
+    if method == "net":
+        summary["iterations"] = iterations
+        runs["pretrained"] = run_transfer(
+            scene.photo, ex, method="net", do_finetune=False, weights=weights
+        )
+        runs["finetuned"] = run_transfer(
+            scene.photo,
+            ex,
+            method="net",
+            finetune_config=cfg,
+            weights=weights,
+            on_step=on_step,
+            on_tile=on_tile,
+        )
+    else:
+        mean = mean_material(ex, scene.truth.height, scene.truth.width)
+        summary["metrics"]["mean"] = all_metrics(mean, scene.truth)
+        for name in dict.fromkeys(["lookup", method]):
+            runs[name] = run_transfer(
+                scene.photo,
+                ex,
+                method=name,
+                patch_config=PatchConfig(seed=seed),
+                on_progress=on_progress,
+            )
     for name, r in runs.items():
         summary["metrics"][name] = all_metrics(r.svbrdf, scene.truth)
         summary["timings"][name] = r.info.get("timings", {})
