@@ -82,7 +82,7 @@ def test_a_bad_choice_is_one_line_listing_the_choices(tmp_path, material, capsys
         ),
         ("export", "--texture-format", ["png", "jpg", "exr"]),
         ("export", "--normal", ["gl", "dx"]),
-        ("transfer", "--method", ["net", "lookup", "patch"]),
+        ("transfer", "--method", ["patch", "net", "lookup"]),
         ("transfer", "--init", ["prior", "random"]),
         ("transfer", "--keep-pretrained-normals", ["auto", "on", "off"]),
         ("transfer", "--normal-convention", ["auto", "gl", "dx"]),

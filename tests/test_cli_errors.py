@@ -130,6 +130,8 @@ def _transfer(capsys, assets: Assets, *extra, photo=None, out=None, exemplar=Non
         exemplar or assets.exemplar,
         "-o",
         out,
+        "--method",
+        "net",
         "--weights",
         assets.weights,
         "--iterations",
@@ -466,7 +468,7 @@ def test_existing_output_without_force_is_refused_before_any_work(
     def no_work(*a, **k):
         raise AssertionError("fine-tuning started although the output cannot be written")
 
-    monkeypatch.setattr(swatch.pipeline, "finetune", no_work)
+    monkeypatch.setattr(swatch.methods.net, "finetune", no_work)
     rc, _, err = _transfer(capsys, assets, out=out)
     _refused(rc, err, name=out, says="already exists — pass --force")
     _assert_untouched(out, sentinel)
@@ -648,7 +650,7 @@ def test_zero_iterations_means_no_fine_tuning(capsys, assets, tmp_path, monkeypa
     def no_work(*a, **k):
         raise AssertionError("fine-tuned with --iterations 0")
 
-    monkeypatch.setattr(swatch.pipeline, "finetune", no_work)
+    monkeypatch.setattr(swatch.methods.net, "finetune", no_work)
     out = tmp_path / "out"
     doc = _accepted(*_transfer(capsys, assets, out=out, iterations=0)[::2], out)
     assert doc["metadata"]["finetune"] is None
@@ -668,9 +670,9 @@ BAD_OPTIONS = {
     "exposure": (["--exposure", "bright"], "--exposure", "auto, none or a number of EV"),
     "gamma-zero": (["--gamma", "0"], "--gamma", "— use --gamma 2.2"),
     "gamma-negative": (["--gamma", "-2.2"], "--gamma", "positive"),
-    "exemplar-scale": (["--exemplar-scale", "0"], "--exemplar-scale", "— use 1 when"),
+    "exemplar-scale": (["--exemplar-scale", "0"], "--exemplar-scale", "— use --exemplar-scale 1"),
     "init": (["--init", "pretrained"], "--init", "is not one of 'prior', 'random'"),
-    "method": (["--method", "magic"], "--method", "is not one of 'net', 'lookup', 'patch'"),
+    "method": (["--method", "magic"], "--method", "is not one of 'patch', 'net', 'lookup'"),
     "device-unknown": (
         ["--device", "gpu"],
         "--device",
@@ -682,9 +684,9 @@ BAD_OPTIONS = {
     "exemplar-scale-nan": (
         ["--exemplar-scale", "nan"],
         "--exemplar-scale",
-        ("finite number", "— use 1 when"),
+        ("positive number or auto", "— use --exemplar-scale 1"),
     ),
-    "exemplar-scale-inf": (["--exemplar-scale", "inf"], "--exemplar-scale", "positive finite"),
+    "exemplar-scale-inf": (["--exemplar-scale", "inf"], "--exemplar-scale", "positive number"),
     "photo-lighting": (
         ["--photo-lighting", "1.5"],
         "--photo-lighting",
@@ -700,7 +702,7 @@ def test_bad_option_is_refused_before_fine_tuning(capsys, assets, tmp_path, monk
     def no_work(*a, **k):
         raise AssertionError("fine-tuning started despite a bad option")
 
-    monkeypatch.setattr(swatch.pipeline, "finetune", no_work)
+    monkeypatch.setattr(swatch.methods.net, "finetune", no_work)
     out = tmp_path / "out"
     iterations = extra[1] if extra[0] == "--iterations" else 1
     rest = [] if extra[0] == "--iterations" else extra
@@ -761,7 +763,8 @@ _INTERRUPT_WRAPPER = textwrap.dedent(
     signal.signal(signal.SIGINT, signal.default_int_handler)
     import torch
     torch.set_num_threads(1)
-    import swatch.pipeline as pipeline
+    import swatch.methods.net as net_method
+    import swatch.tiling as tiling
     import swatch.train.finetune as finetune_module
     from swatch.train.losses import make_loss
     finetune_module.make_loss = lambda **kw: make_loss()
@@ -772,23 +775,23 @@ _INTERRUPT_WRAPPER = textwrap.dedent(
         time.sleep(120)  # interrupted here
 
     if phase == "finetune":
-        real = pipeline.finetune
+        real = net_method.finetune
         def finetune(model, exemplars, cfg, on_step=None, **kw):
             def step(i, loss):
                 if on_step is not None:
                     on_step(i, loss)
                 arrive()
             return real(model, exemplars, cfg, on_step=step, **kw)
-        pipeline.finetune = finetune
+        net_method.finetune = finetune
     else:
-        real = pipeline.predict_tiled
+        real = tiling.predict_tiled
         def predict_tiled(predict, *a, **kw):
             def slow(batch):
                 maps = predict(batch)
                 arrive()
                 return maps
             return real(slow, *a, **kw)
-        pipeline.predict_tiled = predict_tiled
+        tiling.predict_tiled = predict_tiled
     from swatch.cli import main
     sys.exit(main(sys.argv[1:]))
     """
@@ -810,7 +813,8 @@ def test_ctrl_c_leaves_the_earlier_result_and_no_partial_folder(assets, tmp_path
     }
     iterations = "50" if phase == "finetune" else "0"
     cmd = [sys.executable, str(wrapper), "transfer", str(assets.photo), "-e", str(assets.exemplar)]
-    cmd += ["-o", str(out), "--weights", str(assets.weights), "--iterations", iterations, "--force"]
+    cmd += ["-o", str(out), "--method", "net", "--weights", str(assets.weights)]
+    cmd += ["--iterations", iterations, "--force"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120

@@ -16,6 +16,7 @@ import pytest
 import torch
 from PIL import Image
 
+import swatch.methods.net
 import swatch.pipeline
 import swatch.train.finetune
 from swatch.cli import EXIT_USER_ERROR, main
@@ -69,7 +70,7 @@ def no_finetune_allowed(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("fine-tuning started before the masks were checked")
 
-    monkeypatch.setattr(swatch.pipeline, "_run_finetune", refuse)
+    monkeypatch.setattr(swatch.methods.net.NetMethod, "_finetune", refuse)
 
 
 def _transfer(capsys, assets, out: Path, *extra) -> tuple[int, str, str]:

@@ -18,6 +18,7 @@ from PIL import Image
 
 import swatch
 import swatch.demo
+import swatch.methods.net
 import swatch.pipeline
 import swatch.train.finetune
 from swatch.cli import main
@@ -113,27 +114,41 @@ def test_capture_then_transfer(capsys, tiny_weights, tmp_path, scene):
 
 
 # ---------------------------------------------------------------------- demo
-def test_demo_end_to_end(capsys, tiny_weights, tmp_path, monkeypatch):
+def test_demo_end_to_end(capsys, tmp_path, monkeypatch):
     # The real wall is 1024×768; a smaller one exercises the same code (exemplars stay 256 px).
     monkeypatch.setattr(swatch.demo, "DEMO_SIZE", (256, 320))
     out = tmp_path / "not" / "yet" / "demo"  # as on a fresh clone: parents are created
-    rc, text, err = _run(
-        capsys, "demo", "-o", out, "--iterations", "1", "--weights", tiny_weights()
-    )
+    rc, text, err = _run(capsys, "demo", "-o", out)
     assert rc == 0, err
     # stderr is not a terminal here: progress comes as plain lines, not a live bar.
-    assert "fine-tune: 1/1" in err and "tiles: " in err
+    assert "bands: " in err and "fine-tune" not in err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["size"] == [320, 256] and summary["iterations"] == 1
-    assert set(summary["metrics"]) == {"pretrained", "finetuned"}
+    assert summary["size"] == [320, 256] and summary["method"] == "patch"
+    assert set(summary["metrics"]) == {"mean", "lookup", "patch"}
     for name, metrics in summary["metrics"].items():
         assert f"| {name} | {metrics['normal']:.4f} |" in text  # the printed RMSE table
+    for name in ("lookup", "patch"):
         assert (out / name / "preview.png").is_file()
         assert load_material(out / name).width == 320
+    # the default method beats the floor on this wall
+    assert summary["metrics"]["patch"]["render_rmse"] < summary["metrics"]["lookup"]["render_rmse"]
     assert len(list((out / "exemplars").iterdir())) == len(swatch.demo.DEMO_MATERIALS)
     assert load_material(out / "truth").height == 256
     with Image.open(out / "photo.png") as im:
         assert im.size == (320, 256)
+
+
+def test_demo_with_the_network(capsys, tiny_weights, tmp_path, monkeypatch):
+    monkeypatch.setattr(swatch.demo, "DEMO_SIZE", (256, 320))
+    out = tmp_path / "demo"
+    args = ("demo", "-o", out, "--method", "net", "--iterations", "1", "--weights", tiny_weights())
+    rc, text, err = _run(capsys, *args)
+    assert rc == 0, err
+    assert "fine-tune: 1/1" in err and "tiles: " in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["iterations"] == 1 and set(summary["metrics"]) == {"pretrained", "finetuned"}
+    for name in summary["metrics"]:
+        assert (out / name / "preview.png").is_file()
 
 
 # ---------------------------------------------------------------------- transfer options
@@ -172,13 +187,13 @@ def test_flat_exemplar_normals_suggest_keep_pretrained_normals(
 def test_no_augment_fine_tunes_on_plain_crops(capsys, tiny_weights, tmp_path, scene, monkeypatch):
     photo, exemplar, _ = scene
     seen = []
-    real = swatch.pipeline.finetune
+    real = swatch.methods.net.finetune
 
     def spy(model, exemplars, cfg, **kw):
         seen.append(cfg.sampling.augment)
         return real(model, exemplars, cfg, **kw)
 
-    monkeypatch.setattr(swatch.pipeline, "finetune", spy)
+    monkeypatch.setattr(swatch.methods.net, "finetune", spy)
     for flag, out in (([], "aug"), (["--no-augment"], "plain")):
         args = _transfer_args(photo, exemplar, tmp_path / out, tiny_weights(), "--iterations", "1")
         rc, _, err = _run(capsys, *args, *flag)

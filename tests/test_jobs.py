@@ -48,6 +48,7 @@ def _write(path, text: str):
 JOBS_TOML = """
 [defaults]
 exemplars = ["exemplars/ex"]
+method = "net"
 weights = "{weights}"
 iterations = 2
 tile = 256
@@ -105,7 +106,7 @@ def test_yaml_job_files_are_the_same(inputs):
         ('[[jobs]]\nphotos = ["a"]\nexemplars = ["e"]\noutput = "o"\niterations = "ten"\n',
          "jobs[1].iterations: must be an integer, got 'ten'"),
         ('[[jobs]]\nphotos = ["a"]\nexemplars = ["e"]\noutput = "o"\nmethod = "magic"\n',
-         "jobs[1].method: must be one of net, lookup, patch, got 'magic'"),
+         "jobs[1].method: must be one of patch, net, lookup, got 'magic'"),
         ('[[jobs]]\nphotos = ["a"]\nexemplars = ["e"]\noutput = "o"\nexport = ["fbx"]\n',
          "jobs[1].export: unknown format 'fbx'"),
         ('[[jobs]]\nphotos = []\nexemplars = ["e"]\noutput = "o"\n',

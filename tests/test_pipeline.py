@@ -3,6 +3,7 @@ import json
 import pytest
 import torch
 
+import swatch.methods.net as net_method
 from swatch.cli import main
 from swatch.maps import Svbrdf
 from swatch.pipeline import exposure_gain, run_transfer, transfer
@@ -71,13 +72,12 @@ def test_patch_method_uses_its_config_and_refuses_bad_settings(scene, single_thr
 
 
 def test_a_collapsed_fine_tune_is_reported(scene, tiny_weights, single_thread, monkeypatch):
-    import swatch.pipeline as pipeline
     from swatch.train.finetune import FinetuneHistory
 
     def collapsed(model, exemplars, cfg, **kw):
         return FinetuneHistory(losses=[0.5, 9.0], rollbacks=[420])
 
-    monkeypatch.setattr(pipeline, "finetune", collapsed)
+    monkeypatch.setattr(net_method, "finetune", collapsed)
     gt, photo, ex = scene
     r = run_transfer(photo, ex, method="net", weights=tiny_weights(), tile=256, overlap=128)
     assert r.info["finetune"]["rollbacks"] == [420]
@@ -161,7 +161,6 @@ def test_cli_transfer_writes_complete_folder(scene, tiny_weights, tmp_path, sing
 
 
 def test_transfer_maps_flat_fine_tune_keywords_into_the_groups(scene, tiny_weights, monkeypatch):
-    import swatch.pipeline as pipeline
     from swatch.train.finetune import FinetuneHistory
 
     seen = []
@@ -170,7 +169,7 @@ def test_transfer_maps_flat_fine_tune_keywords_into_the_groups(scene, tiny_weigh
         seen.append(cfg)
         return FinetuneHistory(losses=[0.5])
 
-    monkeypatch.setattr(pipeline, "finetune", capture)
+    monkeypatch.setattr(net_method, "finetune", capture)
     gt, photo, ex = scene
     kw = {"method": "net", "weights": tiny_weights(), "tile": 256, "overlap": 128}
     transfer(photo, ex, iterations=3, seed=7, augment=False, exemplar_scale=1.5, lr=1e-3, **kw)
@@ -204,16 +203,16 @@ LIBRARY_ERRORS = {
 def test_library_errors_name_the_python_parameter_not_a_flag(
     scene, tiny_weights, monkeypatch, parameter
 ):
-    import swatch.pipeline as pipeline
     from swatch.errors import ParameterError
 
     def no_work(*a, **k):
         raise AssertionError("fine-tuning started despite a bad option")
 
-    monkeypatch.setattr(pipeline, "finetune", no_work)
+    monkeypatch.setattr(net_method, "finetune", no_work)
     gt, photo, ex = scene
     with pytest.raises(ParameterError) as caught:
-        transfer(photo, ex, method="net", weights=tiny_weights(), **LIBRARY_ERRORS[parameter])
+        kw = {"method": "net", "weights": tiny_weights(), **LIBRARY_ERRORS[parameter]}
+        transfer(photo, ex, **kw)
     e = caught.value
     assert isinstance(e, ValueError) and e.parameter == parameter
     assert str(e).startswith(f"{parameter} "), str(e)

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 import swatch
+import swatch.methods.net
 import swatch.pipeline
 import swatch.train.finetune
 from swatch.cli import main
@@ -22,7 +23,7 @@ from swatch.train.losses import make_loss
 
 pytestmark = pytest.mark.usefixtures("single_thread", "eager_loss")
 
-FAST = ("--iterations", "2", "--tile", "256", "--overlap", "128")
+FAST = ("--method", "net", "--iterations", "2", "--tile", "256", "--overlap", "128")
 
 
 @pytest.fixture
@@ -35,13 +36,13 @@ def eager_loss(monkeypatch):
 def finetunes(monkeypatch) -> list[int]:
     """Counts the fine-tunes the pipeline runs (one entry per call)."""
     calls: list[int] = []
-    real = swatch.pipeline.finetune
+    real = swatch.methods.net.finetune
 
     def counted(*args, **kwargs):
         calls.append(1)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(swatch.pipeline, "finetune", counted)
+    monkeypatch.setattr(swatch.methods.net, "finetune", counted)
     return calls
 
 
@@ -68,7 +69,13 @@ def test_iter_transfer_records_each_photo_and_the_shared_fine_tune(photos, tiny_
     cfg = swatch.train.finetune.FinetuneConfig().updated(iterations=2)
     results = list(
         swatch.pipeline.iter_transfer(
-            paths, [exemplar], finetune_config=cfg, weights=tiny_weights(), tile=256, overlap=128
+            paths,
+            [exemplar],
+            method="net",
+            finetune_config=cfg,
+            weights=tiny_weights(),
+            tile=256,
+            overlap=128,
         )
     )
     assert [r.info["photo_size"] for r in results] == [[48, 40], [40, 48], [64, 32]]

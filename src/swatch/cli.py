@@ -840,11 +840,13 @@ def transfer(
         ),
     ] = NormalConvention.AUTO,
     exemplar_scale: Annotated[
-        float,
+        str,
         typer.Option(
-            help="Known photo/exemplar pixel-scale ratio; centres the random scale range."
+            help="Photo pixels per exemplar pixel (0.5 for exemplars that are 2x close-ups): "
+            "patch resamples the exemplars by it, net centres its random scale range on it. "
+            "auto (patch only): each exemplar's scale is chosen by matching."
         ),
-    ] = 1.0,
+    ] = "1",
     crop_size: Annotated[
         int,
         typer.Option(
@@ -874,10 +876,11 @@ def transfer(
         Method,
         typer.Option(
             case_sensitive=False,
-            help="net (guided fine-tuning), lookup (instant nearest-colour preview) or patch "
-            "(patch-based image analogy, no network; seconds to a minute per megapixel).",
+            help="patch (patch-based image analogy: the best measured, seconds per megapixel), "
+            "net (the paper's guided fine-tuning of the network; minutes) or lookup (instant "
+            "nearest-colour preview).",
         ),
-    ] = Method.NET,
+    ] = Method.PATCH,
     weights: Annotated[
         Path | None,
         typer.Option(help="Network weights (.safetensors); default: the shipped ambient prior."),
@@ -939,12 +942,13 @@ def transfer(
     if bits not in (8, 16):
         raise SwatchError(f"--bits must be 8 or 16, got {bits}")
     real_size = _parse_size_m(size_m) if size_m is not None else None
+    scale = _parse_exemplar_scale(exemplar_scale)
     cfg = FinetuneConfig().updated(
         iterations=iterations,
         seed=seed,
         crop_size=crop_size,
         augment=not no_augment,
-        exemplar_scale=exemplar_scale,
+        exemplar_scale=1.0 if scale is None else scale,
         photo_lighting=photo_lighting,
     )
     inputs = [*photo, *exemplar, regions, *(mask or [])]
@@ -988,7 +992,7 @@ def transfer(
             gamma=gamma,
             on_step=lambda step, loss: bar.update(steps, completed=step, extra=f"loss {loss:.3f}"),
             on_tile=on_tile,
-            patch_config=PatchConfig(seed=seed),
+            patch_config=PatchConfig(seed=seed, exemplar_scale=scale),
             on_progress=on_tile,
             on_photo=on_photo,
             stream_pixels=STREAM_PIXELS,
@@ -1066,6 +1070,22 @@ def _report_regions(regions, exemplars: list[Path]) -> None:
     line = regions.describe([e.name for e in exemplars])
     if line:
         typer.echo(f"regions: {regions.sources[0]}: {line}", err=True)
+
+
+def _parse_exemplar_scale(text: str) -> float | None:
+    """``--exemplar-scale``: a positive number, or ``auto`` (None)."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0):
+        raise SwatchError(
+            f"--exemplar-scale must be a positive number or auto, got {text!r}",
+            fix="use --exemplar-scale 1 when the photo and the exemplars share a pixel scale",
+        )
+    return value
 
 
 def _report_transfer(written: list[tuple[Path, dict]], method: Method) -> None:

@@ -319,8 +319,8 @@ def iter_transfer(
             on_progress=on_progress,
         )
     )
-    if method != "net":
-        keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
+    # Recorded for every method (which exemplars are flat); the net acts on it.
+    keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
     runner.prepare(ex, info, timings)
     if runner.history is not None and len(photos) > 1:
         info["finetune"]["shared_by_photos"] = len(photos)

@@ -22,7 +22,7 @@ def count_finetunes(monkeypatch):
         return real(model, exemplars, cfg, *a, **kw)
 
     monkeypatch.setattr(ft, "finetune", counted)
-    monkeypatch.setattr(swatch.pipeline, "finetune", counted)
+    monkeypatch.setattr(swatch.methods.net, "finetune", counted)
     return calls
 
 

@@ -140,8 +140,9 @@ def run_condition(
         kw["method"] = condition
         kw["patch_config"] = PatchConfig(seed=seed)
     elif condition == "pretrained":
-        kw["do_finetune"] = False
+        kw["method"], kw["do_finetune"] = "net", False
     elif condition in FINETUNED:
+        kw["method"] = "net"
         kw["init"], overrides = finetune_setup(condition)
     else:
         raise ValueError(f"unknown condition {condition!r}; choose from {CONDITIONS}")

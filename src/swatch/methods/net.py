@@ -22,6 +22,7 @@ from swatch.color import log_encode
 from swatch.errors import ParameterError
 from swatch.maps import Svbrdf
 from swatch.methods.base import MethodOutput, TransferMethod, register
+from swatch.train.finetune import finetune
 
 # A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
 # the fine-tuned net output flat normals; use the pre-trained net's normals instead).
@@ -135,9 +136,11 @@ class NetMethod(TransferMethod):
         super().prepare(exemplars, info, timings)
         s, device = self.options.settings, self.options.device
         cfg = s["finetune_config"]
-        keep = keeps_pretrained_normals(
-            exemplars, s["keep_pretrained_normals"], s["init"], self.name, info
-        )
+        if "keep_pretrained_normals" not in info:
+            keeps_pretrained_normals(
+                exemplars, s["keep_pretrained_normals"], s["init"], self.name, info
+            )
+        keep = info["keep_pretrained_normals"]["kept"]
         model, winfo = load_network(s["weights"], s["init"], cfg.seed, device)
         info["weights"] = {
             k: winfo.get(k) for k in ("path", "sha256", "init", "scene", "steps") if k in winfo
@@ -162,8 +165,6 @@ class NetMethod(TransferMethod):
 
     def _finetune(self, model, exemplars, cfg, info: dict, timings: dict):
         """Fine-tune ``model`` in place and record the run in ``info["finetune"]``."""
-        from swatch.train.finetune import finetune
-
         t = time.perf_counter()
         device = self.options.device
         history = finetune(

@@ -20,7 +20,6 @@ import torch
 import torch.nn.functional as F
 
 from swatch.maps import Svbrdf
-from swatch.methods.patch import kernels
 from swatch.methods.patch.config import AUTO_SCALES, PatchConfig
 from swatch.methods.patch.library import Index, Library, build_library, gaussian, log_image
 from swatch.methods.patch.light import FittedLight, fit_light
@@ -249,6 +248,9 @@ class PatchMatcher:
     def band(self, y0: int, y1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Maps ``[10, y1 − y0, W]``, source exemplar and match distance ``[y1 − y0, W]`` of
         photo rows ``y0 … y1 − 1``."""
+        # Imported here: numba (and what it loads, SciPy when installed) only when patch runs.
+        from swatch.methods.patch import kernels
+
         h, _ = self.hw
         lib, cfg = self.lib, self.cfg
         ya, yb = max(0, y0 - MARGIN), min(h, y1 + MARGIN)
