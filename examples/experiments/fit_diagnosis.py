@@ -50,8 +50,8 @@ from swatch.demo import build_scene
 from swatch.eval.metrics import all_metrics
 from swatch.eval.protocol import make_case
 from swatch.maps import Svbrdf
-from swatch.readers import load_material
 from swatch.pipeline import load_network
+from swatch.readers import load_material
 from swatch.render.scenes import render_input
 from swatch.tiling import predict_tiled
 from swatch.train.finetune import FinetuneConfig, finetune, prepare_exemplars
