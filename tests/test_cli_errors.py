@@ -629,7 +629,8 @@ def test_bad_weights_are_refused(capsys, assets, tmp_path, row):
 def test_missing_shipped_weights_are_refused(capsys, assets, tmp_path, monkeypatch):
     monkeypatch.setattr(swatch.net.weights, "WEIGHTS_DIR", tmp_path / "weights")
     out = tmp_path / "out"
-    rc, _, err = _cli(capsys, "transfer", assets.photo, "-e", assets.exemplar, "-o", out)
+    args = ("transfer", assets.photo, "-e", assets.exemplar, "-o", out, "--method", "net")
+    rc, _, err = _cli(capsys, *args)
     _refused(rc, err, name="ambient.safetensors", says="— reinstall", out=out)
 
 

@@ -108,6 +108,8 @@ def test_cli_transfer_writes_complete_folder(scene, tiny_weights, tmp_path, sing
         str(tmp_path / "photo.png"),
         "-e",
         str(tmp_path / "ex"),
+        "--method",
+        "net",
         "-o",
         str(out),
         "--iterations",

@@ -105,7 +105,7 @@ def test_cli_streams_above_the_threshold(photo_file, tiny_weights, tmp_path, mon
     save_material(ex[0], tmp_path / "ex")
     monkeypatch.setattr(pipeline, "STREAM_PIXELS", 1000)  # the CLI reads it at each call
     out = tmp_path / "out"
-    args = ["transfer", str(photo), "-e", str(tmp_path / "ex"), "-o", str(out)]
+    args = ["transfer", str(photo), "-e", str(tmp_path / "ex"), "-o", str(out), "--method", "net"]
     args += ["--iterations", "0", "--weights", str(tiny_weights()), "--tile", "256"]
     args += ["--overlap", "128", "--runtime", "torch"]
     assert main(args) == 0
@@ -115,6 +115,32 @@ def test_cli_streams_above_the_threshold(photo_file, tiny_weights, tmp_path, mon
     for name in (*MAPS, "preview.png", "render_top.png"):
         assert (out / (name if name.endswith(".png") else f"{name}.png")).is_file(), name
     assert read_image(out / "diffuse.png").shape == (300, 280, 3)
+
+
+def test_cli_streams_the_default_method_and_matches_the_whole_photo(
+    photo_file, tmp_path, monkeypatch
+):
+    """The patch method streams a large photo band by band; the band layout depends only on
+    the photo's size, so its maps equal those of the same photo read whole."""
+    import json
+
+    import swatch.pipeline as pipeline
+    from swatch.cli import main
+
+    photo, ex = photo_file
+    save_material(ex[0], tmp_path / "ex")
+    base = ["transfer", str(photo), "-e", str(tmp_path / "ex")]
+    assert main([*base, "-o", str(tmp_path / "whole")]) == 0
+    monkeypatch.setattr(pipeline, "STREAM_PIXELS", 1000)
+    assert main([*base, "-o", str(tmp_path / "streamed")]) == 0
+    meta = json.loads((tmp_path / "streamed" / "material.json").read_text())["metadata"]
+    assert meta["streamed"] is True and meta["method"] == "patch"
+    whole = json.loads((tmp_path / "whole" / "material.json").read_text())["metadata"]
+    assert "streamed" not in whole
+    for name in MAPS:
+        a = read_image(tmp_path / "whole" / f"{name}.png")
+        b = read_image(tmp_path / "streamed" / f"{name}.png")
+        assert abs(a - b).max() <= 1 / 255 + 1e-6, name
 
 
 def test_full_size_export_that_cannot_fit_asks_for_a_size(tmp_path, monkeypatch, capsys):

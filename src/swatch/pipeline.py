@@ -270,7 +270,7 @@ def iter_transfer(
         gamma=gamma,
     )
     runtime = resolve_runtime(runtime, device)
-    pcfg = _checked_patch_config(patch_config, method)
+    pcfg = _checked_patch_config(patch_config)
     photos = _checked_photos(photos)
     timings: dict[str, float] = {}
     # Regions constrain the whole result at once, so a photo with regions is not streamed.
@@ -356,14 +356,15 @@ def iter_transfer(
         yield _finish(result, ex, user, rcfg, out)
 
 
-def _checked_patch_config(patch_config: PatchConfig | None, method: str) -> PatchConfig:
-    pcfg = patch_config or PatchConfig()
-    if method == "patch":
-        try:
-            pcfg.check()
-        except ValueError as e:
-            raise ParameterError("patch_config", str(e).split(" — ")[0]) from None
-    return pcfg
+def _checked_patch_config(patch_config: PatchConfig | None) -> PatchConfig:
+    """The patch settings (a :class:`PatchConfig` checks its fields when it is made)."""
+    if patch_config is not None and not isinstance(patch_config, PatchConfig):
+        raise ParameterError(
+            "patch_config",
+            f"must be a PatchConfig, got {type(patch_config).__name__}",
+            fix="pass patch_config=PatchConfig(...)",
+        )
+    return patch_config or PatchConfig()
 
 
 def _checked_photos(photos) -> list:
