@@ -1338,7 +1338,7 @@ def evaluate(
                 ("pretrained", "random_init", "no_augment", "ours", "mean", "lookup", "patch")
             )
         ),
-    ] = "pretrained,random_init,no_augment,ours,mean,lookup",
+    ] = "patch,pretrained,random_init,no_augment,ours,mean,lookup",
     convergence: Annotated[
         str,
         typer.Option(
