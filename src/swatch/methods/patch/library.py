@@ -232,6 +232,12 @@ def build_library(
                 f"exemplars[{i}] is {e.width}x{e.height} px, smaller than "
                 f"patch_size={cfg.patch_size}"
             )
+        usable = [s for s in ex_scales if min(e.height, e.width) * s >= cfg.patch_size - 0.5]
+        if not usable:
+            raise ValueError(
+                f"exemplars[{i}] is {e.width}x{e.height} px, smaller than patch_size="
+                f"{cfg.patch_size} at exemplar scale {min(ex_scales, key=lambda v: abs(v - 1))}"
+            )
         for s in ex_scales:
             es = scaled(e, s)
             if min(es.height, es.width) < cfg.patch_size:
