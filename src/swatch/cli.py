@@ -929,8 +929,9 @@ def transfer(
 ) -> None:
     """Transfer exemplar reflectance onto photos of a large surface: writes material folders.
 
-    With one photo, -o is the material folder. With several, the network is fine-tuned once and
-    each photo's material is written to OUTPUT/<photo file stem>/.
+    With one photo, -o is the material folder. With several, the method is prepared once (the
+    network fine-tuned once with --method net) and each photo's material is written to
+    OUTPUT/<photo file stem>/.
     """
     import time
 
