@@ -121,7 +121,8 @@ def inference_worker(spec: dict) -> dict:
     import torch
 
     from swatch.color import log_encode
-    from swatch.images import ImageInfo, PhotoRows
+    from swatch.images.decode import ImageInfo
+    from swatch.images.photo import PhotoRows
     from swatch.materials import save_material_rows
     from swatch.net.unet import PRESETS, SvbrdfUNet
     from swatch.tiling import blend_rows

@@ -59,7 +59,7 @@ import torch
 from PIL import Image
 
 import swatch.capture
-import swatch.images
+import swatch.images.encode
 import swatch.materials
 import swatch.net.weights
 import swatch.outputs
@@ -67,7 +67,7 @@ import swatch.pipeline
 import swatch.train.finetune
 from swatch.cli import EXIT_INTERRUPTED, EXIT_USER_ERROR, main
 from swatch.color import linear_to_srgb
-from swatch.images import encode_png16
+from swatch.images.png import encode_png16
 from swatch.materials import save_material
 from swatch.net.unet import NetConfig, SvbrdfUNet
 from swatch.net.weights import save_weights
@@ -919,7 +919,7 @@ def test_full_disk_while_saving_finetuned_weights(capsys, assets, tmp_path, monk
 def test_full_disk_while_rendering(capsys, tmp_material, tmp_path, monkeypatch):
     mat = tmp_material("generic")
     monkeypatch.setattr(
-        swatch.images, "encode_image", _full_disk_after(0, swatch.images.encode_image)
+        swatch.images.encode, "encode_image", _full_disk_after(0, swatch.images.encode.encode_image)
     )
     target = tmp_path / "r.png"
     rc, _, err = _cli(capsys, "render", mat.path, "-o", target)

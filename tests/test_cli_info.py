@@ -13,7 +13,8 @@ import tifffile
 from PIL import Image
 
 from swatch.cli import main
-from swatch.images import MAX_SIDE, encode_png16
+from swatch.images.decode import MAX_SIDE
+from swatch.images.png import encode_png16
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from swatch.convention import ConventionConfig, normal_convention_score
-from swatch.images import read_image
+from swatch.images.decode import read_image
 from swatch.readers import load_material_with_report
 
 pytestmark = pytest.mark.usefixtures("single_thread")

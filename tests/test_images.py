@@ -1,4 +1,4 @@
-"""Tests for photo/image file I/O in swatch.images (reading, orientation, guards, writing)."""
+"""Tests for photo/image file I/O in the swatch.images package (reading, orientation, guards, writing)."""
 
 from __future__ import annotations
 
@@ -15,17 +15,11 @@ import tifffile
 import torch
 from PIL import Image, ImageOps
 
-import swatch.images as images
 from swatch.color import linear_to_srgb, srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.images import (
-    MAX_SIDE,
-    apply_orientation,
-    encode_png16,
-    load_photo,
-    read_image,
-    read_image_with_info,
-)
+from swatch.images.decode import MAX_SIDE, apply_orientation, read_image, read_image_with_info
+from swatch.images.photo import load_photo
+from swatch.images.png import decode_png16, encode_png16
 from swatch.outputs import write_image
 
 ROSEWOOD_NORMAL = (
@@ -120,7 +114,7 @@ def test_16bit_png_every_filter_and_interlacing(
     assert info.bits == 16 and info.had_alpha == (channels in (2, 4))
     assert info.mode == {1: "I;16", 2: "LA;16", 3: "RGB;16", 4: "RGBA;16"}[channels]
     # The one decoder, as the exporters call it: every sample back, alpha kept.
-    np.testing.assert_array_equal(images.decode_png16(path.read_bytes()), a)
+    np.testing.assert_array_equal(decode_png16(path.read_bytes()), a)
 
 
 def test_encode_png16_is_read_back_by_an_independent_decoder(reference_png16):
@@ -129,17 +123,17 @@ def test_encode_png16_is_read_back_by_an_independent_decoder(reference_png16):
     with Image.open(io.BytesIO(encode_png16(a))) as im:
         high = np.asarray(im.convert("RGB"))
     np.testing.assert_array_equal(high, (a >> 8).astype(np.uint8))
-    assert images.decode_png16(reference_png16(a, (0,), False)).tobytes() == a.tobytes()
+    assert decode_png16(reference_png16(a, (0,), False)).tobytes() == a.tobytes()
 
 
 def test_decode_png16_leaves_other_files_and_refuses_corrupt_ones():
     buf = io.BytesIO()
     Image.fromarray(_rgb8()).save(buf, format="PNG")
-    assert images.decode_png16(buf.getvalue()) is None  # 8-bit: Pillow's
-    assert images.decode_png16(b"not a png at all, but long enough to have a header") is None
+    assert decode_png16(buf.getvalue()) is None  # 8-bit: Pillow's
+    assert decode_png16(b"not a png at all, but long enough to have a header") is None
     data = encode_png16(_u16(16, 16, 3))
     with pytest.raises(ValueError, match="corrupt 16-bit PNG"):
-        images.decode_png16(data[: len(data) // 2])
+        decode_png16(data[: len(data) // 2])
 
 
 def test_truncated_16bit_png_is_one_line_error(tmp_path):
@@ -474,7 +468,7 @@ def test_a_16k_photo_header_passes_the_size_guards(tmp_path):
 
     from PIL import Image
 
-    from swatch.images import _check_size
+    from swatch.images.decode import check_size
 
     def chunk(tag: bytes, payload: bytes) -> bytes:
         crc = struct.pack(">I", zlib.crc32(tag + payload))
@@ -486,7 +480,7 @@ def test_a_16k_photo_header_passes_the_size_guards(tmp_path):
 
     # Opening through our reader raises the Pillow limit before Image.open.
     with pytest.raises(Exception) as info:
-        images.read_image(p)
+        read_image(p)
     assert "too large" not in str(info.value) and "bomb" not in str(info.value)
-    _check_size(p, 16384, 16384)  # our own guard accepts it
+    check_size(p, 16384, 16384)  # our own guard accepts it
     assert Image.MAX_IMAGE_PIXELS >= 16384 * 16384

@@ -8,14 +8,10 @@ import pytest
 import tifffile
 import torch
 
-from swatch.images import (
-    PhotoRows,
-    PngStripWriter,
-    encode_image,
-    load_photo,
-    open_photo,
-    read_image,
-)
+from swatch.images.decode import read_image
+from swatch.images.encode import encode_image
+from swatch.images.photo import PhotoRows, load_photo, open_photo
+from swatch.images.png import PngStripWriter
 from swatch.outputs import write_image
 
 

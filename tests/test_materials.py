@@ -13,7 +13,7 @@ import torch
 import swatch.materials as materials
 from swatch.color import linear_to_srgb, quantize, srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.images import read_image
+from swatch.images.decode import read_image
 from swatch.maps import (
     Svbrdf,
     decode_normal,

@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 import torch
 
-import swatch.images as images
+import swatch.images.encode as encode
 import swatch.outputs as outputs
 from swatch.errors import SwatchError
+from swatch.images.decode import read_image
 from swatch.maps import Svbrdf
 from swatch.outputs import (
     check_output_path,
@@ -200,9 +201,9 @@ def test_write_image_refuses_overwrite_unless_forced(tmp_path):
     with pytest.raises(SwatchError, match="already exists") as e:
         write_image(torch.ones(3, 4, 4), path)
     _one_line_naming(e, path)
-    assert images.read_image(path).max() == 0
+    assert read_image(path).max() == 0
     write_image(torch.ones(3, 4, 4), path, force=True)
-    assert images.read_image(path).min() == 1
+    assert read_image(path).min() == 1
 
 
 def test_write_image_errors(tmp_path):
@@ -224,7 +225,7 @@ def test_write_image_failure_leaves_nothing(tmp_path, monkeypatch):
         fh.write(b"partial")
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(images, "encode_image", broken)
+    monkeypatch.setattr(encode, "encode_image", broken)
     with pytest.raises(SwatchError, match="No space left") as e:
         write_image(torch.zeros(3, 4, 4), path)
     _one_line_naming(e, path)

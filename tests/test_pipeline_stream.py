@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from swatch.images import read_image
+from swatch.images.decode import read_image
 from swatch.materials import save_material, save_material_rows
 from swatch.outputs import write_image
 from swatch.pipeline import run_transfer

@@ -96,7 +96,7 @@ def test_index_image(tmp_path):
 def test_index_image_of_any_bit_depth(tmp_path, bits):
     import tifffile
 
-    from swatch.images import encode_png16
+    from swatch.images.png import encode_png16
 
     idx = np.zeros((H, W), np.uint16 if bits == 16 else np.uint8)
     idx[:, :10] = 1

@@ -127,7 +127,7 @@ def capture(
     ev: float = 0.0,
 ) -> CaptureResult:
     """Flash photo (path or linear ``[1,3,H,W]``) → exemplar SVBRDF, optionally refined."""
-    from swatch.images import load_photo
+    from swatch.images.photo import load_photo
     from swatch.pipeline import MAX_EXPOSURE_EV, MIN_PHOTO_SIDE
 
     t0 = time.perf_counter()

@@ -4,7 +4,7 @@ Real photos and synthetic renders take the same path into the network:
 sRGB-encoded 8-bit → linear → log encoding L(x) = ln((x+0.01)/0.01)/ln(101) → 2x−1.
 
 Pure functions only (no files): :mod:`swatch.render` and the training code use them without
-pulling in any image I/O, and :mod:`swatch.images` uses them to decode photos.
+pulling in any image I/O, and :mod:`swatch.images.photo` uses them to decode photos.
 
 * :func:`srgb_to_linear` / :func:`linear_to_srgb`: the IEC 61966-2-1 curves (or a pure power
   curve ``x^gamma``, the paper's 2.2), on tensors; :func:`srgb_to_linear_np` is the same decode

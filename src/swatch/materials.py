@@ -27,7 +27,7 @@ import torch.nn.functional as F
 
 from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
-from swatch.images import encode_image, image_format
+from swatch.images.encode import encode_image, image_format
 from swatch.maps import Svbrdf, diffuse_specular_to_metal_rough, encode_normal
 from swatch.outputs import check_output_path, staged_folder
 from swatch.readers.names import FORMAT_NAME, FORMAT_VERSION, SIDECAR
@@ -179,7 +179,7 @@ def _all_done(pool: ThreadPoolExecutor, calls: list[Callable[[], None]]) -> None
 
 
 def _write_levels(writer, image: torch.Tensor, bits: int) -> None:
-    from swatch.images import image_levels
+    from swatch.images.encode import image_levels
 
     writer.write(image_levels(image, bits))
 
@@ -217,7 +217,7 @@ def save_material_rows(
     """Write a material that arrives in row strips (:func:`swatch.tiling.blend_rows`), atomically.
 
     The same files as :func:`save_material` (maps decode to the same levels), written strip by
-    strip through :class:`swatch.images.PngStripWriter`, so memory is one strip of each map
+    strip through :class:`swatch.images.png.PngStripWriter`, so memory is one strip of each map
     whatever the size: a 16k² material never exists whole, in memory or on disk as floats.
 
     Args:
@@ -236,7 +236,7 @@ def save_material_rows(
         A box-downsampled copy of the material (long side at most ``preview_side``) for
         previews.
     """
-    from swatch.images import PngStripWriter
+    from swatch.images.png import PngStripWriter
     from swatch.tiling import BoxDownsampler
 
     path = Path(path)

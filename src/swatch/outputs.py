@@ -277,7 +277,7 @@ def write_image(
     """Write an *encoded* image (values in [0, 1]) atomically: PNG 8/16-bit, JPEG or TIFF.
 
     The caller applies :func:`swatch.color.linear_to_srgb` where the file should be sRGB; the
-    encoders are those of :func:`swatch.images.encode_image`.
+    encoders are those of :func:`swatch.images.encode.encode_image`.
 
     Args:
         image: ``[C, H, W]`` (or ``[1, C, H, W]``) tensor, or ``H×W[×C]`` numpy array; C ∈ 1..4.
@@ -296,12 +296,12 @@ def write_image(
     Example:
         >>> write_image(linear_to_srgb(torch.rand(3, 8, 8)), "out.png")  # doctest: +SKIP
     """
-    from swatch import images
+    from swatch.images import encode
 
     path = Path(path)
-    fmt = images.image_format(path, bits)
+    fmt = encode.image_format(path, bits)
     with staged_file(path, force, what="the image") as tmp, open(tmp, "wb") as fh:
-        images.encode_image(image, fh, fmt, bits)
+        encode.encode_image(image, fh, fmt, bits)
     return path
 
 

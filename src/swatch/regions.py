@@ -252,7 +252,7 @@ def palette_text(n: int = 3) -> str:
 
 # ---------------------------------------------------------------------------- masks in
 def _levels(path: str | Path) -> np.ndarray:
-    from swatch.images import read_image
+    from swatch.images.decode import read_image
 
     arr = read_image(path)  # float32 H×W×C in [0, 1] (C ∈ {1, 3})
     return np.clip(arr, 0, 1) * 255.0
@@ -261,7 +261,7 @@ def _levels(path: str | Path) -> np.ndarray:
 def _index_levels(path: str | Path) -> np.ndarray:
     """The integers an index image stores, whatever its bit depth: 1 in a 16-bit PNG is
     exemplar 1, not 1/65535 of white (which :func:`_levels` would round to 0, all free)."""
-    from swatch.images import read_image_with_info
+    from swatch.images.decode import read_image_with_info
 
     arr, info = read_image_with_info(path)
     if info.is_float:  # float files hold the indices as they are

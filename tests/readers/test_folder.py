@@ -13,7 +13,8 @@ from PIL import Image
 
 from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.images import encode_png16, read_image
+from swatch.images.decode import read_image
+from swatch.images.png import encode_png16
 from swatch.maps import (
     DIELECTRIC_F0,
     decode_normal,

@@ -332,7 +332,7 @@ def read_glb(path: str | Path) -> dict[str, torch.Tensor]:
     """
     from PIL import Image
 
-    from swatch.images import decode_png16
+    from swatch.images.png import decode_png16
 
     path = Path(path)
     doc, blob = _parse_glb(path.read_bytes())

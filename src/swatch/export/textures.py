@@ -3,8 +3,8 @@ so that :func:`swatch.readers.decode.read_texture` gives the stored values back 
 
 Why not Pillow alone: Pillow and imageio neither write nor read 16-bit RGB(A) PNGs (they
 reduce them to 8 bits), and 16-bit normals and heights are the point of ``--bits 16``. 16-bit
-PNGs go through the codec of :mod:`swatch.images` (:func:`~swatch.images.encode_png16`,
-:func:`~swatch.images.decode_png16`), keeping alpha (Unity's smoothness); every other file is
+PNGs go through the codec of :mod:`swatch.images.png` (:func:`~swatch.images.png.encode_png16`,
+:func:`~swatch.images.png.decode_png16`), keeping alpha (Unity's smoothness); every other file is
 Pillow's. Files are written by :mod:`swatch.outputs`.
 """
 
@@ -23,7 +23,7 @@ import torch
 from swatch.color import linear_to_srgb
 from swatch.errors import SwatchError
 from swatch.extras import require
-from swatch.images import encode_png16
+from swatch.images.png import encode_png16
 from swatch.outputs import check_output_path, staged_folder
 from swatch.readers.names import MANIFEST_NAME
 

@@ -94,7 +94,7 @@ class TransferMethod:
         raise NotImplementedError
 
     def run_streamed(self, source, gain: float, info: dict, timings: dict) -> MethodOutput:
-        """The streamed maps of a :class:`~swatch.images.PhotoRows` photo times ``gain``."""
+        """The streamed maps of a :class:`~swatch.images.photo.PhotoRows` photo times ``gain``."""
         raise NotImplementedError(f"{self.name} does not stream")
 
 

@@ -47,7 +47,7 @@ from pathlib import Path
 
 from swatch.convention import check_convention
 from swatch.errors import SwatchError
-from swatch.images import IMAGE_SUFFIXES
+from swatch.images.decode import IMAGE_SUFFIXES
 from swatch.maps import Svbrdf
 from swatch.readers import archive, export_folder, folder, gltf, mtlx, strip, usd
 from swatch.readers.boundary import errors_name, reader_errors, relabel

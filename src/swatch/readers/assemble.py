@@ -29,7 +29,7 @@ import torch
 from swatch.color import srgb_to_linear
 from swatch.convention import choose_convention
 from swatch.errors import SwatchError
-from swatch.images import ImageInfo, read_image_with_info
+from swatch.images.decode import ImageInfo, read_image_with_info
 from swatch.maps import DIELECTRIC_F0, Svbrdf
 from swatch.readers.decode import Fit, decode_normals, with_alpha
 from swatch.readers.report import MapSource, MaterialReport

@@ -1,6 +1,7 @@
 """From stored texture samples to map tensors: the steps every reader shares.
 
-:func:`read_texture` reads a texture's stored values with alpha kept (8/16-bit exact);
+:func:`read_texture` reads a texture's stored values with alpha kept (8/16-bit exact), through
+the one image decoder (:func:`swatch.images.decode.read_image_with_info`);
 :func:`with_alpha` adds a file's alpha to the colour channels the image decoder gave;
 :class:`Fit` brings each map to the output size, warning when a file's size differs from the
 colour map's; :func:`decode_normals` turns stored (n+1)/2 values into unit OpenGL normals.
@@ -8,7 +9,6 @@ colour map's; :func:`decode_normals` turns stored (n+1)/2 values into unit OpenG
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,8 +17,7 @@ import torch
 
 from swatch.color import srgb_to_linear
 from swatch.errors import SwatchError
-from swatch.extras import require
-from swatch.images import decode_png16
+from swatch.images.decode import read_image_with_info
 from swatch.maps import long_side_size, normal_from_encoded, resample
 from swatch.readers.report import MaterialReport
 
@@ -49,34 +48,14 @@ def read_texture(path: str | Path, colorspace: str = "linear") -> torch.Tensor:
         The texture's channels, alpha last where the file has one.
 
     Raises:
-        SwatchError: the file is missing, or EXR support is not installed.
+        SwatchError: the file is missing or not an image, or EXR support is not installed.
     """
     path = Path(path)
     if not path.is_file():
         raise SwatchError("texture not found", path=path)
-    if path.suffix.lower() == ".exr":
-        openexr = require("OpenEXR", "export", "reading EXR textures")
-        with openexr.File(str(path)) as f:
-            ch = f.channels()
-            name = next(iter(ch))
-            arr = np.asarray(ch[name].pixels, dtype=np.float32)
-        if arr.ndim == 2:
-            arr = arr[..., None]
-        return torch.from_numpy(arr.copy()).permute(2, 0, 1).unsqueeze(0)
-    data = path.read_bytes()
-    arr = decode_png16(data)
-    if arr is not None:
-        x = arr.astype(np.float32) / 65535.0
-    else:
-        from PIL import Image
-
-        with Image.open(io.BytesIO(data)) as im:
-            if im.mode not in ("L", "RGB", "RGBA", "I;16", "I;16B", "LA"):
-                im = im.convert("RGBA" if "A" in im.getbands() else "RGB")
-            a = np.asarray(im)
-        x = a.astype(np.float32) / (65535.0 if a.dtype == np.uint16 else 255.0)
-        if x.ndim == 2:
-            x = x[..., None]
+    x, info = read_image_with_info(path, alpha=True)
+    if info.is_float:  # EXR: linear by convention
+        return to_tensor(x)
     t = torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1).unsqueeze(0)
     if colorspace == "srgb":
         t = torch.cat([srgb_to_linear(t[:, :3]), t[:, 3:]], dim=1)
@@ -89,15 +68,14 @@ def with_alpha(arr: np.ndarray, path: Path) -> np.ndarray:
     The image decoder drops alpha; :func:`read_texture` keeps it, 8/16-bit exact.
 
     Raises:
-        SwatchError: the alpha and colour channels differ in size (an EXIF-rotated file, whose
-            colour channels are read as displayed).
+        SwatchError: the alpha and colour channels differ in size.
     """
     alpha = read_texture(path)[0, -1].numpy()
     if alpha.shape != arr.shape[:2]:
         raise SwatchError(
             "alpha channel and colour channels differ in size",
             path=path,
-            fix="re-export the file without an orientation tag",
+            fix="re-export the file",
         )
     return np.concatenate([arr, alpha[..., None]], axis=2)
 

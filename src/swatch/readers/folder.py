@@ -51,7 +51,7 @@ import torch
 from swatch.color import srgb_to_linear
 from swatch.convention import choose_convention
 from swatch.errors import SwatchError
-from swatch.images import IMAGE_SUFFIXES, ImageInfo, read_image_with_info
+from swatch.images.decode import IMAGE_SUFFIXES, ImageInfo, read_image_with_info
 from swatch.maps import Svbrdf, metal_rough_to_diffuse_specular, resample
 from swatch.readers.decode import Fit, decode_normals, to_tensor, with_alpha
 from swatch.readers.names import FORMAT_NAME, FORMAT_VERSION, SIDECAR, classify
@@ -200,7 +200,7 @@ def _read_map(path: Path) -> tuple[np.ndarray, ImageInfo]:
     size = _READ_SIZE.get()
     if size is None:
         return read_image_with_info(path)
-    from swatch.images import read_samples
+    from swatch.images.decode import read_samples
     from swatch.tiling import BoxDownsampler
 
     samples, info = read_samples(path, memmap=True)

@@ -15,7 +15,7 @@ The first material of the file is read (the report says so when there are more):
   occlusion, emission and alpha are not used (listed).
 
 Images may be files beside a ``.gltf``, ``data:`` URIs or buffer views (``.glb``); embedded ones
-are written into ``tmp`` so every texture is read by :func:`swatch.images.read_image_with_info`.
+are written into ``tmp`` so every texture is read by :func:`swatch.images.decode.read_image_with_info`.
 Files (images, ``.bin`` buffers) must lie inside the document's folder
 (:func:`swatch.readers.containment.contained`); every index the file holds is checked against
 the list it points into.

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from swatch.convention import ConventionChoice
-from swatch.images import ImageInfo
+from swatch.images.decode import ImageInfo
 
 logger = logging.getLogger(__name__)
 

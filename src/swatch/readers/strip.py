@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 
 from swatch.errors import SwatchError
-from swatch.images import read_image_with_info
+from swatch.images.decode import read_image_with_info
 from swatch.maps import Svbrdf, long_side_size, normal_from_encoded
 from swatch.readers.decode import BACKFACING_WARN, to_tensor
 from swatch.readers.report import MapSource, MaterialReport

@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 
 from swatch.errors import SwatchError
-from swatch.images import IMAGE_SUFFIXES, read_image_with_info
+from swatch.images.decode import IMAGE_SUFFIXES, read_image_with_info
 from swatch.maps import resample
 from swatch.readers import FOLDER_READER, reader_for
 from swatch.readers.names import classify_extra
