@@ -8,8 +8,9 @@ to each exemplar's own spread (standard deviation of its map), with the timings.
 
 ``assignment``: on the bundled demo wall (three materials, truth known) each method's
 ``assignment`` is scored against the true layout, for each way of deciding it: the nearest
-exemplar by the result's map statistics (what swatch writes), a vote of the exemplar the
-colour lookup copied from, and for ``patch`` a vote of the exemplar its matches came from.
+exemplar by the result's map statistics (``experiments/region_assignment.py``), a vote of the
+exemplar the colour lookup copied from (what swatch writes for the network), and for ``patch``
+a vote of the exemplar its matches came from.
 
     python examples/regions_check.py scene -o out/regions --iterations 150 --json report.json
     python examples/regions_check.py assignment --iterations 100
@@ -24,14 +25,16 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from experiments.region_assignment import assign, combined_assignment, map_shares
 
-from swatch import regions as reg
 from swatch.cli import main as swatch_main
 from swatch.color import linear_to_srgb
 from swatch.demo import build_regions_scene, build_scene
 from swatch.materials import save_material
 from swatch.outputs import write_image
 from swatch.readers import load_material
+from swatch.regions import assignment as reg
+from swatch.regions.masks import PALETTE
 
 ERODE_PX = 8  # region interiors: this far from the boundary (feathering reaches ≈ 6 px at 384)
 
@@ -53,7 +56,7 @@ def _labels(path: Path) -> torch.Tensor:
     from PIL import Image
 
     rgb = torch.from_numpy(np.asarray(Image.open(path).convert("RGB"))).float()
-    d = torch.cdist(rgb.reshape(-1, 3), torch.tensor(reg.PALETTE, dtype=torch.float32))
+    d = torch.cdist(rgb.reshape(-1, 3), torch.tensor(PALETTE, dtype=torch.float32))
     return d.argmin(1).reshape(1, *rgb.shape[:2])
 
 
@@ -138,7 +141,7 @@ def assignment(iterations: int, methods: list[str]) -> dict:
     found: dict = {}
     nearest_colour_lookup(d.photo, ex, info=found)
     appearance = reg.vote_assignment(found["source_exemplar"], len(ex))[0]
-    out: dict = {"truth_maps": float((reg.assign(d.truth, ex)[0] == truth).float().mean())}
+    out: dict = {"truth_maps": float((assign(d.truth, ex)[0] == truth).float().mean())}
     cfg = FinetuneConfig(iterations=iterations)
     for method in methods:
         kw: dict = {"method": method.split("-")[0]}
@@ -148,9 +151,9 @@ def assignment(iterations: int, methods: list[str]) -> dict:
             kw["finetune_config"] = cfg
         t = time.perf_counter()
         r = run_transfer(d.photo, ex, exposure="none", **kw)
-        maps = reg.assign(r.svbrdf, ex)[0]
-        both = reg.combined_assignment(
-            [reg.map_shares(r.svbrdf, ex), reg.source_shares(found["source_exemplar"], len(ex))],
+        maps = assign(r.svbrdf, ex)[0]
+        both = combined_assignment(
+            [map_shares(r.svbrdf, ex), reg.source_shares(found["source_exemplar"], len(ex))],
             tuple(truth.shape[-2:]),
         )[0]
         row = {

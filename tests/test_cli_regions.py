@@ -26,7 +26,7 @@ from swatch.materials import save_material
 from swatch.net.unet import NetConfig, SvbrdfUNet
 from swatch.net.weights import save_weights
 from swatch.outputs import write_image
-from swatch.regions import PALETTE
+from swatch.regions.masks import PALETTE
 from swatch.render import render_input
 from swatch.synth.procedural import generate
 from swatch.train.losses import make_loss
@@ -175,7 +175,7 @@ def test_ambiguous_colours_are_one_line_before_any_work(
 
 
 def test_help_shows_the_palette_in_hex(capsys, monkeypatch):
-    from swatch.regions import NAMES, hex_colour
+    from swatch.regions.masks import NAMES, hex_colour
 
     monkeypatch.setenv("COLUMNS", "400")
     assert main(["transfer", "--help"]) == 0

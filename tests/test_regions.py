@@ -11,23 +11,21 @@ from PIL import Image, ImageDraw
 
 from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf
-from swatch.regions import (
-    FREE,
-    PALETTE,
-    RegionConfig,
-    Regions,
+from swatch.regions.assignment import (
     apply_user_regions,
-    area_fractions,
-    assign,
     encode_assignment,
     encode_legend,
-    feather,
-    load_regions,
-    match_region_statistics,
-    regions_from_image,
-    regions_from_masks,
     vote_assignment,
     write_region_outputs,
+)
+from swatch.regions.constraint import RegionConfig, feather, match_region_statistics
+from swatch.regions.masks import (
+    FREE,
+    PALETTE,
+    Regions,
+    load_regions,
+    regions_from_image,
+    regions_from_masks,
 )
 
 pytestmark = pytest.mark.usefixtures("single_thread")
@@ -365,24 +363,6 @@ def test_feathering_keeps_sums_and_smooths_edges():
 
 
 # ---------------------------------------------------------------------------- masks out
-def test_assignment_finds_which_material_is_where():
-    glossy, rough = _material(0.2, 0.5, 48, 64, 2), _material(0.75, 0.04, 48, 64, 3)
-    truth = torch.zeros(1, 1, 48, 64, dtype=torch.long)
-    truth[..., 24:] = 1
-    result = glossy.clone()
-    for name in ("roughness", "specular"):
-        getattr(result, name)[..., 24:] = getattr(rough, name)[..., 24:]
-    idx, conf = assign(result, [glossy, rough])
-    assert float((idx == truth).float().mean()) > 0.95
-    assert float(conf.min()) >= 0.5 and float(conf[..., :, :16].mean()) > 0.9
-    # It can fail: the exemplars given the other way round give the other answer.
-    swapped, _ = assign(result, [rough, glossy])
-    assert float((swapped == truth).float().mean()) < 0.05
-    one, c1 = assign(result, [glossy])
-    assert int(one.max()) == 0 and float(c1.min()) == 1.0
-    assert area_fractions(idx, 2) == pytest.approx([0.375, 0.625], abs=0.03)
-
-
 def test_vote_smooths_a_noisy_source():
     src = torch.zeros(1, 1, 40, 40, dtype=torch.long)
     src[..., 20:] = 1

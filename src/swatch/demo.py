@@ -154,7 +154,7 @@ def run_demo(
     from swatch.materials import save_material
     from swatch.methods.patch import PatchConfig
     from swatch.pipeline import run_transfer
-    from swatch.regions import write_region_outputs
+    from swatch.regions.assignment import write_region_outputs
     from swatch.result_previews import write_previews
     from swatch.train.finetune import FinetuneConfig
 

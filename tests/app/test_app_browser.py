@@ -23,7 +23,7 @@ from swatch.export.browser import chromium_executable
 from swatch.maps import Svbrdf
 from swatch.materials import save_material
 from swatch.outputs import write_image
-from swatch.regions import PALETTE
+from swatch.regions.masks import PALETTE
 from swatch.render import render_input
 from swatch.synth.procedural import generate
 

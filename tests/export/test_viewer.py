@@ -83,7 +83,7 @@ def test_overlays_are_read_from_a_transfer_folder_and_resampled(tmp_path, materi
     from PIL import Image
 
     from swatch.export.viewer import read_overlays
-    from swatch.regions import PALETTE
+    from swatch.regions.masks import PALETTE
 
     assert read_overlays(tmp_path) == {}
     labels = np.zeros((24, 32, 3), np.uint8)  # half the material's size: resampled ×2

@@ -121,7 +121,7 @@ def test_mouse_moves_the_light(tmp_path, make_material, page):
 
 
 def test_overlays_mix_half_and_half_over_the_view(tmp_path, make_material, page):
-    from swatch.regions import PALETTE
+    from swatch.regions.masks import PALETTE
 
     h, w = 48, 64
     m = make_material(h=h, w=w, seed=4)

@@ -1,6 +1,6 @@
-"""Regions: which exemplar goes where (masks in) and which one swatch chose (masks out).
+"""The user's regions in: a regions image or one mask per exemplar read into :class:`Regions`.
 
-**Masks in.** A user says where each exemplar belongs in one of two ways:
+A user says where each exemplar belongs in one of two ways:
 
 * a *regions image* (``regions``): one flat colour per exemplar, in the order the exemplars
   are given, and black (:data:`FREE`) for "let swatch decide". Exemplar k's colour is
@@ -19,31 +19,14 @@ Both become :class:`Regions`: per-exemplar weights ``[1, K, H, W]`` in [0, 1] wi
 (the rest is free). Masks of another size than the photo are resampled with a warning; a
 wrong count, an empty mask, an unknown or ambiguous colour is a
 :class:`~swatch.errors.SwatchError` naming the file, raised before any fine-tuning.
-
-**Masks used** (:func:`match_region_statistics`). The transfer runs as without regions; then,
-inside each region, every channel of the constrained maps (roughness and specular by
-default) is moved to that region's exemplar's statistics: y = μ_e + g·(x − μ_r), where μ_r,
-σ_r are the region's weighted mean and spread in the prediction, μ_e, σ_e the exemplar's, and
-g = min(σ_e / σ_r, ``max_gain``) (the net's within-region detail is kept, never amplified
-into noise). The corrected maps are blended in with the region's weights feathered by a
-Gaussian, so unmasked pixels stay exactly as they were. It costs a few array passes, no
-second fine-tune.
-
-**Masks out** (:func:`assign`). Every pixel is given the exemplar whose maps its own
-neighbourhood of the result most resembles (Gaussian-weighted local means of diffuse,
-roughness and specular against each exemplar's, in units of the exemplars' spread), and a
-confidence (the chosen exemplar's softmax share). ``assignment.png`` paints the choice with
-:data:`PALETTE`, so it can be edited and read back as a regions image; ``legend.png`` beside it
-shows which colour is which exemplar.
 """
 
 from __future__ import annotations
 
 import functools
 import logging
-import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -51,9 +34,9 @@ import torch
 import torch.nn.functional as F
 
 from swatch.errors import ParameterError, SwatchError
-from swatch.maps import Svbrdf
 
 log = logging.getLogger(__name__)
+
 
 # Colour of exemplar k (k = 1 … 12) in regions images and assignment.png; a 12-colour set
 # chosen to stay apart for common colour blindness and under JPEG compression.
@@ -141,42 +124,6 @@ SPECK_TOLERANCE = 8.0
 # edges) before the image is refused; they count as free. Large areas of another colour are flat
 # colours, read or refused as such.
 UNKNOWN_SHARE = 0.01
-MAPS = ("diffuse", "roughness", "specular")
-# The assignment is decided on a copy of at most this many pixels on the long side and
-# scaled back: a decision over neighbourhoods of 1 % of the long side needs no more, and a
-# 16k photo costs the same as a 1k one.
-ASSIGN_SIDE = 1024
-
-
-@dataclass(frozen=True)
-class RegionConfig:
-    """How regions constrain the result (:func:`match_region_statistics`)."""
-
-    maps: tuple[str, ...] = ("roughness", "specular")  # maps moved to the exemplar's statistics
-    feather: float = 0.005  # Gaussian σ of the blend edge, as a share of the photo's long side
-    max_gain: float = 1.0  # most the prediction's spread is scaled up by inside a region
-
-    def __post_init__(self) -> None:
-        maps = tuple(self.maps)
-        bad = [m for m in maps if m not in MAPS]
-        if bad or not maps:
-            raise ParameterError(
-                "maps",
-                f"must name some of {', '.join(MAPS)}, got {list(self.maps)}",
-                fix="use maps=('roughness', 'specular')",
-            )
-        object.__setattr__(self, "maps", maps)
-        if not (math.isfinite(self.feather) and 0 <= self.feather <= 0.25):
-            raise ParameterError(
-                "feather", f"must lie in [0, 0.25], got {self.feather}", fix="use feather=0.005"
-            )
-        if not (math.isfinite(self.max_gain) and self.max_gain > 0):
-            raise ParameterError(
-                "max_gain", f"must be a positive number, got {self.max_gain}", fix="use max_gain=1"
-            )
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass
@@ -721,330 +668,3 @@ def load_regions(
             )
         return Regions(_resampled(r.weights.clamp(0, 1), size, r.sources[0]), r.sources)
     return regions_from_image(regions, n_exemplars, size)
-
-
-# ---------------------------------------------------------------------------- masks used
-def allowed_exemplars(regions: Regions) -> torch.Tensor:
-    """``[H, W]`` int8: the exemplar (0-based) each pixel's region gives it, −1 where the pixel
-    is mostly free — what a method that honours regions while matching may copy from there.
-    A soft edge goes to the larger share; the method's vote blends across it."""
-    w = regions.weights[0]
-    shares = torch.cat([regions.free[0], w])  # [1 + K, H, W]
-    return (shares.argmax(0) - 1).to(torch.int8)
-
-
-def feather(weights: torch.Tensor, sigma: float) -> torch.Tensor:
-    """Blur ``[1, K, H, W]`` weights (and the free share with them, so sums stay ≤ 1) with a
-    separable Gaussian of ``sigma`` pixels; ``sigma`` < 0.5 returns them as they are."""
-    if sigma < 0.5:
-        return weights
-    r = max(1, math.ceil(3 * sigma))
-    x = torch.arange(-r, r + 1, dtype=torch.float32)
-    g = torch.exp(-0.5 * (x / sigma) ** 2)
-    g = g / g.sum()
-    k = weights.shape[1]
-    pad_mode = "reflect" if min(weights.shape[-2:]) > r else "replicate"
-    y = F.pad(weights, (r, r, 0, 0), mode=pad_mode)
-    y = F.conv2d(y, g.view(1, 1, 1, -1).expand(k, 1, 1, -1), groups=k)
-    y = F.pad(y, (0, 0, r, r), mode=pad_mode)
-    y = F.conv2d(y, g.view(1, 1, -1, 1).expand(k, 1, -1, 1), groups=k)
-    return y.clamp(0, 1)
-
-
-def _weighted_moments(x: torch.Tensor, w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per-channel weighted mean and standard deviation of ``x [1, C, H, W]`` under ``w``."""
-    total = w.sum().clamp_min(1e-12)
-    mean = (x * w).sum((0, 2, 3)) / total
-    var = ((x - mean.view(1, -1, 1, 1)) ** 2 * w).sum((0, 2, 3)) / total
-    return mean, var.clamp_min(0).sqrt()
-
-
-def match_region_statistics(
-    svbrdf: Svbrdf,
-    exemplars: Sequence[Svbrdf],
-    regions: Regions | torch.Tensor,
-    config: RegionConfig | None = None,
-) -> tuple[Svbrdf, dict]:
-    """Move each region's maps to its exemplar's statistics (see the module docstring).
-
-    Args:
-        svbrdf: the transfer's result, batch 1, ``H × W``.
-        exemplars: the K exemplars, in the order of the region planes.
-        regions: :class:`Regions` or ``[1, K, H, W]`` weights at ``H × W``.
-        config: :class:`RegionConfig`.
-
-    Returns:
-        ``(svbrdf, info)``: the constrained result (a new object) and, per exemplar and map,
-        the region's mean before and after and the exemplar's mean.
-
-    Raises:
-        ValueError: the weights do not match the result's size or the exemplars' count.
-    """
-    cfg = config or RegionConfig()
-    w = regions.weights if isinstance(regions, Regions) else regions
-    if w.shape[-2:] != (svbrdf.height, svbrdf.width) or w.shape[1] != len(exemplars):
-        raise ValueError(
-            f"region weights {list(w.shape)} do not fit a {svbrdf.width}x{svbrdf.height} "
-            f"result with {len(exemplars)} exemplars"
-        )
-    w = w.to(svbrdf.diffuse.device, svbrdf.diffuse.dtype)
-    blend = feather(w, cfg.feather * max(svbrdf.height, svbrdf.width))
-    out = svbrdf.clone()
-    info: dict = {}
-    for name in cfg.maps:
-        x = getattr(svbrdf, name)
-        acc = x * (1 - blend.sum(1, keepdim=True)).clamp(0, 1)
-        for k, e in enumerate(exemplars):
-            wk = w[:, k : k + 1]
-            if float(wk.sum()) < 1:
-                acc = acc + blend[:, k : k + 1] * x
-                continue
-            mu_r, sd_r = _weighted_moments(x, wk)
-            ex_map = getattr(e, name).to(x.device, x.dtype)
-            mu_e, sd_e = _weighted_moments(ex_map, torch.ones_like(ex_map[:, :1]))
-            gain = torch.where(
-                sd_r > 1e-6, (sd_e / sd_r.clamp_min(1e-6)).clamp(max=cfg.max_gain), 0.0
-            )
-            y = mu_e.view(1, -1, 1, 1) + gain.view(1, -1, 1, 1) * (x - mu_r.view(1, -1, 1, 1))
-            acc = acc + blend[:, k : k + 1] * y.clamp(0, 1)
-            info.setdefault(f"exemplar_{k + 1}", {})[name] = {
-                "region_mean_before": mu_r.mean().item(),
-                "exemplar_mean": mu_e.mean().item(),
-                "gain": gain.mean().item(),
-            }
-        setattr(out, name, acc.clamp(0, 1))
-    return out, info
-
-
-# ---------------------------------------------------------------------------- masks out
-def _features(svbrdf: Svbrdf) -> torch.Tensor:
-    """``[1, 5, H, W]``: log diffuse luminance and chroma, roughness, log specular level."""
-    d = svbrdf.diffuse.clamp_min(0)
-    lum = d.mean(1, keepdim=True)
-    chroma = (d / lum.clamp_min(1e-3))[:, :2] - 1
-    spec = svbrdf.specular.mean(1, keepdim=True).clamp_min(0)
-    return torch.cat(
-        [torch.log(lum + 0.02), 0.5 * chroma, svbrdf.roughness, torch.log(spec + 0.02)], 1
-    )
-
-
-def _local_mean(x: torch.Tensor, sigma: float) -> torch.Tensor:
-    if sigma < 0.5:
-        return x
-    # feather() blurs in the same way; weights in [0, 1] are not required for it.
-    lo, hi = x.amin(), x.amax()
-    span = (hi - lo).clamp_min(1e-12)
-    return feather((x - lo) / span, sigma) * span + lo
-
-
-@torch.no_grad()
-def map_shares(svbrdf: Svbrdf, exemplars: Sequence[Svbrdf], window: float = 0.01) -> torch.Tensor:
-    """``[1, K, h, w]``: how much each pixel of a result resembles each exemplar, on a copy of
-    at most :data:`ASSIGN_SIDE` px (see :func:`assign`)."""
-    h, w = svbrdf.height, svbrdf.width
-    small_hw = _assign_size(h, w)
-    scale = small_hw[0] / h
-    result = svbrdf.detach().to("cpu", torch.float32)
-    if small_hw != (h, w):
-        result = result.resize(*small_hw)
-    sigma = window * max(small_hw)
-    f = _local_mean(_features(result), sigma)
-    stats = []
-    for e in exemplars:
-        small = e.detach().to("cpu", torch.float32)
-        if scale < 1:  # the photo's pixel scale, so the neighbourhoods match
-            small = small.resize(
-                max(1, round(small.height * scale)), max(1, round(small.width * scale))
-            )
-        fe = _local_mean(_features(small), sigma)
-        stats.append((fe.mean((0, 2, 3)), fe.std((0, 2, 3))))
-    mu = torch.stack([m for m, _ in stats])  # [K, 5]
-    spread = torch.stack([s for _, s in stats]).pow(2).mean(0).sqrt()
-    spread = torch.maximum(spread, 0.05 * mu.std(0) + 0.02)
-    z = (f[0][None] - mu[:, :, None, None]) / spread[None, :, None, None]  # [K, 5, h, w]
-    return torch.softmax(-0.5 * (z**2).sum(1), 0)[None]
-
-
-@torch.no_grad()
-def assign(
-    svbrdf: Svbrdf, exemplars: Sequence[Svbrdf], window: float = 0.01
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Which exemplar each pixel of a result most resembles, and how sure that is.
-
-    Each pixel's features (log diffuse level and chroma, roughness, log specular level),
-    averaged over a Gaussian neighbourhood of σ = ``window`` × the long side, are compared with
-    each exemplar's mean features, in units of the exemplars' pooled per-feature spread.
-
-    Args:
-        svbrdf: the result, batch 1.
-        exemplars: the K exemplars.
-        window: neighbourhood σ as a share of the long side.
-
-    Returns:
-        ``(index [1, 1, H, W] int64 in 0 … K−1, confidence [1, 1, H, W] in [1/K, 1])``: the
-        confidence is the chosen exemplar's softmax share of −distance²/2.
-    """
-    if not exemplars:
-        raise ValueError("exemplars must hold at least one material")
-    h, w = svbrdf.height, svbrdf.width
-    if len(exemplars) == 1:
-        return torch.zeros(1, 1, h, w, dtype=torch.long), torch.ones(1, 1, h, w)
-    return _decide(map_shares(svbrdf, exemplars, window), (h, w))
-
-
-def _assign_size(h: int, w: int) -> tuple[int, int]:
-    s = min(1.0, ASSIGN_SIDE / max(h, w))
-    return max(1, round(h * s)), max(1, round(w * s))
-
-
-def _decide(share: torch.Tensor, size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(index, confidence)`` at ``size`` from per-exemplar shares ``[1, K, h, w]``."""
-    conf, idx = share.max(1, keepdim=True)
-    if tuple(share.shape[-2:]) != tuple(size):
-        idx = F.interpolate(idx.float(), size=size, mode="nearest").long()
-        conf = F.interpolate(conf, size=size, mode="bilinear", align_corners=False)
-    return idx, conf
-
-
-@torch.no_grad()
-def source_shares(source: torch.Tensor, n_exemplars: int, window: float = 0.01) -> torch.Tensor:
-    """``[1, K, h, w]``: each exemplar's share of a Gaussian-weighted vote of the per-pixel
-    source exemplar, on a copy of at most :data:`ASSIGN_SIDE` px (see :func:`vote_assignment`)."""
-    h, w = source.shape[-2:]
-    small_hw = _assign_size(h, w)
-    src = source.cpu()
-    # Each exemplar's share of every small pixel, without a full-size one-hot tensor.
-    one_hot = torch.cat(
-        [
-            F.interpolate((src == k).float(), size=small_hw, mode="area")
-            if small_hw != (h, w)
-            else (src == k).float()
-            for k in range(n_exemplars)
-        ],
-        1,
-    )
-    share = feather(one_hot, window * max(small_hw))
-    return share / share.sum(1, keepdim=True).clamp_min(1e-12)
-
-
-def vote_assignment(
-    source: torch.Tensor,
-    n_exemplars: int,
-    window: float = 0.01,
-    size: tuple[int, int] | None = None,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Smooth a per-pixel source exemplar (``[1, 1, H, W]`` int64, e.g. the exemplar a patch
-    match or a colour lookup copied from) by a Gaussian-weighted vote of σ = ``window`` × the
-    long side; the confidence is the winner's share of the vote. ``size``: the ``(H, W)`` to
-    answer at (default the source's)."""
-    size = tuple(size or source.shape[-2:])
-    if n_exemplars == 1:
-        return torch.zeros(1, 1, *size, dtype=torch.long), torch.ones(1, 1, *size)
-    return _decide(source_shares(source, n_exemplars, window), size)
-
-
-@torch.no_grad()
-def appearance_source(photo: torch.Tensor, exemplars: Sequence[Svbrdf]) -> torch.Tensor:
-    """``[1, 1, h, w]``: the exemplar whose appearance each pixel of the photo, shrunk to at
-    most :data:`ASSIGN_SIDE` px, is nearest to (the colour lookup's source,
-    :func:`swatch.methods.lookup.nearest_colour_lookup`)."""
-    from swatch.methods.lookup import nearest_colour_lookup
-
-    h, w = photo.shape[-2:]
-    small_hw = _assign_size(h, w)
-    small = photo if small_hw == (h, w) else F.interpolate(photo, size=small_hw, mode="area")
-    found: dict = {}
-    nearest_colour_lookup(
-        small.float().cpu(), [e.to("cpu", torch.float32) for e in exemplars], info=found
-    )
-    return found["source_exemplar"]
-
-
-def combined_assignment(
-    shares: Sequence[torch.Tensor], size: tuple[int, int]
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Several opinions ``[1, K, h, w]`` (e.g. :func:`map_shares` and :func:`source_shares`)
-    multiplied and renormalised, decided at ``size``."""
-    p = shares[0]
-    for q in shares[1:]:
-        p = p * q
-    return _decide(p / p.sum(1, keepdim=True).clamp_min(1e-12), size)
-
-
-def encode_assignment(index: torch.Tensor) -> np.ndarray:
-    """``H×W×3`` uint8: exemplar k (index k − 1) painted in ``PALETTE[k − 1]``."""
-    idx = index.reshape(index.shape[-2:]).cpu().numpy()
-    if idx.size and (idx.min() < 0 or idx.max() >= len(PALETTE)):
-        raise ValueError(f"assignment indices must lie in 0 … {len(PALETTE) - 1}")
-    return np.asarray(PALETTE, dtype=np.uint8)[idx]
-
-
-def area_fractions(index: torch.Tensor, n_exemplars: int) -> list[float]:
-    """Each exemplar's share of the image in an assignment."""
-    counts = torch.bincount(index.flatten().cpu(), minlength=n_exemplars).float()
-    return [float(v) for v in counts / max(1, index.numel())]
-
-
-def apply_user_regions(
-    index: torch.Tensor, confidence: torch.Tensor, regions: Regions
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Where a user region holds at least half a pixel, it is the assignment; its weight is
-    the confidence."""
-    w = regions.weights.to(confidence.device)
-    top, k = w.max(1, keepdim=True)
-    user = top >= 0.5
-    return torch.where(user, k, index), torch.where(user, top, confidence)
-
-
-def encode_legend(n_exemplars: int, names: Sequence[str] | None = None) -> np.ndarray:
-    """``H×W×3`` uint8: one row per exemplar, its palette swatch, number, hex value, colour name
-    and (with one name per exemplar) its name, the key to ``assignment.png``."""
-    from PIL import Image, ImageDraw, ImageFont
-
-    if not 1 <= n_exemplars <= len(PALETTE):
-        raise ValueError(f"n_exemplars must lie in 1 … {len(PALETTE)}, got {n_exemplars}")
-    named = names is not None and len(names) == n_exemplars
-    row, pad = 40, 8
-    lines = [
-        f"{k + 1}  {hex_colour(PALETTE[k])}  {NAMES[k]}" + (f"  {names[k]}" if named else "")
-        for k in range(n_exemplars)
-    ]
-    # Pillow's own font (a scalable one with FreeType, a bitmap one without): no font file to
-    # find, and no text anchors, which bitmap fonts lack.
-    font = ImageFont.load_default(size=18)
-    boxes = [font.getbbox(t) for t in lines]
-    width = row + 3 * pad + max(int(b[2]) for b in boxes)
-    img = Image.new("RGB", (width, pad + n_exemplars * row), (255, 255, 255))
-    draw = ImageDraw.Draw(img)
-    for k, (text, box) in enumerate(zip(lines, boxes, strict=True)):
-        y = pad + k * row
-        draw.rectangle((pad, y, pad + row - pad, y + row - pad - 1), fill=PALETTE[k])
-        middle = y + (row - pad) / 2 - (box[1] + box[3]) / 2
-        draw.text((row + 2 * pad, middle), text, fill=(0, 0, 0), font=font)
-    return np.asarray(img)
-
-
-def write_region_outputs(
-    folder: str | Path,
-    index: torch.Tensor,
-    confidence: torch.Tensor,
-    n_exemplars: int | None = None,
-    names: Sequence[str] | None = None,
-) -> dict:
-    """Write ``assignment.png`` (palette colours), ``confidence.png`` (8-bit gray) and
-    ``legend.png`` (:func:`encode_legend`) into ``folder``; returns their names for
-    ``material.json``.
-
-    Args:
-        n_exemplars: how many exemplars the legend lists (default: those the assignment uses).
-        names: the exemplars' names for the legend.
-    """
-    from swatch.outputs import write_image
-
-    folder = Path(folder)
-    if n_exemplars is None:
-        n_exemplars = int(index.max()) + 1 if index.numel() else 1
-    write_image(encode_assignment(index).astype(np.float32) / 255.0, folder / "assignment.png")
-    write_image(confidence.reshape(1, *confidence.shape[-2:]).cpu(), folder / "confidence.png")
-    write_image(encode_legend(n_exemplars, names).astype(np.float32) / 255.0, folder / "legend.png")
-    return {"assignment": "assignment.png", "confidence": "confidence.png", "legend": "legend.png"}

@@ -1,0 +1,151 @@
+"""The regions' constraint: what each pixel may copy, and each region's maps moved to its
+exemplar's statistics.
+
+:func:`allowed_exemplars` is what a method that honours regions while matching may copy from
+each pixel. :func:`match_region_statistics` constrains any other result: the transfer runs as
+without regions; then, inside each region, every channel of the constrained maps (roughness and
+specular by default, :class:`RegionConfig`) is moved to that region's exemplar's statistics:
+y = μ_e + g·(x − μ_r), where μ_r, σ_r are the region's weighted mean and spread in the
+prediction, μ_e, σ_e the exemplar's, and g = min(σ_e / σ_r, ``max_gain``) (the net's
+within-region detail is kept, never amplified into noise). The corrected maps are blended in
+with the region's weights feathered by a Gaussian (:func:`feather`), so unmasked pixels stay
+exactly as they were. It costs a few array passes, no second fine-tune.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import torch
+import torch.nn.functional as F
+
+from swatch.errors import ParameterError
+from swatch.maps import Svbrdf
+from swatch.regions.masks import Regions
+
+MAPS = ("diffuse", "roughness", "specular")
+
+
+@dataclass(frozen=True)
+class RegionConfig:
+    """How regions constrain the result (:func:`match_region_statistics`)."""
+
+    maps: tuple[str, ...] = ("roughness", "specular")  # maps moved to the exemplar's statistics
+    feather: float = 0.005  # Gaussian σ of the blend edge, as a share of the photo's long side
+    max_gain: float = 1.0  # most the prediction's spread is scaled up by inside a region
+
+    def __post_init__(self) -> None:
+        maps = tuple(self.maps)
+        bad = [m for m in maps if m not in MAPS]
+        if bad or not maps:
+            raise ParameterError(
+                "maps",
+                f"must name some of {', '.join(MAPS)}, got {list(self.maps)}",
+                fix="use maps=('roughness', 'specular')",
+            )
+        object.__setattr__(self, "maps", maps)
+        if not (math.isfinite(self.feather) and 0 <= self.feather <= 0.25):
+            raise ParameterError(
+                "feather", f"must lie in [0, 0.25], got {self.feather}", fix="use feather=0.005"
+            )
+        if not (math.isfinite(self.max_gain) and self.max_gain > 0):
+            raise ParameterError(
+                "max_gain", f"must be a positive number, got {self.max_gain}", fix="use max_gain=1"
+            )
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def allowed_exemplars(regions: Regions) -> torch.Tensor:
+    """``[H, W]`` int8: the exemplar (0-based) each pixel's region gives it, −1 where the pixel
+    is mostly free — what a method that honours regions while matching may copy from there.
+    A soft edge goes to the larger share; the method's vote blends across it."""
+    w = regions.weights[0]
+    shares = torch.cat([regions.free[0], w])  # [1 + K, H, W]
+    return (shares.argmax(0) - 1).to(torch.int8)
+
+
+def feather(weights: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Blur ``[1, K, H, W]`` weights (and the free share with them, so sums stay ≤ 1) with a
+    separable Gaussian of ``sigma`` pixels; ``sigma`` < 0.5 returns them as they are."""
+    if sigma < 0.5:
+        return weights
+    r = max(1, math.ceil(3 * sigma))
+    x = torch.arange(-r, r + 1, dtype=torch.float32)
+    g = torch.exp(-0.5 * (x / sigma) ** 2)
+    g = g / g.sum()
+    k = weights.shape[1]
+    pad_mode = "reflect" if min(weights.shape[-2:]) > r else "replicate"
+    y = F.pad(weights, (r, r, 0, 0), mode=pad_mode)
+    y = F.conv2d(y, g.view(1, 1, 1, -1).expand(k, 1, 1, -1), groups=k)
+    y = F.pad(y, (0, 0, r, r), mode=pad_mode)
+    y = F.conv2d(y, g.view(1, 1, -1, 1).expand(k, 1, -1, 1), groups=k)
+    return y.clamp(0, 1)
+
+
+def _weighted_moments(x: torch.Tensor, w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-channel weighted mean and standard deviation of ``x [1, C, H, W]`` under ``w``."""
+    total = w.sum().clamp_min(1e-12)
+    mean = (x * w).sum((0, 2, 3)) / total
+    var = ((x - mean.view(1, -1, 1, 1)) ** 2 * w).sum((0, 2, 3)) / total
+    return mean, var.clamp_min(0).sqrt()
+
+
+def match_region_statistics(
+    svbrdf: Svbrdf,
+    exemplars: Sequence[Svbrdf],
+    regions: Regions | torch.Tensor,
+    config: RegionConfig | None = None,
+) -> tuple[Svbrdf, dict]:
+    """Move each region's maps to its exemplar's statistics (see the module docstring).
+
+    Args:
+        svbrdf: the transfer's result, batch 1, ``H × W``.
+        exemplars: the K exemplars, in the order of the region planes.
+        regions: :class:`Regions` or ``[1, K, H, W]`` weights at ``H × W``.
+        config: :class:`RegionConfig`.
+
+    Returns:
+        ``(svbrdf, info)``: the constrained result (a new object) and, per exemplar and map,
+        the region's mean before and after and the exemplar's mean.
+
+    Raises:
+        ValueError: the weights do not match the result's size or the exemplars' count.
+    """
+    cfg = config or RegionConfig()
+    w = regions.weights if isinstance(regions, Regions) else regions
+    if w.shape[-2:] != (svbrdf.height, svbrdf.width) or w.shape[1] != len(exemplars):
+        raise ValueError(
+            f"region weights {list(w.shape)} do not fit a {svbrdf.width}x{svbrdf.height} "
+            f"result with {len(exemplars)} exemplars"
+        )
+    w = w.to(svbrdf.diffuse.device, svbrdf.diffuse.dtype)
+    blend = feather(w, cfg.feather * max(svbrdf.height, svbrdf.width))
+    out = svbrdf.clone()
+    info: dict = {}
+    for name in cfg.maps:
+        x = getattr(svbrdf, name)
+        acc = x * (1 - blend.sum(1, keepdim=True)).clamp(0, 1)
+        for k, e in enumerate(exemplars):
+            wk = w[:, k : k + 1]
+            if float(wk.sum()) < 1:
+                acc = acc + blend[:, k : k + 1] * x
+                continue
+            mu_r, sd_r = _weighted_moments(x, wk)
+            ex_map = getattr(e, name).to(x.device, x.dtype)
+            mu_e, sd_e = _weighted_moments(ex_map, torch.ones_like(ex_map[:, :1]))
+            gain = torch.where(
+                sd_r > 1e-6, (sd_e / sd_r.clamp_min(1e-6)).clamp(max=cfg.max_gain), 0.0
+            )
+            y = mu_e.view(1, -1, 1, 1) + gain.view(1, -1, 1, 1) * (x - mu_r.view(1, -1, 1, 1))
+            acc = acc + blend[:, k : k + 1] * y.clamp(0, 1)
+            info.setdefault(f"exemplar_{k + 1}", {})[name] = {
+                "region_mean_before": mu_r.mean().item(),
+                "exemplar_mean": mu_e.mean().item(),
+                "gain": gain.mean().item(),
+            }
+        setattr(out, name, acc.clamp(0, 1))
+    return out, info
