@@ -1,46 +1,50 @@
-"""tools/make_results.py: the commands of each section and the page's notes on them."""
+"""tools/results (``python -m tools.make_results``): the commands of each section and the page's
+notes on them."""
 
 from __future__ import annotations
 
 import json
 
 import pytest
-import tools.make_results as mr
+import tools.make_results
+import tools.results.formatters as fm
+import tools.results.runner as runner
+import tools.results.sections as sec
 
 from swatch.eval.cache import finetune_defaults
 
 
 def test_make_results_passes_jobs_and_ignores_it_in_records(tmp_path):
-    old = mr.build_sections(mr.Settings(tmp_path, quick=True, jobs=1))
-    new = mr.build_sections(mr.Settings(tmp_path, quick=True, jobs=3))
+    old = sec.build_sections(sec.Settings(tmp_path, quick=True, jobs=1))
+    new = sec.build_sections(sec.Settings(tmp_path, quick=True, jobs=3))
     evaluates = [c for sec in new.values() for c in sec.commands if c[:2] == ["swatch", "evaluate"]]
     assert len(evaluates) == 7 and all(c[c.index("--jobs") + 1] == "3" for c in evaluates)
     # A section recorded with another job count is not reported as made by another command,
-    st = mr.Settings(tmp_path, quick=True, jobs=3)
-    record = mr.record_path(st, "quality")
+    st = sec.Settings(tmp_path, quick=True, jobs=3)
+    record = sec.record_path(st, "quality")
     record.parent.mkdir(parents=True)
     record.write_text(json.dumps({"commands": old["quality"].commands}))
-    assert not any("would run" in line for line in mr.command_block(st, new["quality"]))
+    assert not any("would run" in line for line in fm.command_block(st, new["quality"]))
     # ... but any other change of the command still is.
     changed = [[*c[:-1], "--seeds", "1", c[-1]] for c in old["quality"].commands]
     record.write_text(json.dumps({"commands": changed}))
-    assert any("would run" in line for line in mr.command_block(st, new["quality"]))
+    assert any("would run" in line for line in fm.command_block(st, new["quality"]))
 
 
 def test_results_page_flags_sections_run_with_other_fine_tune_defaults():
     now = finetune_defaults()
-    assert mr.finetune_note({"finetune_defaults": now}) == ""
+    assert fm.finetune_note({"finetune_defaults": now}) == ""
     other = {**now, "optim": {**now["optim"], "lr": now["optim"]["lr"] * 2}}
-    assert "lr" in mr.finetune_note({"finetune_defaults": other})
+    assert "lr" in fm.finetune_note({"finetune_defaults": other})
     # Records from before the settings were grouped stored them flat; they still compare.
     flat = {"lr": now["optim"]["lr"], "lr_final_ratio": 1.0, "map_weight": 0.1}
-    assert "map_weight 0.1 (now 1.0)" in mr.finetune_note({"finetune_defaults": flat})
-    assert "lr" not in mr.finetune_note({"finetune_defaults": {"lr": now["optim"]["lr"]}})
+    assert "map_weight 0.1 (now 1.0)" in fm.finetune_note({"finetune_defaults": flat})
+    assert "lr" not in fm.finetune_note({"finetune_defaults": {"lr": now["optim"]["lr"]}})
     # Records from before the defaults were stored are compared with the legacy defaults.
-    legacy = {**now, **mr.LEGACY_FINETUNE_DEFAULTS}
-    legacy_note = mr.finetune_note({"finetune_defaults": legacy})
+    legacy = {**now, **fm.LEGACY_FINETUNE_DEFAULTS}
+    legacy_note = fm.finetune_note({"finetune_defaults": legacy})
     # ... plus a line on how those older runs differ (the MS-SSIM blur they were made with).
-    assert mr.finetune_note({}).startswith(legacy_note) and "blur" in mr.finetune_note({})
+    assert fm.finetune_note({}).startswith(legacy_note) and "blur" in fm.finetune_note({})
 
 
 def test_quality_bar_is_on_the_mean_over_seeds_and_shows_each_seed():
@@ -55,19 +59,19 @@ def test_quality_bar_is_on_the_mean_over_seeds_and_shows_each_seed():
         c: {k: sum(r[c][k] for r in per.values()) / 4 for k in per["a_s0"][c]} for c in per["a_s0"]
     }
     q = {"config": {"seeds": [0, 1]}, "summary": summary, "per_material": per}
-    assert mr.per_seed_cut(q, "diffuse", 0) == pytest.approx(1.5)
-    assert mr.per_seed_cut(q, "diffuse", 1) == pytest.approx(3.0)
-    assert mr.per_seed_cut(q, "diffuse", 2) is None
-    line = next(x for x in mr.quality_bar(q) if " diffuse RMSE" in x)
+    assert fm.per_seed_cut(q, "diffuse", 0) == pytest.approx(1.5)
+    assert fm.per_seed_cut(q, "diffuse", 1) == pytest.approx(3.0)
+    assert fm.per_seed_cut(q, "diffuse", 2) is None
+    line = next(x for x in fm.quality_bar(q) if " diffuse RMSE" in x)
     assert (
         line.startswith("- **PASS**") and "= 2.25× (2 seeds; per seed s0 1.50×, s1 3.00×)" in line
     )
     q["config"]["seeds"] = [0]  # one seed: no breakdown
-    assert "per seed" not in next(x for x in mr.quality_bar(q) if " diffuse RMSE" in x)
+    assert "per seed" not in next(x for x in fm.quality_bar(q) if " diffuse RMSE" in x)
 
 
 def test_unseen_lighting_sections_run_patch_beside_the_network():
-    sections = mr.build_sections(mr.Settings(mr.ROOT / "docs" / "results", quick=True))
+    sections = sec.build_sections(sec.Settings(sec.ROOT / "docs" / "results", quick=True))
     for name in ("mixed", "raking"):
         (cmd,) = sections[name].commands
         assert cmd[cmd.index("--conditions") + 1].split(",")[-1] == "patch"
@@ -85,7 +89,7 @@ def test_per_case_table_bolds_the_lowest_and_counts_the_network_s_wins():
             "b_s0": row(pretrained=0.1, ours=0.05, patch=0.04),
         },
     }
-    lines = mr.per_case_table(doc)
+    lines = fm.per_case_table(doc)
     assert "| material | ours | patch |" in lines  # pretrained is not a method a user picks
     assert "| a_s0 | **0.0200** | 0.0300 |" in lines and "| b_s0 | 0.0500 | **0.0400** |" in lines
     assert "ours is lowest on 1 of 2 rows." in lines
@@ -95,6 +99,13 @@ def test_expanded_material_folders_are_relative_to_the_repository(monkeypatch):
     """The procedural section's ``*`` argument expands to folders the results then record: they
     must be named from the repository, not by this machine's absolute path."""
     ran = []
-    monkeypatch.setattr(mr.subprocess, "run", lambda argv, **kw: ran.append(argv))
-    mr.run(["swatch", "evaluate", "src/swatch/read*", "-o", "out"], threads=None)
+    monkeypatch.setattr(runner.subprocess, "run", lambda argv, **kw: ran.append(argv))
+    runner.run(["swatch", "evaluate", "src/swatch/read*", "-o", "out"], threads=None)
     assert ran[0][-3:] == ["src/swatch/readers", "-o", "out"]
+
+
+def test_make_results_is_the_runner_s_entry_point(tmp_path, capsys):
+    assert tools.make_results.main is runner.main
+    runner.main(["--quick", "--dry-run", "--out", str(tmp_path), "--only", "quality,regions"])
+    out = capsys.readouterr().out
+    assert out.startswith("quality: would run") and "regions: would run" in out
