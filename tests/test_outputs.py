@@ -61,7 +61,8 @@ def _save_material(path: Path, force: bool) -> None:
 
 
 def _export_folder(path: Path, force: bool) -> None:
-    from swatch.export.textures import MANIFEST_NAME, atomic_dir
+    from swatch.export.textures import atomic_dir
+    from swatch.readers.names import MANIFEST_NAME
 
     with atomic_dir(path, force=force) as tmp:
         (tmp / MANIFEST_NAME).write_text("{}")
@@ -302,8 +303,9 @@ def test_staged_folder_names_the_users_output_in_errors(tmp_path):
 # ---------------------------------------------------------------------- permissions
 @pytest.mark.parametrize("mask", [0o022, 0o027, 0o077, 0o002])
 def test_files_and_folders_get_the_users_umask(tmp_path, mask):
-    from swatch.export.textures import MANIFEST_NAME, atomic_dir
+    from swatch.export.textures import atomic_dir
     from swatch.materials import save_material
+    from swatch.readers.names import MANIFEST_NAME
 
     with _umask(mask):
         files = [

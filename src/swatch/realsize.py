@@ -66,12 +66,14 @@ def read_size_m(path: str | Path) -> tuple[float, float] | None:
     ``extras.swatch.size_m``, and a vendor ``*.json`` with ``dimensions`` in millimetres (Poly
     Haven's asset metadata). Unreadable files count as no record.
     """
+    from swatch.readers.names import MANIFEST_NAME  # not at import: readers/ brings torch
+
     path = Path(path)
     if path.is_file():
         return _from_document(path)
     if not path.is_dir():
         return None
-    for name in ("material.json", "export.json"):
+    for name in ("material.json", MANIFEST_NAME):
         found = _from_json(path / name)
         if found is not None:
             return found
@@ -80,7 +82,7 @@ def read_size_m(path: str | Path) -> tuple[float, float] | None:
         if found is not None:
             return found
     for doc in sorted(path.glob("*.json")):
-        if doc.name not in ("material.json", "export.json"):
+        if doc.name not in ("material.json", MANIFEST_NAME):
             found = _from_json(doc)
             if found is not None:
                 return found
