@@ -46,7 +46,7 @@ class Rule:
 
 RULES = (
     Rule(
-        "the maths (maps, colour, normal convention, renderer, tiling) touches no files",
+        "the maths (maps, colour, normal convention, renderer, tiling, shapes) touches no files",
         (
             "swatch.maps",
             "swatch.color",
@@ -54,6 +54,7 @@ RULES = (
             "swatch.render",
             "swatch.tiling",
             "swatch.errors",
+            "swatch.shapes",
         ),
         FILE_IO,
     ),

@@ -35,6 +35,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from swatch.errors import SwatchError
+from swatch.shapes import check_shape
 
 CONVENTIONS = ("auto", "gl", "dx")
 _NAMES = {"gl": "OpenGL", "dx": "DirectX"}
@@ -87,10 +88,7 @@ def check_convention(normal_convention: str) -> str:
 
 
 def _check_encoded(encoded: torch.Tensor) -> None:
-    if not isinstance(encoded, torch.Tensor):
-        raise SwatchError(f"encoded must be a tensor, got {type(encoded).__name__}")
-    if encoded.ndim != 4 or encoded.shape[1] != 3:
-        raise SwatchError(f"encoded must have shape [B, 3, H, W], got {list(encoded.shape)}")
+    check_shape(encoded, "B,3,H,W", name="encoded", tensor=True)
     if min(encoded.shape[-2:]) < 4:
         raise SwatchError(f"encoded must be at least 4x4 px, got {list(encoded.shape[-2:])}")
 

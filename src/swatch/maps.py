@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 
 from swatch.errors import SwatchError
+from swatch.shapes import check_shape
 
 MAP_NAMES = ("normal", "diffuse", "roughness", "specular")
 MAP_CHANNELS = {"normal": 3, "diffuse": 3, "roughness": 1, "specular": 3}
@@ -39,10 +40,7 @@ def normalize(v: torch.Tensor, dim: int = 1, eps: float = 1e-12) -> torch.Tensor
 
 
 def _check_bchw(name: str, t: torch.Tensor, channels: int) -> None:
-    if not isinstance(t, torch.Tensor):
-        raise SwatchError(f"{name} must be a torch.Tensor, got {type(t).__name__}")
-    if t.ndim != 4 or t.shape[1] != channels:
-        raise SwatchError(f"{name} must have shape [B, {channels}, H, W], got {list(t.shape)}")
+    check_shape(t, f"B,{channels},H,W", name=name, tensor=True)
 
 
 @dataclass

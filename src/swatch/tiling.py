@@ -23,6 +23,7 @@ import torch.nn.functional as F
 
 from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf
+from swatch.shapes import check_shape
 
 # 10 output channels: normal (3), diffuse (3), roughness (1), specular (3).
 _CHANNELS = 10
@@ -321,8 +322,7 @@ def predict_tiled(
     Returns:
         The blended ``[1, C, H, W]`` SVBRDF (normals unit length).
     """
-    if encoded.ndim != 4 or encoded.shape[:2] != (1, 3):
-        raise ValueError(f"predict_tiled expects [1, 3, H, W], got {list(encoded.shape)}")
+    check_shape(encoded, "1,3,H,W", name="encoded")
     if batch_size < 1:
         raise SwatchError(f"tile batch size must be ≥ 1, got {batch_size}")
     height, width = encoded.shape[-2:]

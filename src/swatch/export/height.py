@@ -19,6 +19,7 @@ import torch.nn.functional as F
 
 from swatch.errors import SwatchError
 from swatch.maps import Svbrdf
+from swatch.shapes import check_shape
 
 # Slopes are clamped where normals lie almost in the plane: n_z ≥ 0.05 is a slope of ≤ 20 px/px.
 _MIN_NZ = 0.05
@@ -28,8 +29,7 @@ SEAM_RATIO_TILEABLE = 1.5
 
 
 def _check(name: str, t: torch.Tensor, channels: int) -> None:
-    if t.ndim != 4 or t.shape[1] != channels:
-        raise SwatchError(f"{name} must have shape [B, {channels}, H, W], got {list(t.shape)}")
+    check_shape(t, f"B,{channels},H,W", name=name)
 
 
 def slopes_from_normals(normal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

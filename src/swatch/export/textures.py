@@ -26,6 +26,7 @@ from swatch.extras import require
 from swatch.images.png import encode_png16
 from swatch.outputs import check_output_path, staged_folder
 from swatch.readers.names import MANIFEST_NAME
+from swatch.shapes import check_shape
 
 TEXTURE_FORMATS = ("png", "jpg", "exr")
 _SUFFIX = {"png": ".png", "jpg": ".jpg", "exr": ".exr"}
@@ -55,11 +56,9 @@ def stored_colorspace(is_color: bool, fmt: str) -> str:
 
 def _to_hwc(image: torch.Tensor) -> np.ndarray:
     if image.ndim == 4:
-        if image.shape[0] != 1:
-            raise SwatchError(f"can only write one image, got a batch of {image.shape[0]}")
+        check_shape(image, "1,1|3|4,H,W", name="texture")
         image = image[0]
-    if image.ndim != 3 or image.shape[0] not in (1, 3, 4):
-        raise SwatchError(f"texture must be [C, H, W] with C in 1, 3, 4, got {list(image.shape)}")
+    check_shape(image, "1|3|4,H,W", name="texture")
     return image.detach().float().cpu().clamp(0, 1).permute(1, 2, 0).numpy()
 
 

@@ -17,6 +17,7 @@ import torch
 
 from swatch.errors import SwatchError
 from swatch.images.png import PNG_LEVEL, encode_png16
+from swatch.shapes import check_shape
 
 
 def _to_hwc(image: torch.Tensor | np.ndarray) -> np.ndarray:
@@ -27,19 +28,13 @@ def _to_hwc(image: torch.Tensor | np.ndarray) -> np.ndarray:
             t = t[0]
         if t.ndim == 2:
             t = t.unsqueeze(0)
-        if t.ndim != 3 or t.shape[0] not in (1, 2, 3, 4):
-            raise SwatchError(
-                f"an image tensor must be [C, H, W] with C in 1..4, got {list(image.shape)}"
-            )
+        check_shape(t, "1|2|3|4,H,W", name="image")
         arr = t.permute(1, 2, 0).numpy()
     elif isinstance(image, np.ndarray):
         arr = image.astype(np.float32, copy=False)
         if arr.ndim == 2:
             arr = arr[:, :, None]
-        if arr.ndim != 3 or arr.shape[2] not in (1, 2, 3, 4):
-            raise SwatchError(
-                f"an image array must be H x W x C with C in 1..4, got {list(image.shape)}"
-            )
+        check_shape(arr, "H,W,1|2|3|4", name="image")
     else:
         raise SwatchError(
             f"an image must be a torch.Tensor or numpy array, got {type(image).__name__}"

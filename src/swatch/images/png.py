@@ -16,6 +16,8 @@ from typing import BinaryIO
 
 import numpy as np
 
+from swatch.shapes import check_shape
+
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PNG_HEADER_SIZE = 33  # signature and IHDR chunk
 
@@ -39,10 +41,9 @@ def encode_png16(levels: np.ndarray) -> bytes:
     "Sub" filter, computed for the whole image at once, and one zlib (:data:`PNG_LEVEL`) IDAT chunk.
     :func:`decode_png16` reads it back.
     """
-    if levels.dtype != np.uint16 or levels.ndim != 3 or levels.shape[2] not in (1, 2, 3, 4):
-        raise ValueError(
-            f"expected uint16 H x W x C with C in 1..4, got {levels.dtype} {levels.shape}"
-        )
+    if levels.dtype != np.uint16:
+        raise ValueError(f"expected uint16 levels, got {levels.dtype}")
+    check_shape(levels, "H,W,1|2|3|4", name="levels")
     h, w, c = levels.shape
     color_type = {1: 0, 2: 4, 3: 2, 4: 6}[c]
     raw = np.ascontiguousarray(levels.astype(">u2")).view(np.uint8).reshape(h, w * c * 2)

@@ -17,6 +17,7 @@ from swatch.maps import Svbrdf, normalize
 from swatch.methods.base import MethodOutput, TransferMethod, register
 from swatch.render.lights import PointLight
 from swatch.render.scenes import INPUT_LIGHT_DISTANCE, INPUT_LIGHT_INTENSITY, render_input
+from swatch.shapes import check_shape
 
 DATABASE_SIZE = 4096
 
@@ -72,8 +73,7 @@ def nearest_colour_lookup(
     Returns:
         The photo-sized :class:`~swatch.maps.Svbrdf`.
     """
-    if photo.ndim != 4 or photo.shape[:2] != (1, 3):
-        raise ValueError(f"photo must be [1, 3, H, W], got {list(photo.shape)}")
+    check_shape(photo, "1,3,H,W", name="photo")
     if not exemplars:
         raise ValueError("exemplars must hold at least one material")
     g = torch.Generator().manual_seed(seed)

@@ -19,6 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from swatch.maps import Svbrdf
+from swatch.shapes import check_shape
 
 # Each down-conv halves the size and e8 must keep ≥ 1 pixel: inputs are multiples of 256.
 SIZE_MULTIPLE = 256
@@ -166,10 +167,7 @@ class SvbrdfUNet(nn.Module):
         return lin(g)[:, :, None, None]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if x.ndim != 4 or x.shape[1] != self.config.in_channels:
-            raise ValueError(
-                f"SvbrdfUNet expects [B, {self.config.in_channels}, H, W], got {list(x.shape)}"
-            )
+        check_shape(x, f"B,{self.config.in_channels},H,W", name="x")
         if x.shape[2] % SIZE_MULTIPLE or x.shape[3] % SIZE_MULTIPLE:
             raise ValueError(
                 f"input height and width must be multiples of {SIZE_MULTIPLE}, got {list(x.shape[2:])}"

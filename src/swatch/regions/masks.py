@@ -34,6 +34,7 @@ import torch
 import torch.nn.functional as F
 
 from swatch.errors import ParameterError, SwatchError
+from swatch.shapes import check_shape
 
 log = logging.getLogger(__name__)
 
@@ -145,8 +146,9 @@ class Regions:
 
     def __post_init__(self) -> None:
         w = self.weights
-        if w.ndim != 4 or w.shape[0] != 1 or w.shape[1] < 1:
-            raise ValueError(f"region weights must be [1, K, H, W], got {list(w.shape)}")
+        check_shape(w, "1,K,H,W", name="weights")
+        if w.shape[1] < 1:
+            raise ParameterError("weights", "must hold at least one exemplar's plane, got none")
 
     @property
     def count(self) -> int:

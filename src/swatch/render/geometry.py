@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import torch
 
+from swatch.shapes import check_shape
+
 # Camera on the optical axis at (0, 0, 2.75): a ≈ 40° field of view over the [−1, 1]² plane.
 CAMERA_DISTANCE = 2.75
 FIELD_OF_VIEW_DEG = math.degrees(2 * math.atan(1 / CAMERA_DISTANCE))
@@ -137,8 +139,7 @@ def directions_to(points: torch.Tensor, grid: torch.Tensor) -> tuple[torch.Tenso
     Returns:
         ``(dirs [B, K, 3, H, W], dist2 [B, K, 1, H, W])``.
     """
-    if points.ndim != 3 or points.shape[-1] != 3:
-        raise ValueError(f"points must be [B, K, 3], got {list(points.shape)}")
+    check_shape(points, "B,K,3", name="points")
     delta = points[..., None, None] - grid.unsqueeze(1)
     dist2 = (delta * delta).sum(2, keepdim=True)
     return delta * torch.rsqrt(dist2.clamp_min(1e-12)), dist2

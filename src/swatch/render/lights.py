@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import torch
 
+from swatch.shapes import check_shape
+
 
 @dataclass
 class PointLight:
@@ -16,14 +18,8 @@ class PointLight:
     intensity: torch.Tensor
 
     def __post_init__(self) -> None:
-        if self.position.ndim != 3 or self.position.shape[-1] != 3:
-            raise ValueError(
-                f"PointLight.position must be [B, K, 3], got {list(self.position.shape)}"
-            )
-        if self.intensity.ndim != 3 or self.intensity.shape[-1] not in (1, 3):
-            raise ValueError(
-                f"PointLight.intensity must be [B, K, 1|3], got {list(self.intensity.shape)}"
-            )
+        check_shape(self.position, "B,K,3", name="PointLight.position")
+        check_shape(self.intensity, "B,K,1|3", name="PointLight.intensity")
 
 
 @dataclass
@@ -34,10 +30,7 @@ class DirectionalLight:
     intensity: torch.Tensor
 
     def __post_init__(self) -> None:
-        if self.direction.ndim != 3 or self.direction.shape[-1] != 3:
-            raise ValueError(
-                f"DirectionalLight.direction must be [B, K, 3], got {list(self.direction.shape)}"
-            )
+        check_shape(self.direction, "B,K,3", name="DirectionalLight.direction")
 
 
 def sample_hemisphere(

@@ -16,6 +16,7 @@ import torch
 
 from swatch.errors import SwatchError
 from swatch.maps import Svbrdf, mix
+from swatch.shapes import check_shape
 from swatch.synth.noise import perlin
 
 __all__ = ["mix_pair", "perlin_mask", "random_alpha"]
@@ -113,8 +114,7 @@ def mix_pair(a: Svbrdf, b: Svbrdf, alpha: float | torch.Tensor) -> Svbrdf:
             f"{b.batch}x{b.width}x{b.height} — crop or resize them to one size first"
         )
     if isinstance(alpha, torch.Tensor):
-        if alpha.ndim != 4 or alpha.shape[1] != 1:
-            raise SwatchError(f"alpha must be a scalar or [B, 1, H, W], got {list(alpha.shape)}")
+        check_shape(alpha, "B,1,H,W", name="alpha")
         alpha = alpha.to(a.device, a.dtype)
     elif not 0.0 <= float(alpha) <= 1.0:
         raise SwatchError(f"alpha must lie in [0, 1], got {alpha}")

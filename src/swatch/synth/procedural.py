@@ -37,6 +37,7 @@ import torch.nn.functional as F
 from swatch.color import srgb_to_linear_np
 from swatch.errors import SwatchError
 from swatch.maps import Svbrdf
+from swatch.shapes import check_shape
 from swatch.synth.noise import spectral_noise, worley
 
 __all__ = ["FAMILIES", "generate", "generate_batch", "height_to_normal", "sample_family"]
@@ -951,8 +952,7 @@ def height_to_normal(
         >>> bool((n[:, 1] > 0).all())  # faces up (+y), towards the lower, upper part
         True
     """
-    if height.ndim != 4 or height.shape[1] != 1:
-        raise SwatchError(f"height must have shape [B, 1, H, W], got {list(height.shape)}")
+    check_shape(height, "B,1,H,W", name="height")
     mode = "circular" if tileable else "replicate"
     p = F.pad(height, (1, 1, 1, 1), mode=mode)
     d_col = (p[:, :, 1:-1, 2:] - p[:, :, 1:-1, :-2]) / 2

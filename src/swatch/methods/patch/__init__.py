@@ -39,6 +39,7 @@ from swatch.maps import Svbrdf
 from swatch.methods.patch.config import AUTO_SCALES, PatchConfig
 from swatch.methods.patch.engine import PatchMatcher
 from swatch.methods.patch.light import FittedLight, fit_light
+from swatch.shapes import check_shape
 
 __all__ = [
     "AUTO_SCALES",
@@ -52,9 +53,7 @@ __all__ = [
 
 
 def _check_inputs(photo, exemplars: list[Svbrdf]) -> None:
-    if not isinstance(photo, torch.Tensor) or photo.ndim != 4 or photo.shape[:2] != (1, 3):
-        shape = list(photo.shape) if isinstance(photo, torch.Tensor) else type(photo).__name__
-        raise ValueError(f"photo must be a [1, 3, H, W] tensor, got {shape}")
+    check_shape(photo, "1,3,H,W", name="photo", tensor=True)
     if not exemplars:
         raise ValueError("exemplars must hold at least one material")
     for i, e in enumerate(exemplars):
