@@ -214,7 +214,9 @@ def test_write_image_errors(tmp_path):
         write_image(torch.zeros(3, 4, 4), tmp_path / "x.gif")
     with pytest.raises(SwatchError, match="NaN"):
         write_image(torch.full((3, 4, 4), float("nan")), tmp_path / "x.png")
-    with pytest.raises(SwatchError, match="C in 1..4"):
+    with pytest.raises(
+        SwatchError, match=r"image must have shape \[1\|2\|3\|4, H, W\], got \[5, 4, 4\]"
+    ):
         write_image(torch.zeros(5, 4, 4), tmp_path / "x.png")
     assert list(tmp_path.iterdir()) == []
 
