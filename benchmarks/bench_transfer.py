@@ -1,12 +1,14 @@
-"""A default ``swatch transfer`` of a 1 and a 4 megapixel photo: fine-tune and inference time,
-inference megapixels and tiles per second.
+"""A default ``swatch transfer`` of photos of 1 to 268 megapixels: wall time end to end
+(start-up, reading, the method, writing the maps and previews), megapixels per second and peak
+RSS; with ``--method net``, fine-tune and inference time and tiles per second.
 
 The photo is a procedural wall (:func:`swatch.synth.procedural.generate`) rendered under the
 ambient input scene (:func:`swatch.render.render_input`) and saved as an 8-bit sRGB PNG (4:3);
 two 512² crops of the same material are the exemplars. Each row runs the real CLI in a
-subprocess with its default options (500 iterations, tile 512, overlap 256, tile batch 1) and
-reads the timings it records in ``material.json``; the child's peak RSS comes from ``wait4``.
-Extra rows with ``--iterations 0`` time inference alone for each ``--tile-batch``.
+subprocess with its default options and reads the timings it records in ``material.json``; the
+child's peak RSS comes from ``wait4``. The default method (patch) gets one row per size, with
+its stages; ``--method net`` runs 500 iterations, tile 512, overlap 256, tile batch 1, plus rows
+with ``--iterations 0`` that time inference alone for each ``--tile-batch``.
 
 Photos above :data:`STRIP_MP` megapixels are written as uncompressed TIFFs strip by strip
 from one rendered 1024² tile of the same wall (mirrored, so no seams), so the benchmark itself
@@ -15,12 +17,12 @@ never holds a large photo; ``--no-finetune`` times inference alone (one row per 
 
 Run::
 
-    python benchmarks/bench_transfer.py                        # 1 and 4 MP, shipped weights
-    python benchmarks/bench_transfer.py --megapixels 1 4 16 64 268 --no-finetune --plot docs/img/bench_scaling.png
-    python benchmarks/bench_transfer.py --quick                # seconds: 0.08 MP, 2 iterations
-    python benchmarks/bench_transfer.py --megapixels 1 --tile-batches 1 2 4 --weights W.safetensors
+    python benchmarks/bench_transfer.py                        # 1 and 4 MP, default method
+    python benchmarks/bench_transfer.py --megapixels 1 16 64 268 --plot docs/img/bench_scaling.png
+    python benchmarks/bench_transfer.py --quick                # seconds: 0.08 MP
+    python benchmarks/bench_transfer.py --method net --megapixels 1 --tile-batches 1 2 4
 
-Without ``--weights`` the shipped ``weights/ambient.safetensors`` is used, or — when it is not
+With ``--method net`` and without ``--weights`` the shipped ``weights/ambient.safetensors`` is used, or — when it is not
 there yet — a freshly initialised net of ``--preset`` (same architecture, same speed).
 The loss runs as ``swatch transfer`` runs it: its renders compiled, the rest eager
 (``benchmarks/bench_finetune.py --compile both`` times the whole loss compiled).
@@ -126,12 +128,18 @@ def default_weights(root: Path, preset: str) -> tuple[Path, str]:
 
 
 def run_transfer_cli(
-    photo: Path, exemplars: list[Path], out: Path, weights: Path, extra: list[str], env, timeout
+    photo: Path,
+    exemplars: list[Path],
+    out: Path,
+    weights: Path | None,
+    extra: list[str],
+    env,
+    timeout,
 ) -> dict:
     cmd = [sys.executable, "-m", "swatch", "transfer", str(photo), "-o", str(out)]
     for e in exemplars:
         cmd += ["-e", str(e)]
-    cmd += ["--weights", str(weights), "--force", *extra]
+    cmd += (["--weights", str(weights)] if weights is not None else []) + ["--force", *extra]
     res = run_measured(cmd, env, timeout)
     if res["returncode"] != 0:
         tail = (res["stderr"].strip().splitlines() or ["?"])[-1]
@@ -139,6 +147,8 @@ def run_transfer_cli(
     meta = json.loads((out / "material.json").read_text())["metadata"]
     return {
         **res,
+        "method": meta.get("method"),
+        "stage_s": (meta.get("patch") or {}).get("stage_s"),
         "timings": meta["timings"],
         "preset": meta.get("preset"),
         "runtime": meta.get("runtime", "torch"),
@@ -155,11 +165,15 @@ def plot(rows: list[dict], path: Path, facts: dict) -> None:
 
     ok = [r for r in rows if "error" not in r]
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
-    for it in sorted({r["iterations"] for r in ok}):
-        sel = sorted((r for r in ok if r["iterations"] == it), key=lambda r: r["mp"])
+    for it in sorted({r.get("iterations", -1) for r in ok}):
+        sel = sorted((r for r in ok if r.get("iterations", -1) == it), key=lambda r: r["mp"])
         mp = [r["mp"] for r in sel]
-        a.plot(mp, [r["process_s"] for r in sel], "o-", label=f"{it} iterations")
-        b.plot(mp, [r["peak_rss_mb"] / 1024 for r in sel], "o-", label=f"{it} iterations")
+        label = f"{it} iterations" if it >= 0 else sel[0]["method"]
+        a.plot(mp, [r["process_s"] for r in sel], "o-", label=label)
+        b.plot(mp, [r["peak_rss_mb"] / 1024 for r in sel], "o-", label=label)
+    if any(r.get("iterations", -1) < 0 for r in ok):
+        top = max(r["mp"] for r in ok)
+        a.plot([1, top], [1, top], color="grey", ls=":", lw=1, label="1 MP/s")
     for ax, label in ((a, "process wall s"), (b, "peak RSS GiB")):
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -179,9 +193,75 @@ def plot(rows: list[dict], path: Path, facts: dict) -> None:
     print(f"plot: {path}")
 
 
+STAGES = ("fit_light_s", "library_s", "index_s", "features_s", "search_s", "propagate_s", "vote_s")
+
+
+def run_default(args) -> None:
+    """One default ``swatch transfer`` per size: wall time end to end, MP/s, stages, peak RSS."""
+    env = thread_env(args.threads or None)
+    facts = machine_facts(args.threads or None)
+    root = Path(tempfile.mkdtemp(prefix="swatch-bench-transfer-")) if not args.keep else args.keep
+    root.mkdir(parents=True, exist_ok=True)
+    try:
+        print(format_facts(facts))
+        print(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}")
+        print("swatch transfer PHOTO -e EX1 -e EX2 -o OUT (default options); process wall clock\n")
+        header = (
+            "| photo | MP | method | streamed | process s | MP/s | load s | method s "
+            "| stages s (fit, library, index, features, search, propagate, vote) | peak RSS MB |"
+        )
+        print(header)
+        print(separator(header))
+        rows = []
+        for mp in args.megapixels:
+            h, w = photo_shape(mp)
+            scene = make_large_scene if mp > STRIP_MP else make_scene
+            photo, exemplars = scene(root, h, w)
+            out = root / f"out_{w}x{h}"
+            r = run_transfer_cli(photo, exemplars, out, None, [], env, args.timeout)
+            row = {"width": w, "height": h, "mp": h * w / 1e6}
+            if "error" in r:
+                rows.append({**row, "error": r["error"]})
+                print(f"| {w}×{h} | {row['mp']:.2f} | failed: {r['error']} |")
+                continue
+            t = r["timings"]
+            stages = r.get("stage_s") or {}
+            row |= {
+                "method": r["method"],
+                "streamed": r.get("streamed", False),
+                "process_s": r["wall_s"],
+                "mp_per_s": row["mp"] / r["wall_s"],
+                "timings": t,
+                "stage_s": stages,
+                "peak_rss_mb": r["peak_rss_mb"],
+                "cpu_s": r.get("cpu_s"),
+            }
+            rows.append(row)
+            method_s = t.get("patch_s", t.get("inference_s", 0.0))
+            stage_text = ", ".join(f"{stages.get(k, 0.0):.1f}" for k in STAGES)
+            print(
+                f"| {w}×{h} | {row['mp']:.2f} | {row['method']} | {row['streamed']} "
+                f"| {row['process_s']:.1f} | {row['mp_per_s']:.2f} | {t.get('load_s', 0):.1f} "
+                f"| {method_s:.1f} | {stage_text} | {row['peak_rss_mb']:.0f} |"
+            )
+            shutil.rmtree(out, ignore_errors=True)
+        write_json(args.json, {"facts": facts, "argv": sys.argv, "rows": rows})
+        if args.plot:
+            plot(rows, args.plot, facts)
+    finally:
+        if not args.keep:
+            shutil.rmtree(root, ignore_errors=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--megapixels", type=float, nargs="+", default=[1.0, 4.0])
+    p.add_argument(
+        "--method",
+        choices=("default", "net"),
+        default="default",
+        help="default: swatch transfer as typed (patch); net: the fine-tuned network",
+    )
     p.add_argument(
         "--iterations",
         type=int,
@@ -206,6 +286,8 @@ def main() -> None:
         quick_defaults(args, megapixels=[0.08], iterations=2, tile_batches=[1, 2])
     from swatch.tiling import plan_grid
 
+    if args.method == "default":
+        return run_default(args)
     env = thread_env(args.threads or None)
     facts = machine_facts(args.threads or None)
     root = Path(tempfile.mkdtemp(prefix="swatch-bench-transfer-")) if not args.keep else args.keep

@@ -88,7 +88,7 @@ def test_a_bad_choice_is_one_line_listing_the_choices(tmp_path, material, capsys
         ("transfer", "--normal-convention", ["auto", "gl", "dx"]),
         ("info", "--normal-convention", ["auto", "gl", "dx"]),
         ("render", "--scene", ["ambient", "flash"]),
-        ("evaluate", "--lighting", ["ambient", "mixed", "raking", "overcast"]),
+        ("evaluate", "--lighting", ["ambient", "mixed", "raking", "overcast", "soft"]),
         ("evaluate", "--exemplar-source", ["gt", "capture"]),
     ],
 )

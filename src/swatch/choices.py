@@ -90,6 +90,7 @@ class Lighting(StrEnum):
     MIXED = "mixed"
     RAKING = "raking"
     OVERCAST = "overcast"
+    SOFT = "soft"
 
 
 class ExemplarSource(StrEnum):

@@ -119,6 +119,52 @@ def test_fit_light_finds_the_side_the_light_is_on():
         assert pos[0] * x + pos[1] * y > 0.5, (x, y, pos)
 
 
+def _lit(m: Svbrdf) -> torch.Tensor:
+    light = PointLight(
+        torch.tensor([[[0.3, 0.2, 2.0]]]), torch.full((1, 1, 1), INPUT_LIGHT_INTENSITY)
+    )
+    return render_input(m, None, light=light, noise=False)
+
+
+def test_fit_light_finds_the_lights_colour_gradient_and_fill():
+    m = _material(5, roughness=0.5, specular=0.04, h=96, w=128)
+    plain = fit_light(_lit(m), [m])
+    assert max(abs(v) for v in plain.white_balance) < 0.05, plain
+    assert max(abs(v) for v in plain.gradient) < 0.1, plain
+    # A warm lamp: red × 1.35, blue × 0.7.
+    gains = torch.tensor([1.35, 1.0, 0.7]).view(1, 3, 1, 1)
+    warm = fit_light((_lit(m) * gains).clamp(0, 1), [m])
+    expected = torch.log(gains.flatten())
+    expected = expected - expected.mean()
+    assert torch.allclose(torch.tensor(warm.white_balance), expected, atol=0.05), warm
+    # Light falling off to the right, × exp(−0.6 x) in plane units: a point light alone
+    # explains part of it (and the gradient trades off against its position), the gradient
+    # the rest.
+    x = torch.linspace(-1, 1, 128).view(1, 1, 1, -1)
+    falling = _lit(m) * torch.exp(-0.6 * x)
+    with_gradient = fit_light(falling, [m])
+    without = fit_light(falling, [m], gradient=False)
+    assert with_gradient.gradient[0] < -0.2, with_gradient
+    assert with_gradient.residual < 0.7 * without.residual, (with_gradient, without)
+    assert plain.residual < 0.1, plain
+    # A sky besides the lamp.
+    from swatch.methods.patch.light import ambient_radiance
+
+    filled = fit_light((_lit(m) + ambient_radiance(m, 1.0)).clamp(0, 1), [m])
+    assert filled.ambient >= 0.5 > plain.ambient, (filled, plain)
+
+
+def test_patch_maps_do_not_depend_on_the_photos_exposure(two_materials, single_thread):
+    """The fitted exposure is applied once: a darker photo of the same wall gives the same
+    maps."""
+    gt, photo, exemplars = two_materials
+    cfg = PatchConfig(**FAST)
+    a = patch_transfer(photo, exemplars, cfg)
+    b = patch_transfer(photo * 0.6, exemplars, cfg)
+    for name in ("roughness", "specular", "diffuse"):
+        assert float((getattr(a, name) - getattr(b, name)).abs().mean()) < 0.02, name
+
+
 @pytest.mark.parametrize(
     ("field", "value"),
     [

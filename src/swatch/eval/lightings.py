@@ -7,7 +7,11 @@ draws from (:class:`swatch.render.photo_lighting.PhotoLightingConfig`: at least 
 * ``raking``: one warm lamp at 78–82° from the normal — the raking light photographers use to
   show relief — plus a weak cool fill from the sky;
 * ``overcast``: an overcast sky alone (no direct light), its zenith tilted 20–40° off the
-  normal, with a vertical fall-off of the light across the surface, as on a façade under cloud.
+  normal, with a vertical fall-off of the light across the surface, as on a façade under cloud;
+* ``soft``: a room's many soft lights — five lamps of 2700–6500 K spread over the hemisphere up to
+  75° from the normal, each a cluster of four points (a soft shadow and a broad highlight), a
+  fill from the sky and a linear gradient of the light (±30 %) across the surface in a random
+  direction.
 
 Both are normalised to about the input scene's mean radiance, so they differ in the direction,
 spread and colour of the light, not in exposure (the evaluation runs without exposure matching).
@@ -29,7 +33,7 @@ from swatch.render.scenes import (
     sensor,
 )
 
-UNSEEN_LIGHTINGS = ("raking", "overcast")
+UNSEEN_LIGHTINGS = ("raking", "overcast", "soft")
 _BASE = INPUT_LIGHT_INTENSITY / INPUT_LIGHT_DISTANCE**2  # irradiance scale at the plane's centre
 
 
@@ -77,6 +81,33 @@ def render_overcast(svbrdf: Svbrdf, generator: torch.Generator) -> torch.Tensor:
     return sensor(radiance * fall_off, generator)
 
 
+def render_soft(svbrdf: Svbrdf, generator: torch.Generator) -> torch.Tensor:
+    """Five soft coloured lamps, a sky fill and a gradient across the surface; see the module
+    docstring."""
+    positions, intensities = [], []
+    for _ in range(5):
+        theta = math.radians(_uniform(generator, 0, 75))
+        phi = _uniform(generator, 0, 2 * math.pi)
+        distance = _uniform(generator, 2.0, 4.0)
+        centre = distance * torch.tensor(
+            [math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)]
+        )
+        colour = temperature_rgb(torch.tensor(_uniform(generator, 2700, 6500)))
+        # Each lamp contributes about a quarter of (times its cosine) the input scene's irradiance at the centre.
+        level = _uniform(generator, 0.5, 1.5) * 0.25 * _BASE * distance**2 / 4
+        for _ in range(4):
+            positions.append(centre + (torch.rand(3, generator=generator) - 0.5) * 0.5 * distance)
+            intensities.append(level * colour)
+    light = PointLight(torch.stack(positions).view(1, -1, 3), torch.stack(intensities)[None])
+    radiance = render_point_light(svbrdf, light).sum(1)
+    radiance = radiance + _sky(svbrdf, torch.tensor([0.0, 0.0, 1.0]), 0.25 * _BASE, 7000.0)
+    angle = _uniform(generator, 0, 2 * math.pi)
+    ys = torch.linspace(-1, 1, svbrdf.height).view(1, 1, -1, 1)
+    xs = torch.linspace(-1, 1, svbrdf.width).view(1, 1, 1, -1)
+    ramp = 1 + 0.3 * (math.cos(angle) * xs + math.sin(angle) * ys)
+    return sensor(radiance * ramp, generator)
+
+
 def render_unseen(name: str, svbrdf: Svbrdf, generator: torch.Generator) -> torch.Tensor:
     """The photo of ``svbrdf`` under the unseen lighting ``name`` (one of UNSEEN_LIGHTINGS).
 
@@ -87,4 +118,6 @@ def render_unseen(name: str, svbrdf: Svbrdf, generator: torch.Generator) -> torc
         return render_raking(svbrdf, generator)
     if name == "overcast":
         return render_overcast(svbrdf, generator)
+    if name == "soft":
+        return render_soft(svbrdf, generator)
     raise ValueError(f"lighting must be one of {UNSEEN_LIGHTINGS}, got {name!r}")

@@ -30,10 +30,21 @@ class PatchConfig:
     level_weight: float = 1.0
     """Weight of the neighbourhood's mean log luminance relative to the exposure (0: ignore)."""
     lights: str = "fit"
-    """``fit`` (a point light, exposure and smooth gain fitted to the photo) or ``guess`` (a
-    fixed set of lights)."""
+    """``fit`` (a point light, a fill, the exposure, a gradient and the light's colour fitted to
+    the photo) or ``guess`` (a fixed set of lights)."""
     windows: int = 3
     """``fit``: the exemplars are rendered at ``windows × windows`` places on the photo's plane."""
+    exposure_prior: float = 1.0
+    """``fit``: weight pulling the fitted exposure towards 1 (the pipeline has matched the photo's
+    exposure to the exemplars' already, unless ``exposure="none"``)."""
+    fit_ambient: bool = True
+    """``fit``: fit a uniform fill (sky, light bounced off the room) besides the point light."""
+    fit_gradient: bool = True
+    """``fit``: fit a linear gradient of the light across the photo (a fall-off the point light
+    does not explain); the photo's features are taken with it divided out."""
+    fit_white_balance: bool = True
+    """``fit``: fit the light's colour (per-channel gains); the photo's features are taken with
+    it divided out."""
     position_weight: float = 0.5
     """``fit``: weight of the place on the plane (plane units, the photo spans [−1, 1])."""
     guess_lights: int = 4
@@ -87,7 +98,7 @@ class PatchConfig:
                 f"must be in [1, 3·patch_size²] = [1, {3 * self.patch_size**2}], "
                 f"got {self.pca_dims}",
             )
-        for name in ("level_weight", "position_weight", "coherence"):
+        for name in ("level_weight", "position_weight", "coherence", "exposure_prior"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 _bad(name, f"must be a finite number ≥ 0, got {v}")

@@ -92,7 +92,14 @@ class PatchMatcher:
         self.preview = rows(index)[..., ::f]
         self.fitted: FittedLight | None = None
         if config.lights == "fit":
-            self.fitted = fit_light(self.preview, exemplars)
+            self.fitted = fit_light(
+                self.preview,
+                exemplars,
+                exposure_prior=config.exposure_prior,
+                ambient=config.fit_ambient,
+                gradient=config.fit_gradient,
+                white_balance=config.fit_white_balance,
+            )
         clock = self._lap("fit_light_s", clock)
         if config.exemplar_scale is not None:
             self.scales = [config.exemplar_scale] * len(exemplars)
@@ -133,8 +140,24 @@ class PatchMatcher:
         r = self.r
         log = log_image(self.rows(_reflect(np.arange(ya - r, yb + r), h)))
         if self.fitted is not None:
-            log = log - self.fitted.log_exposure
+            log = log - self._light_field(ya - r, yb + r)
         return lib.features_of(F.pad(log, (r, r, 0, 0), mode="reflect")).numpy()
+
+    def _light_field(self, ya: int, yb: int) -> torch.Tensor | float:
+        """``[1, 3, yb − ya, W]`` log light of photo rows ``ya … yb − 1`` that the library's
+        renders do not have: the fitted gradient and white balance (the exposure is on the
+        renders)."""
+        fl = self.fitted
+        gx, gy = fl.gradient
+        if gx == gy == 0 and not any(fl.white_balance):
+            return 0.0
+        h, w = self.hw
+        pitch = 2 / max(max(h, w) - 1, 1)
+        xs = (torch.arange(w, dtype=torch.float32) - (w - 1) / 2) * pitch
+        ys = ((h - 1) / 2 - torch.arange(ya, yb, dtype=torch.float32)) * pitch
+        field = gx * xs[None, :] + gy * ys[:, None]
+        wb = torch.tensor(fl.white_balance, dtype=torch.float32).view(1, 3, 1, 1)
+        return field[None, None] + wb
 
     def place(self, ya: int, position_weight: float | None = None) -> tuple[float, ...]:
         """``(row, cx, cy, pitch)`` that put band pixels on the plane as the library's last two
@@ -261,23 +284,14 @@ class PatchMatcher:
         gb, gy, gx, row0 = self._grid(q, ya, yb, place)
         clock = self._lap("search_s", clock)
         allowed = np.zeros((0, 0), np.int8) if self.allowed is None else self.allowed[ya:yb]
-        fb, fy, fx, fd = kernels.match_band(
-            q,
-            gb,
-            gy,
-            gx,
-            row0,
-            cfg.query_stride,
-            place,
-            lib.features,
-            lib.base,
-            lib.bh,
-            lib.bw,
-            lib.bex,
-            allowed,
-            1.0 / (1.0 + cfg.coherence),
-            cfg.propagation_passes,
-        )
+        fb, fy, fx, fd = kernels.start_field(
+            q, gb, gy, gx, row0, cfg.query_stride, place, lib.features, lib.base, lib.bh,
+            lib.bw, lib.bex, allowed,
+        )  # fmt: skip
+        kernels.propagate(
+            q, fb, fy, fx, fd, place, lib.features, lib.base, lib.bh, lib.bw, lib.bex, allowed,
+            1.0 / (1.0 + cfg.coherence), cfg.propagation_passes,
+        )  # fmt: skip
         clock = self._lap("propagate_s", clock)
         maps = kernels.vote_band(
             fb,

@@ -43,25 +43,14 @@ def _allowed(allowed, i, j, ex) -> bool:
     return a < 0 or a == ex
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
-def match_band(  # noqa: C901 (one compiled loop nest: splitting it costs calls per pixel)
-    q,
-    grid_b,
-    grid_y,
-    grid_x,
-    grid_row0,
-    stride,
-    place,
-    feats,
-    base,
-    bh,
-    bw,
-    bex,
-    allowed,
-    bonus,
-    passes,
+@nb.njit(cache=True, nogil=True, fastmath=True, parallel=True)
+def start_field(
+    q, grid_b, grid_y, grid_x, grid_row0, stride, place, feats, base, bh, bw, bex, allowed
 ):
-    """Nearest-neighbour field of a band: ``(b, y, x, dist)``, each ``[h, w]``.
+    """The start of a band's nearest-neighbour field ``(b, y, x, dist)``, each ``[h, w]``: every
+    pixel starts from the best of the matches of its four surrounding grid pixels, moved by its
+    offset from each — all candidates of the nearest one, the best of the others. Pixels are
+    independent, so rows run in parallel.
 
     Args:
         q: ``[h, w, D]`` float32 features of the band's pixels.
@@ -70,9 +59,6 @@ def match_band(  # noqa: C901 (one compiled loop nest: splitting it costs calls 
             block −1: none.
         place: ``(row of the band's first line, cx, cy, pitch)`` of the place on the plane.
         allowed: ``[h, w]`` int8 exemplar each pixel may copy from (−1: any), or ``[0, 0]``.
-        bonus: a match taken over from a neighbour wins when ``bonus · its distance`` is below
-            the current score (coherence).
-        passes: scan-order propagation passes (alternately forward and backward).
     """
     h, w = q.shape[0], q.shape[1]
     gh, gw, nk = grid_b.shape
@@ -81,10 +67,7 @@ def match_band(  # noqa: C901 (one compiled loop nest: splitting it costs calls 
     fy = np.zeros((h, w), np.int32)
     fx = np.zeros((h, w), np.int32)
     fd = np.full((h, w), np.inf, np.float32)
-    fs = np.full((h, w), np.inf, np.float32)
-    # 1. Every pixel starts from the best of the matches of its four surrounding grid pixels,
-    # moved by its offset from each: all candidates of the nearest one, the best of the others.
-    for i in range(h):
+    for i in nb.prange(h):
         py = (cy - (row_off + i)) * pitch
         a0 = (i - grid_row0) // stride
         near_a = 1 if (i - grid_row0) - a0 * stride > stride // 2 else 0
@@ -106,9 +89,28 @@ def match_band(  # noqa: C901 (one compiled loop nest: splitting it costs calls 
                         y = min(max(y, 0), bh[b] - 1)
                         x = min(max(x, 0), bw[b] - 1)
                         d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x, px, py)
-                        if d < fs[i, j]:
-                            fb[i, j], fy[i, j], fx[i, j], fd[i, j], fs[i, j] = b, y, x, d, d
-    # 2. PatchMatch propagation in scan order (Barnes et al. 2009): a pixel tries the match of
+                        if d < fd[i, j]:
+                            fb[i, j], fy[i, j], fx[i, j], fd[i, j] = b, y, x, d
+    return fb, fy, fx, fd
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def propagate(q, fb, fy, fx, fd, place, feats, base, bh, bw, bex, allowed, bonus, passes):
+    """Refine a band's nearest-neighbour field in place and return it (``(b, y, x, dist)``).
+
+    Args:
+        q: ``[h, w, D]`` float32 features of the band's pixels.
+        fb, fy, fx, fd: ``[h, w]`` the field from :func:`start_field`.
+        place: ``(row of the band's first line, cx, cy, pitch)`` of the place on the plane.
+        allowed: ``[h, w]`` int8 exemplar each pixel may copy from (−1: any), or ``[0, 0]``.
+        bonus: a match taken over from a neighbour wins when ``bonus · its distance`` is below
+            the current score (coherence).
+        passes: scan-order propagation passes (alternately forward and backward).
+    """
+    h, w = q.shape[0], q.shape[1]
+    row_off, cx, cy, pitch = place
+    fs = fd.copy()
+    # PatchMatch propagation in scan order (Barnes et al. 2009): a pixel tries the match of
     # the neighbour just visited, shifted by one pixel, so coherent runs grow across the band.
     for p in range(passes):
         step = 1 if p % 2 == 0 else -1

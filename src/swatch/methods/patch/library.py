@@ -21,6 +21,7 @@ from swatch.methods.patch.config import PatchConfig
 from swatch.methods.patch.light import (
     LOG_OFFSET,
     FittedLight,
+    ambient_radiance,
     guessed_lights,
     point_light,
 )
@@ -208,6 +209,20 @@ def scaled(exemplar: Svbrdf, scale: float) -> Svbrdf:
     return exemplar.resize(h, w)
 
 
+def _render(
+    svbrdf: Svbrdf, light: PointLight, window: PlaneWindow | None, fitted: FittedLight | None
+) -> torch.Tensor:
+    """``[1, 3, H, W]`` linear render of one library block under the photo's light."""
+    img = render_point_light(svbrdf, light, diffuse_boost=SKY_DOME_FACTOR, window=window)[:, 0]
+    if fitted is None:
+        return img
+    if fitted.ambient:
+        img = img + ambient_radiance(svbrdf, fitted.ambient)
+    # The photo's exposure on the renders, so that they clip where the photo does; the gradient
+    # and white balance are divided out of the photo instead (they vary across it).
+    return img * math.exp(fitted.log_exposure)
+
+
 @torch.no_grad()
 def build_library(
     photo_hw: tuple[int, int],
@@ -244,11 +259,7 @@ def build_library(
                 continue
             position = None if fitted is None else fitted.position
             for light, window in _views(photo_hw, es, cfg, position, n_images, windows):
-                img = render_point_light(es, light, diffuse_boost=SKY_DOME_FACTOR, window=window)
-                img = img[:, 0]
-                if fitted is not None:
-                    img = img * math.exp(fitted.log_exposure)
-                renders.append(log_image(img))
+                renders.append(log_image(_render(es, light, window, fitted)))
                 blocks.append((i, len(maps), window))
             maps.append(torch.cat([es.normal, es.diffuse, es.roughness, es.specular], 1)[0])
             map_scales.append(s)

@@ -11,6 +11,7 @@ import torch
 import torch.nn.functional as F
 
 from swatch.maps import Svbrdf, luminance
+from swatch.render.geometry import plane_grid
 from swatch.render.lights import PointLight
 from swatch.render.scenes import (
     INPUT_LIGHT_DISTANCE,
@@ -25,18 +26,43 @@ LOG_OFFSET = 1.0 / 128
 
 @dataclass(frozen=True)
 class FittedLight:
-    """The photo's light as fitted: ``photo ≈ render(position) × exp(log_exposure)``.
+    """The photo's light as fitted: ``photo_c ≈ (render(position) + ambient · _BASE · albedo)
+    × exp(log_exposure + white_balance_c + gradient · (x, y))``.
 
     Attributes:
         position: ``[x, y, z]`` of the input-scene point light.
         log_exposure: the shared exposure, in natural-log units.
+        ambient: a uniform fill (sky, bounce light) in units of the input light's irradiance at
+            the plane's centre, lighting each pixel's albedo.
+        gradient: ``(gx, gy)``: the change of log light per plane unit along x and y (up): a
+            smooth fall-off the point light does not explain.
+        white_balance: per-channel log gains of the light's colour (mean zero).
+        residual: RMS log-luminance error of the fit on the coarse photo (how much of its
+            low-frequency shading the model leaves unexplained).
     """
 
     position: list[float]
     log_exposure: float
+    ambient: float = 0.0
+    gradient: tuple[float, float] = (0.0, 0.0)
+    white_balance: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    residual: float = 0.0
 
     def to_dict(self) -> dict:
-        return {"position": self.position, "log_exposure": self.log_exposure}
+        return {
+            "position": self.position,
+            "log_exposure": self.log_exposure,
+            "ambient": self.ambient,
+            "gradient": list(self.gradient),
+            "white_balance": list(self.white_balance),
+            "residual": self.residual,
+        }
+
+
+def ambient_radiance(svbrdf: Svbrdf, level: float) -> torch.Tensor:
+    """``[B, 3, H, W]`` radiance of a uniform fill of ``level`` (see :class:`FittedLight`)."""
+    albedo = svbrdf.diffuse * (1 - svbrdf.specular) + svbrdf.specular
+    return level * (INPUT_LIGHT_INTENSITY / INPUT_LIGHT_DISTANCE**2) * albedo
 
 
 def point_light(position: torch.Tensor, intensity: float) -> PointLight:
@@ -64,18 +90,39 @@ def _log_luminance(linear: torch.Tensor) -> torch.Tensor:
     return torch.log(luminance(linear.clamp(0, 1)) + LOG_OFFSET)
 
 
+# Fill levels tried by the fit (× the input light's irradiance at the centre).
+AMBIENT_LEVELS = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0)
+# Ridge weight on the gradient, per (plane unit)⁻¹ squared.
+GRADIENT_PRIOR = 0.01
+
+
 @torch.no_grad()
 def fit_light(
-    photo: torch.Tensor, exemplars: list[Svbrdf], size: int = 32, exposure_prior: float = 1.0
+    photo: torch.Tensor,
+    exemplars: list[Svbrdf],
+    size: int = 32,
+    exposure_prior: float = 1.0,
+    ambient: bool = True,
+    gradient: bool = True,
+    white_balance: bool = True,
 ) -> FittedLight:
-    """The input-scene point light that best explains the photo's low-frequency shading.
+    """The light that best explains the photo's low-frequency shading (:class:`FittedLight`).
 
     Every exemplar's mean maps make a flat material, rendered over the photo's plane at
-    ``size`` pixels under candidate positions (polar angle 0–70°, three distances). Each
-    coarse photo pixel is explained by the flat material that fits it best (a photo may show
-    several materials), up to one exposure shared by the photo, pulled towards 1 by
-    ``exposure_prior`` (the pipeline has already matched the exposure to the exemplars'). The
-    best position is refined on a finer grid around it.
+    ``size`` pixels under candidate positions of the input-scene point light (polar angle 0–70°,
+    three distances) and fill levels (:data:`AMBIENT_LEVELS`). Each coarse photo pixel is
+    explained by the flat material that fits it best (a photo may show several materials), up
+    to one exposure — pulled towards 1 by ``exposure_prior`` (the pipeline has already matched
+    the exposure to the exemplars') — and a linear gradient of log light across the plane. The
+    best position is refined on a finer grid around it; the light's colour is what is left per
+    channel.
+
+    Args:
+        photo: linear ``[1, 3, H, W]``.
+        exemplars: batch-1 materials.
+        size: long side of the coarse photo compared.
+        exposure_prior: weight pulling the exposure towards 1.
+        ambient, gradient, white_balance: fit that part of the light (else it stays zero).
 
     Returns:
         The :class:`FittedLight`.
@@ -83,11 +130,21 @@ def fit_light(
     h, w = photo.shape[-2:]
     f = size / max(h, w)
     hs, ws = max(2, round(h * f)), max(2, round(w * f))
-    target = _log_luminance(F.interpolate(photo, size=(hs, ws), mode="area"))[0, 0]
+    small = F.interpolate(photo, size=(hs, ws), mode="area").clamp(0, 1)
+    target = torch.log(luminance(small) + LOG_OFFSET)[0, 0]
     valid = (target > math.log(0.002 + LOG_OFFSET)) & (target < math.log(0.98 + LOG_OFFSET))
     if int(valid.sum()) < 4:
         valid = torch.ones_like(valid)
     target = target[valid]
+    target_rgb = torch.log(small[0] + LOG_OFFSET)[:, valid]  # [3, n]
+    grid = plane_grid(hs, ws)[0, :2][:, valid]  # [2, n] plane x, y (up)
+    design = torch.cat([torch.ones(1, grid.shape[1]), grid]).T  # [n, 3]
+    n = design.shape[0]
+    # Normal equations of (1/n)·|c − A·θ|² + exposure_prior·θ₀² + GRADIENT_PRIOR·|θ₁,₂|².
+    ridge = torch.diag(torch.tensor([exposure_prior, GRADIENT_PRIOR, GRADIENT_PRIOR]))
+    solve = torch.linalg.inv(design.T @ design / n + ridge) @ design.T / n  # [3, n]
+    if not gradient:
+        solve = torch.cat([design[:, :1].T / n / (1 + exposure_prior), torch.zeros(2, n)])
     flats = []
     for e in exemplars:
         flat = Svbrdf.constant(1, hs, ws)
@@ -95,46 +152,82 @@ def fit_light(
         flat.roughness[:] = e.roughness.mean((2, 3), keepdim=True)
         flat.specular[:] = e.specular.mean((2, 3), keepdim=True)
         flats.append(flat)
+    fills = [ambient_radiance(m, 1.0)[0][:, valid] for m in flats]  # [3, n] each
+    levels = AMBIENT_LEVELS if ambient else (0.0,)
 
-    def score(positions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def radiance(positions: torch.Tensor) -> torch.Tensor:
+        """``[E, K, 3, n]`` point-light radiance of each flat material at the valid pixels."""
         light = point_light(positions, INPUT_LIGHT_INTENSITY)
-        # [E, K, n]: log luminance of each flat material under each light at the valid pixels
-        r = torch.stack(
+        return torch.stack(
             [
-                torch.log(
-                    luminance(render_point_light(m, light, diffuse_boost=SKY_DOME_FACTOR)[0])
-                    + LOG_OFFSET
-                )[:, 0][:, valid]
+                render_point_light(m, light, diffuse_boost=SKY_DOME_FACTOR)[0][..., valid]
                 for m in flats
             ]
         )
-        d = target - r
-        offset = torch.zeros(d.shape[1])
-        for _ in range(3):  # alternate: best material per pixel, then the shared exposure
-            best = (d - offset[None, :, None]).abs().argmin(0, keepdim=True)
-            chosen = d.gather(0, best)[0]  # [K, n]
-            offset = chosen.mean(1) / (1 + exposure_prior)
-        err = ((d - offset[None, :, None]) ** 2).min(0).values.mean(1)
-        return err + exposure_prior * offset**2, offset
+
+    def explain(d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``d`` ``[E, K, n]`` log residuals → error ``[K]``, coefficients ``[K, 3]`` and the
+        material each pixel takes ``[K, n]``."""
+        coef = torch.zeros(d.shape[1], 3)
+        for _ in range(3):  # alternate: best material per pixel, then exposure and gradient
+            pred = coef @ design.T  # [K, n]
+            best = (d - pred[None]).abs().argmin(0, keepdim=True)
+            coef = d.gather(0, best)[0] @ solve.T
+        pred = coef @ design.T
+        err = ((d - pred[None]) ** 2).min(0).values.mean(1)
+        penalty = exposure_prior * coef[:, 0] ** 2 + GRADIENT_PRIOR * (coef[:, 1:] ** 2).sum(1)
+        return err + penalty, coef, best[0]
+
+    def score(rad: torch.Tensor, level: float):
+        fill = torch.stack(fills)[:, None] * level  # [E, 1, 3, n]
+        r = torch.log(luminance((rad + fill).transpose(1, 2)).transpose(1, 2)[:, :, 0] + LOG_OFFSET)
+        return explain(target - r)
 
     best = None
+    pol, azi = torch.meshgrid(
+        torch.arange(0.0, 71.0, 5.0), torch.arange(0.0, 360.0, 15.0), indexing="ij"
+    )
     for distance in (0.6 * INPUT_LIGHT_DISTANCE, INPUT_LIGHT_DISTANCE, 2.0 * INPUT_LIGHT_DISTANCE):
-        pol, azi = torch.meshgrid(
-            torch.arange(0.0, 71.0, 5.0), torch.arange(0.0, 360.0, 15.0), indexing="ij"
-        )
         pos = _polar_positions(pol.flatten(), azi.flatten(), distance)
-        err, off = score(pos)
-        i = int(err.argmin())
-        if best is None or err[i] < best[0]:
-            best = (float(err[i]), pos[i], float(off[i]))
+        rad = radiance(pos)
+        for level in levels:
+            err, _, _ = score(rad, level)
+            i = int(err.argmin())
+            if best is None or err[i] < best[0]:
+                best = (float(err[i]), pos[i], level)
     # Refine: a local grid of ±0.3 plane units and ±20 % height around the winner.
-    _, p0, _ = best
+    _, p0, level = best
     dx = torch.linspace(-0.3, 0.3, 13)
     dz = torch.linspace(0.8, 1.2, 5)
     gx, gy, gz = torch.meshgrid(dx, dx, dz, indexing="ij")
-    pos = torch.stack([p0[0] + gx.flatten(), p0[1] + gy.flatten(), p0[2] * gz.flatten()], -1)
-    err, off = score(pos)
+    pos = torch.cat(
+        [
+            p0[None],
+            torch.stack([p0[0] + gx.flatten(), p0[1] + gy.flatten(), p0[2] * gz.flatten()], -1),
+        ]
+    )
+    rad = radiance(pos)
+    err, coef, chosen = score(rad, level)
     i = int(err.argmin())
-    if err[i] < best[0]:
-        best = (float(err[i]), pos[i], float(off[i]))
-    return FittedLight([float(v) for v in best[1]], best[2])
+    position, coef, chosen = pos[i], coef[i], chosen[i]
+    # The residual without the priors' penalties.
+    lit = rad[:, i] + torch.stack(fills) * level  # [E, 3, n]
+    lum = torch.log(luminance(lit[..., None])[:, 0, :, 0] + LOG_OFFSET)  # [E, n]
+    miss = (target - lum - coef @ design.T).gather(0, chosen[None])[0]
+    residual = float(miss.square().mean().sqrt())
+    balance = (0.0, 0.0, 0.0)
+    if white_balance:
+        # What the luminance fit leaves in each channel, at the chosen materials.
+        rad = radiance(position[None])[:, 0] + torch.stack(fills) * level  # [E, 3, n]
+        picked = rad.gather(0, chosen.view(1, 1, -1).expand(1, 3, -1))[0]  # [3, n]
+        rest = (target_rgb - torch.log(picked + LOG_OFFSET) - (coef @ design.T)[None]).mean(1)
+        rest = rest - rest.mean()
+        balance = tuple(float(v) for v in rest)
+    return FittedLight(
+        [float(v) for v in position],
+        float(coef[0]),
+        float(level),
+        (float(coef[1]), float(coef[2])),
+        balance,
+        residual,
+    )
