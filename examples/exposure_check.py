@@ -18,7 +18,6 @@ from swatch.eval.metrics import map_rmse
 from swatch.eval.protocol import make_case
 from swatch.pipeline import exposure_gain, run_transfer
 from swatch.readers import load_material
-from swatch.train.finetune import FinetuneConfig
 
 ap = argparse.ArgumentParser()
 ap.add_argument("material")
@@ -35,11 +34,10 @@ for ev in (-1, 0, 1):
     gain = exposure_gain("auto", photo, case.exemplars)
     row = {"ev": ev, "gain": gain, "ideal_gain": 2.0**-ev}
     for mode in ("auto", "none"):
-        cfg = FinetuneConfig(iterations=args.iterations)
         r = run_transfer(
             photo,
             case.exemplars,
-            finetune_config=cfg,
+            iterations=args.iterations,
             do_finetune=args.iterations > 0,
             exposure=mode,
         )

@@ -145,7 +145,7 @@ def assignment(iterations: int, methods: list[str]) -> dict:
         if method == "net-pretrained":
             kw["do_finetune"] = False
         if method == "net-finetuned":
-            kw["finetune_config"] = cfg
+            kw["finetune"] = cfg
         t = time.perf_counter()
         r = run_transfer(d.photo, ex, exposure="none", **kw)
         maps = reg.assign(r.svbrdf, ex)[0]

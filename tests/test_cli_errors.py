@@ -716,14 +716,14 @@ def test_the_cli_names_flags_where_the_library_names_parameters(capsys, assets, 
     """The library's error speaks Python (``tile_batch``, ``use gamma=2.2``); the CLI's line
     speaks flags (``--tile-batch``, ``use --gamma 2.2``) and never the Python spelling."""
     from swatch.errors import ParameterError
-    from swatch.pipeline import check_transfer_options
+    from swatch.transfer_config import TransferConfig
 
     extra, name, says = BAD_OPTIONS[row]
     parameter = extra[0].removeprefix("--").replace("-", "_")
     value = float(extra[1]) if parameter == "gamma" else extra[1]
     value = int(value) if parameter == "tile_batch" else value
     with pytest.raises(ParameterError) as caught:
-        check_transfer_options(**{parameter: value})
+        TransferConfig(**{parameter: value})
     assert caught.value.parameter == parameter and "--" not in str(caught.value)
     rc, _, err = _transfer(capsys, assets, *extra, out=tmp_path / "out")
     line = _refused(rc, err, name=name, says=says)

@@ -19,6 +19,7 @@ from swatch.readers import load_material
 from swatch.render import render_input
 from swatch.synth.procedural import generate
 from swatch.train.losses import make_loss
+from swatch.transfer_config import TransferConfig
 
 pytestmark = pytest.mark.usefixtures("single_thread", "eager_loss")
 
@@ -75,10 +76,11 @@ output = "out/broken"
 def test_load_jobs_reads_defaults_and_resolves_paths(inputs, tiny_weights):
     path = _write(inputs / "jobs.toml", JOBS_TOML.format(weights=tiny_weights()))
     wall, pair, broken = load_jobs(path)
-    assert wall.name == "wall" and wall.iterations == 2 and wall.export == ("gltf",)
+    assert wall.name == "wall" and wall.config.finetune.iterations == 2
+    assert wall.export == ("gltf",)
     assert wall.photos == (str(inputs / "photos" / "a.png"),)
     assert wall.exemplars == (str(inputs / "exemplars" / "ex"),)
-    assert pair.name == "pair" and pair.method == "lookup"  # named after its output
+    assert pair.name == "pair" and pair.config.method == "lookup"  # named after its output
     assert pair.material_folders() == [inputs / "out" / "pair" / "a", inputs / "out" / "pair" / "b"]
     assert broken.output == str(inputs / "out" / "broken")
 
@@ -160,7 +162,7 @@ def test_run_jobs_in_process_returns_results_in_order(inputs):
             exemplars=(str(inputs / "exemplars" / "ex"),),
             output=str(inputs / "o1"),
             name="one",
-            method="lookup",
+            config=TransferConfig(method="lookup"),
         ),
         JobSpec(photos=("nope.png",), exemplars=("nope",), output=str(inputs / "o2"), name="two"),
     ]
@@ -179,7 +181,7 @@ def test_run_jobs_on_a_running_scheduler(inputs):
         exemplars=(str(inputs / "exemplars" / "ex"),),
         output=str(inputs / "remote"),
         name="remote",
-        method="lookup",
+        config=TransferConfig(method="lookup"),
     )
     with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
         (result,) = run_jobs([job], cluster=cluster.scheduler_address)

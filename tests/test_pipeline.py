@@ -36,7 +36,7 @@ def test_lookup_and_pretrained_normals(scene, tiny_weights, single_thread):
     r = run_transfer(
         photo,
         ex,
-        finetune_config=cfg,
+        finetune=cfg,
         method="net",
         weights=tiny_weights(),
         tile=256,
@@ -60,7 +60,7 @@ def test_patch_method_uses_its_config_and_refuses_bad_settings(scene, single_thr
         photo,
         ex,
         method="patch",
-        patch_config=PatchConfig(seed=4, library_size=20_000),
+        patch=PatchConfig(seed=4, library_size=20_000),
         on_progress=lambda d, t: calls.append((d, t)),
     )
     assert (r.svbrdf.height, r.svbrdf.width) == (96, 160)
@@ -68,7 +68,7 @@ def test_patch_method_uses_its_config_and_refuses_bad_settings(scene, single_thr
     assert r.info["patch"]["library_size"] == 20_000 and "fitted_light" in r.info["patch"]
     assert calls and calls[-1][0] == calls[-1][1]
     with pytest.raises(SwatchError, match="patch_size"):
-        run_transfer(photo, ex, method="patch", patch_config=PatchConfig(patch_size=4))
+        run_transfer(photo, ex, method="patch", patch=PatchConfig(patch_size=4))
 
 
 def test_a_collapsed_fine_tune_is_reported(scene, tiny_weights, single_thread, monkeypatch):
@@ -181,7 +181,7 @@ def test_transfer_maps_flat_fine_tune_keywords_into_the_groups(scene, tiny_weigh
     assert cfg.loss == FinetuneConfig().loss and cfg.guard == FinetuneConfig().guard
     # Dotted paths, and flat keywords on top of a given config.
     base = FinetuneConfig(iterations=2).updated(map_weight=0.5)
-    transfer(photo, ex, finetune_config=base, **{"optim.beta1": 0.9}, **kw)
+    transfer(photo, ex, finetune=base, **{"optim.beta1": 0.9}, **kw)
     cfg = seen[-1]
     assert (cfg.iterations, cfg.loss.map_weight, cfg.optim.beta1) == (2, 0.5, 0.9)
 

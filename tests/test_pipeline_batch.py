@@ -72,7 +72,7 @@ def test_iter_transfer_records_each_photo_and_the_shared_fine_tune(photos, tiny_
             paths,
             [exemplar],
             method="net",
-            finetune_config=cfg,
+            finetune=cfg,
             weights=tiny_weights(),
             tile=256,
             overlap=128,

@@ -1,8 +1,9 @@
 """swatch: exemplar-guided SVBRDF capture and design of large planar surfaces.
 
 Conventions (tensor layout, colour spaces, normal frame) live in :mod:`swatch.maps`. The Python
-API (docs/api.md): :func:`transfer`, :func:`transfer_many`, :func:`load_material`,
-:func:`save_material`, :func:`export_material`, and ``swatch.capture.capture``.
+API (docs/api.md): :func:`transfer`, :func:`transfer_many` and their options
+(:class:`TransferConfig`), :func:`load_material`, :func:`save_material`,
+:func:`export_material`, and ``swatch.capture.capture``.
 """
 
 from swatch.errors import ParameterError, SwatchError
@@ -11,6 +12,7 @@ __all__ = [
     "ParameterError",
     "Svbrdf",
     "SwatchError",
+    "TransferConfig",
     "__version__",
     "export_material",
     "load_material",
@@ -26,6 +28,7 @@ _LAZY = {
     "Svbrdf": "swatch.maps",
     "transfer": "swatch.pipeline",
     "transfer_many": "swatch.pipeline",
+    "TransferConfig": "swatch.transfer_config",
     "load_material": "swatch.readers",
     "save_material": "swatch.materials",
     "export_material": "swatch.export",

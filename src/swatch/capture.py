@@ -128,7 +128,8 @@ def capture(
 ) -> CaptureResult:
     """Flash photo (path or linear ``[1,3,H,W]``) → exemplar SVBRDF, optionally refined."""
     from swatch.images import load_photo
-    from swatch.pipeline import MAX_EXPOSURE_EV, MIN_PHOTO_SIDE
+    from swatch.pipeline import MIN_PHOTO_SIDE
+    from swatch.transfer_config import MAX_EXPOSURE_EV
 
     t0 = time.perf_counter()
     if not abs(ev) <= MAX_EXPOSURE_EV:  # NaN or a typo: 2**ev overflows or blanks the photo

@@ -935,22 +935,32 @@ def transfer(
     """
     import time
 
-    from swatch.methods.patch import PatchConfig
     from swatch.outputs import check_output_path
-    from swatch.pipeline import STREAM_PIXELS, iter_transfer, save_transfer
-    from swatch.train.finetune import FinetuneConfig
+    from swatch.pipeline import iter_transfer, save_transfer
 
     if bits not in (8, 16):
         raise SwatchError(f"--bits must be 8 or 16, got {bits}")
     real_size = _parse_size_m(size_m) if size_m is not None else None
-    scale = _parse_exemplar_scale(exemplar_scale)
-    cfg = FinetuneConfig().updated(
+    config = _transfer_config(
         iterations=iterations,
         seed=seed,
+        tile=tile,
+        overlap=overlap,
+        tile_batch=tile_batch,
+        device=device,
+        runtime=runtime,
+        no_finetune=no_finetune,
+        no_augment=no_augment,
+        keep_pretrained_normals=keep_pretrained_normals,
+        normal_convention=normal_convention,
+        exemplar_scale=exemplar_scale,
         crop_size=crop_size,
-        augment=not no_augment,
-        exemplar_scale=1.0 if scale is None else scale,
         photo_lighting=photo_lighting,
+        exposure=exposure,
+        init=init,
+        method=method,
+        weights=weights,
+        gamma=gamma,
     )
     inputs = [*photo, *exemplar, regions, *(mask or [])]
     targets = _transfer_targets(photo, output, force, inputs)  # fail before minutes of work
@@ -960,8 +970,9 @@ def transfer(
     written: list[tuple[Path, dict]] = []
     with _progress() as bar:
         net = method == Method.NET
+        fine_tunes = net and config.do_finetune
         steps = bar.add_task(
-            "fine-tune", total=iterations if net and not no_finetune else 0, extra=""
+            "fine-tune", total=config.finetune.iterations if fine_tunes else 0, extra=""
         )
         tiles_name = "tiles" if net else method.value
         tiles = [bar.add_task(tiles_name, total=None, extra="")]
@@ -978,26 +989,11 @@ def transfer(
         results = iter_transfer(
             photo,
             exemplar,
-            finetune_config=cfg,
-            do_finetune=not no_finetune,
-            tile=tile,
-            overlap=overlap,
-            tile_batch=tile_batch,
-            device=device,
-            keep_pretrained_normals=keep_pretrained_normals.value,
-            normal_convention=normal_convention.value,
-            exposure=exposure,
-            init=init.value,
-            method=method.value,
-            weights=weights,
-            gamma=gamma,
+            config,
             on_step=lambda step, loss: bar.update(steps, completed=step, extra=f"loss {loss:.3f}"),
             on_tile=on_tile,
-            patch_config=PatchConfig(seed=seed, exemplar_scale=scale),
             on_progress=on_tile,
             on_photo=on_photo,
-            stream_pixels=STREAM_PIXELS,
-            runtime=runtime,
             regions=regions,
             masks=mask or None,
             on_regions=lambda r: _report_regions(r, exemplar),
@@ -1012,6 +1008,75 @@ def transfer(
     if save_finetuned is not None and model is not None:
         _save_finetuned(model, save_finetuned, photo, written[0][1])
     _report_transfer(written, method)
+
+
+def _transfer_config(
+    *,
+    iterations: int,
+    seed: int,
+    tile: int,
+    overlap: int,
+    tile_batch: int,
+    device: str,
+    runtime: str,
+    no_finetune: bool,
+    no_augment: bool,
+    keep_pretrained_normals: str,
+    normal_convention: str,
+    exemplar_scale: str,
+    crop_size: int,
+    photo_lighting: float,
+    exposure: str,
+    init: str,
+    method: str,
+    weights: Path | None,
+    gamma: float | None,
+):
+    """The :class:`~swatch.transfer_config.TransferConfig` of `swatch transfer`'s options (the
+    command's parameters of the same names; the others name files)."""
+    from swatch.pipeline import STREAM_PIXELS
+    from swatch.transfer_config import TransferConfig
+
+    return TransferConfig(
+        method=str(method),
+        do_finetune=not no_finetune,
+        weights=None if weights is None else str(weights),
+        init=str(init),
+        keep_pretrained_normals=str(keep_pretrained_normals),
+        tile=tile,
+        overlap=overlap,
+        tile_batch=tile_batch,
+        device=device,
+        runtime=runtime,
+        normal_convention=str(normal_convention),
+        exposure=exposure,
+        gamma=gamma,
+        stream_pixels=STREAM_PIXELS,
+    ).updated(
+        iterations=iterations,
+        seed=seed,
+        crop_size=crop_size,
+        augment=not no_augment,
+        photo_lighting=photo_lighting,
+        exemplar_scale=_parse_exemplar_scale(exemplar_scale),
+    )
+
+
+def transfer_config_from_cli(args: list[str]):
+    """The :class:`~swatch.transfer_config.TransferConfig` that ``swatch transfer ARGS`` runs,
+    parsed and checked without running anything.
+
+    Raises:
+        ParameterError: a bad option (naming its Python field).
+    """
+    import inspect
+
+    from typer.main import get_command
+
+    command = get_command(app).get_command(None, "transfer")  # type: ignore[attr-defined]
+    ctx = command.make_context("swatch transfer", list(args))
+    names = inspect.signature(_transfer_config).parameters
+    return _transfer_config(**{name: ctx.params[name] for name in names})
 
 
 def _transfer_targets(

@@ -24,7 +24,7 @@ from swatch.color import linear_to_srgb
 from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.eval.metrics import all_metrics
 from swatch.maps import Svbrdf
-from swatch.methods.base import DEFAULT_METHOD, method_class
+from swatch.methods.base import DEFAULT_METHOD
 from swatch.outputs import staged_folder, write_image
 
 # (family, seed) of the three materials of the wall: rough brick, shiny painted metal, tiles.
@@ -152,14 +152,15 @@ def run_demo(
     """
     from swatch.eval.baselines import mean_material
     from swatch.materials import save_material
-    from swatch.methods.patch import PatchConfig
     from swatch.pipeline import run_transfer
     from swatch.regions import write_region_outputs
     from swatch.result_previews import write_previews
-    from swatch.train.finetune import FinetuneConfig
+    from swatch.transfer_config import TransferConfig
 
-    cfg = FinetuneConfig(iterations=iterations, seed=seed)  # bad values fail now, not later
-    method_class(method)
+    # Bad values fail now, not later.
+    config = TransferConfig(method=method, weights=weights).updated(
+        iterations=iterations, seed=seed
+    )
     t0 = time.perf_counter()
     scene = build_scene(seed)
     ex = [e for _, e in scene.exemplars]
@@ -168,28 +169,15 @@ def run_demo(
     summary |= {"metrics": {}, "timings": {}}
     if method == "net":
         summary["iterations"] = iterations
-        runs["pretrained"] = run_transfer(
-            scene.photo, ex, method="net", do_finetune=False, weights=weights
-        )
-        runs["finetuned"] = run_transfer(
-            scene.photo,
-            ex,
-            method="net",
-            finetune_config=cfg,
-            weights=weights,
-            on_step=on_step,
-            on_tile=on_tile,
-        )
+        pretrained = TransferConfig(method="net", do_finetune=False, weights=weights)
+        runs["pretrained"] = run_transfer(scene.photo, ex, pretrained)
+        runs["finetuned"] = run_transfer(scene.photo, ex, config, on_step=on_step, on_tile=on_tile)
     else:
         mean = mean_material(ex, scene.truth.height, scene.truth.width)
         summary["metrics"]["mean"] = all_metrics(mean, scene.truth)
         for name in dict.fromkeys(["lookup", method]):
             runs[name] = run_transfer(
-                scene.photo,
-                ex,
-                method=name,
-                patch_config=PatchConfig(seed=seed),
-                on_progress=on_progress,
+                scene.photo, ex, config.updated(method=name), on_progress=on_progress
             )
     for name, r in runs.items():
         summary["metrics"][name] = all_metrics(r.svbrdf, scene.truth)

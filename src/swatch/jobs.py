@@ -19,8 +19,10 @@ A job file holds a list of jobs and optional defaults that every job inherits::
     method = "lookup"
 
 The same in YAML is a mapping with ``defaults:`` and ``jobs:``. Each job is a
-:class:`JobSpec`; :func:`load_jobs` checks every key before anything runs and names the file,
-the job and the key in its one-line error. :func:`run_jobs` hands the jobs to
+:class:`JobSpec`: its files, and a :class:`~swatch.transfer_config.TransferConfig` made of its
+other keys (:data:`TRANSFER_KEYS`, each a setting's name). :func:`load_jobs` checks every key
+before anything runs and names the file, the job and the key in its one-line error (``finetune``
+is read as the old spelling of ``do_finetune``). :func:`run_jobs` hands the jobs to
 ``dask.distributed`` (a local cluster of worker processes, or a running scheduler), or runs them
 here one after another; a job that fails is reported and the others still run.
 """
@@ -32,11 +34,11 @@ import os
 import time
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from swatch.defaults import DEFAULT_ITERATIONS
 from swatch.errors import ParameterError, SwatchError, excerpt, shorten
+from swatch.transfer_config import TransferConfig
 
 # Job files are small; a bigger one is a mistake or an attack on the parser.
 MAX_JOB_FILE_BYTES = 1024 * 1024
@@ -50,7 +52,10 @@ _CHOICES = {
     "init": ("prior", "random"),
     "keep_pretrained_normals": ("auto", "on", "off"),
     "normal_convention": ("auto", "gl", "dx"),
+    "runtime": ("auto", "torch", "onnx"),
 }
+# Old spellings of keys, still read.
+_OLD_KEYS = {"finetune": "do_finetune"}
 
 
 @dataclass(frozen=True)
@@ -65,20 +70,8 @@ class JobSpec:
         name: the job's name in the summary (default: the output folder's name).
         export: export formats written beside each material, into
             ``<material>_export/<format>/`` (``swatch export``'s formats).
-        iterations: fine-tuning steps.
-        seed: seed of fine-tuning (or of the patch method).
-        method: ``patch`` (the default), ``net`` or ``lookup``.
-        finetune: fine-tune the network (``false``: run it as loaded).
-        augment: mix exemplar pairs through a Perlin mask while fine-tuning.
-        crop_size: fine-tune crop in pixels (a multiple of 256).
-        exemplar_scale: known photo/exemplar pixel-scale ratio.
-        exposure: ``auto``, ``none`` or a number of EV.
-        init: ``prior`` or ``random``.
-        keep_pretrained_normals: ``auto``, ``on`` or ``off``.
-        normal_convention: exemplars' normal maps: ``auto``, ``gl`` or ``dx``.
-        tile: tile size in pixels.
-        overlap: tile overlap in pixels.
-        weights: network weights (default: the shipped ambient prior).
+        config: the transfer's options, from the job's keys named in :data:`TRANSFER_KEYS`
+            (``iterations``, ``seed``, ``method``, ``tile``, ...).
         bits: bits per channel of the written maps, 8 or 16.
         size_m: the surface's real-world ``(width, height)`` in metres (``"2.4x1.2"`` or
             ``[2.4, 1.2]`` in the file), recorded in ``material.json`` and the exports;
@@ -91,20 +84,7 @@ class JobSpec:
     output: str
     name: str = ""
     export: tuple[str, ...] = ()
-    iterations: int = DEFAULT_ITERATIONS
-    seed: int = 0
-    method: str = "patch"
-    finetune: bool = True
-    augment: bool = True
-    crop_size: int = 256
-    exemplar_scale: float = 1.0
-    exposure: str | float = "auto"
-    init: str = "prior"
-    keep_pretrained_normals: str = "auto"
-    normal_convention: str = "auto"
-    tile: int = 512
-    overlap: int = 256
-    weights: str | None = None
+    config: TransferConfig = field(default_factory=TransferConfig)
     bits: int = 8
     size_m: tuple[float, float] | None = None
     force: bool = False
@@ -204,33 +184,54 @@ def _integer(key: str, value: object) -> int:
     return value
 
 
-# How each key of a job is checked (the rest are integers).
-_CHECKS: dict[str, Callable[[str, object], object]] = {
+def _optional(check: Callable[[str, object], object]) -> Callable[[str, object], object]:
+    """``check``, letting ``None`` (YAML ``null``) through."""
+    return lambda key, value: None if value is None else check(key, value)
+
+
+# How each key of a job that names the job's files is checked.
+_FILE_CHECKS: dict[str, Callable[[str, object], object]] = {
     **dict.fromkeys(("photos", "exemplars", "export"), _paths),
-    **dict.fromkeys(("output", "name", "weights", *_CHOICES), _text),
-    **dict.fromkeys(("finetune", "augment", "force"), _flag),
-    "exemplar_scale": _number,
-    "exposure": _exposure,
+    **dict.fromkeys(("output", "name"), _text),
+    "bits": _integer,
     "size_m": _size_m,
+    "force": _flag,
 }
+# The keys that are settings of the job's TransferConfig (TransferConfig.settings() names),
+# and how each is checked before the config checks its range.
+TRANSFER_KEYS: dict[str, Callable[[str, object], object]] = {
+    **dict.fromkeys(("iterations", "seed", "crop_size", "tile", "overlap", "tile_batch"), _integer),
+    **dict.fromkeys(
+        ("method", "init", "keep_pretrained_normals", "normal_convention", "runtime", "device"),
+        _text,
+    ),
+    **dict.fromkeys(("do_finetune", "augment"), _flag),
+    **dict.fromkeys(("exemplar_scale", "photo_lighting"), _number),
+    "exposure": _exposure,
+    "weights": _text,
+    "gamma": _optional(_number),
+    "stream_pixels": _optional(_integer),
+}
+_CHECKS = {**_FILE_CHECKS, **TRANSFER_KEYS}
 
 
 def _check_value(key: str, value: object) -> object:
-    """The value of ``key`` in the type :class:`JobSpec` holds, or a ``ValueError``."""
-    return _CHECKS.get(key, _integer)(key, value)
+    """The value of ``key`` as the job holds it, or a ``ValueError``."""
+    return _CHECKS[key](key, value)
 
 
 def job_from_dict(doc: dict, base: Path | None = None) -> JobSpec:
     """A :class:`JobSpec` from one job's mapping; relative paths are taken from ``base``.
 
     Raises:
-        ValueError: ``key: problem`` for the first unknown, missing or mistyped key.
+        ValueError: ``key: problem`` for the first unknown, missing, mistyped or out-of-range
+            key.
     """
-    known = {f.name for f in fields(JobSpec)}
-    unknown = sorted(set(doc) - known, key=str)
+    doc = {_OLD_KEYS.get(k, k): v for k, v in doc.items()}
+    unknown = sorted(set(doc) - set(_CHECKS), key=str)
     if unknown:
         raise ValueError(
-            f"{shorten(unknown[0])}: unknown key — use one of {', '.join(sorted(known))}"
+            f"{shorten(unknown[0])}: unknown key — use one of {', '.join(sorted(_CHECKS))}"
         )
     missing = [k for k in _REQUIRED if k not in doc]
     if missing:
@@ -254,7 +255,12 @@ def job_from_dict(doc: dict, base: Path | None = None) -> JobSpec:
         values["export"] = tuple(f.lower() for f in values["export"])
     if not values.get("name"):
         values["name"] = Path(values["output"]).name
-    return JobSpec(**values)
+    settings = {k: values.pop(k) for k in list(values) if k in TRANSFER_KEYS}
+    try:
+        config = TransferConfig().updated(**settings)
+    except ParameterError as e:
+        raise ValueError(f"{e.parameter}: {e.problem}" + (f" — {e.fix}" if e.fix else "")) from None
+    return JobSpec(**values, config=config)
 
 
 def load_jobs(path: str | os.PathLike) -> list[JobSpec]:
@@ -443,60 +449,40 @@ def _run(job: JobSpec, outputs: list[str]) -> None:
     from swatch.export.prepare import safe_name
     from swatch.outputs import check_output_path
     from swatch.pipeline import iter_transfer, save_transfer
-    from swatch.train.finetune import FinetuneConfig
+    from swatch.readers import load_material
 
     folders = job.material_folders()
     if len({f.name for f in folders}) != len(folders):
         raise SwatchError(
             "two photos have the same file stem", path=job.output, fix="rename one of them"
         )
-    inputs = [*job.photos, *job.exemplars, job.weights]
+    inputs = [*job.photos, *job.exemplars, job.config.weights]
     for folder in folders:  # every target is checked before any work
         check_output_path(folder, job.force, what="folder", inputs=inputs, replaces="material.json")
         for fmt in job.export:
             check_export_options(
                 fmt, _export_target(folder, fmt), name=safe_name(folder.name), force=job.force
             )
-    cfg = FinetuneConfig().updated(
-        iterations=job.iterations,
-        seed=job.seed,
-        crop_size=job.crop_size,
-        augment=job.augment,
-        exemplar_scale=job.exemplar_scale,
-    )
-    from swatch.methods.patch import PatchConfig
-
-    results = iter_transfer(
-        list(job.photos),
-        list(job.exemplars),
-        finetune_config=cfg,
-        do_finetune=job.finetune,
-        tile=job.tile,
-        overlap=job.overlap,
-        keep_pretrained_normals=job.keep_pretrained_normals,
-        normal_convention=job.normal_convention,
-        exposure=job.exposure,
-        init=job.init,
-        method=job.method,
-        weights=job.weights,
-        patch_config=PatchConfig(seed=job.seed, exemplar_scale=job.exemplar_scale),
-    )
+    results = iter_transfer(list(job.photos), list(job.exemplars), job.config)
     started = time.perf_counter()
     for photo, folder, result in zip(job.photos, folders, results, strict=True):
         meta = {
             "command": f"swatch run (job {job.name!r})",
             "photo": photo,
             "exemplar_paths": list(job.exemplars),
-            "seed": job.seed,
+            "seed": job.config.finetune.seed,
             "size_m": list(job.size_m) if job.size_m is not None else None,
         }
         save_transfer(
             result, folder, bits=job.bits, force=job.force, metadata=meta, started=started
         )
         outputs.append(str(folder))
+        svbrdf = result.svbrdf
+        if svbrdf is None and job.export:  # streamed: the maps were made as they were written
+            svbrdf = load_material(folder)
         for fmt in job.export:
             out = export_material(
-                result.svbrdf,
+                svbrdf,
                 _export_target(folder, fmt),
                 fmt,
                 name=safe_name(folder.name),

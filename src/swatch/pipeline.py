@@ -27,13 +27,13 @@ import torch
 from swatch.defaults import MAX_PIXELS, MAX_PIXELS_LABEL
 from swatch.errors import ParameterError, SwatchError
 from swatch.maps import Svbrdf, luminance
-from swatch.methods import DEFAULT_METHOD, MethodOptions, MethodOutput, method_class
-from swatch.methods.net import check_init, keeps_pretrained_normals
-from swatch.methods.patch import PatchConfig
+from swatch.methods import MethodOptions, MethodOutput, method_class
+from swatch.methods.net import keeps_pretrained_normals
 from swatch.net.runtime import resolve_runtime
 from swatch.regions import RegionConfig, Regions, allowed_exemplars, load_regions
 from swatch.render.scenes import render_input
-from swatch.train.finetune import FinetuneConfig, FinetuneHistory
+from swatch.train.finetune import FinetuneHistory
+from swatch.transfer_config import TransferConfig, checked_exposure
 
 if TYPE_CHECKING:
     from swatch.net.unet import SvbrdfUNet
@@ -42,7 +42,6 @@ if TYPE_CHECKING:
 # placeholder or a mistake, not a surface); refuse it instead of writing a 1-pixel material.
 MIN_PHOTO_SIDE = 8
 MAX_EXPOSURE_GAIN = 16.0
-MAX_EXPOSURE_EV = 16.0  # an explicit exposure EV beyond this is a typo, not a photo
 # With ``stream_pixels=STREAM_PIXELS`` (what ``swatch transfer`` passes), photos above this many
 # pixels are never held whole as floats: read as stored samples, run band by band and written
 # as strips (memory stays near that of a 2048² photo whatever the size).
@@ -109,25 +108,14 @@ def photo_luminance(photo: torch.Tensor) -> float:
 
 
 def exposure_gain(mode: str | float, photo: torch.Tensor, exemplars: list[Svbrdf]) -> float:
-    """The linear gain for ``exposure`` ``"auto"``, ``"none"`` or a number of EV."""
-    if isinstance(mode, int | float) or (isinstance(mode, str) and mode not in ("auto", "none")):
-        try:
-            ev = float(mode)
-        except ValueError:
-            raise ParameterError(
-                "exposure",
-                f"must be auto, none or a number of EV, got {mode!r}",
-                fix="use exposure='auto', or e.g. exposure=-1",
-            ) from None
-        # NaN would reach the network and surface as a confusing "NaN in the normal map" error;
-        # beyond ±16 EV 2**ev overflows or turns the photo black or white.
-        if not abs(ev) <= MAX_EXPOSURE_EV:
-            raise ParameterError(
-                "exposure",
-                f"must be auto, none or a number of EV within ±{MAX_EXPOSURE_EV:g}, got {mode!r}",
-                fix="use exposure='auto', or e.g. exposure=-1",
-            )
-        return 2.0**ev
+    """The linear gain for ``exposure`` ``"auto"``, ``"none"`` or a number of EV.
+
+    Raises:
+        ParameterError: ``mode`` is none of these (:func:`~swatch.transfer_config.checked_exposure`).
+    """
+    mode = checked_exposure(mode)
+    if isinstance(mode, float):
+        return 2.0**mode
     if mode == "none":
         return 1.0
     gain = exemplar_reference_luminance(exemplars) / max(photo_luminance(photo), 1e-6)
@@ -185,49 +173,38 @@ def _as_photo(photo, gamma: float | None) -> torch.Tensor:
     return t
 
 
-def run_transfer(photo, exemplars, **kwargs) -> TransferResult:
+def run_transfer(
+    photo, exemplars, config: TransferConfig | None = None, **kwargs
+) -> TransferResult:
     """Transfer the exemplars' reflectance onto the photo; see module docstring.
 
-    ``method`` is ``patch`` (the default: patch-based image analogy, ``patch_config`` and
-    ``on_progress``), ``net`` (fine-tune and run the network, the paper's method) or ``lookup``
-    (:mod:`swatch.methods`). The keywords are those of :func:`iter_transfer`.
+    ``config`` (default: :class:`~swatch.transfer_config.TransferConfig`'s defaults) holds the
+    options: ``method`` is ``patch`` (the default: patch-based image analogy), ``net``
+    (fine-tune and run the network, the paper's method) or ``lookup`` (:mod:`swatch.methods`).
+    The other keywords are those of :func:`iter_transfer`.
 
     Raises:
-        ParameterError: a bad option, before any work (see :func:`check_transfer_options`).
+        ParameterError: a bad option, before any work.
     """
-    return next(iter_transfer([photo], exemplars, **kwargs))
+    return next(iter_transfer([photo], exemplars, config, **kwargs))
 
 
 def iter_transfer(
     photos,
     exemplars,
+    config: TransferConfig | None = None,
     *,
-    finetune_config: FinetuneConfig | None = None,
-    do_finetune: bool = True,
-    tile: int = 512,
-    overlap: int = 256,
-    tile_batch: int = 1,
-    device: str = "cpu",
-    keep_pretrained_normals: bool | str = "auto",
-    normal_convention: str = "auto",
-    exposure: str | float = "auto",
-    init: str = "prior",
-    method: str = DEFAULT_METHOD,
-    weights: str | Path | None = None,
-    gamma: float | None = None,
-    on_step: Callable[[int, float], None] | None = None,
-    on_tile: Callable[[int, int], None] | None = None,
-    patch_config: PatchConfig | None = None,
-    on_progress: Callable[[int, int], None] | None = None,
-    on_photo: Callable[[int, int], None] | None = None,
-    stream_pixels: int | None = None,
-    runtime: str = "auto",
     regions=None,
     masks=None,
-    region_config: RegionConfig | None = None,
+    on_step: Callable[[int, float], None] | None = None,
+    on_tile: Callable[[int, int], None] | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
+    on_photo: Callable[[int, int], None] | None = None,
     on_regions: Callable[[Regions], None] | None = None,
+    **options,
 ) -> Iterator[TransferResult]:
-    """Fine-tune once on the exemplars, then yield one :class:`TransferResult` per photo.
+    """Prepare the method once on the exemplars, then yield one :class:`TransferResult` per
+    photo.
 
     The network is fine-tuned before the first photo's inference and reused for every photo,
     so a batch of N photos costs one fine-tune and N inferences. Each photo gets its own
@@ -237,56 +214,51 @@ def iter_transfer(
     Args:
         photos: paths or linear ``[1, 3, H, W]`` tensors.
         exemplars: material folders, documents, strip PNGs or :class:`Svbrdf` objects.
-        on_photo: called with ``(index, count)`` before each photo's transfer.
-        finetune_config: fine-tuning settings (default: :class:`FinetuneConfig`'s defaults).
-        stream_pixels: with ``method="net"``, a photo file of more pixels than this is read as
-            stored samples and its result is :attr:`TransferResult.streamed` (the inference
-            runs while the maps are written, :func:`save_transfer`) instead of
-            :attr:`TransferResult.svbrdf`; None never streams.
-        runtime: run the tiles in ``"torch"``, ``"onnx"`` (ONNX Runtime) or ``"auto"`` (ONNX
-            Runtime when installed and ``device="cpu"``; :mod:`swatch.net.runtime`).
+        config: the options (default: :class:`~swatch.transfer_config.TransferConfig`'s
+            defaults); a photo file above ``config.stream_pixels`` gives a result whose maps
+            are :attr:`TransferResult.streamed` (made while :func:`save_transfer` writes them)
+            instead of :attr:`TransferResult.svbrdf`.
         regions: which exemplar goes where on the (one) photo: a regions image,
             :class:`~swatch.regions.Regions` or ``[1, K, H, W]`` weights; or
         masks: one grayscale mask file per exemplar. Either is read and checked before any
-            fine-tuning and constrains the result with ``region_config``
+            fine-tuning and constrains the result as ``config.regions`` says
             (:mod:`swatch.regions`); a photo with regions is never streamed.
+        on_step: called with ``(step, loss)`` after each fine-tune step.
+        on_tile: called with ``(done, total)`` tiles of the network's inference.
+        on_progress: called with ``(done, total)`` bands of the patch method.
+        on_photo: called with ``(index, count)`` before each photo's transfer.
         on_regions: called with the :class:`~swatch.regions.Regions` read, before any
             fine-tuning (its ``reading`` says which colour became which exemplar).
-        **others: as :func:`run_transfer`.
+        options: settings applied on top of ``config`` with
+            :meth:`TransferConfig.updated <swatch.transfer_config.TransferConfig.updated>`
+            (``method="net"``, ``iterations=50``, ``seed=3``, ``tile=256``, ...).
 
-    Every result carries an ``assignment`` and a ``confidence`` map (:mod:`swatch.regions`).
+    Every result carries an ``assignment`` and a ``confidence`` map (:mod:`swatch.regions`),
+    and records the config in ``info["transfer_config"]`` (:meth:`TransferConfig.to_dict`).
 
     Raises:
         ParameterError: a bad option or an empty ``photos``, before any work.
     """
-    cfg = finetune_config or FinetuneConfig()
-    check_transfer_options(
-        tile=tile,
-        overlap=overlap,
-        tile_batch=tile_batch,
-        device=device,
-        init=init,
-        method=method,
-        gamma=gamma,
-    )
-    runtime = resolve_runtime(runtime, device)
-    pcfg = _checked_patch_config(patch_config)
+    cfg = _config(config, options)
+    _check_device(cfg.device)
+    runtime = resolve_runtime(cfg.runtime, cfg.device)
     photos = _checked_photos(photos)
     timings: dict[str, float] = {}
     # Regions constrain the whole result at once, so a photo with regions is not streamed.
     with_regions = regions is not None or bool(masks)
-    stream = stream_pixels if method_class(method).streams and not with_regions else None
-    source = _photo_rows(photos[0], gamma, stream)
+    streams = method_class(cfg.method).streams and not with_regions
+    stream = cfg.stream_pixels if streams else None
+    source = _photo_rows(photos[0], cfg.gamma, stream)
     linear, ex, info = _load_inputs(
         photos[0] if source is None else source,
         exemplars,
-        exposure,
-        gamma,
+        cfg.exposure,
+        cfg.gamma,
         timings,
-        normal_convention,
+        cfg.normal_convention,
     )
     t = time.perf_counter()
-    if (regions is not None or masks) and len(photos) > 1:
+    if with_regions and len(photos) > 1:
         raise ParameterError(
             "regions",
             f"describe one photo, got {len(photos)} photos",
@@ -297,22 +269,22 @@ def iter_transfer(
         timings["regions_read_s"] = time.perf_counter() - t
         if on_regions is not None:
             on_regions(user)
-    rcfg = region_config or RegionConfig()
-    info["method"] = method
-    runner = method_class(method)(
+    info["method"] = cfg.method
+    info["transfer_config"] = cfg.to_dict()
+    runner = method_class(cfg.method)(
         MethodOptions(
-            device=device,
+            device=cfg.device,
             settings={
-                "finetune_config": cfg,
-                "do_finetune": do_finetune,
-                "weights": weights,
-                "init": init,
-                "keep_pretrained_normals": keep_pretrained_normals,
-                "tile": tile,
-                "overlap": overlap,
-                "tile_batch": tile_batch,
+                "finetune_config": cfg.finetune,
+                "do_finetune": cfg.do_finetune,
+                "weights": cfg.weights,
+                "init": cfg.init,
+                "keep_pretrained_normals": cfg.keep_pretrained_normals,
+                "tile": cfg.tile,
+                "overlap": cfg.overlap,
+                "tile_batch": cfg.tile_batch,
                 "runtime": runtime,
-                "patch_config": pcfg,
+                "patch_config": cfg.patch,
             },
             on_step=on_step,
             on_tile=on_tile,
@@ -320,7 +292,7 @@ def iter_transfer(
         )
     )
     # Recorded for every method (which exemplars are flat); the net acts on it.
-    keeps_pretrained_normals(ex, keep_pretrained_normals, init, method, info)
+    keeps_pretrained_normals(ex, cfg.keep_pretrained_normals, cfg.init, cfg.method, info)
     runner.prepare(ex, info, timings)
     if runner.history is not None and len(photos) > 1:
         info["finetune"]["shared_by_photos"] = len(photos)
@@ -333,9 +305,9 @@ def iter_transfer(
         if i > 0:
             timings = dict(shared_timings)
             t = time.perf_counter()
-            source = _photo_rows(photo, gamma, stream)
-            linear = _as_photo(photo, gamma) if source is None else source
-            linear, exposure_info = _correct_exposure(linear, ex, exposure)
+            source = _photo_rows(photo, cfg.gamma, stream)
+            linear = _as_photo(photo, cfg.gamma) if source is None else source
+            linear, exposure_info = _correct_exposure(linear, ex, cfg.exposure)
             timings["load_s"] = time.perf_counter() - t
             info = {**copy.deepcopy(shared), **exposure_info}
         if on_photo is not None:
@@ -346,25 +318,26 @@ def iter_transfer(
             streamed = StreamedMaps(source.height, source.width, out.rows)
             result = TransferResult(None, info, runner.model, runner.history, linear, streamed)
             # The assignment of a streamed photo is made at its preview size.
-            yield _finish(result, ex, None, rcfg, out)
+            yield _finish(result, ex, None, cfg.regions, out)
             continue
         allowed = None
         if user is not None and runner.constrains_regions:
             allowed = allowed_exemplars(user)
         out = runner.run(linear, info, timings, allowed)
         result = TransferResult(out.svbrdf, info, runner.model, runner.history, linear)
-        yield _finish(result, ex, user, rcfg, out)
+        yield _finish(result, ex, user, cfg.regions, out)
 
 
-def _checked_patch_config(patch_config: PatchConfig | None) -> PatchConfig:
-    """The patch settings (a :class:`PatchConfig` checks its fields when it is made)."""
-    if patch_config is not None and not isinstance(patch_config, PatchConfig):
+def _config(config: TransferConfig | None, options: dict) -> TransferConfig:
+    """``config`` (or the defaults) with ``options`` applied."""
+    if config is not None and not isinstance(config, TransferConfig):
         raise ParameterError(
-            "patch_config",
-            f"must be a PatchConfig, got {type(patch_config).__name__}",
-            fix="pass patch_config=PatchConfig(...)",
+            "config",
+            f"must be a TransferConfig, got {type(config).__name__}",
+            fix="pass config=TransferConfig(...)",
         )
-    return patch_config or PatchConfig()
+    base = config or TransferConfig()
+    return base.updated(**options) if options else base
 
 
 def _checked_photos(photos) -> list:
@@ -425,47 +398,14 @@ def _finish(
 
 
 def _check_device(device: str) -> None:
-    if device != "cpu" and not (device == "cuda" or device.startswith("cuda:")):
-        # torch would accept "meta" or "mps" here and fail later with a traceback.
-        raise ParameterError(
-            "device", f"must be cpu or cuda, got {device!r}", fix="use device='cpu'"
-        )
+    """A CUDA device is only refused here, where it is used: a config naming one may be read
+    back on a machine without one."""
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ParameterError(
             "device",
             f"{device} was asked for but no CUDA GPU is available",
             fix="use device='cpu'",
         )
-
-
-def check_transfer_options(
-    *,
-    tile: int = 512,
-    overlap: int = 256,
-    tile_batch: int = 1,
-    device: str = "cpu",
-    init: str = "prior",
-    method: str = DEFAULT_METHOD,
-    gamma: float | None = None,
-) -> None:
-    """Refuse bad :func:`run_transfer` options before minutes of fine-tuning.
-
-    Raises:
-        ParameterError: naming the first bad option.
-    """
-    from swatch.tiling import check_tiling
-
-    check_tiling(tile, overlap)
-    # Checked here, not only in predict_tiled, so a bad value fails before minutes of fine-tuning.
-    if tile_batch < 1:
-        raise ParameterError("tile_batch", f"must be ≥ 1, got {tile_batch}", fix="use tile_batch=1")
-    if gamma is not None and not gamma > 0:
-        raise ParameterError(
-            "gamma", f"must be a positive number, got {gamma}", fix="use gamma=2.2 or leave it out"
-        )
-    method_class(method)
-    check_init(init)
-    _check_device(device)
 
 
 def _load_inputs(
@@ -534,33 +474,30 @@ def _correct_streamed_exposure(source, ex: list[Svbrdf], exposure) -> tuple[torc
     return small, info
 
 
-def transfer(photo, exemplars, **kwargs) -> Svbrdf:
+def transfer(photo, exemplars, config: TransferConfig | None = None, **options) -> Svbrdf:
     """Python API: ``swatch.transfer(photo, [exemplar, ...], iterations=..., seed=...) -> Svbrdf``.
 
     ``photo`` is a path or a linear ``[1, 3, H, W]`` tensor; exemplars are material folders,
     ``.glb``/``.gltf``/``.mtlx``/``.usd*`` files, ``.zip`` archives, strip PNGs or
-    :class:`Svbrdf` objects (``normal_convention="auto"|"gl"|"dx"`` says how their normal
-    maps are read). Fine-tuning settings (``iterations``, ``seed``,
-    ``augment``, ``exemplar_scale``, ``lr``, any name of :meth:`FinetuneConfig.settings`) are
-    applied with :meth:`FinetuneConfig.updated` on top of ``finetune_config`` (default: the
-    defaults); the rest are :func:`run_transfer`'s keywords.
+    :class:`Svbrdf` objects. ``config`` holds the options
+    (:class:`~swatch.transfer_config.TransferConfig`, default: its defaults); keyword
+    ``options`` change single settings on top of it (:meth:`TransferConfig.updated
+    <swatch.transfer_config.TransferConfig.updated>`: ``method``, ``iterations``, ``seed``,
+    ``normal_convention``, ``patch_size``, ...), and the callbacks and ``regions``/``masks``
+    of :func:`iter_transfer` pass through.
     """
-    names = FinetuneConfig.settings()
-    settings = {k: kwargs.pop(k) for k in list(kwargs) if k in names}
-    cfg = (kwargs.pop("finetune_config", None) or FinetuneConfig()).updated(**settings)
-    return run_transfer(photo, exemplars, finetune_config=cfg, **kwargs).svbrdf
+    return run_transfer(photo, exemplars, config, **options).svbrdf
 
 
-def transfer_many(photos, exemplars, **kwargs) -> list[Svbrdf]:
+def transfer_many(
+    photos, exemplars, config: TransferConfig | None = None, **options
+) -> list[Svbrdf]:
     """Python API: one fine-tune on the exemplars, then one material per photo.
 
-    Same keywords as :func:`transfer`; the result is in the order of ``photos``. For large
+    Same arguments as :func:`transfer`; the result is in the order of ``photos``. For large
     batches, :func:`iter_transfer` yields the results one at a time instead of holding all.
     """
-    names = FinetuneConfig.settings()
-    settings = {k: kwargs.pop(k) for k in list(kwargs) if k in names}
-    cfg = (kwargs.pop("finetune_config", None) or FinetuneConfig()).updated(**settings)
-    return [r.svbrdf for r in iter_transfer(photos, exemplars, finetune_config=cfg, **kwargs)]
+    return [r.svbrdf for r in iter_transfer(photos, exemplars, config, **options)]
 
 
 def save_transfer(

@@ -5,6 +5,7 @@ import pytest
 import swatch.pipeline as pipeline
 from swatch.errors import ParameterError
 from swatch.methods import DEFAULT_METHOD, METHODS, TransferMethod, method_class
+from swatch.transfer_config import TransferConfig
 
 
 def test_every_method_is_registered_under_its_name_and_patch_is_the_default():
@@ -27,4 +28,4 @@ def test_the_pipeline_reaches_methods_only_through_the_registry():
     for name in METHODS:
         assert f'method == "{name}"' not in source and f'method != "{name}"' not in source
     assert "patch_transfer" not in source and "nearest_colour_lookup" not in source
-    assert inspect.signature(pipeline.iter_transfer).parameters["method"].default == "patch"
+    assert TransferConfig().method == "patch"

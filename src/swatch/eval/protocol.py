@@ -103,6 +103,37 @@ def finetune_setup(condition: str) -> tuple[str, dict]:
     raise ValueError(f"{condition!r} is not a fine-tuned condition; choose from {FINETUNED}")
 
 
+def condition_config(
+    condition: str,
+    iterations: int,
+    seed: int = 0,
+    weights=None,
+    tile: int = 512,
+    overlap: int = 256,
+):
+    """The :class:`~swatch.transfer_config.TransferConfig` a condition (but ``mean``) runs."""
+    from swatch.transfer_config import TransferConfig
+
+    # PyTorch, not ONNX Runtime: the convergence snapshots run the net in PyTorch between
+    # steps, and a table row must equal its snapshot bit for bit (the runtimes agree only
+    # within float rounding).
+    base = TransferConfig(
+        runtime="torch",
+        exposure="none",
+        tile=tile,
+        overlap=overlap,
+        weights=None if weights is None else str(weights),
+    ).updated(iterations=iterations, seed=seed)
+    if condition in ("lookup", "patch"):
+        return base.updated(method=condition)
+    if condition == "pretrained":
+        return base.updated(method="net", do_finetune=False)
+    if condition in FINETUNED:
+        init, overrides = finetune_setup(condition)
+        return base.updated(method="net", init=init, **overrides)
+    raise ValueError(f"unknown condition {condition!r}; choose from {CONDITIONS}")
+
+
 def run_condition(
     case: Case,
     condition: str,
@@ -116,38 +147,14 @@ def run_condition(
     """Run one condition; returns the prediction, its wall time in seconds and the
     :class:`~swatch.pipeline.TransferResult` (``None`` for the mean material)."""
     from swatch.eval.baselines import mean_material
-    from swatch.methods.patch import PatchConfig
     from swatch.pipeline import run_transfer
-    from swatch.train.finetune import FinetuneConfig
 
     t = time.perf_counter()
     if condition == "mean":
         pred = mean_material(case.exemplars, case.gt.height, case.gt.width)
         return pred, time.perf_counter() - t, None
-    kw: dict = {
-        # PyTorch, not ONNX Runtime: the convergence snapshots run the net in PyTorch between
-        # steps, and a table row must equal its snapshot bit for bit (the runtimes agree only
-        # within float rounding).
-        "runtime": "torch",
-        "exposure": "none",
-        "tile": tile,
-        "overlap": overlap,
-        "weights": weights,
-        "on_step": on_step,
-    }
-    overrides: dict = {}
-    if condition in ("lookup", "patch"):
-        kw["method"] = condition
-        kw["patch_config"] = PatchConfig(seed=seed)
-    elif condition == "pretrained":
-        kw["method"], kw["do_finetune"] = "net", False
-    elif condition in FINETUNED:
-        kw["method"] = "net"
-        kw["init"], overrides = finetune_setup(condition)
-    else:
-        raise ValueError(f"unknown condition {condition!r}; choose from {CONDITIONS}")
-    cfg = FinetuneConfig(iterations=iterations, seed=seed).updated(**overrides)
-    result = run_transfer(case.photo, case.exemplars, finetune_config=cfg, **kw)
+    config = condition_config(condition, iterations, seed, weights, tile, overlap)
+    result = run_transfer(case.photo, case.exemplars, config, on_step=on_step)
     return result.svbrdf, time.perf_counter() - t, result
 
 

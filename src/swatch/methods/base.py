@@ -26,8 +26,9 @@ class MethodOptions:
 
     Attributes:
         device: ``cpu`` or ``cuda``.
-        settings: the method's own keyword settings (``finetune_config``, ``patch_config``,
-            ``tile`` …), as given to :func:`swatch.pipeline.iter_transfer`.
+        settings: the method's own settings (``finetune_config``, ``patch_config``, ``tile``
+            …), taken by :func:`swatch.pipeline.iter_transfer` from its
+            :class:`~swatch.transfer_config.TransferConfig`.
         on_step: fine-tune step callback ``(step, loss)``.
         on_tile: tile callback ``(done, total)``.
         on_progress: progress callback ``(done, total)`` of matching methods.
