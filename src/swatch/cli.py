@@ -1434,7 +1434,6 @@ def evaluate(
     A killed run resumes: run the same command again (finished cases wait in .OUTPUT.cases/).
     """
     from swatch.eval.config import EvalConfig
-    from swatch.eval.protocol import CONDITIONS
     from swatch.eval.runner import evaluate as run_evaluate
     from swatch.outputs import check_output_path
 
@@ -1444,40 +1443,26 @@ def evaluate(
         except ValueError:
             raise SwatchError(f"{what} must be comma-separated integers, got {text!r}") from None
 
-    conds = [c.strip() for c in conditions.split(",") if c.strip()]
-    bad = [c for c in conds if c not in CONDITIONS]
-    if bad:
-        raise SwatchError(f"unknown condition(s) {bad}", fix=f"choose from {','.join(CONDITIONS)}")
-    from swatch.eval.protocol import LIGHTINGS
-
-    if lighting not in LIGHTINGS:
-        raise SwatchError(f"--lighting must be one of {', '.join(LIGHTINGS)}, got {lighting!r}")
-    if exemplars not in ("gt", "capture"):
-        raise SwatchError(f"--exemplar-source must be gt or capture, got {exemplars!r}")
-    if iterations < 0 or k < 1:
-        raise SwatchError("--iterations must be ≥ 0 and -k ≥ 1")
-    if jobs < 1:
-        raise SwatchError(f"--jobs must be ≥ 1, got {jobs}", fix="pass --jobs 1 to run in-process")
-    check_output_path(output, force, what="folder")
     steps = ints(convergence, "--convergence")
-    if steps:  # fail now, not after hours of fine-tuning
-        from swatch.extras import require
-
-        require("matplotlib", "eval", "--convergence's plot")
     cfg = EvalConfig(
         photo_size=photo_size,
-        lighting=lighting,
-        exemplar_source=exemplars,
+        lighting=lighting.value,
+        exemplar_source=exemplars.value,
         k=k,
         iterations=iterations,
         seeds=ints(seeds, "--seeds"),
-        conditions=conds,
+        conditions=[c.strip() for c in conditions.split(",") if c.strip()],
         convergence=bool(steps),
         convergence_steps=steps or [0],
         weights=None if weights is None else str(weights),
         flash_weights=None if flash_weights is None else str(flash_weights),
         jobs=jobs,
     )
+    check_output_path(output, force, what="folder")
+    if steps:  # fail now, not after hours of fine-tuning
+        from swatch.extras import require
+
+        require("matplotlib", "eval", "--convergence's plot")
     doc = run_evaluate(materials, output, cfg, force=force, log=lambda m: typer.echo(m, err=True))
     typer.echo((output / "table.md").read_text())
     typer.echo(f"wrote {output} in {doc['seconds']:.0f} s")
@@ -1486,6 +1471,8 @@ def evaluate(
 # Parameters whose flag is not ``--`` + the name with dashes.
 _FLAGS = {
     "exemplars": "--exemplar",
+    "k": "-k",
+    "convergence_steps": "--convergence",
     "ev": "--exposure",
     "fmt": "--format",
     "masks": "--mask",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -77,7 +78,7 @@ def test_jobs_2_writes_the_sequential_report(
     )
     seq = evaluate(two_materials, tmp_path / "seq", cfg, log=lambda m: None)
     lines: list[str] = []
-    cfg.jobs = 2
+    cfg = dataclasses.replace(cfg, jobs=2)
     par = evaluate(two_materials, tmp_path / "par", cfg, log=lines.append)
     assert par == json.loads((tmp_path / "par" / "metrics.json").read_text())
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -115,7 +116,7 @@ def test_a_cached_case_is_not_reused_by_another_protocol_or_code(tmp_path, cfg, 
 
 
 def test_an_unreadable_cached_case_is_run_again(tmp_path, monkeypatch, cfg, two_materials):
-    cfg.conditions = ["mean"]  # no fine-tune: fast
+    cfg = dataclasses.replace(cfg, conditions=["mean"])  # no fine-tune: fast
     first = evaluate(two_materials[:1], tmp_path / "out", cfg, log=lambda m: None)
     # Plant a truncated result where the next run looks for it (as if killed while writing).
     context = {

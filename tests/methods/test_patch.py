@@ -1,6 +1,7 @@
 import pytest
 import torch
 
+from swatch.errors import ParameterError
 from swatch.eval.baselines import mean_material
 from swatch.maps import Svbrdf
 from swatch.methods.lookup import nearest_colour_lookup
@@ -143,8 +144,9 @@ def test_fit_light_finds_the_side_the_light_is_on():
     ],
 )
 def test_bad_settings_name_the_field(field, value):
-    with pytest.raises(ValueError, match=field):
-        PatchConfig(**{field: value}).check()
+    with pytest.raises(ParameterError, match=field) as caught:
+        PatchConfig(**{field: value})
+    assert caught.value.parameter == field
 
 
 def test_bad_inputs_name_the_parameter():

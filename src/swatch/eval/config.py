@@ -5,14 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from swatch.defaults import DEFAULT_ITERATIONS
-from swatch.eval.protocol import CONDITIONS
+from swatch.errors import ParameterError
+from swatch.eval.protocol import CONDITIONS, LIGHTINGS
 
 CONVERGENCE_STEPS = (0, 50, 100, 250, 500, 1000)
 
 
-@dataclass
+@dataclass(frozen=True)
 class EvalConfig:
-    """The protocol of one ``swatch evaluate`` run.
+    """The protocol of one ``swatch evaluate`` run, checked when made (a bad value raises
+    :class:`~swatch.errors.ParameterError` naming the field).
 
     Attributes:
         photo_size: long side of the rendered "photo", in pixels.
@@ -49,3 +51,40 @@ class EvalConfig:
     flash_weights: str | None = None
     # Worker processes (1: in this process). Only the wall times depend on it.
     jobs: int = 1
+
+    def __post_init__(self) -> None:
+        if self.lighting not in LIGHTINGS:
+            raise ParameterError(
+                "lighting",
+                f"must be one of {', '.join(LIGHTINGS)}, got {self.lighting!r}",
+                fix="use lighting='ambient'",
+            )
+        if self.exemplar_source not in ("gt", "capture"):
+            raise ParameterError(
+                "exemplar_source",
+                f"must be gt or capture, got {self.exemplar_source!r}",
+                fix="use exemplar_source='gt'",
+            )
+        bad = [c for c in self.conditions if c not in CONDITIONS]
+        if bad:
+            raise ParameterError(
+                "conditions",
+                f"holds unknown condition(s) {bad}",
+                fix=f"choose from {','.join(CONDITIONS)}",
+            )
+        for name, least in (("photo_size", 8), ("exemplar_size", 8), ("k", 1), ("jobs", 1)):
+            if getattr(self, name) < least:
+                raise ParameterError(name, f"must be ≥ {least}, got {getattr(self, name)}")
+        from swatch.tiling import check_tiling
+
+        check_tiling(self.tile, self.overlap)
+        if self.iterations < 0:
+            raise ParameterError("iterations", f"must be ≥ 0, got {self.iterations}")
+        if not self.seeds:
+            raise ParameterError("seeds", "holds no seed", fix="use seeds=[0]")
+        if not self.convergence_steps or min(self.convergence_steps) < 0:
+            raise ParameterError(
+                "convergence_steps",
+                f"must be steps ≥ 0, at least one, got {self.convergence_steps}",
+                fix="use convergence_steps=[0]",
+            )

@@ -147,8 +147,6 @@ def evaluate(
     """
     from swatch.outputs import check_output_path
 
-    if cfg.jobs < 1:
-        raise ValueError(f"jobs must be ≥ 1, got {cfg.jobs}")
     output = check_output_path(output, force, what="folder")  # before the long run, not after it
     t0 = time.perf_counter()
     tasks = [(str(m), seed) for m in materials for seed in cfg.seeds]

@@ -22,4 +22,4 @@ def test_bad_config_is_one_line(tmp_path):
 )
 def test_bad_device_settings_are_refused(field, value, message):
     with pytest.raises(SwatchError, match=message):
-        PretrainConfig(**{field: value}).check()
+        PretrainConfig(**{field: value})

@@ -26,4 +26,4 @@ def test_real_material_folders_are_streamed(tmp_path, config):
     # A crop of a real material, not a procedural draw for this step.
     assert not torch.allclose(sample.diffuse, MaterialStream(config("p")).batch(0).diffuse)
     with pytest.raises(SwatchError, match="not a folder"):
-        config("bad", material_dirs=[str(tmp_path / "nope")], real_fraction=0.5).check()
+        config("bad", material_dirs=[str(tmp_path / "nope")], real_fraction=0.5)

@@ -116,9 +116,9 @@ def test_normal_weight_scales_only_the_normal_term(config):
     squared = (a.normal - b.normal).square().mean()
     assert map_loss(a, b, 1.0, 5.0) - map_loss(a, b) == pytest.approx(float(5 * squared), rel=1e-5)
     with pytest.raises(SwatchError, match="normal_weight"):
-        config("x", normal_weight=-1.0).check()
+        config("x", normal_weight=-1.0)
     with pytest.raises(SwatchError, match="normal_l2_weight"):
-        config("x", normal_l2_weight=-1.0).check()
+        config("x", normal_l2_weight=-1.0)
 
 
 def test_squared_normal_term_pulls_an_ambiguous_relief_to_its_mean():

@@ -72,11 +72,6 @@ class PatchConfig:
         self._check_lights()
         self._check_search()
 
-    def check(self) -> None:
-        """Raise :class:`~swatch.errors.ParameterError` naming the first bad field (a config is
-        checked when made; this re-checks one changed with :func:`dataclasses.replace`)."""
-        self.__post_init__()
-
     def _check_features(self) -> None:
         """The patches, their PCA and the weights of the distance."""
         if self.patch_size < 3 or self.patch_size % 2 == 0:

@@ -8,13 +8,17 @@ from pathlib import Path
 
 import yaml
 
-from swatch.errors import SwatchError
+from swatch.errors import ParameterError, SwatchError
 from swatch.net.unet import PRESETS, NetConfig
 
 
-@dataclass
+@dataclass(frozen=True)
 class PretrainConfig:
-    """Everything that defines a pre-training run; saved as ``config.yaml`` beside it."""
+    """Everything that defines a pre-training run; saved as ``config.yaml`` beside it.
+
+    Checked when made: a bad value raises :class:`~swatch.errors.ParameterError` naming the
+    field (:meth:`from_yaml` names the file too).
+    """
 
     output_dir: str = "runs/pretrain"
     scene: str = "ambient"  # ambient (transfer prior) | flash (capture prior)
@@ -86,42 +90,41 @@ class PretrainConfig:
                     path=path,
                     fix=f"e.g. {f.name}: {_default(f)!r}",
                 )
-        cfg = cls(**data)
-        cfg.check(path)
-        return cfg
+        try:
+            return cls(**data)
+        except ParameterError as e:
+            raise SwatchError(f"{e.parameter} {e.problem}", path=path, fix=e.fix) from None
 
-    def check(self, where: str | Path | None = None) -> None:
-        def bad(msg: str) -> None:
-            raise SwatchError(msg, path=where, fix="edit that value in the config")
+    def __post_init__(self) -> None:
+        self._check_training()
+        self._check_data()
 
+    def _check_training(self) -> None:
+        """The network, the steps and the loss."""
         if self.scene not in ("ambient", "flash"):
-            bad(f"scene must be ambient or flash, got {self.scene!r}")
+            _bad("scene", f"must be ambient or flash, got {self.scene!r}")
         if self.preset not in PRESETS:
-            bad(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
-        if self.steps < 1 or self.batch_size < 1:
-            bad("steps and batch_size must be ≥ 1")
+            _bad("preset", f"must be one of {sorted(PRESETS)}, got {self.preset!r}")
+        for name in ("steps", "batch_size"):
+            if getattr(self, name) < 1:
+                _bad(name, f"must be ≥ 1, got {getattr(self, name)}")
         if self.crop_size % 256:
-            bad(f"crop_size must be a multiple of 256, got {self.crop_size}")
-        if not (self.map_weight >= 0 and self.normal_weight >= 0 and self.normal_l2_weight >= 0):
-            bad("map_weight, normal_weight and normal_l2_weight must be ≥ 0")
-        if not self.output_relief_gain >= 0:
-            bad(f"output_relief_gain must be ≥ 0, got {self.output_relief_gain}")
-        if not 0 <= self.real_fraction <= 1:
-            bad(f"real_fraction must lie in [0, 1], got {self.real_fraction}")
+            _bad("crop_size", f"must be a multiple of 256, got {self.crop_size}")
+        for name in ("map_weight", "normal_weight", "normal_l2_weight", "output_relief_gain"):
+            if not getattr(self, name) >= 0:
+                _bad(name, f"must be ≥ 0, got {getattr(self, name)}")
         if self.device not in ("cpu", "cuda", "auto"):
-            bad(f"device must be cpu, cuda or auto, got {self.device!r}")
-        if self.data_workers < 0:
-            bad(f"data_workers must be ≥ 0, got {self.data_workers}")
-        self._check_material_dirs()
+            _bad("device", f"must be cpu, cuda or auto, got {self.device!r}")
 
-    def _check_material_dirs(self) -> None:
+    def _check_data(self) -> None:
+        """Where the training materials come from."""
+        if not 0 <= self.real_fraction <= 1:
+            _bad("real_fraction", f"must lie in [0, 1], got {self.real_fraction}")
+        if self.data_workers < 0:
+            _bad("data_workers", f"must be ≥ 0, got {self.data_workers}")
         for d in self.material_dirs if self.real_fraction > 0 else []:
             if not Path(d).is_dir():
-                raise SwatchError(
-                    "material_dirs entry is not a folder",
-                    path=d,
-                    fix="fix the path in the config",
-                )
+                _bad("material_dirs", f"entry {d} is not a folder", fix="fix the path")
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(asdict(self), sort_keys=False)
@@ -129,6 +132,10 @@ class PretrainConfig:
     @property
     def net(self) -> NetConfig:
         return PRESETS[self.preset]
+
+
+def _bad(field: str, problem: str, fix: str = "edit that value in the config") -> None:
+    raise ParameterError(field, problem, fix=fix)
 
 
 def _default(f):

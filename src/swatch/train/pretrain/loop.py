@@ -326,7 +326,6 @@ def pretrain(
             this many seconds of training in this call (e.g. a time limit on a GPU machine).
             Each process measures its own time, so under ``torchrun`` prefer ``max_steps``.
     """
-    cfg.check()
     r, p = _setup(cfg, resume, max_steps)
     data = StepData(cfg, r.rank, p.start, p.end)
     try:
