@@ -197,18 +197,17 @@ def run_snapshots(
     """
     from swatch.color import log_encode
     from swatch.methods.net import keeps_pretrained_normals, load_network
-    from swatch.tiling import check_tiling, predict_tiled
-    from swatch.train.finetune import FinetuneConfig, finetune
+    from swatch.tiling import predict_tiled
+    from swatch.train.finetune import finetune
 
     steps = sorted({int(s) for s in steps})
     if not steps or steps[0] < 0:
         raise ValueError(f"snapshot steps must be ≥ 0 and not empty, got {steps}")
+    if condition not in FINETUNED:
+        raise ValueError(f"{condition!r} is not a fine-tuned condition; choose from {FINETUNED}")
     t0 = time.perf_counter()
-    init, overrides = finetune_setup(condition)
-    cfg = FinetuneConfig(iterations=steps[-1], seed=seed).updated(
-        **{**overrides, **finetune_overrides}
-    )
-    check_tiling(tile, overlap)
+    config = condition_config(condition, steps[-1], seed, weights, tile, overlap)
+    cfg, init = config.finetune.updated(**finetune_overrides), config.init
     # As run_transfer with exposure "none": a gain of 1, then the same clamp.
     encoded = log_encode((case.photo * 1.0).clamp(0, 1))
     exemplars = [e.index(i) for e in case.exemplars for i in range(e.batch)]
