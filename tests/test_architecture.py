@@ -44,6 +44,16 @@ class Rule:
         return _within(module, self.who) and not _within(module, self.allowed)
 
 
+# The command line's modules of one group of commands each (swatch.cli).
+COMMAND_MODULES = (
+    "swatch.cli.transfer",
+    "swatch.cli.material",
+    "swatch.cli.jobs",
+    "swatch.cli.evaluation",
+    "swatch.cli.training",
+    "swatch.cli.web",
+)
+
 RULES = (
     Rule(
         "the maths (maps, colour, normal convention, renderer, tiling) touches no files",
@@ -92,6 +102,11 @@ RULES = (
         ("swatch.cli",),
         # `swatch app`'s worker process runs command lines, as `python -m swatch` does.
         allowed=("swatch.cli", "swatch.__main__", "swatch.app.worker"),
+    ),
+    Rule(
+        "a command module shares only the root, the progress display and the options",
+        COMMAND_MODULES,
+        COMMAND_MODULES,
     ),
     Rule(
         "the package does not import the repository's scripts",
@@ -223,6 +238,7 @@ def test_the_package_keeps_its_import_rules():
         ("pipeline.py", "from swatch import eval\n", "lean on the evaluation"),
         ("train/loop.py", "from ..cli import main\n", "imports it"),
         ("eval/prior.py", "from tools.prior_report import main\n", "repository's scripts"),
+        ("cli/jobs.py", "from swatch.cli.transfer import transfer\n", "shares only the root"),
         ("convention.py", "from swatch.images import read_image\n", "touches no files"),
         ("readers/folder.py", "from swatch.export.textures import encode\n", "never import"),
         ("readers/gltf.py", "def f():\n    from swatch import export\n", "never import"),
@@ -238,7 +254,8 @@ def test_a_deliberate_violation_fails_the_check(tmp_path, module, source, rule):
 
 def test_allowed_imports_pass(tmp_path):
     for module, source in [
-        ("cli.py", "import typer\nfrom swatch.eval import runner\n"),
+        ("cli/evaluation.py", "import typer\nfrom swatch.eval import runner\n"),
+        ("cli/transfer.py", "from swatch.cli.root import app\nfrom swatch.cli import progress\n"),
         ("demo.py", "from swatch.eval.metrics import all_metrics\n"),
         ("render/scenes.py", "from swatch.color import linear_to_srgb\nimport torch\n"),
         ("export/manifest.py", "from swatch.readers.names import MANIFEST_NAME\n"),

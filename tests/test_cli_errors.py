@@ -1,6 +1,6 @@
 """The bad-input matrix: every way a user can get a command wrong, at the CLI level.
 
-Each refused row asserts the contract of :func:`swatch.cli.main`: exit code 2, exactly one
+Each refused row asserts the contract of :func:`swatch.cli.root.main`: exit code 2, exactly one
 ``error:`` line on stderr that names the file (or option) and the fix, no traceback, and no
 output left behind — neither the target folder nor a hidden ``.NAME.staging-*`` / ``.tmp`` /
 ``.partial`` sibling. Interrupts exit 130 and leave an earlier result untouched.
@@ -65,7 +65,8 @@ import swatch.net.weights
 import swatch.outputs
 import swatch.pipeline
 import swatch.train.finetune
-from swatch.cli import EXIT_INTERRUPTED, EXIT_USER_ERROR, main
+from swatch.cli import main
+from swatch.cli.root import EXIT_INTERRUPTED, EXIT_USER_ERROR
 from swatch.color import linear_to_srgb
 from swatch.images import encode_png16
 from swatch.materials import save_material
@@ -732,7 +733,7 @@ def test_the_cli_names_flags_where_the_library_names_parameters(capsys, assets, 
 
 
 def test_parameter_errors_are_translated_into_flags():
-    from swatch.cli import parameter_error_line
+    from swatch.cli.root import parameter_error_line
     from swatch.errors import ParameterError
 
     e = ParameterError("tile_batch", "must be ≥ 1, got 0", fix="use tile_batch=1")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from swatch.cli import COMMAND_ORDER, app, main
+from swatch.cli import app, main
+from swatch.cli.root import COMMAND_ORDER
 from swatch.materials import save_material
 from swatch.synth.procedural import generate
 
@@ -46,7 +47,9 @@ def test_every_registered_command_has_a_place_in_the_order():
 
 
 def test_a_command_missing_from_the_order_is_listed_last(capsys, monkeypatch):
-    monkeypatch.setattr("swatch.cli.COMMAND_ORDER", tuple(n for n in USER_ORDER if n != "view"))
+    monkeypatch.setattr(
+        "swatch.cli.root.COMMAND_ORDER", tuple(n for n in USER_ORDER if n != "view")
+    )
     assert _help_commands(capsys) == [n for n in USER_ORDER if n != "view"] + ["view"]
 
 

@@ -19,7 +19,8 @@ from PIL import Image
 import swatch.methods.net
 import swatch.pipeline
 import swatch.train.finetune
-from swatch.cli import EXIT_USER_ERROR, main
+from swatch.cli import main
+from swatch.cli.root import EXIT_USER_ERROR
 from swatch.color import linear_to_srgb
 from swatch.export.viewer import read_viewer_data
 from swatch.materials import save_material

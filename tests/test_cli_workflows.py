@@ -304,11 +304,11 @@ def test_version_and_short_help(capsys):
 
 
 def test_plain_progress_lines_are_rate_limited(capsys, monkeypatch):
-    from swatch import cli
+    from swatch.cli.progress import PlainProgress
 
     clock = iter([0.0, 0.0, 1.0, 2.0, 7.0, 8.0, 9.0])
     monkeypatch.setattr("time.monotonic", lambda: next(clock))
-    bar = cli._PlainProgress(every_s=5.0)
+    bar = PlainProgress(every_s=5.0)
     task = bar.add_task("fine-tune", total=10, extra="")
     for step in (1, 2, 5, 9, 10):  # at t = 0, 1, 2, 7, 8 (s)
         bar.update(task, completed=step, extra=f"loss {step / 10:.3f}")
@@ -339,11 +339,11 @@ def test_method_patch_writes_a_material_and_records_its_settings(capsys, tmp_pat
 
 
 def test_plain_progress_eta_counts_from_a_tasks_first_update(capsys, monkeypatch):
-    from swatch import cli
+    from swatch.cli.progress import PlainProgress
 
     clock = iter([0.0, 100.0, 106.0])  # added at 0; its first tile only after 100 s of other work
     monkeypatch.setattr("time.monotonic", lambda: next(clock))
-    bar = cli._PlainProgress(every_s=5.0)
+    bar = PlainProgress(every_s=5.0)
     task = bar.add_task("tiles", total=None, extra="")
     bar.update(task, completed=1, total=12)
     bar.update(task, completed=2, total=12)

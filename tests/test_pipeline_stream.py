@@ -144,11 +144,13 @@ def test_cli_streams_the_default_method_and_matches_the_whole_photo(
 
 
 def test_full_size_export_that_cannot_fit_asks_for_a_size(tmp_path, monkeypatch, capsys):
-    import swatch.cli as cli
+    import swatch.cli.material
+    from swatch.cli import main
 
     save_material(generate(1, size=(32, 32)), tmp_path / "m")
-    monkeypatch.setattr(cli, "_EXPORT_BYTES_PER_PX", 10**15)  # as if the material were huge
+    # As if the material were huge.
+    monkeypatch.setattr(swatch.cli.material, "_EXPORT_BYTES_PER_PX", 10**15)
     args = ["export", str(tmp_path / "m"), "--format", "gltf", "-o", str(tmp_path / "m.glb")]
-    assert cli.main(args) == 2
+    assert main(args) == 2
     assert "--size" in capsys.readouterr().err
     assert not (tmp_path / "m.glb").exists()

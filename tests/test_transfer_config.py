@@ -9,7 +9,8 @@ import json
 import pytest
 import torch
 
-from swatch.cli import main, transfer_config_from_cli
+from swatch.cli import main
+from swatch.cli.transfer import transfer_config_from_cli
 from swatch.color import linear_to_srgb
 from swatch.errors import ParameterError
 from swatch.jobs import TRANSFER_KEYS, JobSpec, job_from_dict, load_jobs, run_jobs

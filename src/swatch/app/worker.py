@@ -70,13 +70,14 @@ class FileProgress:
 
 def run(job: dict) -> int:
     """Run the job's commands; returns the exit code of the first that failed, else 0."""
-    from swatch import cli
+    from swatch.cli import main
+    from swatch.cli import progress as display
 
     commands = job["commands"]
     progress = Path(job["progress"])
     for step, args in enumerate(commands):
-        cli._progress = lambda step=step: FileProgress(progress, step, len(commands))
-        code = cli.main([str(a) for a in args])
+        display.factory = lambda step=step: FileProgress(progress, step, len(commands))
+        code = main([str(a) for a in args])
         if code:
             return code
     FileProgress(progress, len(commands), len(commands)).write(force=True)
