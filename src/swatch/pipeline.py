@@ -7,8 +7,9 @@
    above :data:`STREAM_PIXELS`;
 4. decide which exemplar each pixel shows (``assignment.png``) and write the material folder.
 
-:func:`transfer` is the Python API; :func:`run_transfer` returns the details the CLI writes
-into ``material.json``.
+The options are one :class:`~swatch.transfer_config.TransferConfig`, recorded in every
+result. :func:`transfer` is the Python API; :func:`run_transfer` returns the details the CLI
+writes into ``material.json``.
 """
 
 from __future__ import annotations

@@ -108,8 +108,8 @@ class TransferConfig:
                 raise ParameterError("weights", f"must be a path, got {self.weights!r}")
             object.__setattr__(self, "weights", str(self.weights))
         mode = self.keep_pretrained_normals
-        if isinstance(mode, str) and not isinstance(mode, bool):
-            mode = str(mode).lower()
+        if isinstance(mode, str):
+            mode = str(mode).lower()  # a StrEnum member becomes its plain text
             object.__setattr__(self, "keep_pretrained_normals", mode)
         if not (isinstance(mode, bool) or mode in KEEP_PRETRAINED_NORMALS):
             raise ParameterError(
