@@ -148,7 +148,7 @@ def assignment(iterations: int, methods: list[str]) -> dict:
         if method == "net-pretrained":
             kw["do_finetune"] = False
         if method == "net-finetuned":
-            kw["finetune_config"] = cfg
+            kw["finetune"] = cfg
         t = time.perf_counter()
         r = run_transfer(d.photo, ex, exposure="none", **kw)
         maps = assign(r.svbrdf, ex)[0]

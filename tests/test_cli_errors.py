@@ -1,6 +1,6 @@
 """The bad-input matrix: every way a user can get a command wrong, at the CLI level.
 
-Each refused row asserts the contract of :func:`swatch.cli.main`: exit code 2, exactly one
+Each refused row asserts the contract of :func:`swatch.cli.root.main`: exit code 2, exactly one
 ``error:`` line on stderr that names the file (or option) and the fix, no traceback, and no
 output left behind — neither the target folder nor a hidden ``.NAME.staging-*`` / ``.tmp`` /
 ``.partial`` sibling. Interrupts exit 130 and leave an earlier result untouched.
@@ -65,7 +65,8 @@ import swatch.net.weights
 import swatch.outputs
 import swatch.pipeline
 import swatch.train.finetune
-from swatch.cli import EXIT_INTERRUPTED, EXIT_USER_ERROR, main
+from swatch.cli import main
+from swatch.cli.root import EXIT_INTERRUPTED, EXIT_USER_ERROR
 from swatch.color import linear_to_srgb
 from swatch.images.png import encode_png16
 from swatch.materials import save_material
@@ -716,14 +717,14 @@ def test_the_cli_names_flags_where_the_library_names_parameters(capsys, assets, 
     """The library's error speaks Python (``tile_batch``, ``use gamma=2.2``); the CLI's line
     speaks flags (``--tile-batch``, ``use --gamma 2.2``) and never the Python spelling."""
     from swatch.errors import ParameterError
-    from swatch.pipeline import check_transfer_options
+    from swatch.transfer_config import TransferConfig
 
     extra, name, says = BAD_OPTIONS[row]
     parameter = extra[0].removeprefix("--").replace("-", "_")
     value = float(extra[1]) if parameter == "gamma" else extra[1]
     value = int(value) if parameter == "tile_batch" else value
     with pytest.raises(ParameterError) as caught:
-        check_transfer_options(**{parameter: value})
+        TransferConfig(**{parameter: value})
     assert caught.value.parameter == parameter and "--" not in str(caught.value)
     rc, _, err = _transfer(capsys, assets, *extra, out=tmp_path / "out")
     line = _refused(rc, err, name=name, says=says)
@@ -732,7 +733,7 @@ def test_the_cli_names_flags_where_the_library_names_parameters(capsys, assets, 
 
 
 def test_parameter_errors_are_translated_into_flags():
-    from swatch.cli import parameter_error_line
+    from swatch.cli.root import parameter_error_line
     from swatch.errors import ParameterError
 
     e = ParameterError("tile_batch", "must be ≥ 1, got 0", fix="use tile_batch=1")
