@@ -6,9 +6,10 @@ rendered under the photo's light; every photo neighbourhood is matched to the ex
 neighbourhood that looks most alike, and the maps of the matched neighbourhoods are pasted and
 averaged.
 
-1. **Light** (:mod:`~swatch.methods.patch.light`). ``lights="fit"`` fits one point light and
-   an exposure to the photo's low-frequency shading and renders every exemplar as if it lay at
-   a grid of places on the photo's plane; ``lights="guess"`` renders every exemplar as a whole
+1. **Light** (:mod:`~swatch.methods.patch.light`). ``lights="fit"`` fits one point light, a
+   uniform fill, an exposure, a gradient across the photo and the light's colour to the photo's
+   low-frequency shading, renders every exemplar under the light and fill as if it lay at a grid
+   of places on the photo's plane, and divides the gradient and colour out of the photo; ``lights="guess"`` renders every exemplar as a whole
    plane under a frontal light and a ring of input-scene point lights.
 2. **Scale.** Each exemplar is resampled to the photo's pixel scale: by ``exemplar_scale``, or
    by the scale whose neighbourhoods most photo pixels match (:class:`PatchMatcher`).

@@ -1,6 +1,7 @@
-"""The photo's light, as the patch method models it: one input-scene point light and an
-exposure, fitted to the photo's low-frequency shading (:func:`fit_light`), or a fixed set of
-guessed lights (:func:`guessed_lights`)."""
+"""The photo's light, as the patch method models it: one input-scene point light, a uniform
+fill, an exposure, a linear gradient across the photo and the light's colour, fitted to the
+photo's low-frequency shading (:func:`fit_light`), or a fixed set of guessed lights
+(:func:`guessed_lights`)."""
 
 from __future__ import annotations
 
