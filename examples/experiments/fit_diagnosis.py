@@ -50,7 +50,7 @@ from swatch.demo import build_scene
 from swatch.eval.metrics import all_metrics
 from swatch.eval.protocol import make_case
 from swatch.maps import Svbrdf
-from swatch.pipeline import load_network
+from swatch.methods.net import load_network
 from swatch.readers import load_material
 from swatch.render.scenes import render_input
 from swatch.tiling import predict_tiled

@@ -30,8 +30,9 @@ import torch
 from swatch.color import log_encode
 from swatch.demo import build_scene
 from swatch.eval.metrics import all_metrics
+from swatch.methods.net import load_network
 from swatch.methods.patch import fit_light
-from swatch.pipeline import exposure_gain, load_network
+from swatch.pipeline import exposure_gain
 from swatch.tiling import predict_tiled
 from swatch.train.finetune import FinetuneConfig, finetune
 
