@@ -28,9 +28,13 @@ def photo_file(tmp_path):
 
 @pytest.mark.parametrize("keep", ["off", "on"])
 def test_streamed_transfer_writes_the_in_memory_maps(
-    photo_file, tiny_weights, tmp_path, single_thread, keep
+    photo_file, tiny_weights, tmp_path, single_thread, keep, monkeypatch
 ):
+    import swatch.methods.net as net_method
+
     photo, ex = photo_file
+    # Streamed photos are tiled: the in-memory path is tiled too to give the same maps.
+    monkeypatch.setattr(net_method, "WHOLE_IMAGE_PIXELS", 0)
     kw = dict(
         do_finetune=False,
         method="net",
@@ -43,6 +47,7 @@ def test_streamed_transfer_writes_the_in_memory_maps(
     whole = run_transfer(photo, ex, stream_pixels=None, **kw)
     streamed = run_transfer(photo, ex, stream_pixels=1000, **kw)  # threshold lowered
     assert whole.streamed is None and streamed.svbrdf is None
+    assert whole.info["inference"] == streamed.info["inference"] == "tiles"
     maps = streamed.streamed
     assert (maps.height, maps.width) == (300, 280)
     save_material(whole.svbrdf, tmp_path / "whole")
@@ -60,14 +65,22 @@ def test_streamed_transfer_writes_the_in_memory_maps(
     assert load_material(tmp_path / "streamed").height == 300
 
 
-def test_onnx_runtime_gives_the_torch_maps_within_one_level(photo_file, tiny_weights):
+@pytest.mark.parametrize("whole_pixels", [None, 0], ids=["whole", "tiles"])
+def test_onnx_runtime_gives_the_torch_maps_within_one_level(
+    photo_file, tiny_weights, monkeypatch, whole_pixels
+):
+    import swatch.methods.net as net_method
+
     pytest.importorskip("onnxruntime")
     pytest.importorskip("onnx")
+    if whole_pixels is not None:
+        monkeypatch.setattr(net_method, "WHOLE_IMAGE_PIXELS", whole_pixels)
     photo, ex = photo_file
     kw = dict(do_finetune=False, method="net", weights=tiny_weights(), tile=256, overlap=128)
     a = run_transfer(photo, ex, runtime="torch", **kw)
     b = run_transfer(photo, ex, runtime="onnx", **kw)
     assert b.info["runtime"] == "onnx"
+    assert b.info["inference"] == ("whole" if whole_pixels is None else "tiles")
     for name in ("normal", "diffuse", "roughness", "specular"):
         diff = (getattr(a.svbrdf, name) - getattr(b.svbrdf, name)).abs().max()
         assert float(diff) < 1 / 255, name

@@ -61,7 +61,7 @@ def main() -> None:
             torch.save(model.state_dict(), args.cache)
     model.eval()
     auto = exposure_gain("auto", scene.photo, ex)
-    position, log_exposure = fit_light((scene.photo * auto).clamp(0, 1), ex)
+    log_exposure = fit_light((scene.photo * auto).clamp(0, 1), ex).log_exposure
     gains = {"truth (1)": 1.0, "auto": auto, "auto / patch fit": auto * math.exp(-log_exposure)}
     inferences = {
         "tiles 512/256": lambda enc: predict_tiled(model.predict, enc, 512, 256),

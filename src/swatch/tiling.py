@@ -347,6 +347,61 @@ def predict_tiled(
     return out
 
 
+def whole_image_grid(height: int, width: int, multiple: int = NETWORK_MULTIPLE) -> TileGrid:
+    """One "tile" covering the whole photo, reflect-padded up to ``multiple`` on each axis (the
+    padding split evenly, the extra pixel on the bottom/right), as :func:`predict_whole` runs it."""
+    if height < 1 or width < 1:
+        raise ValueError(f"photo must be at least 1×1, got {height}×{width}")
+    ph, pw = (-(-n // multiple) * multiple for n in (height, width))
+    return TileGrid(
+        height, width, max(ph, pw), multiple, (ph - height) // 2, (pw - width) // 2, ph, pw
+    )
+
+
+def whole_image_pixels(height: int, width: int, multiple: int = NETWORK_MULTIPLE) -> int:
+    """Pixels the network sees in one pass over a ``height × width`` photo (padded to ``multiple``)."""
+    g = whole_image_grid(height, width, multiple)
+    return g.padded_height * g.padded_width
+
+
+@torch.no_grad()
+def predict_whole(
+    predict: Callable[[torch.Tensor], Svbrdf],
+    encoded: torch.Tensor,
+    on_tile: Callable[[int, int], None] | None = None,
+    multiple: int = NETWORK_MULTIPLE,
+) -> Svbrdf:
+    """Run ``predict`` once over the whole network-encoded photo (docs/design.md §7.6).
+
+    The photo is reflect-padded up to ``multiple`` on each axis (as :func:`pad_image` pads for
+    tiles), predicted in one pass and cropped back; the maps are finished as the tiler finishes
+    them (normals unit length, the rest clipped to [0, 1]). The network then sees the whole
+    photo as context, with no tile borders to blend.
+
+    Args:
+        predict: maps a ``[1, 3, H', W']`` batch (H', W' multiples of ``multiple``) to an
+            :class:`Svbrdf`.
+        encoded: ``[1, 3, H, W]`` photo, already log-encoded to [−1, 1].
+        on_tile: progress callback, called once with ``(1, 1)``.
+
+    Returns:
+        The ``[1, C, H, W]`` SVBRDF, float32 on the CPU like :func:`predict_tiled`'s.
+    """
+    check_shape(encoded, "1,3,H,W", name="encoded")
+    height, width = encoded.shape[-2:]
+    grid = whole_image_grid(height, width, multiple)
+    maps = _svbrdf_channels(predict(pad_image(encoded, grid))).float().cpu()
+    y, x = grid.pad_top, grid.pad_left
+    t = maps[:, :, y : y + height, x : x + width].clone(memory_format=torch.contiguous_format)
+    del maps
+    n = t[:, 0:3]
+    n /= n.square().sum(1, keepdim=True).sqrt().clamp_min(1e-12)
+    t[:, 3:_CHANNELS].clamp_(0, 1)
+    if on_tile is not None:
+        on_tile(1, 1)
+    return Svbrdf(t[:, 0:3], t[:, 3:6], t[:, 6:7], t[:, 7:10])
+
+
 def _border_lines(length: int, grid_origins: Iterator[int], tile: int) -> list[int]:
     """Gradient indices (between pixel i and i+1) that straddle a tile edge."""
     edges = {o + off for o in grid_origins for off in (0, tile)}

@@ -1,10 +1,12 @@
 """The paper's method (``--method net``): guided fine-tuning of the pre-trained network.
 
 The ambient prior (or other weights) is fine-tuned once on augmented renders of the exemplars
-(:mod:`swatch.train.finetune`), then run tile by tile over each photo (:mod:`swatch.tiling`) in
-PyTorch or ONNX Runtime (:mod:`swatch.net.runtime`); photos too large to hold are inferred one
-row of tiles at a time while their maps are written. Where every exemplar's normals are flat,
-the output keeps the pre-trained network's normals (Deschaintre et al. 2020, §4).
+(:mod:`swatch.train.finetune`), then run over each photo in PyTorch or ONNX Runtime
+(:mod:`swatch.net.runtime`): in one pass over the whole photo when it fits
+(:data:`WHOLE_IMAGE_PIXELS`; the network reads the whole photo as context), otherwise tile by
+tile (:mod:`swatch.tiling`); photos too large to hold are inferred one row of tiles at a time
+while their maps are written. Where every exemplar's normals are flat, the output keeps the
+pre-trained network's normals (Deschaintre et al. 2020, §4).
 """
 
 from __future__ import annotations
@@ -27,6 +29,99 @@ from swatch.train.finetune import finetune
 # A flat exemplar normal map: mean tilt below this many degrees (paper §4: such exemplars make
 # the fine-tuned net output flat normals; use the pre-trained net's normals instead).
 FLAT_NORMAL_DEGREES = 1.5
+
+# With ``inference="auto"`` a photo whose network input (padded up to multiples of 256) has at
+# most this many pixels is predicted in one pass; larger photos are tiled. It is the CLI's
+# streaming threshold (``pipeline.STREAM_PIXELS``): one pass of the compact net in ONNX Runtime
+# over 2048² peaked at 3.0 GB of RSS (tiles: 0.9 GB) in a third of the tiles' CPU time; memory
+# grows by about 0.62 GB per megapixel (docs/decisions.md).
+WHOLE_IMAGE_PIXELS = 2048 * 2048
+INFERENCE_MODES = ("auto", "whole", "tiles")
+
+
+def check_inference(mode: str) -> None:
+    if mode not in INFERENCE_MODES:
+        raise ParameterError(
+            "inference",
+            f"must be auto, whole or tiles, got {mode!r}",
+            fix="use inference='auto' (one pass when the photo fits, tiles above)",
+        )
+
+
+def resolve_inference(mode: str, height: int, width: int) -> str:
+    """``"whole"`` or ``"tiles"`` for a ``height × width`` photo.
+
+    ``"auto"`` is ``"whole"`` when the padded photo has at most :data:`WHOLE_IMAGE_PIXELS`
+    pixels (:func:`swatch.tiling.whole_image_pixels`): one pass lets the network read the whole
+    photo as context, which tiles cut off, and costs less than overlapping tiles.
+
+    Raises:
+        ParameterError: ``mode`` is not auto, whole or tiles.
+    """
+    from swatch.tiling import whole_image_pixels
+
+    check_inference(mode)
+    if mode != "auto":
+        return mode
+    return "whole" if whole_image_pixels(height, width) <= WHOLE_IMAGE_PIXELS else "tiles"
+
+
+def onnx_any_size_predictor(model: torch.nn.Module) -> Callable[[torch.Tensor], Svbrdf]:
+    """``predict(batch) -> Svbrdf`` running ``model`` in ONNX Runtime on inputs of any height
+    and width (multiples of 256), for the whole-image pass; the same runner options as
+    :func:`swatch.net.runtime.onnx_predictor`."""
+    import io
+    import warnings
+
+    from swatch.net import runtime as rt
+
+    rt._quiet_onnxruntime()
+    import onnxruntime as ort
+
+    buf = io.BytesIO()
+    was_training = model.training
+    model.eval()
+    try:
+        with warnings.catch_warnings():  # the exporter's notes on instance norm and shapes
+            warnings.simplefilter("ignore")
+            axes = {0: "batch", 2: "height", 3: "width"}
+            torch.onnx.export(
+                model,
+                (torch.zeros(1, 3, 256, 256),),
+                buf,
+                input_names=["x"],
+                output_names=["y"],
+                dynamic_axes={"x": axes, "y": axes},
+                dynamo=False,
+                opset_version=17,
+            )
+    finally:
+        model.train(was_training)
+    options = getattr(ort, rt._RUNNER + "Options")()
+    options.intra_op_num_threads = torch.get_num_threads()
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3
+    runner = getattr(ort, "Inference" + rt._RUNNER)(
+        buf.getvalue(), options, providers=["CPUExecutionProvider"]
+    )
+
+    def predict(batch: torch.Tensor) -> Svbrdf:
+        x = batch.detach().to("cpu", torch.float32).contiguous().numpy()
+        (y,) = runner.run(["y"], {"x": x})
+        return Svbrdf.from_network(torch.from_numpy(y))
+
+    return predict
+
+
+def whole_image_predictor(
+    model: torch.nn.Module, runtime: str = "auto", device: str = "cpu"
+) -> Callable[[torch.Tensor], Svbrdf]:
+    """The predictor of the whole-image pass in the chosen runtime (any input size)."""
+    from swatch.net.runtime import resolve_runtime
+
+    if resolve_runtime(runtime, device) == "onnx":
+        return onnx_any_size_predictor(model)
+    return model.predict
 
 
 def check_init(init: str) -> None:
@@ -111,8 +206,8 @@ def keeps_pretrained_normals(
 
 @dataclass
 class _Predictors:
-    """Tile predictors of the fine-tuned net and of the prior (when its normals are kept) in the
-    chosen runtime."""
+    """Predictors of the fine-tuned net and of the prior (when its normals are kept) in the
+    chosen runtime, for tiles or for the whole-image pass."""
 
     predict: Callable[[torch.Tensor], Svbrdf]
     base_predict: Callable[[torch.Tensor], Svbrdf] | None
@@ -123,18 +218,21 @@ class NetMethod(TransferMethod):
     """Guided fine-tuning of the pre-trained network (the paper's method).
 
     Settings (``options.settings``): ``finetune_config``, ``do_finetune``, ``weights``,
-    ``init``, ``keep_pretrained_normals``, ``tile``, ``overlap``, ``tile_batch``, ``runtime``.
+    ``init``, ``keep_pretrained_normals``, ``tile``, ``overlap``, ``tile_batch``, ``runtime``,
+    and ``inference`` (``"auto"`` when absent: one pass over photos that fit
+    :data:`WHOLE_IMAGE_PIXELS`, tiles above; ``"whole"``; ``"tiles"``). ``tile`` and
+    ``overlap`` apply to tiled photos only; streamed photos are always tiled.
     """
 
     name = "net"
     streams = True
 
     def prepare(self, exemplars: list[Svbrdf], info: dict, timings: dict) -> None:
-        from swatch.net.runtime import predictor
         from swatch.net.unet import PRESETS
 
         super().prepare(exemplars, info, timings)
         s, device = self.options.settings, self.options.device
+        check_inference(s.get("inference", "auto"))
         cfg = s["finetune_config"]
         if "keep_pretrained_normals" not in info:
             keeps_pretrained_normals(
@@ -154,14 +252,10 @@ class NetMethod(TransferMethod):
         else:
             info["finetune"] = None
         self.model = model.eval()
+        self.pretrained = None if pretrained is None else pretrained.eval()
         info["runtime"] = s["runtime"]
-        t = time.perf_counter()
-        tile, runtime = s["tile"], s["runtime"]
-        self.predictors = _Predictors(
-            predictor(self.model, tile, runtime, device),
-            None if pretrained is None else predictor(pretrained.eval(), tile, runtime, device),
-        )
-        timings["export_s"] = time.perf_counter() - t
+        # Built on first use, once per kind of inference: each is an ONNX export of its own.
+        self._predictors: dict[str, _Predictors] = {}
 
     def _finetune(self, model, exemplars, cfg, info: dict, timings: dict):
         """Fine-tune ``model`` in place and record the run in ``info["finetune"]``."""
@@ -184,16 +278,46 @@ class NetMethod(TransferMethod):
             )
         return history
 
-    def run(self, photo, info, timings, allowed=None) -> MethodOutput:
-        from swatch.tiling import predict_tiled
+    def predictors(self, mode: str, timings: dict | None = None) -> _Predictors:
+        """The predictors for ``"tiles"`` or ``"whole"``, built (and timed as ``export_s``) on
+        first use."""
+        from swatch.net.runtime import predictor
 
-        s, p = self.options.settings, self.predictors
+        if mode not in self._predictors:
+            t = time.perf_counter()
+            s, device = self.options.settings, self.options.device
+            nets = [self.model] + ([] if self.pretrained is None else [self.pretrained])
+            if mode == "whole":
+                made = [whole_image_predictor(net, s["runtime"], device) for net in nets]
+            else:
+                made = [predictor(net, s["tile"], s["runtime"], device) for net in nets]
+            self._predictors[mode] = _Predictors(made[0], made[1] if len(made) > 1 else None)
+            if timings is not None:
+                timings["export_s"] = timings.get("export_s", 0.0) + time.perf_counter() - t
+        return self._predictors[mode]
+
+    def run(self, photo, info, timings, allowed=None) -> MethodOutput:
+        from swatch.tiling import predict_tiled, predict_whole
+
+        s = self.options.settings
+        mode = resolve_inference(s.get("inference", "auto"), *photo.shape[-2:])
+        info["inference"] = mode
+        p = self.predictors(mode, timings)
         t = time.perf_counter()
         encoded = log_encode(photo).to(self.options.device)
-        tiling = (s["tile"], s["overlap"], s["tile_batch"])
-        svbrdf = predict_tiled(p.predict, encoded, *tiling, on_tile=self.options.on_tile)
+        if mode == "whole":
+
+            def infer(predict, on_tile=None):
+                return predict_whole(predict, encoded, on_tile=on_tile)
+        else:
+
+            def infer(predict, on_tile=None):
+                tiling = (s["tile"], s["overlap"], s["tile_batch"])
+                return predict_tiled(predict, encoded, *tiling, on_tile=on_tile)
+
+        svbrdf = infer(p.predict, self.options.on_tile)
         if p.base_predict is not None:
-            svbrdf.normal = predict_tiled(p.base_predict, encoded, *tiling).normal
+            svbrdf.normal = infer(p.base_predict).normal
             info["normals_from"] = "pretrained"
         timings["inference_s"] = time.perf_counter() - t
         return MethodOutput(svbrdf=svbrdf)
@@ -201,7 +325,9 @@ class NetMethod(TransferMethod):
     def run_streamed(self, source, gain: float, info: dict, timings: dict) -> MethodOutput:
         from swatch.tiling import blend_rows
 
-        s, p, device = self.options.settings, self.predictors, self.options.device
+        s, device = self.options.settings, self.options.device
+        p = self.predictors("tiles", timings)
+        info["inference"] = "tiles"  # a streamed photo is never held whole
         if p.base_predict is not None:
             info["normals_from"] = "pretrained"
 
