@@ -1,13 +1,14 @@
 """Tile size and overlap for a fine-tuned net: maps, re-rendering and seams per tiling.
 
     python examples/experiments/tiling_variants.py MATERIAL_DIR [...] \
-        --tilings 512/256 1024/256 768/256 --steps 500 --photo-size 1024 --jobs 2
+        --tilings 512/256 1024/256 768/256 whole --steps 500 --photo-size 1024 --jobs 2
 
 The Table-1 protocol of ``swatch evaluate`` (ambient render of the ground truth, one 256-px
 exemplar), one fine-tune per material at the default settings, then the same network predicts
 the photo with each tiling (and on a grid shifted by half a stride, the seam reference of
-:func:`swatch.tiling.seam_ratio`). Prints one JSON line per (material, tiling). Pick materials
-that no evaluation uses.
+:func:`swatch.tiling.seam_ratio`); ``whole`` is one pass over the whole photo
+(:func:`swatch.tiling.predict_whole`, no seams to score). Prints one JSON line per (material,
+tiling). Pick materials that no evaluation uses.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ def one(job: tuple) -> None:
     from swatch.eval.protocol import make_case
     from swatch.methods.net import load_network
     from swatch.readers import load_material
-    from swatch.tiling import predict_tiled, seam_ratio
+    from swatch.tiling import predict_tiled, predict_whole, seam_ratio
     from swatch.train.finetune import FinetuneConfig, finetune
 
     torch.set_num_threads(1)
@@ -39,6 +40,13 @@ def one(job: tuple) -> None:
     finetune(model, exemplars, FinetuneConfig(iterations=steps, seed=seed))
     model.eval()
     for spec in tilings:
+        if spec == "whole":
+            with torch.no_grad():
+                pred = predict_whole(model.predict, encoded)
+            row = {"material": name, "seed": seed, "tile": "whole", "steps": steps}
+            row |= {k: round(v, 5) for k, v in all_metrics(pred, case.gt).items()}
+            print(json.dumps(row), flush=True)
+            continue
         tile, overlap = (int(v) for v in spec.split("/"))
         with torch.no_grad():
             pred = predict_tiled(model.predict, encoded, tile, overlap)
@@ -57,7 +65,9 @@ def one(job: tuple) -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("materials", nargs="+")
-    p.add_argument("--tilings", nargs="+", default=["512/256", "1024/256"], help="TILE/OVERLAP")
+    p.add_argument(
+        "--tilings", nargs="+", default=["512/256", "1024/256"], help="TILE/OVERLAP or whole"
+    )
     p.add_argument("--steps", type=int, default=500)
     p.add_argument("--photo-size", type=int, default=1024)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
