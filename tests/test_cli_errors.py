@@ -784,15 +784,17 @@ _INTERRUPT_WRAPPER = textwrap.dedent(
                 arrive()
             return real(model, exemplars, cfg, on_step=step, **kw)
         net_method.finetune = finetune
-    else:
-        real = tiling.predict_tiled
-        def predict_tiled(predict, *a, **kw):
-            def slow(batch):
-                maps = predict(batch)
-                arrive()
-                return maps
-            return real(slow, *a, **kw)
-        tiling.predict_tiled = predict_tiled
+    else:  # one pass over the whole photo or tiles, whichever the net method runs
+        def slowed(real):
+            def infer(predict, *a, **kw):
+                def slow(batch):
+                    maps = predict(batch)
+                    arrive()
+                    return maps
+                return real(slow, *a, **kw)
+            return infer
+        tiling.predict_tiled = slowed(tiling.predict_tiled)
+        tiling.predict_whole = slowed(tiling.predict_whole)
     from swatch.cli import main
     sys.exit(main(sys.argv[1:]))
     """
