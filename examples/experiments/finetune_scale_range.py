@@ -2,6 +2,8 @@
 
     python examples/experiments/finetune_scale_range.py --steps 500 [--variant unclipped] \
         [--out runs/finetune_scale_range.jsonl]
+    python examples/experiments/finetune_scale_range.py --variant unclipped \
+        --materials <mossyrock> <interior_concrete_wall_001> --jobs 2
 
 ``scale_range`` (0.5, 2) is sampled log-uniformly, but :func:`swatch.augment.random_transform`
 raises every scale to what fits inside the exemplar, so with 256-px exemplars and 256-px crops
@@ -13,7 +15,9 @@ physically consistent), at a random offset. ``--variant clipped`` is the default
 Fine-tunes the ambient prior on the exemplars of :func:`swatch.demo.build_scene` as
 ``net_test_time.py`` does (same seed and config), then scores the photo (truth exposure) with
 one whole-image pass and with 512-px tiles (overlap 256). Prints and appends one JSON line per
-inference.
+inference. With ``--materials`` it runs ``tiling_variants.py``'s Table-1 protocol on those
+materials instead (1024-px photos, one 256-px exemplar, 512/256 tiles and one pass) under the
+chosen sampling, printing its lines.
 """
 
 from __future__ import annotations
@@ -86,6 +90,18 @@ def random_transform_unclipped(
     return out
 
 
+def _table1(job: tuple) -> None:
+    """One material of ``tiling_variants.py`` under the sampling ``job[0]`` (a pool worker)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import tiling_variants
+
+    variant, rest = job
+    augment.random_transform = random_transform_unclipped if variant == "unclipped" else _clipped
+    tiling_variants.one(rest)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=500)
@@ -93,7 +109,17 @@ def main() -> None:
     p.add_argument("--variant", choices=["clipped", "unclipped"], default="unclipped")
     p.add_argument("--cache", default=None, help="weights file of the fine-tuned net")
     p.add_argument("--out", default="runs/finetune_scale_range.jsonl")
+    p.add_argument("--materials", nargs="*", default=[], help="Table-1 protocol materials")
+    p.add_argument("--jobs", type=int, default=1)
     args = p.parse_args()
+    if args.materials:
+        import multiprocessing as mp
+
+        tilings = ["512/256", "whole"]
+        jobs = [(args.variant, (m, tilings, args.steps, 1024, args.seed)) for m in args.materials]
+        with mp.get_context("spawn").Pool(args.jobs) as pool:
+            pool.map(_table1, jobs)
+        return
     torch.set_num_threads(1)
     augment.random_transform = (
         random_transform_unclipped if args.variant == "unclipped" else _clipped
