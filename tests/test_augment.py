@@ -2,7 +2,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from swatch.augment import flip, random_transform, rotate90, scale_crop
+from swatch.augment import flip, mirror_crop, random_transform, rotate90, scale_crop
 from swatch.maps import Svbrdf
 from swatch.render.lights import PointLight
 from swatch.render.scenes import render_point_light
@@ -59,3 +59,29 @@ def test_scale_crop_and_random_transform_shapes_and_determinism():
     assert torch.equal(a.diffuse, b.diffuse)
     assert not torch.equal(a.diffuse, c.diffuse)
     a.validate()
+
+
+def test_mirror_crop_copies_are_the_flipped_material():
+    m = _bumpy(16)
+    whole = mirror_crop(m, 0, 0, 32)  # 2 × 2 copies: as is, mirrored, mirrored, both
+    for (y, x), copy in {
+        (0, 0): m,
+        (0, 16): flip(m, horizontal=True),
+        (16, 0): flip(m, horizontal=False),
+        (16, 16): flip(flip(m, horizontal=True), horizontal=False),
+    }.items():
+        part = whole.crop(y, x, 16, 16)
+        for name in ("normal", "diffuse"):
+            assert torch.allclose(getattr(part, name), getattr(copy, name)), (y, x, name)
+
+
+def test_scales_below_what_fits_zoom_out_unless_nothing_may_be_mirrored():
+    m = _bumpy(32)
+    out = random_transform(m, 32, torch.Generator().manual_seed(0), scale_range=(0.5, 0.5))
+    small = m.resize(16, 16)
+    assert (out.height, out.width) == (32, 32)
+    out.validate()
+    # The shrunk material, mirrored and turned: its mean colour, not a crop of the original.
+    assert torch.allclose(out.diffuse.mean((2, 3)), small.diffuse.mean((2, 3)), atol=1e-5)
+    kept = random_transform(m, 32, torch.Generator().manual_seed(0), (0.5, 0.5), rotate=False)
+    assert torch.equal(kept.diffuse, m.diffuse)  # one exemplar: raised to what fits, a crop

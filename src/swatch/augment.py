@@ -50,6 +50,29 @@ def scale_crop(svbrdf: Svbrdf, scale: float, top: int, left: int, size: int) -> 
     return svbrdf.crop(top, left, src, src).resize(size, size)
 
 
+def mirror_crop(svbrdf: Svbrdf, top: int, left: int, size: int) -> Svbrdf:
+    """A ``size × size`` window at (top, left) of the material mirrored without end.
+
+    Each copy is the material mirrored left↔right and/or top↔bottom with its normals
+    (n_x → −n_x, n_y → −n_y, as :func:`flip`), so the fill is continuous and lights
+    consistently; (top, left) may lie anywhere in ``[0, 2·height) × [0, 2·width)``.
+    """
+
+    def axis(n: int, offset: int) -> tuple[torch.Tensor, torch.Tensor]:
+        k = (offset + torch.arange(size)) % (2 * n)
+        mirrored = k >= n
+        return torch.where(mirrored, 2 * n - 1 - k, k), mirrored
+
+    rows, my = axis(svbrdf.height, top)
+    cols, mx = axis(svbrdf.width, left)
+    out = svbrdf.map(lambda t: t[:, :, rows][:, :, :, cols])
+    n = out.normal
+    sx = torch.where(mx, -1.0, 1.0).to(n).view(1, 1, 1, -1)
+    sy = torch.where(my, -1.0, 1.0).to(n).view(1, 1, -1, 1)
+    out.normal = torch.cat([n[:, 0:1] * sx, n[:, 1:2] * sy, n[:, 2:3]], 1)
+    return out
+
+
 def random_transform(
     svbrdf: Svbrdf,
     size: int,
@@ -59,16 +82,27 @@ def random_transform(
 ) -> Svbrdf:
     """Random log-uniform scale, crop, 90° rotation and flip of a batch-1 material.
 
-    The scale is capped so the source window fits inside the material.
+    A scale whose window would not fit inside the material (zooming out past it: any scale
+    below 1 for an exemplar the size of the crop) shrinks the whole material by it and fills
+    the crop with its mirror images (:func:`mirror_crop`) at a random offset. Without
+    ``rotate`` (one exemplar: scaling and cropping only, paper §3.4) nothing is mirrored and
+    such a scale is raised to what fits.
     """
     lo, hi = scale_range
     u = float(torch.rand((), generator=generator))
     scale = float(torch.exp(torch.tensor(lo).log() * (1 - u) + torch.tensor(hi).log() * u))
-    scale = max(scale, size / min(svbrdf.height, svbrdf.width))
-    src = min(max(1, round(size / scale)), svbrdf.height, svbrdf.width)
-    top = int(torch.randint(0, svbrdf.height - src + 1, (), generator=generator))
-    left = int(torch.randint(0, svbrdf.width - src + 1, (), generator=generator))
-    out = scale_crop(svbrdf, size / src, top, left, size)
+    fit = size / min(svbrdf.height, svbrdf.width)
+    if rotate and scale < fit:
+        h, w = (max(2, round(n * scale)) for n in (svbrdf.height, svbrdf.width))
+        top = int(torch.randint(0, 2 * h, (), generator=generator))
+        left = int(torch.randint(0, 2 * w, (), generator=generator))
+        out = mirror_crop(svbrdf.resize(h, w), top, left, size)
+    else:
+        scale = max(scale, fit)
+        src = min(max(1, round(size / scale)), svbrdf.height, svbrdf.width)
+        top = int(torch.randint(0, svbrdf.height - src + 1, (), generator=generator))
+        left = int(torch.randint(0, svbrdf.width - src + 1, (), generator=generator))
+        out = scale_crop(svbrdf, size / src, top, left, size)
     if rotate:
         out = rotate90(out, int(torch.randint(0, 4, (), generator=generator)))
         if bool(torch.rand((), generator=generator) < 0.5):
