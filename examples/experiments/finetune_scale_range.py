@@ -1,4 +1,4 @@
-"""The fine-tune's random scale range on the demo wall: clipped at 1 (the default) or not.
+"""The fine-tune's random scale range on the demo wall: clipped at what fits, or not (the default).
 
     python examples/experiments/finetune_scale_range.py --steps 500 [--variant unclipped] \
         [--out runs/finetune_scale_range.jsonl]
@@ -10,7 +10,9 @@ raises every scale to what fits inside the exemplar, so with 256-px exemplars an
 every scale below 1 becomes exactly 1 (half of all draws). ``--variant unclipped`` keeps the
 draw: a scale below what fits shrinks the whole exemplar by it (area resampling) and fills the
 crop with its mirror images (normals flipped with the pixels, so the tiling is continuous and
-physically consistent), at a random offset. ``--variant clipped`` is the default sampling.
+physically consistent), at a random offset. ``--variant clipped`` is the sampling before (scales raised to what fits); ``unclipped`` is
+what :func:`swatch.augment.random_transform` now does for two or more exemplars (here also
+applied to one).
 
 Fine-tunes the ambient prior on the exemplars of :func:`swatch.demo.build_scene` as
 ``net_test_time.py`` does (same seed and config), then scores the photo (truth exposure) with
@@ -37,7 +39,28 @@ from swatch.methods.net import load_network
 from swatch.tiling import predict_tiled, predict_whole
 from swatch.train.finetune import FinetuneConfig, finetune
 
-_clipped = augment.random_transform
+
+def _clipped(
+    svbrdf: Svbrdf,
+    size: int,
+    generator: torch.Generator,
+    scale_range: tuple[float, float] = (1.0, 1.0),
+    rotate: bool = True,
+) -> Svbrdf:
+    """The sampling before: every scale raised to what fits inside the material."""
+    lo, hi = scale_range
+    u = float(torch.rand((), generator=generator))
+    scale = float(torch.exp(torch.tensor(lo).log() * (1 - u) + torch.tensor(hi).log() * u))
+    scale = max(scale, size / min(svbrdf.height, svbrdf.width))
+    src = min(max(1, round(size / scale)), svbrdf.height, svbrdf.width)
+    top = int(torch.randint(0, svbrdf.height - src + 1, (), generator=generator))
+    left = int(torch.randint(0, svbrdf.width - src + 1, (), generator=generator))
+    out = augment.scale_crop(svbrdf, size / src, top, left, size)
+    if rotate:
+        out = augment.rotate90(out, int(torch.randint(0, 4, (), generator=generator)))
+        if bool(torch.rand((), generator=generator) < 0.5):
+            out = augment.flip(out, horizontal=True)
+    return out
 
 
 def mirror_crop(svbrdf: Svbrdf, top: int, left: int, size: int) -> Svbrdf:
