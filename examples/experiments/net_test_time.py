@@ -30,8 +30,9 @@ import torch
 from swatch.color import log_encode
 from swatch.demo import build_scene
 from swatch.eval.metrics import all_metrics
+from swatch.methods.net import load_network
 from swatch.methods.patch import fit_light
-from swatch.pipeline import exposure_gain, load_network
+from swatch.pipeline import exposure_gain
 from swatch.tiling import predict_tiled
 from swatch.train.finetune import FinetuneConfig, finetune
 
@@ -60,7 +61,7 @@ def main() -> None:
             torch.save(model.state_dict(), args.cache)
     model.eval()
     auto = exposure_gain("auto", scene.photo, ex)
-    position, log_exposure = fit_light((scene.photo * auto).clamp(0, 1), ex)
+    log_exposure = fit_light((scene.photo * auto).clamp(0, 1), ex).log_exposure
     gains = {"truth (1)": 1.0, "auto": auto, "auto / patch fit": auto * math.exp(-log_exposure)}
     inferences = {
         "tiles 512/256": lambda enc: predict_tiled(model.predict, enc, 512, 256),
