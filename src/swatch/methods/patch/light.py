@@ -95,6 +95,55 @@ def _log_luminance(linear: torch.Tensor) -> torch.Tensor:
 AMBIENT_LEVELS = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0)
 # Ridge weight on the gradient, per (plane unit)⁻¹ squared.
 GRADIENT_PRIOR = 0.01
+# A fill or a gradient is kept when it lowers the fit's error by at least this share.
+MODEL_GAIN = 0.25
+# Per-channel log gains within this of zero are taken as no cast.
+WHITE_BALANCE_DEAD_ZONE = 0.1
+
+
+def _flat_materials(exemplars: list[Svbrdf], height: int, width: int) -> list[Svbrdf]:
+    """Each exemplar's mean diffuse, roughness and specular over a flat ``height × width``."""
+    flats = []
+    for e in exemplars:
+        flat = Svbrdf.constant(1, height, width)
+        flat.diffuse[:] = e.diffuse.mean((2, 3), keepdim=True)
+        flat.roughness[:] = e.roughness.mean((2, 3), keepdim=True)
+        flat.specular[:] = e.specular.mean((2, 3), keepdim=True)
+        flats.append(flat)
+    return flats
+
+
+def _refinements(position: torch.Tensor) -> torch.Tensor:
+    """``position`` and a local grid around it: ±0.3 plane units across, ±20 % in height."""
+    dx = torch.linspace(-0.3, 0.3, 13)
+    dz = torch.linspace(0.8, 1.2, 5)
+    gx, gy, gz = torch.meshgrid(dx, dx, dz, indexing="ij")
+    grid = [position[0] + gx.flatten(), position[1] + gy.flatten(), position[2] * gz.flatten()]
+    return torch.cat([position[None], torch.stack(grid, -1)])
+
+
+def _simplest_good_model(errors: dict[str, float]) -> str:
+    """The first model (simplest first) that no later one beats by :data:`MODEL_GAIN`."""
+    names = list(errors)
+    model = names[0]
+    for name in names[1:]:
+        if errors[name] < (1 - MODEL_GAIN) * errors[model]:
+            model = name
+    return model
+
+
+def _colour_cast(
+    target_rgb: torch.Tensor, lit: torch.Tensor, chosen: torch.Tensor, shading: torch.Tensor
+) -> tuple[float, float, float]:
+    """Per-channel log gains (mean zero, :data:`WHITE_BALANCE_DEAD_ZONE` taken off) that the
+    fit leaves between the photo ``target_rgb`` ``[3, n]`` and the flat materials ``lit``
+    ``[E, 3, n]`` it chose per pixel (``chosen`` ``[n]``) under the fitted ``shading`` ``[n]``."""
+    picked = lit.gather(0, chosen.view(1, 1, -1).expand(1, 3, -1))[0]  # [3, n]
+    rest = (target_rgb - torch.log(picked + LOG_OFFSET) - shading[None]).mean(1)
+    rest = rest - rest.mean()
+    # A small cast is as likely the exemplars' colour against the photo's as the light's.
+    rest = rest.sign() * (rest.abs() - WHITE_BALANCE_DEAD_ZONE).clamp_min(0)
+    return tuple(float(v) for v in rest)
 
 
 @torch.no_grad()
@@ -114,9 +163,11 @@ def fit_light(
     three distances) and fill levels (:data:`AMBIENT_LEVELS`). Each coarse photo pixel is
     explained by the flat material that fits it best (a photo may show several materials), up
     to one exposure — pulled towards 1 by ``exposure_prior`` (the pipeline has already matched
-    the exposure to the exemplars') — and a linear gradient of log light across the plane. The
-    best position is refined on a finer grid around it; the light's colour is what is left per
-    channel.
+    the exposure to the exemplars') — and a linear gradient of log light across the plane. Four
+    models are fitted — the point light alone, with a fill, with a gradient, with both — and a
+    richer one is kept only where it lowers the error by :data:`MODEL_GAIN`. The best position
+    is refined on a finer grid around it; the light's colour is what is left per channel,
+    beyond :data:`WHITE_BALANCE_DEAD_ZONE`.
 
     Args:
         photo: linear ``[1, 3, H, W]``.
@@ -143,18 +194,22 @@ def fit_light(
     n = design.shape[0]
     # Normal equations of (1/n)·|c − A·θ|² + exposure_prior·θ₀² + GRADIENT_PRIOR·|θ₁,₂|².
     ridge = torch.diag(torch.tensor([exposure_prior, GRADIENT_PRIOR, GRADIENT_PRIOR]))
-    solve = torch.linalg.inv(design.T @ design / n + ridge) @ design.T / n  # [3, n]
-    if not gradient:
-        solve = torch.cat([design[:, :1].T / n / (1 + exposure_prior), torch.zeros(2, n)])
-    flats = []
-    for e in exemplars:
-        flat = Svbrdf.constant(1, hs, ws)
-        flat.diffuse[:] = e.diffuse.mean((2, 3), keepdim=True)
-        flat.roughness[:] = e.roughness.mean((2, 3), keepdim=True)
-        flat.specular[:] = e.specular.mean((2, 3), keepdim=True)
-        flats.append(flat)
+    solve_gradient = torch.linalg.inv(design.T @ design / n + ridge) @ design.T / n  # [3, n]
+    solve_flat = torch.cat([design[:, :1].T / n / (1 + exposure_prior), torch.zeros(2, n)])
+    flats = _flat_materials(exemplars, hs, ws)
     fills = [ambient_radiance(m, 1.0)[0][:, valid] for m in flats]  # [3, n] each
-    levels = AMBIENT_LEVELS if ambient else (0.0,)
+    # The light models tried, simplest first: (fill levels, solve matrix).
+    fill_levels = AMBIENT_LEVELS[1:]
+    models = {
+        name: spec
+        for name, spec, wanted in (
+            ("point", ((0.0,), solve_flat), True),
+            ("fill", (fill_levels, solve_flat), ambient),
+            ("gradient", ((0.0,), solve_gradient), gradient),
+            ("fill+gradient", (fill_levels, solve_gradient), ambient and gradient),
+        )
+        if wanted
+    }
 
     def radiance(positions: torch.Tensor) -> torch.Tensor:
         """``[E, K, 3, n]`` point-light radiance of each flat material at the valid pixels."""
@@ -166,7 +221,9 @@ def fit_light(
             ]
         )
 
-    def explain(d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def explain(
+        d: torch.Tensor, solve: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``d`` ``[E, K, n]`` log residuals → error ``[K]``, coefficients ``[K, 3]`` and the
         material each pixel takes ``[K, n]``."""
         coef = torch.zeros(d.shape[1], 3)
@@ -179,36 +236,33 @@ def fit_light(
         penalty = exposure_prior * coef[:, 0] ** 2 + GRADIENT_PRIOR * (coef[:, 1:] ** 2).sum(1)
         return err + penalty, coef, best[0]
 
-    def score(rad: torch.Tensor, level: float):
+    def score(rad: torch.Tensor, level: float, solve: torch.Tensor):
         fill = torch.stack(fills)[:, None] * level  # [E, 1, 3, n]
         r = torch.log(luminance((rad + fill).transpose(1, 2)).transpose(1, 2)[:, :, 0] + LOG_OFFSET)
-        return explain(target - r)
+        return explain(target - r, solve)
 
-    best = None
+    best: dict[str, tuple] = {}
     pol, azi = torch.meshgrid(
         torch.arange(0.0, 71.0, 5.0), torch.arange(0.0, 360.0, 15.0), indexing="ij"
     )
     for distance in (0.6 * INPUT_LIGHT_DISTANCE, INPUT_LIGHT_DISTANCE, 2.0 * INPUT_LIGHT_DISTANCE):
         pos = _polar_positions(pol.flatten(), azi.flatten(), distance)
         rad = radiance(pos)
-        for level in levels:
-            err, _, _ = score(rad, level)
-            i = int(err.argmin())
-            if best is None or err[i] < best[0]:
-                best = (float(err[i]), pos[i], level)
+        for name, (levels, solve) in models.items():
+            for level in levels:
+                err, _, _ = score(rad, level, solve)
+                i = int(err.argmin())
+                if name not in best or err[i] < best[name][0]:
+                    best[name] = (float(err[i]), pos[i], level)
+    # A richer model is kept only where it explains clearly more of the shading: on a photo
+    # under one point light a fill or a gradient fitted to texture costs matches.
+    model = _simplest_good_model({name: b[0] for name, b in best.items()})
+    solve = models[model][1]
     # Refine: a local grid of ±0.3 plane units and ±20 % height around the winner.
-    _, p0, level = best
-    dx = torch.linspace(-0.3, 0.3, 13)
-    dz = torch.linspace(0.8, 1.2, 5)
-    gx, gy, gz = torch.meshgrid(dx, dx, dz, indexing="ij")
-    pos = torch.cat(
-        [
-            p0[None],
-            torch.stack([p0[0] + gx.flatten(), p0[1] + gy.flatten(), p0[2] * gz.flatten()], -1),
-        ]
-    )
+    _, p0, level = best[model]
+    pos = _refinements(p0)
     rad = radiance(pos)
-    err, coef, chosen = score(rad, level)
+    err, coef, chosen = score(rad, level, solve)
     i = int(err.argmin())
     position, coef, chosen = pos[i], coef[i], chosen[i]
     # The residual without the priors' penalties.
@@ -216,19 +270,13 @@ def fit_light(
     lum = torch.log(luminance(lit[..., None])[:, 0, :, 0] + LOG_OFFSET)  # [E, n]
     miss = (target - lum - coef @ design.T).gather(0, chosen[None])[0]
     residual = float(miss.square().mean().sqrt())
-    balance = (0.0, 0.0, 0.0)
-    if white_balance:
-        # What the luminance fit leaves in each channel, at the chosen materials.
-        rad = radiance(position[None])[:, 0] + torch.stack(fills) * level  # [E, 3, n]
-        picked = rad.gather(0, chosen.view(1, 1, -1).expand(1, 3, -1))[0]  # [3, n]
-        rest = (target_rgb - torch.log(picked + LOG_OFFSET) - (coef @ design.T)[None]).mean(1)
-        rest = rest - rest.mean()
-        balance = tuple(float(v) for v in rest)
+    # What the luminance fit leaves in each channel, at the chosen materials.
+    balance = _colour_cast(target_rgb, lit, chosen, coef @ design.T) if white_balance else None
     return FittedLight(
         [float(v) for v in position],
         float(coef[0]),
         float(level),
         (float(coef[1]), float(coef[2])),
-        balance,
+        balance or (0.0, 0.0, 0.0),
         residual,
     )
