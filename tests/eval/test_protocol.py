@@ -35,8 +35,8 @@ def test_snapshot_equals_separate_run(case, tiny_weights, single_thread, conditi
     for n in check:
         pred, _, _ = run_condition(case, condition, n, 0, weights, TILE, OVERLAP)
         assert _identical(snaps[n].pred, pred), f"snapshot {n} differs from a {n}-step run"
-        assert snaps[n].shifted is not None
-        assert (snaps[n].shifted.height, snaps[n].shifted.width) == (pred.height, pred.width)
+        # A 160-px photo is predicted in one pass, as the net method does: no seams to measure.
+        assert snaps[n].shifted is None
     # Fine-tuning moves the maps every step: a snapshot taken one step early or late would
     # not match the separate run above.
     a, b = (snaps[s].pred for s in sorted(steps)[-2:])

@@ -196,8 +196,8 @@ def run_snapshots(
             dotted path (e.g. ``lr`` or ``optim.lr``; see ``FinetuneConfig.updated``).
     """
     from swatch.color import log_encode
-    from swatch.methods.net import keeps_pretrained_normals, load_network
-    from swatch.tiling import predict_tiled
+    from swatch.methods.net import keeps_pretrained_normals, load_network, resolve_inference
+    from swatch.tiling import predict_tiled, predict_whole
     from swatch.train.finetune import finetune
 
     steps = sorted({int(s) for s in steps})
@@ -213,26 +213,32 @@ def run_snapshots(
     exemplars = [e.index(i) for e in case.exemplars for i in range(e.batch)]
     model, _ = load_network(weights, init, cfg.seed, "cpu")
     shift = (tile - overlap) // 2
+    # The net method's inference: one pass over a photo that fits (no seams to measure then),
+    # tiles above.
+    whole = resolve_inference("auto", *case.photo.shape[-2:]) == "whole"
+
+    def predict(net, sh: int = 0) -> Svbrdf | None:
+        if whole:
+            return predict_whole(net.predict, encoded) if sh == 0 else None
+        return predict_tiled(net.predict, encoded, tile, overlap, shift=sh)
+
     # The same rule as run_transfer (keep_pretrained_normals="auto"): with only flat exemplars
     # every snapshot takes its normals from the initial network.
     base = None
     if keeps_pretrained_normals(exemplars, "auto", init, "net", {}):
-        base = tuple(
-            predict_tiled(model.eval().predict, encoded, tile, overlap, shift=sh)
-            for sh in (0, shift)
-        )
+        base = tuple(predict(model.eval(), sh) for sh in (0, shift))
     excluded = 0.0  # seconds spent on snapshots, not part of any single run
 
     def snapshot(step: int, net) -> None:
         nonlocal excluded
         t = time.perf_counter()
-        pred = predict_tiled(net.predict, encoded, tile, overlap)
+        pred = predict(net)
         if base is not None:
             pred.normal = base[0].normal
         t_pred = time.perf_counter()
         seconds = t_pred - t0 - excluded
-        shifted = predict_tiled(net.predict, encoded, tile, overlap, shift=shift)
-        if base is not None:
+        shifted = predict(net, shift)
+        if base is not None and shifted is not None:
             shifted.normal = base[1].normal
         on_snapshot(Snapshot(step, pred, shifted, seconds))
         # The prediction itself counts for this snapshot only, not for later ones.
@@ -258,6 +264,8 @@ def shifted_prediction(result, tile: int = 512, overlap: int = 256) -> Svbrdf | 
     from swatch.tiling import predict_tiled
 
     if result is None or result.model is None or result.photo is None:
+        return None
+    if result.info.get("inference") == "whole":  # one pass: no tile seams
         return None
     encoded = log_encode(result.photo)
     predict = result.model.eval().predict
