@@ -6,7 +6,7 @@ from swatch.eval.baselines import mean_material
 from swatch.maps import Svbrdf
 from swatch.methods.lookup import nearest_colour_lookup
 from swatch.methods.patch import PatchConfig, fit_light, patch_transfer
-from swatch.methods.patch.light import WHITE_BALANCE_DEAD_ZONE, ambient_radiance
+from swatch.methods.patch.light import ambient_radiance
 from swatch.render.lights import PointLight
 from swatch.render.scenes import INPUT_LIGHT_INTENSITY, render_input
 from swatch.synth.procedural import generate
@@ -138,7 +138,6 @@ def test_fit_light_finds_the_lights_colour_gradient_and_fill():
     warm = fit_light((_lit(m) * gains).clamp(0, 1), [m])
     expected = torch.log(gains.flatten())
     expected = expected - expected.mean()
-    expected = expected.sign() * (expected.abs() - WHITE_BALANCE_DEAD_ZONE).clamp_min(0)
     assert torch.allclose(torch.tensor(warm.white_balance), expected, atol=0.05), warm
     # Light falling off to the right, × exp(−0.6 x) in plane units: a point light alone
     # explains part of it (and the gradient trades off against its position), the gradient

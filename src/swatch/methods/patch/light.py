@@ -97,8 +97,6 @@ AMBIENT_LEVELS = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0)
 GRADIENT_PRIOR = 0.01
 # A fill or a gradient is kept when it lowers the fit's error by at least this share.
 MODEL_GAIN = 0.25
-# Per-channel log gains within this of zero are taken as no cast.
-WHITE_BALANCE_DEAD_ZONE = 0.1
 
 
 def _flat_materials(exemplars: list[Svbrdf], height: int, width: int) -> list[Svbrdf]:
@@ -135,14 +133,11 @@ def _simplest_good_model(errors: dict[str, float]) -> str:
 def _colour_cast(
     target_rgb: torch.Tensor, lit: torch.Tensor, chosen: torch.Tensor, shading: torch.Tensor
 ) -> tuple[float, float, float]:
-    """Per-channel log gains (mean zero, :data:`WHITE_BALANCE_DEAD_ZONE` taken off) that the
-    fit leaves between the photo ``target_rgb`` ``[3, n]`` and the flat materials ``lit``
+    """Per-channel log gains (mean zero) that the fit leaves between the photo ``target_rgb`` ``[3, n]`` and the flat materials ``lit``
     ``[E, 3, n]`` it chose per pixel (``chosen`` ``[n]``) under the fitted ``shading`` ``[n]``."""
     picked = lit.gather(0, chosen.view(1, 1, -1).expand(1, 3, -1))[0]  # [3, n]
     rest = (target_rgb - torch.log(picked + LOG_OFFSET) - shading[None]).mean(1)
     rest = rest - rest.mean()
-    # A small cast is as likely the exemplars' colour against the photo's as the light's.
-    rest = rest.sign() * (rest.abs() - WHITE_BALANCE_DEAD_ZONE).clamp_min(0)
     return tuple(float(v) for v in rest)
 
 
@@ -166,8 +161,7 @@ def fit_light(
     the exposure to the exemplars') — and a linear gradient of log light across the plane. Four
     models are fitted — the point light alone, with a fill, with a gradient, with both — and a
     richer one is kept only where it lowers the error by :data:`MODEL_GAIN`. The best position
-    is refined on a finer grid around it; the light's colour is what is left per channel,
-    beyond :data:`WHITE_BALANCE_DEAD_ZONE`.
+    is refined on a finer grid around it; the light's colour is what is left per channel.
 
     Args:
         photo: linear ``[1, 3, H, W]``.
