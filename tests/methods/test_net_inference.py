@@ -97,7 +97,7 @@ def test_kept_pretrained_normals_come_from_the_same_inference(scene, tiny_weight
     photo, ex = scene
     kw = dict(method="net", weights=tiny_weights(), runtime="torch")
     tuned = run_transfer(
-        photo, ex, finetune_config=FinetuneConfig(iterations=1), keep_pretrained_normals="on", **kw
+        photo, ex, finetune=FinetuneConfig(iterations=1), keep_pretrained_normals="on", **kw
     )
     base = run_transfer(photo, ex, do_finetune=False, **kw)
     assert tuned.info["inference"] == base.info["inference"] == "whole"
