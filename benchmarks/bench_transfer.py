@@ -193,7 +193,7 @@ def plot(rows: list[dict], path: Path, facts: dict) -> None:
     print(f"plot: {path}")
 
 
-STAGES = ("fit_light_s", "library_s", "index_s", "features_s", "search_s", "propagate_s", "vote_s")
+STAGES = ("fit_light_s", "library_s", "index_s", "features_s", "search_s", "start_s", "propagate_s", "vote_s")
 
 
 def run_default(args) -> None:
@@ -208,7 +208,7 @@ def run_default(args) -> None:
         print("swatch transfer PHOTO -e EX1 -e EX2 -o OUT (default options); process wall clock\n")
         header = (
             "| photo | MP | method | streamed | process s | MP/s | load s | method s "
-            "| stages s (fit, library, index, features, search, propagate, vote) | peak RSS MB |"
+            "| stages s (fit, library, index, features, search, start, propagate, vote) | peak RSS MB |"
         )
         print(header)
         print(separator(header))

@@ -270,3 +270,25 @@ def test_close_up_exemplars_are_matched_at_the_photo_scale(two_materials, single
         for k, v in (("fixed", fixed), ("unscaled", unscaled), ("same", same))
     }
     assert err["fixed"] < 1.5 * err["same"], err
+
+
+def test_maps_do_not_depend_on_the_number_of_threads(two_materials, single_thread):
+    """The nearest-neighbour field starts and propagates in parallel runs of rows; each run
+    reads its neighbours' rows as the pass began, so the maps are the same on any core count."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has a single thread here")
+    _, photo, exemplars = two_materials
+    tall = torch.cat([photo, photo.flip(2), photo], 2)  # 192 rows: several propagation runs
+    cfg = PatchConfig(**FAST)
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = patch_transfer(tall, exemplars, cfg)
+        numba.set_num_threads(2)
+        two = patch_transfer(tall, exemplars, cfg)
+    finally:
+        numba.set_num_threads(before)
+    for name, t in one.items():
+        assert torch.equal(t, getattr(two, name)), name

@@ -56,7 +56,7 @@ class PatchConfig:
     query_stride: int = 4
     """The index is searched for every ``query_stride``-th pixel in each direction; the others
     start from those matches and propagation refines them (1: search every pixel)."""
-    candidates: int = 8
+    candidates: int = 4
     """Nearest indexed matches kept per searched pixel (each pixel starts from the best of its
     four surrounding searched pixels' candidates)."""
     propagation_passes: int = 2
@@ -67,7 +67,10 @@ class PatchConfig:
     """Most exemplar neighbourhoods in the nearest-neighbour index (seeded subsample)."""
     index: str = "auto"
     """``faiss`` (inverted file), ``kdtree`` (SciPy) or ``auto`` (faiss when installed)."""
-    probes: int = 4
+    lists: float = 2.0
+    """``faiss``: inverted lists, as a multiple of √(indexed entries) (more lists, each shorter:
+    a probe scans fewer entries but finds the nearest less often)."""
+    probes: int = 3
     """``faiss``: inverted lists visited per query (more: slower and closer to exact)."""
     kdtree_eps: float = 2.0
     """``kdtree``: a match may be (1 + this) × farther than the nearest (0: exact, very slow)."""
@@ -129,6 +132,8 @@ class PatchConfig:
             _bad("library_size", f"must be ≥ 1, got {self.library_size}")
         if self.index not in INDEXES:
             _bad("index", f"must be one of {INDEXES}, got {self.index!r}")
+        if not (math.isfinite(self.lists) and 0 < self.lists <= 64):
+            _bad("lists", f"must be in (0, 64], got {self.lists}")
         if self.probes < 1:
             _bad("probes", f"must be ≥ 1, got {self.probes}")
         if not (math.isfinite(self.kdtree_eps) and self.kdtree_eps >= 0):

@@ -29,6 +29,9 @@ BAND_PIXELS = 1 << 20
 # Rows computed above and below each band and then dropped: propagation context and the vote's
 # reach across the band boundary.
 MARGIN = 16
+# Rows of a band that one propagation run scans (runs go in parallel; each takes the row before
+# it as the pass began).
+PROPAGATION_ROWS = 32
 # The long side of the downsampled photo the light is fitted on.
 PREVIEW_SIDE = 1024
 # Photo pixels whose matches vote for each exemplar's scale.
@@ -288,9 +291,10 @@ class PatchMatcher:
             q, gb, gy, gx, row0, cfg.query_stride, place, lib.features, lib.base, lib.bh,
             lib.bw, lib.bex, allowed,
         )  # fmt: skip
+        clock = self._lap("start_s", clock)
         kernels.propagate(
             q, fb, fy, fx, fd, place, lib.features, lib.base, lib.bh, lib.bw, lib.bex, allowed,
-            1.0 / (1.0 + cfg.coherence), cfg.propagation_passes,
+            1.0 / (1.0 + cfg.coherence), cfg.propagation_passes, PROPAGATION_ROWS,
         )  # fmt: skip
         clock = self._lap("propagate_s", clock)
         maps = kernels.vote_band(

@@ -88,14 +88,18 @@ def start_field(
                         x = grid_x[a, c, n] + j - c * stride
                         y = min(max(y, 0), bh[b] - 1)
                         x = min(max(x, 0), bw[b] - 1)
+                        if b == fb[i, j] and y == fy[i, j] and x == fx[i, j]:
+                            continue  # proposed by another grid pixel already
                         d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x, px, py)
                         if d < fd[i, j]:
                             fb[i, j], fy[i, j], fx[i, j], fd[i, j] = b, y, x, d
     return fb, fy, fx, fd
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
-def propagate(q, fb, fy, fx, fd, place, feats, base, bh, bw, bex, allowed, bonus, passes):
+@nb.njit(cache=True, nogil=True, fastmath=True, parallel=True)
+def propagate(  # noqa: C901 (one compiled loop nest)
+    q, fb, fy, fx, fd, place, feats, base, bh, bw, bex, allowed, bonus, passes, chunk
+):
     """Refine a band's nearest-neighbour field in place and return it (``(b, y, x, dist)``).
 
     Args:
@@ -106,36 +110,54 @@ def propagate(q, fb, fy, fx, fd, place, feats, base, bh, bw, bex, allowed, bonus
         bonus: a match taken over from a neighbour wins when ``bonus · its distance`` is below
             the current score (coherence).
         passes: scan-order propagation passes (alternately forward and backward).
+        chunk: rows scanned as one run; runs are independent, so they go in parallel.
     """
     h, w = q.shape[0], q.shape[1]
     row_off, cx, cy, pitch = place
     fs = fd.copy()
+    runs = -(-h // chunk)
     # PatchMatch propagation in scan order (Barnes et al. 2009): a pixel tries the match of
     # the neighbour just visited, shifted by one pixel, so coherent runs grow across the band.
+    # Each run of ``chunk`` rows is scanned on its own; its first row (in scan order) takes the
+    # row before it from the field as the pass began, so the result does not depend on which
+    # run finishes first, nor on the number of threads.
     for p in range(passes):
         step = 1 if p % 2 == 0 else -1
-        for ii in range(h):
-            i = ii if step == 1 else h - 1 - ii
-            py = (cy - (row_off + i)) * pitch
-            for jj in range(w):
-                j = jj if step == 1 else w - 1 - jj
-                px = (j - cx) * pitch
-                for k in range(2):
-                    ni = i if k == 0 else i - step
-                    nj = j - step if k == 0 else j
-                    if ni < 0 or ni >= h or nj < 0 or nj >= w or not fd[ni, nj] < np.inf:
-                        continue
-                    b = fb[ni, nj]
-                    y = fy[ni, nj] + (i - ni)
-                    x = fx[ni, nj] + (j - nj)
-                    if y < 0 or x < 0 or y >= bh[b] or x >= bw[b]:
-                        continue
-                    if not _allowed(allowed, i, j, bex[b]):
-                        continue
-                    d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x, px, py)
-                    s = d * bonus
-                    if s < fs[i, j]:
-                        fb[i, j], fy[i, j], fx[i, j], fd[i, j], fs[i, j] = b, y, x, d, s
+        sb, sy, sx, sd = fb.copy(), fy.copy(), fx.copy(), fd.copy()
+        for c in nb.prange(runs):
+            r0, r1 = c * chunk, min(h, (c + 1) * chunk)
+            for ii in range(r1 - r0):
+                i = r0 + ii if step == 1 else r1 - 1 - ii
+                py = (cy - (row_off + i)) * pitch
+                for jj in range(w):
+                    j = jj if step == 1 else w - 1 - jj
+                    px = (j - cx) * pitch
+                    for k in range(2):
+                        ni = i if k == 0 else i - step
+                        nj = j - step if k == 0 else j
+                        if ni < 0 or ni >= h or nj < 0 or nj >= w:
+                            continue
+                        if ni < r0 or ni >= r1:  # another run's row: as the pass began
+                            b, y0, x0, d0 = sb[ni, nj], sy[ni, nj], sx[ni, nj], sd[ni, nj]
+                        else:
+                            b, y0, x0, d0 = fb[ni, nj], fy[ni, nj], fx[ni, nj], fd[ni, nj]
+                        if not d0 < np.inf:
+                            continue
+                        y = y0 + (i - ni)
+                        x = x0 + (j - nj)
+                        if y < 0 or x < 0 or y >= bh[b] or x >= bw[b]:
+                            continue
+                        if b == fb[i, j] and y == fy[i, j] and x == fx[i, j]:
+                            # Already this pixel's match (the common case in a coherent run):
+                            # it earns the bonus without its distance computed again.
+                            fs[i, j] = min(fs[i, j], fd[i, j] * bonus)
+                            continue
+                        if not _allowed(allowed, i, j, bex[b]):
+                            continue
+                        d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x, px, py)
+                        s = d * bonus
+                        if s < fs[i, j]:
+                            fb[i, j], fy[i, j], fx[i, j], fd[i, j], fs[i, j] = b, y, x, d, s
     return fb, fy, fx, fd
 
 

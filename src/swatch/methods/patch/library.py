@@ -344,8 +344,9 @@ class Index:
             import faiss
 
             d = data.shape[1]
-            # √N lists: with a few probes a query scans ≈ as many entries as there are lists.
-            nlist = int(max(1, min(math.sqrt(len(data)), len(data) // 39)))
+            # About √N lists: with a few probes a query scans ≈ as many entries as there are
+            # lists (faiss wants ≥ 39 training points per list).
+            nlist = int(max(1, min(cfg.lists * math.sqrt(len(data)), len(data) // 39)))
             quantizer = faiss.IndexFlatL2(d)
             index = faiss.IndexIVFFlat(quantizer, d, nlist)
             index.cp.seed = int(torch.randint(0, 2**31 - 1, (), generator=generator))
