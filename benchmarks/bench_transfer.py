@@ -193,7 +193,16 @@ def plot(rows: list[dict], path: Path, facts: dict) -> None:
     print(f"plot: {path}")
 
 
-STAGES = ("fit_light_s", "library_s", "index_s", "features_s", "search_s", "start_s", "propagate_s", "vote_s")
+STAGES = (
+    "fit_light_s",
+    "library_s",
+    "index_s",
+    "features_s",
+    "search_s",
+    "start_s",
+    "propagate_s",
+    "vote_s",
+)
 
 
 def run_default(args) -> None:
