@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import json
 import shutil
+import time
 
 import numpy as np
 import pytest
@@ -214,3 +215,39 @@ def test_a_failed_map_write_stops_the_queue_at_once():
             materials._all_done(pool, calls)
         release.set()
     assert begun == ["hold", "fail"]
+
+
+def _strips(n: int, width: int = 8, fail_at: int | None = None, made: list | None = None):
+    """``n`` 4-row strips of a flat material; raises at strip ``fail_at``; appends each
+    strip's index to ``made``."""
+    for k in range(n):
+        if k == fail_at:
+            raise SwatchError("the maker failed")
+        buf = np.full((10, 4, width), 0.1 * (k + 1), np.float32)
+        buf[0:2], buf[2] = 0.0, 1.0  # normals straight up
+        if made is not None:
+            made.append(k)
+        yield 4 * k, buf
+
+
+def test_streamed_strips_are_written_in_order(tmp_path):
+    """Strips are made one ahead on another thread and written in their order."""
+    materials.save_material_rows(_strips(3), tmp_path / "m", 12, 8)
+    rough = read_image(tmp_path / "m" / "roughness.png")
+    levels = np.unique(np.round(np.asarray(rough).reshape(12, -1)[:, 0] * 255))
+    assert list(levels) == [26, 51, 77]  # 0.1, 0.2, 0.3: no strip overwritten by the next
+
+
+def test_a_failing_strip_maker_leaves_nothing_behind(tmp_path):
+    with pytest.raises(SwatchError, match="maker failed"):
+        materials.save_material_rows(_strips(3, fail_at=2), tmp_path / "m", 12, 8)
+    assert not (tmp_path / "m").exists()
+
+
+def test_a_failing_writer_stops_the_strip_maker(tmp_path):
+    made: list = []
+    with pytest.raises(ValueError, match="rows written to a PNG of height 12"):
+        # 4-row strips without end for a 12-row material: the fourth is refused.
+        materials.save_material_rows(_strips(50, made=made), tmp_path / "m", 12, 8)
+    time.sleep(0.2)
+    assert len(made) <= 6 and not (tmp_path / "m").exists()  # at most one made ahead

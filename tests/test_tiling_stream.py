@@ -44,13 +44,19 @@ def test_rows_are_the_whole_image_maps_bit_for_bit(h, w, overlap, single_thread)
     whole = _channels(predict_tiled(net.predict, img, 256, overlap))
     got = np.zeros_like(whole)
     seen = 0
+    kept = []
     for y0, block in blend_rows(net.predict, tensor_rows(img), h, w, 256, overlap):
         assert y0 == seen and block.shape[0] == 10 and block.shape[2] == w
         assert block.shape[1] <= 256  # one band of accumulators, never the whole image
         got[:, y0 : y0 + block.shape[1]] = block
+        kept.append((y0, block))
         seen = y0 + block.shape[1]
     assert seen == h
     np.testing.assert_array_equal(got, whole)
+    # Each block is the caller's: the maker does not touch it once yielded (a writer holds it
+    # while the next one is made).
+    for y0, block in kept:
+        np.testing.assert_array_equal(block, whole[:, y0 : y0 + block.shape[1]])
 
 
 def test_rows_reach_the_writer_before_the_last_tile_is_run():

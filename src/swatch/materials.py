@@ -16,6 +16,7 @@ import functools
 import json
 import logging
 import os
+import queue
 import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
@@ -197,6 +198,56 @@ def _map_images(sv: Svbrdf) -> dict[str, torch.Tensor]:
     }
 
 
+def _read_ahead(items: Iterator) -> Iterator:
+    """``items``, each made on another thread while the previous one is used (one ahead).
+
+    A streamed material's next strip is computed (numba, faiss and torch release the GIL)
+    while this thread encodes the last one. A failure on either side stops both: the maker's
+    exception is raised here; when this side stops first, the maker finishes the item in hand,
+    closes ``items`` and ends.
+    """
+    box: queue.Queue = queue.Queue(maxsize=1)
+    stop = threading.Event()
+    end = object()
+
+    def hand_over(entry) -> bool:
+        while not stop.is_set():
+            try:
+                box.put(entry, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def make() -> None:
+        try:
+            for item in items:
+                if not hand_over((None, item)):
+                    break
+            else:
+                hand_over((None, end))
+        except BaseException as error:  # raised again on the reading side
+            hand_over((error, None))
+        finally:
+            close = getattr(items, "close", None)
+            if close is not None:
+                close()
+
+    maker = threading.Thread(target=make, name="swatch-strips", daemon=True)
+    maker.start()
+    try:
+        while True:
+            error, item = box.get()
+            if error is not None:
+                raise error
+            if item is end:
+                return
+            yield item
+    finally:
+        stop.set()
+        maker.join()
+
+
 # A streamed material keeps a box-downsampled copy of at most this many pixels on a side, for
 # previews and renders.
 STREAM_PREVIEW_SIDE = 1024
@@ -222,7 +273,9 @@ def save_material_rows(
 
     Args:
         rows: ``(y0, block)`` pairs, top to bottom without gaps; ``block`` is a float32
-            ``[10, h, width]`` array (normal, diffuse, roughness, specular).
+            ``[10, h, width]`` array (normal, diffuse, roughness, specular) that its maker
+            leaves alone once yielded: the next pair is made, on another thread, while this
+            one is written.
         path: the output folder.
         height: the material's height.
         width: the material's width.
@@ -255,7 +308,8 @@ def save_material_rows(
                 for name, c in _MAP_CHANNELS.items()
             }
             expected = 0
-            for y0, block in rows:
+            ahead = stack.enter_context(contextlib.closing(_read_ahead(rows)))
+            for y0, block in ahead:
                 if y0 != expected or block.shape[0] != 10 or block.shape[2] != width:
                     raise ValueError(
                         f"rows must come top to bottom as [10, h, {width}] blocks; got rows from "

@@ -270,7 +270,8 @@ def blend_rows(
         end = min(y + (tile if last else stride) - grid.pad_top, height)
         if end > emitted:
             a = emitted - (y - grid.pad_top)
-            yield emitted, _finish_rows(acc[:, a : a + end - emitted])
+            # A copy: the caller may hold it while the next tile row is blended into acc.
+            yield emitted, _finish_rows(acc[:, a : a + end - emitted]).copy()
             emitted = end
         if not last:
             acc[:, : tile - stride] = acc[:, stride:]
@@ -482,10 +483,11 @@ class BoxDownsampler:
     def add(self, y0: int, strip: np.ndarray) -> None:
         """Add rows ``y0 … y0 + h`` of a ``[C, h, W]`` strip."""
         h = strip.shape[1]
-        cols = np.add.reduceat(strip.astype(np.float64), self._col_starts, axis=2)
+        # Box rows are summed in float32 (≤ factor² values each), then added up in float64.
+        cols = np.add.reduceat(strip.astype(np.float32, copy=False), self._col_starts, axis=2)
         targets = (y0 + np.arange(h)) // self.factor
         starts = np.flatnonzero(np.r_[True, targets[1:] != targets[:-1]])
-        self.sums[:, targets[starts]] += np.add.reduceat(cols, starts, axis=1)
+        self.sums[:, targets[starts]] += np.add.reduceat(cols, starts, axis=1, dtype=np.float64)
 
     def result(self) -> np.ndarray:
         """The float32 ``[C, ceil(H / factor), ceil(W / factor)]`` box means."""

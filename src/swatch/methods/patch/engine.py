@@ -24,8 +24,9 @@ from swatch.methods.patch.config import AUTO_SCALES, PatchConfig
 from swatch.methods.patch.library import Index, Library, build_library, gaussian, log_image
 from swatch.methods.patch.light import FittedLight, fit_light
 
-# About this many photo pixels are matched per band (≈ 80 MB of features).
-BAND_PIXELS = 1 << 20
+# About this many photo pixels are matched per band (≈ 60 MB of features; with the next band
+# made while this one is written, larger bands raise the peak memory and run no faster).
+BAND_PIXELS = 3 << 18
 # Rows computed above and below each band and then dropped: propagation context and the vote's
 # reach across the band boundary.
 MARGIN = 16
@@ -61,6 +62,25 @@ def _reflect(index: np.ndarray, n: int) -> np.ndarray:
     """Row indices mirrored at the photo's edges (as ``F.pad(mode="reflect")``)."""
     index = np.abs(index)
     return np.where(index >= n, 2 * (n - 1) - index, index)
+
+
+def _return_freed_memory() -> None:
+    """Hand the heap memory freed by the library's construction back to the system.
+
+    The renders and feature blocks it made (≈ 400 MB for two 1024² exemplars) are freed, but
+    glibc keeps such memory for later allocations, and the bands' own allocations do not fit
+    into it: without this, the process's peak grows by that much. Elsewhere: nothing.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        trim = ctypes.CDLL(name).malloc_trim if name else None
+    except (OSError, AttributeError):  # not glibc
+        return
+    if trim is not None:
+        trim(0)
 
 
 class PatchMatcher:
@@ -123,6 +143,7 @@ class PatchMatcher:
                         self.lib, config, g, self.lib.entries_of(int(k))
                     )
         self._lap("index_s", clock)
+        _return_freed_memory()
         self.weights = (
             gaussian(config.vote_size).numpy()
             if config.vote_size > 1
