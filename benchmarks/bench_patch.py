@@ -99,6 +99,33 @@ def compare_indexes(side: int, cfg: PatchConfig, queries: int, exact: int) -> li
     for probes in (1, 4, 16):
         ivf.nprobe = probes
         run(f"faiss IVF{nlist} nprobe={probes}", build, lambda x: ivf.search(x, 1)[1][:, 0])
+
+    # The shipped index: cfg.lists·√N lists, cfg.probes probes, cfg.candidates candidates that
+    # the method then measures exactly (so recall is of the best of them).
+    def reranked(index, k: int):
+        def search(x: np.ndarray) -> np.ndarray:
+            ids = index.search(x, k)[1]
+            d2 = np.square(data[np.maximum(ids, 0)] - x[:, None, :]).sum(-1)
+            d2[ids < 0] = np.inf
+            return ids[np.arange(len(x)), d2.argmin(1)]
+
+        return search
+
+    shipped = int(max(1, min(cfg.lists * math.sqrt(len(data)), len(data) // 39)))
+    t0 = time.perf_counter()
+    ivf2 = faiss.IndexIVFFlat(faiss.IndexFlatL2(d), d, shipped)
+    ivf2.cp.seed, ivf2.cp.max_points_per_centroid, ivf2.cp.niter = 1, 32, 10
+    ivf2.train(data)
+    ivf2.add(data)
+    build2 = time.perf_counter() - t0
+    for index, n, b in ((ivf, nlist, build), (ivf2, shipped, build2)):
+        for probes in sorted({2, cfg.probes, 4}):
+            index.nprobe = probes
+            run(
+                f"faiss IVF{n} nprobe={probes}, best of {cfg.candidates}",
+                b,
+                reranked(index, cfg.candidates),
+            )
     t0 = time.perf_counter()
     hnsw = faiss.IndexHNSWFlat(d, 16)
     hnsw.add(data)

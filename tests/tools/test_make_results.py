@@ -72,7 +72,7 @@ def test_quality_bar_is_on_the_mean_over_seeds_and_shows_each_seed():
 
 def test_unseen_lighting_sections_run_patch_beside_the_network():
     sections = sec.build_sections(sec.Settings(sec.ROOT / "docs" / "results", quick=True))
-    for name in ("mixed", "raking"):
+    for name in ("mixed", "raking", "overcast", "soft"):
         (cmd,) = sections[name].commands
         assert cmd[cmd.index("--conditions") + 1].split(",")[-1] == "patch"
         assert cmd[cmd.index("--lighting") + 1] == name

@@ -22,6 +22,8 @@ over several days if need be; the page is rebuilt from whatever exists after eve
 * ``mixed``: the unseen ``mixed`` lighting (area lights, sky, illumination gradient);
 * ``raking``: a photo lighting that no network saw (``swatch.eval.lightings``: a grazing warm
   lamp and a weak sky), with the patch method beside the others and a per-material table;
+* ``overcast`` and ``soft``: two more lightings no network saw: a tilted overcast sky alone;
+  five soft coloured lamps (2700–6500 K), a sky and a gradient across the wall;
 * ``capture``: exemplars from the flash network on simulated flash photos (paper's "Ours w/
   D18 exemplar");
 * ``procedural``: four procedural materials from a seed range that neither pre-training nor its

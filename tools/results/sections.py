@@ -50,6 +50,8 @@ SECTIONS = (
     "exposure",
     "regions",
     "raking",
+    "overcast",
+    "soft",
     "markdown",
 )
 
@@ -57,7 +59,11 @@ SECTIONS = (
 # the photo) beside the network and the simple baselines.
 UNSEEN_CONDITIONS = "pretrained,ours,mean,lookup,patch"
 
-UNSEEN_SECTIONS = {"raking": "Unseen lighting: a raking lamp"}
+UNSEEN_SECTIONS = {
+    "raking": "Unseen lighting: a raking lamp",
+    "overcast": "Unseen lighting: an overcast sky",
+    "soft": "Unseen lighting: soft coloured lamps, a sky and a gradient",
+}
 
 EVALUATED = ("quality", "long", "ablation", "mixed", "capture", "procedural", *UNSEEN_SECTIONS)
 

@@ -213,3 +213,53 @@ def vote_band(  # noqa: C901 (one compiled loop nest)
             for c in range(3, 10):
                 out[c, t, j] = min(max(acc[c] * inv, 0.0), 1.0)
     return out
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, parallel=True)
+def predict_grid(
+    q, coarse_b, coarse_y, coarse_x, grid_row0, stride, place, feats, base, bh, bw, bex, allowed
+):
+    """The best match ``(b, y, x, dist)``, each ``[gh, gw]``, of every grid pixel (band rows
+    ``grid_row0 + a·stride``, columns ``c·stride``) among the candidates of the searched ones
+    around it — every second grid pixel in each direction (``a`` and ``c`` even) — moved by its
+    offset from each. A searched pixel keeps its own best candidate.
+
+    Args:
+        q: ``[h, w, D]`` float32 features of the band's pixels.
+        coarse_b, coarse_y, coarse_x: ``[ceil(gh / 2), ceil(gw / 2), k]`` int32: the searched
+            grid pixels' ``k`` nearest matches, best first; block −1: none.
+        place, allowed: as for :func:`start_field`.
+    """
+    h, w = q.shape[0], q.shape[1]
+    gh = (h - grid_row0 + stride - 1) // stride
+    gw = (w + stride - 1) // stride
+    ch, cw, nk = coarse_b.shape
+    row_off, cx, cy, pitch = place
+    pb = np.full((gh, gw), -1, np.int32)
+    py_ = np.zeros((gh, gw), np.int32)
+    px_ = np.zeros((gh, gw), np.int32)
+    pd = np.full((gh, gw), np.inf, np.float32)
+    for a in nb.prange(gh):
+        i = grid_row0 + a * stride
+        ypos = (cy - (row_off + i)) * pitch
+        for c in range(gw):
+            j = c * stride
+            xpos = (j - cx) * pitch
+            for da in range(2 if a % 2 else 1):
+                ca = min(a // 2 + da, ch - 1)
+                for dc in range(2 if c % 2 else 1):
+                    cc = min(c // 2 + dc, cw - 1)
+                    for n in range(nk):
+                        b = coarse_b[ca, cc, n]
+                        if b < 0 or not _allowed(allowed, i, j, bex[b]):
+                            continue
+                        y = coarse_y[ca, cc, n] + (a - 2 * ca) * stride
+                        x = coarse_x[ca, cc, n] + (c - 2 * cc) * stride
+                        y = min(max(y, 0), bh[b] - 1)
+                        x = min(max(x, 0), bw[b] - 1)
+                        if b == pb[a, c] and y == py_[a, c] and x == px_[a, c]:
+                            continue
+                        d = _sqdist(q, i, j, feats, base[b] + y * bw[b] + x, xpos, ypos)
+                        if d < pd[a, c]:
+                            pb[a, c], py_[a, c], px_[a, c], pd[a, c] = b, y, x, d
+    return pb, py_, px_, pd
