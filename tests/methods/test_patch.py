@@ -51,11 +51,9 @@ def _region_errors(pred: Svbrdf, gt: Svbrdf) -> dict[str, float]:
     return out
 
 
-@pytest.mark.parametrize("requery", [1.0, 0.3, 0.0])
-def test_patch_recovers_each_regions_roughness_and_specular(two_materials, single_thread, requery):
-    """Also when only every second grid pixel each way is searched and the rest predicted."""
+def test_patch_recovers_each_regions_roughness_and_specular(two_materials, single_thread):
     gt, photo, exemplars = two_materials
-    pred = patch_transfer(photo, exemplars, PatchConfig(**FAST, requery=requery))
+    pred = patch_transfer(photo, exemplars, PatchConfig(**FAST))
     patch = _region_errors(pred, gt)
     mean = _region_errors(mean_material(exemplars, gt.height, gt.width), gt)
     lookup = _region_errors(nearest_colour_lookup(photo, exemplars), gt)
@@ -184,7 +182,6 @@ def test_patch_maps_do_not_depend_on_the_photos_exposure(two_materials, single_t
         ("candidates", 0),
         ("exemplar_scale", 0.0),
         ("vote_size", 9),
-        ("requery", 1.5),
         ("vote_size", 2),
         ("library_size", 0),
         ("index", "annoy"),
@@ -232,6 +229,7 @@ def test_bands_match_the_whole_photo_read_at_once(two_materials, single_thread, 
     whole = patch_transfer(tall, exemplars, cfg)
     monkeypatch.setattr(engine, "BAND_PIXELS", 40 * tall.shape[3])  # bands of 40 rows
     monkeypatch.setattr(engine, "MARGIN", 16)
+    monkeypatch.setattr(engine, "MIN_BAND_ROWS", 64)
     banded = patch_transfer(tall, exemplars, cfg)
     assert engine.band_rows(192, 128, cfg.query_stride) == 64
     diff = (whole.diffuse - banded.diffuse).abs()
@@ -243,14 +241,14 @@ def test_bands_match_the_whole_photo_read_at_once(two_materials, single_thread, 
     assert float(diff.pow(2).mean()) > 0  # the monkeypatch took: there were seams
 
 
-@pytest.mark.parametrize("requery", [1.0, 0.3])
-def test_regions_constrain_what_each_pixel_copies(two_materials, single_thread, requery):
+def test_regions_constrain_what_each_pixel_copies(two_materials, single_thread):
     gt, photo, exemplars = two_materials
     allowed = torch.full((64, 128), 1, dtype=torch.int8)
     allowed[:, :64] = 0  # the left (shiny) half may copy only exemplar 0
     info: dict = {}
-    cfg = PatchConfig(**FAST, requery=requery)
-    pred = patch_transfer(photo, exemplars[::-1], cfg, info=info, allowed=1 - allowed)
+    pred = patch_transfer(
+        photo, exemplars[::-1], PatchConfig(**FAST), info=info, allowed=1 - allowed
+    )
     source = info["source_exemplar"][0, 0]
     assert torch.equal(source, (1 - allowed).long())
     # against the exemplars' order: forcing the wrong exemplar on each half shows in the maps

@@ -56,11 +56,6 @@ class PatchConfig:
     query_stride: int = 4
     """The index is searched for every ``query_stride``-th pixel in each direction; the others
     start from those matches and propagation refines them (1: search every pixel)."""
-    requery: float = 1.0
-    """Share of the grid pixels between the searched ones that are searched too (see
-    ``query_stride``): every second grid pixel in each direction is searched first; the others
-    start from those matches, and this share of them, the worst matched, is searched as well
-    (1: every grid pixel is searched)."""
     candidates: int = 4
     """Nearest indexed matches kept per searched pixel (each pixel starts from the best of its
     four surrounding searched pixels' candidates)."""
@@ -124,8 +119,6 @@ class PatchConfig:
         """The nearest-neighbour search and the vote."""
         if self.query_stride < 1:
             _bad("query_stride", f"must be ≥ 1, got {self.query_stride}")
-        if not (math.isfinite(self.requery) and 0 <= self.requery <= 1):
-            _bad("requery", f"must be in [0, 1], got {self.requery}")
         if self.candidates < 1:
             _bad("candidates", f"must be ≥ 1, got {self.candidates}")
         if self.propagation_passes < 0:

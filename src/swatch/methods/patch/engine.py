@@ -30,6 +30,9 @@ BAND_PIXELS = 3 << 18
 # Rows computed above and below each band and then dropped: propagation context and the vote's
 # reach across the band boundary.
 MARGIN = 16
+# Bands of a wide photo have at least this many rows, so the margins stay a small share of the
+# rows computed (a 18 903-px-wide photo: 41 rows of BAND_PIXELS and 32 of margin).
+MIN_BAND_ROWS = 128
 # Rows of a band that one propagation run scans (runs go in parallel; each takes the row before
 # it as the pass began).
 PROPAGATION_ROWS = 32
@@ -54,7 +57,7 @@ def preview_rows(height: int, width: int) -> tuple[np.ndarray, int]:
 
 def band_rows(height: int, width: int, stride: int) -> int:
     """Rows per band: about :data:`BAND_PIXELS`, a multiple of the query stride."""
-    rows = max(4 * MARGIN, BAND_PIXELS // max(width, 1))
+    rows = max(MIN_BAND_ROWS, BAND_PIXELS // max(width, 1))
     return min(height, max(stride, rows // stride * stride))
 
 
@@ -208,15 +211,6 @@ class PatchMatcher:
         xy = np.stack(np.broadcast_arrays(px[None, :], py[:, None]), -1).astype(np.float32)
         return np.concatenate([sub, xy], -1).reshape(n, -1)
 
-    def point_queries(self, q: np.ndarray, rows: np.ndarray, cols: np.ndarray, place) -> np.ndarray:
-        """Full feature vectors of the band pixels ``(rows[n], cols[n])``, ``[n, D']``."""
-        sub = q[rows, cols]
-        if self.lib.features.shape[1] == q.shape[2]:
-            return sub
-        row0, cx, cy, pitch = place
-        xy = np.stack([(cols - cx) * pitch, (cy - (row0 + rows)) * pitch], -1)
-        return np.concatenate([sub, xy.astype(np.float32)], -1)
-
     # ------------------------------------------------------------------ scales
     def _choose_scales(
         self, exemplars: list[Svbrdf], g: torch.Generator
@@ -278,76 +272,27 @@ class PatchMatcher:
         return scales, report
 
     # ------------------------------------------------------------------ matching
-    def _search(self, flat: np.ndarray, labels: np.ndarray | None) -> np.ndarray:
-        """``[N, k]`` nearest indexed entries of query vectors ``flat`` (each pixel's region
-        label in ``labels``, −1: any exemplar; ``None``: no regions)."""
-        k = self.cfg.candidates
-        if labels is None:
-            return self.index.query(flat, k)[1]
-        entry = np.empty((len(flat), k), np.int64)
-        for label in np.unique(labels):
-            sel = labels == label
-            idx = self.index if label < 0 else self.exemplar_indexes[int(label)]
-            entry[sel] = idx.query(flat[sel], k)[1]
-        return entry
-
     def _grid(self, q: np.ndarray, ya: int, yb: int, place) -> tuple[np.ndarray, ...]:
-        """Matches of the grid pixels (rows and columns that are multiples of the stride) among
-        band rows ``ya … yb − 1``: ``(b, y, x)`` ``[gh, gw, k]`` and the first grid row,
-        band-local.
-
-        With ``requery < 1`` only every second grid pixel in each direction is searched at
-        first; the others take the best of those searched pixels' candidates around them
-        (:func:`~swatch.methods.patch.kernels.predict_grid`), and the ``requery`` share of them
-        whose prediction is farthest is searched too.
-        """
-        from swatch.methods.patch import kernels
-
-        cfg, lib = self.cfg, self.lib
-        s, k = cfg.query_stride, cfg.candidates
+        """Index matches of the grid pixels (rows and columns that are multiples of the
+        stride) among band rows ``ya … yb − 1``: ``(b, y, x)`` ``[gh, gw, k]`` and the first
+        grid row, band-local."""
+        s = self.cfg.query_stride
         row0 = -ya % s
         rows, cols = np.arange(row0, yb - ya, s), np.arange(0, self.hw[1], s)
         gh, gw = len(rows), len(cols)
-        labels = None
-        if self.allowed is not None:
-            labels = self.allowed[ya + rows][:, ::s]
-        if cfg.requery >= 1.0:
-            flat = self.queries(q, rows, cols, place)
-            entry = self._search(flat, None if labels is None else labels.reshape(-1))
-            b, y, x = (t.reshape(gh, gw, k) for t in lib.split(entry))
-            return b, y, x, row0
-        # Every second grid pixel each way, searched.
-        flat = self.queries(q, rows[::2], cols[::2], place)
-        coarse_labels = None if labels is None else labels[::2, ::2].reshape(-1)
-        entry = self._search(flat, coarse_labels)
-        ch, cw = len(rows[::2]), len(cols[::2])
-        cb, cy, cx = (t.reshape(ch, cw, k) for t in lib.split(entry))
-        allowed = np.zeros((0, 0), np.int8) if self.allowed is None else self.allowed[ya:yb]
-        pb, py, px, pd = kernels.predict_grid(
-            q, cb, cy, cx, row0, s, place, lib.features, lib.base, lib.bh, lib.bw, lib.bex,
-            allowed,
-        )  # fmt: skip
-        b = np.full((gh, gw, k), -1, np.int32)
-        y = np.zeros((gh, gw, k), np.int32)
-        x = np.zeros((gh, gw, k), np.int32)
-        b[:, :, 0], y[:, :, 0], x[:, :, 0] = pb, py, px
-        b[::2, ::2], y[::2, ::2], x[::2, ::2] = cb, cy, cx
-        # The rest: the predictions farthest from their pixel are searched as well.
-        between = np.ones((gh, gw), bool)
-        between[::2, ::2] = False
-        ai, ci = np.nonzero(between)
-        n = int(round(cfg.requery * len(ai)))
-        if n > 0:
-            worst = np.argsort(-pd[ai, ci], kind="stable")[:n]
-            ai, ci = ai[worst], ci[worst]
-            flat = self.point_queries(q, rows[ai], cols[ci], place)
-            more = self._search(flat, None if labels is None else labels[ai, ci])
-            mb, my, mx = lib.split(more)
-            b[ai, ci], y[ai, ci], x[ai, ci] = (
-                mb.reshape(-1, k),
-                my.reshape(-1, k),
-                mx.reshape(-1, k),
-            )
+        flat = self.queries(q, rows, cols, place)
+        k = self.cfg.candidates
+        entry = np.empty((gh * gw, k), np.int64)
+        if self.allowed is None:
+            entry[:] = self.index.query(flat, k)[1]
+        else:
+            rows = np.arange(ya + row0, yb, s)
+            labels = self.allowed[rows][:, ::s].reshape(-1)
+            for label in np.unique(labels):
+                sel = labels == label
+                idx = self.index if label < 0 else self.exemplar_indexes[int(label)]
+                entry[sel] = idx.query(flat[sel], k)[1]
+        b, y, x = (t.reshape(gh, gw, k) for t in self.lib.split(entry))
         return b, y, x, row0
 
     def band(self, y0: int, y1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
