@@ -40,6 +40,12 @@ SCALE_QUERIES = 30_000
 SCALE_VOTE_SHARE = 0.25
 # How many times more votes another scale needs than 1 to be chosen.
 SCALE_MARGIN = 1.5
+# Neighbourhoods of each exemplar at each candidate scale in the scale vote (as many at every
+# scale: a scale with more entries would win more matches by their number alone).
+SCALE_ENTRIES = 20_000
+# The scale vote's candidates shrink an exemplar to no less than this many pixels on its short
+# side (or half its side if that is less): a few thousand neighbourhoods match too few queries.
+SCALE_MIN_SIDE = 128
 
 Rows = Callable[[np.ndarray], torch.Tensor]
 """``rows(index)``: the linear, exposure-corrected ``[1, 3, len(index), W]`` photo rows."""
@@ -201,12 +207,15 @@ class PatchMatcher:
         # The place on the plane is left out: with one render per scale, a larger scale covers
         # more of the plane and would win on position alone.
         cfg = dataclasses.replace(self.cfg, position_weight=0.0)
-        cands = [
-            [s for s in AUTO_SCALES if min(e.height, e.width) * s >= 2 * cfg.patch_size] or [1.0]
-            for e in exemplars
-        ]
+        cands = []
+        for e in exemplars:
+            side = min(e.height, e.width)
+            least = max(min(SCALE_MIN_SIDE, side / 2), 2 * cfg.patch_size)
+            cands.append([s for s in AUTO_SCALES if side * s >= least])
+        cands = [c or [1.0] for c in cands]
         lib = build_library(self.hw, exemplars, cands, cfg, self.fitted, g, windows=1)
-        index = Index(lib, cfg, g)
+        entries = self._scale_entries(lib, g)
+        index = Index(lib, dataclasses.replace(cfg, library_size=len(entries)), g, entries)
         h, w = self.hw
         strips = min(8, max(1, h // 32))
         q = []
@@ -246,6 +255,20 @@ class PatchMatcher:
                 }
             )
         return scales, report
+
+    @staticmethod
+    def _scale_entries(lib: Library, g: torch.Generator) -> np.ndarray:
+        """A seeded subsample of the scale vote's library: as many entries from every block of
+        an exemplar (at most :data:`SCALE_ENTRIES`; all of the smallest block's)."""
+        sizes = lib.bh.astype(np.int64) * lib.bw
+        picked = []
+        for i in np.unique(lib.bex):
+            blocks = np.flatnonzero(lib.bex == i)
+            n = int(min(SCALE_ENTRIES, sizes[blocks].min()))
+            for b in blocks:
+                pick = torch.randperm(int(sizes[b]), generator=g)[:n].sort().values.numpy()
+                picked.append(lib.base[b] + pick)
+        return np.concatenate(picked)
 
     # ------------------------------------------------------------------ matching
     def _grid(self, q: np.ndarray, ya: int, yb: int, place) -> tuple[np.ndarray, ...]:
