@@ -38,7 +38,7 @@ PREVIEW_SIDE = 1024
 SCALE_QUERIES = 30_000
 # The share of them, the most textured, whose matches vote.
 SCALE_VOTE_SHARE = 0.25
-# How many times more votes another scale needs than 1 to be chosen.
+# How many times more votes an enlarging scale (> 1) needs than the best other to be chosen.
 SCALE_MARGIN = 1.5
 # Neighbourhoods of each exemplar at each candidate scale in the scale vote (as many at every
 # scale: a scale with more entries would win more matches by their number alone).
@@ -241,12 +241,15 @@ class PatchMatcher:
             mine = np.flatnonzero(map_ex == i)
             counts = votes[mine]
             sc = lib.map_scale[mine]
-            best = max(range(len(mine)), key=lambda j: (counts[j], -abs(math.log(sc[j]))))
-            same = np.flatnonzero(sc == 1.0)
-            # Another scale must win clearly: the vote leans towards enlarged (smoother)
-            # exemplars, which match a photo's smooth neighbourhoods at any scale.
-            if same.size and counts[best] < SCALE_MARGIN * counts[same[0]]:
-                best = int(same[0])
+            rank = [(counts[j], -abs(math.log(sc[j]))) for j in range(len(mine))]
+            best = max(range(len(mine)), key=rank.__getitem__)
+            kept = [j for j in range(len(mine)) if sc[j] <= 1]
+            # An enlarged exemplar must win clearly: enlarging smooths it, and smooth
+            # neighbourhoods match a photo's at any scale.
+            if kept and sc[best] > 1:
+                unscaled = max(kept, key=rank.__getitem__)
+                if counts[best] < SCALE_MARGIN * counts[unscaled]:
+                    best = unscaled
             scales.append(float(sc[best]))
             report.append(
                 {
