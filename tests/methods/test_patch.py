@@ -272,6 +272,22 @@ def test_close_up_exemplars_are_matched_at_the_photo_scale(two_materials, single
     assert err["fixed"] < 1.5 * err["same"], err
 
 
+def test_auto_scale_finds_close_ups_and_keeps_same_scale_exemplars(two_materials, single_thread):
+    """``exemplar_scale=None``: the shiny exemplar (the one the photo's textured pixels match)
+    is found at 1 as given and at 0.5 as a 2× close-up; the matte one, matched too rarely to
+    tell, stays at 1."""
+    from swatch.methods.patch.library import scaled
+
+    _, photo, exemplars = two_materials
+    found = {}
+    for zoom in (1.0, 2.0):
+        info: dict = {}
+        close = [scaled(e, zoom) for e in exemplars]
+        patch_transfer(photo, close, PatchConfig(**FAST, exemplar_scale=None), info=info)
+        found[zoom] = info["exemplar_scales"]
+    assert found == {1.0: [1.0, 1.0], 2.0: [0.5, 1.0]}, (found, info["scale_votes"])
+
+
 def test_maps_do_not_depend_on_the_number_of_threads(two_materials, single_thread):
     """The nearest-neighbour field starts and propagates in parallel runs of rows; each run
     reads its neighbours' rows as the pass began, so the maps are the same on any core count."""

@@ -40,6 +40,8 @@ SCALE_QUERIES = 30_000
 SCALE_VOTE_SHARE = 0.25
 # How many times more votes an enlarging scale (> 1) needs than the best other to be chosen.
 SCALE_MARGIN = 1.5
+# Fewer votes than this for an exemplar leave it at the scale nearest 1.
+SCALE_MIN_VOTES = 8
 # Neighbourhoods of each exemplar at each candidate scale in the scale vote (as many at every
 # scale: a scale with more entries would win more matches by their number alone).
 SCALE_ENTRIES = 20_000
@@ -200,9 +202,10 @@ class PatchMatcher:
         """Each exemplar's scale: the one whose neighbourhoods most photo pixels match.
 
         A library of every exemplar at every scale of :data:`AUTO_SCALES` (one place on the
-        plane each) is searched for pixels of a few full-resolution strips of the photo; each
-        exemplar takes the scale of most of the matches that landed on it (ties and exemplars
-        nobody matched: the scale nearest 1).
+        plane each, as many neighbourhoods at every scale) is searched for the textured pixels
+        of a few full-resolution strips of the photo; each exemplar takes the scale of most of
+        the matches that landed on it (an enlarging scale only by :data:`SCALE_MARGIN`; ties and
+        exemplars matched fewer than :data:`SCALE_MIN_VOTES` times: the scale nearest 1).
         """
         # The place on the plane is left out: with one render per scale, a larger scale covers
         # more of the plane and would win on position alone.
@@ -244,9 +247,11 @@ class PatchMatcher:
             rank = [(counts[j], -abs(math.log(sc[j]))) for j in range(len(mine))]
             best = max(range(len(mine)), key=rank.__getitem__)
             kept = [j for j in range(len(mine)) if sc[j] <= 1]
+            if counts.sum() < SCALE_MIN_VOTES:  # too few matches to tell: the scale nearest 1
+                best = max(range(len(mine)), key=lambda j: -abs(math.log(sc[j])))
             # An enlarged exemplar must win clearly: enlarging smooths it, and smooth
             # neighbourhoods match a photo's at any scale.
-            if kept and sc[best] > 1:
+            elif kept and sc[best] > 1:
                 unscaled = max(kept, key=rank.__getitem__)
                 if counts[best] < SCALE_MARGIN * counts[unscaled]:
                     best = unscaled
