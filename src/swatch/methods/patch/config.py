@@ -77,7 +77,8 @@ class PatchConfig:
     exemplar_scale: float | None = 1.0
     """Photo pixels per exemplar pixel (0.5: the exemplars are 2× close-ups), the same for every
     exemplar; ``None`` chooses each exemplar's among :data:`AUTO_SCALES` by matching (on tuning
-    materials it picks a wrong scale often enough to cost the same-scale case, docs/methods.md)."""
+    materials it ties 1 on same-scale exemplars and finds most 2× and 3× close-ups, at the cost
+    of a second library and search, docs/methods.md)."""
     seed: int = 0
     """Seed of the library subsample, PCA sample and index training."""
 
