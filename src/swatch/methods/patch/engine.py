@@ -42,8 +42,16 @@ PREVIEW_SIDE = 1024
 SCALE_QUERIES = 30_000
 # The share of them, the most textured, whose matches vote.
 SCALE_VOTE_SHARE = 0.25
-# How many times more votes another scale needs than 1 to be chosen.
+# How many times more votes an enlarging scale (> 1) needs than the best other to be chosen.
 SCALE_MARGIN = 1.5
+# Fewer votes than this for an exemplar leave it at the scale nearest 1.
+SCALE_MIN_VOTES = 8
+# Neighbourhoods of each exemplar at each candidate scale in the scale vote (as many at every
+# scale: a scale with more entries would win more matches by their number alone).
+SCALE_ENTRIES = 20_000
+# The scale vote's candidates shrink an exemplar to no less than this many pixels on its short
+# side (or half its side if that is less): a few thousand neighbourhoods match too few queries.
+SCALE_MIN_SIDE = 128
 
 Rows = Callable[[np.ndarray], torch.Tensor]
 """``rows(index)``: the linear, exposure-corrected ``[1, 3, len(index), W]`` photo rows."""
@@ -218,19 +226,23 @@ class PatchMatcher:
         """Each exemplar's scale: the one whose neighbourhoods most photo pixels match.
 
         A library of every exemplar at every scale of :data:`AUTO_SCALES` (one place on the
-        plane each) is searched for pixels of a few full-resolution strips of the photo; each
-        exemplar takes the scale of most of the matches that landed on it (ties and exemplars
-        nobody matched: the scale nearest 1).
+        plane each, as many neighbourhoods at every scale) is searched for the textured pixels
+        of a few full-resolution strips of the photo; each exemplar takes the scale of most of
+        the matches that landed on it (an enlarging scale only by :data:`SCALE_MARGIN`; ties and
+        exemplars matched fewer than :data:`SCALE_MIN_VOTES` times: the scale nearest 1).
         """
         # The place on the plane is left out: with one render per scale, a larger scale covers
         # more of the plane and would win on position alone.
         cfg = dataclasses.replace(self.cfg, position_weight=0.0)
-        cands = [
-            [s for s in AUTO_SCALES if min(e.height, e.width) * s >= 2 * cfg.patch_size] or [1.0]
-            for e in exemplars
-        ]
+        cands = []
+        for e in exemplars:
+            side = min(e.height, e.width)
+            least = max(min(SCALE_MIN_SIDE, side / 2), 2 * cfg.patch_size)
+            cands.append([s for s in AUTO_SCALES if side * s >= least])
+        cands = [c or [1.0] for c in cands]
         lib = build_library(self.hw, exemplars, cands, cfg, self.fitted, g, windows=1)
-        index = Index(lib, cfg, g)
+        entries = self._scale_entries(lib, g)
+        index = Index(lib, dataclasses.replace(cfg, library_size=len(entries)), g, entries)
         h, w = self.hw
         strips = min(8, max(1, h // 32))
         q = []
@@ -256,12 +268,17 @@ class PatchMatcher:
             mine = np.flatnonzero(map_ex == i)
             counts = votes[mine]
             sc = lib.map_scale[mine]
-            best = max(range(len(mine)), key=lambda j: (counts[j], -abs(math.log(sc[j]))))
-            same = np.flatnonzero(sc == 1.0)
-            # Another scale must win clearly: the vote leans towards enlarged (smoother)
-            # exemplars, which match a photo's smooth neighbourhoods at any scale.
-            if same.size and counts[best] < SCALE_MARGIN * counts[same[0]]:
-                best = int(same[0])
+            rank = [(counts[j], -abs(math.log(sc[j]))) for j in range(len(mine))]
+            best = max(range(len(mine)), key=rank.__getitem__)
+            kept = [j for j in range(len(mine)) if sc[j] <= 1]
+            if counts.sum() < SCALE_MIN_VOTES:  # too few matches to tell: the scale nearest 1
+                best = max(range(len(mine)), key=lambda j: -abs(math.log(sc[j])))
+            # An enlarged exemplar must win clearly: enlarging smooths it, and smooth
+            # neighbourhoods match a photo's at any scale.
+            elif kept and sc[best] > 1:
+                unscaled = max(kept, key=rank.__getitem__)
+                if counts[best] < SCALE_MARGIN * counts[unscaled]:
+                    best = unscaled
             scales.append(float(sc[best]))
             report.append(
                 {
@@ -270,6 +287,20 @@ class PatchMatcher:
                 }
             )
         return scales, report
+
+    @staticmethod
+    def _scale_entries(lib: Library, g: torch.Generator) -> np.ndarray:
+        """A seeded subsample of the scale vote's library: as many entries from every block of
+        an exemplar (at most :data:`SCALE_ENTRIES`; all of the smallest block's)."""
+        sizes = lib.bh.astype(np.int64) * lib.bw
+        picked = []
+        for i in np.unique(lib.bex):
+            blocks = np.flatnonzero(lib.bex == i)
+            n = int(min(SCALE_ENTRIES, sizes[blocks].min()))
+            for b in blocks:
+                pick = torch.randperm(int(sizes[b]), generator=g)[:n].sort().values.numpy()
+                picked.append(lib.base[b] + pick)
+        return np.concatenate(picked)
 
     # ------------------------------------------------------------------ matching
     def _grid(self, q: np.ndarray, ya: int, yb: int, place) -> tuple[np.ndarray, ...]:
