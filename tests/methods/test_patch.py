@@ -229,7 +229,6 @@ def test_bands_match_the_whole_photo_read_at_once(two_materials, single_thread, 
     whole = patch_transfer(tall, exemplars, cfg)
     monkeypatch.setattr(engine, "BAND_PIXELS", 40 * tall.shape[3])  # bands of 40 rows
     monkeypatch.setattr(engine, "MARGIN", 16)
-    monkeypatch.setattr(engine, "MIN_BAND_ROWS", 64)
     banded = patch_transfer(tall, exemplars, cfg)
     assert engine.band_rows(192, 128, cfg.query_stride) == 64
     diff = (whole.diffuse - banded.diffuse).abs()

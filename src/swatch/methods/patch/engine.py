@@ -30,9 +30,6 @@ BAND_PIXELS = 3 << 18
 # Rows computed above and below each band and then dropped: propagation context and the vote's
 # reach across the band boundary.
 MARGIN = 16
-# Bands of a wide photo have at least this many rows, so the margins stay a small share of the
-# rows computed (a 18 903-px-wide photo: 41 rows of BAND_PIXELS and 32 of margin).
-MIN_BAND_ROWS = 128
 # Rows of a band that one propagation run scans (runs go in parallel; each takes the row before
 # it as the pass began).
 PROPAGATION_ROWS = 32
@@ -65,7 +62,7 @@ def preview_rows(height: int, width: int) -> tuple[np.ndarray, int]:
 
 def band_rows(height: int, width: int, stride: int) -> int:
     """Rows per band: about :data:`BAND_PIXELS`, a multiple of the query stride."""
-    rows = max(MIN_BAND_ROWS, BAND_PIXELS // max(width, 1))
+    rows = max(4 * MARGIN, BAND_PIXELS // max(width, 1))
     return min(height, max(stride, rows // stride * stride))
 
 
