@@ -56,7 +56,7 @@ class PatchConfig:
     query_stride: int = 4
     """The index is searched for every ``query_stride``-th pixel in each direction; the others
     start from those matches and propagation refines them (1: search every pixel)."""
-    candidates: int = 4
+    candidates: int = 8
     """Nearest indexed matches kept per searched pixel (each pixel starts from the best of its
     four surrounding searched pixels' candidates)."""
     propagation_passes: int = 2
@@ -70,7 +70,7 @@ class PatchConfig:
     lists: float = 2.0
     """``faiss``: inverted lists, as a multiple of √(indexed entries) (more lists, each shorter:
     a probe scans fewer entries but finds the nearest less often)."""
-    probes: int = 3
+    probes: int = 4
     """``faiss``: inverted lists visited per query (more: slower and closer to exact)."""
     kdtree_eps: float = 2.0
     """``kdtree``: a match may be (1 + this) × farther than the nearest (0: exact, very slow)."""
