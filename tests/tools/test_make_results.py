@@ -18,7 +18,7 @@ def test_make_results_passes_jobs_and_ignores_it_in_records(tmp_path):
     old = sec.build_sections(sec.Settings(tmp_path, quick=True, jobs=1))
     new = sec.build_sections(sec.Settings(tmp_path, quick=True, jobs=3))
     evaluates = [c for sec in new.values() for c in sec.commands if c[:2] == ["swatch", "evaluate"]]
-    assert len(evaluates) == 7 and all(c[c.index("--jobs") + 1] == "3" for c in evaluates)
+    assert len(evaluates) == 9 and all(c[c.index("--jobs") + 1] == "3" for c in evaluates)
     # A section recorded with another job count is not reported as made by another command,
     st = sec.Settings(tmp_path, quick=True, jobs=3)
     record = sec.record_path(st, "quality")
