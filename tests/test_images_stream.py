@@ -88,7 +88,8 @@ def test_photo_rows_are_load_photo(tmp_path, suffix):
     if suffix == ".tif":
         assert isinstance(src.samples, np.memmap)
     whole = load_photo(path)
-    assert torch.equal(src.rows(np.arange(37)), whole)
-    # Fewer rows may round the last float32 bit differently (torch's vector tails), no more.
+    # The rows' table of decoded levels may round the last float32 bit differently from the
+    # whole image's decode (torch's vector tails), no more.
+    torch.testing.assert_close(src.rows(np.arange(37)), whole, rtol=1e-6, atol=1e-7)
     idx = np.array([5, 4, 36, 0])
     torch.testing.assert_close(src.rows(idx), whole[:, :, idx], rtol=1e-6, atol=1e-7)

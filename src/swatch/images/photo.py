@@ -26,9 +26,9 @@ class PhotoRows:
 
     Holds the stored samples (8/16-bit, or a memory map of an uncompressed TIFF) and converts
     only the rows asked for, with the same steps as :func:`load_photo` (scale, sRGB or gamma
-    decode, gray → RGB): ``rows(np.arange(h))`` equals ``load_photo(path)`` bit for bit, and a
-    band of rows equals those rows of it up to the last float32 bit (torch's vectorised ``pow``
-    may round the tail of a shorter tensor differently).
+    decode, gray → RGB), each stored level decoded once into a table: ``rows(index)`` equals
+    those rows of ``load_photo(path)`` up to the last float32 bit (torch's vectorised ``pow``
+    may round a value differently from its scalar tail).
 
     Attributes:
         height: rows.
@@ -41,16 +41,20 @@ class PhotoRows:
             raise ValueError(f"PhotoRows needs unsigned integer samples, got {samples.dtype}")
         self.samples, self.info, self.gamma = samples, info, gamma
         self.height, self.width = samples.shape[:2]
-        self._scale = np.float32(2 ** (samples.dtype.itemsize * 8) - 1)
+        levels = 2 ** (samples.dtype.itemsize * 8)
+        self._scale = np.float32(levels - 1)
+        # Every stored level's linear value, decoded once: a band is then one table lookup
+        # (the decode itself costs 5× the lookup on a 16-MP photo's rows).
+        scaled = np.divide(np.arange(levels), self._scale, dtype=np.float32)
+        self._linear = srgb_to_linear(torch.from_numpy(scaled), gamma).numpy()
 
     def rows(self, index: np.ndarray) -> torch.Tensor:
         """Linear ``[1, 3, len(index), W]`` float32 of the rows ``index`` (whole rows: callers
         slice columns afterwards, so each row is computed as in a full-width band)."""
-        arr = np.divide(self.samples[index], self._scale, dtype=np.float32)
-        t = torch.from_numpy(arr).permute(2, 0, 1).unsqueeze(0)
+        t = torch.from_numpy(self._linear[self.samples[index]]).permute(2, 0, 1).unsqueeze(0)
         if t.shape[1] == 1:
             t = t.expand(1, 3, -1, -1)
-        return srgb_to_linear(t, self.gamma).contiguous()
+        return t.contiguous()
 
 
 def open_photo(path: str | os.PathLike, gamma: float | None = None) -> PhotoRows | torch.Tensor:

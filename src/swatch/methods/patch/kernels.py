@@ -171,6 +171,17 @@ def vote_band(  # noqa: C901 (one compiled loop nest)
     h, w = fb.shape
     v = weights.shape[0] // 2
     out = np.zeros((10, rows, w), np.float32)
+    # Each field pixel's match as the table row of its neighbourhood's centre and the width of
+    # its map image: a tap is then one addition away (rows of the band the vote reaches only).
+    lo, hi = max(0, row0 - v), min(h, row0 + rows + v)
+    centre = np.empty((hi - lo, w), np.int64)
+    width = np.empty((hi - lo, w), np.int64)
+    for i in nb.prange(hi - lo):
+        for j in range(w):
+            b = fb[lo + i, j]
+            m = bmap[b]
+            width[i, j] = mw[m]
+            centre[i, j] = moff[m] + (fy[lo + i, j] + radius) * mw[m] + fx[lo + i, j] + radius
     for t in nb.prange(rows):
         i = row0 + t
         acc = np.zeros(10, np.float32)
@@ -189,9 +200,7 @@ def vote_band(  # noqa: C901 (one compiled loop nest)
                         continue
                     # The neighbourhood centred at (ni, nj) covers this pixel at offset
                     # (oy, ox) from its centre; its match proposes the maps there.
-                    b = fb[ni, nj]
-                    m = bmap[b]
-                    row = moff[m] + (fy[ni, nj] + radius + oy) * mw[m] + fx[ni, nj] + radius + ox
+                    row = centre[ni - lo, nj] + oy * width[ni - lo, nj] + ox
                     g = weights[oy + v, ox + v]
                     total += g
                     # Coherent neighbours propose the same exemplar pixel: sum their weights
@@ -213,3 +222,169 @@ def vote_band(  # noqa: C901 (one compiled loop nest)
             for c in range(3, 10):
                 out[c, t, j] = min(max(acc[c] * inv, 0.0), 1.0)
     return out
+
+
+# ---------------------------------------------------------------------------- inverted file
+# The index's search (:class:`~swatch.methods.patch.library.Index`): k-means lists of the
+# indexed entries, each stored transposed (``[D, n]``), so a query's distances to a list are
+# one vectorised loop per dimension. Queries are scanned list by list — all the queries that
+# probe a list while it sits in the first-level cache — which on these features is 2–3× faster
+# than scanning query by query (FAISS's CPU inverted file). Distances are exact differences,
+# so the lists return FAISS's neighbours.
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _insert(best_d, best_e, row, s, e):
+    """Put ``(s, e)`` into row ``row`` of the sorted k-best arrays (the caller checked that it
+    beats the last)."""
+    m = best_d.shape[1] - 1
+    while m > 0 and best_d[row, m - 1] > s:
+        best_d[row, m] = best_d[row, m - 1]
+        best_e[row, m] = best_e[row, m - 1]
+        m -= 1
+    best_d[row, m] = s
+    best_e[row, m] = e
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, parallel=True)
+def nearest_lists(x, centroids_t, k):
+    """``[N, k]`` int64 nearest of the ``[D, L]`` (transposed) centroids to each ``[N, D]``
+    query, nearest first."""
+    nq, d = x.shape
+    n = centroids_t.shape[1]
+    k = min(k, n)
+    best_d = np.full((nq, k), np.inf, np.float32)
+    best_e = np.full((nq, k), -1, np.int64)
+    chunks = min(nq, 256)
+    for ch in nb.prange(chunks):
+        acc = np.empty(n, np.float32)
+        for q in range(ch * nq // chunks, (ch + 1) * nq // chunks):
+            acc[:] = 0.0
+            for c in range(d):
+                v = x[q, c]
+                for j in range(n):
+                    t = v - centroids_t[c, j]
+                    acc[j] += t * t
+            # The previous query's k lists bound this one's k-th nearest from above (the
+            # queries are neighbouring photo pixels): the scan then mostly just compares.
+            cut = np.float32(np.inf)
+            if q > ch * nq // chunks:
+                cut = acc[best_e[q - 1, 0]]
+                for m in range(1, k):
+                    cut = max(cut, acc[best_e[q - 1, m]])
+            for j in range(n):
+                if acc[j] <= cut and acc[j] < best_d[q, k - 1]:
+                    _insert(best_d, best_e, q, acc[j], j)
+    return best_e
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, parallel=True)
+def _scan_lists(x, lists, pair_query, pair_row, bound, offsets, data_t, ids, best_d, best_e):
+    """For every (query, list) pair: the k nearest of the list's entries closer than
+    ``bound[pair]``, inserted into row ``pair_row[pair]`` of ``best_d`` / ``best_e``.
+
+    Pairs come sorted by list (``lists[pair]``); each run of pairs of one list is one parallel
+    task, which copies the list once and scans it for all of them.
+    """
+    d = x.shape[1]
+    k = best_d.shape[1]
+    longest = 0
+    for g in range(len(offsets) - 1):
+        longest = max(longest, offsets[g + 1] - offsets[g])
+    starts = np.flatnonzero(np.diff(lists) != 0) + 1
+    group_start = np.concatenate((np.zeros(1, np.int64), starts, np.full(1, len(lists))))
+    for g in nb.prange(len(group_start) - 1):
+        p0, p1 = group_start[g], group_start[g + 1]
+        if p0 == p1:
+            continue
+        lst = lists[p0]
+        a, b = offsets[lst], offsets[lst + 1]
+        n = b - a
+        block = np.ascontiguousarray(data_t[:, a:b])
+        acc = np.empty(max(longest, 1), np.float32)
+        near_d = np.empty((1, k), np.float32)
+        near_j = np.full((1, k), -1, np.int64)
+        for p in range(p0, p1):
+            q, row = pair_query[p], pair_row[p]
+            acc[:n] = 0.0
+            for c in range(d):
+                v = x[q, c]
+                for j in range(n):
+                    t = v - block[c, j]
+                    acc[j] += t * t
+            cut = bound[p]
+            # Without a bound, the previous pair's k nearest (a neighbouring photo pixel's, in
+            # the same list) bound this one's k-th nearest from above.
+            if not cut < np.inf and near_j[0, k - 1] >= 0:
+                cut = acc[near_j[0, 0]]
+                for m in range(1, k):
+                    cut = max(cut, acc[near_j[0, m]])
+            near_d[:] = np.inf
+            near_j[:] = -1
+            for j in range(n):
+                s = acc[j]
+                if s <= cut and s < near_d[0, k - 1]:
+                    _insert(near_d, near_j, 0, s, j)
+            for m in range(k):
+                best_d[row, m] = near_d[0, m]
+                best_e[row, m] = ids[a + near_j[0, m]] if near_j[0, m] >= 0 else -1
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _merge(best_d, best_e, more_d, more_e, per_query):
+    """Insert rows ``q·per_query … (q + 1)·per_query − 1`` of ``more_*`` into row ``q`` of
+    ``best_*`` (each row sorted, so a row stops at its first entry that does not beat)."""
+    nq, k = best_d.shape
+    for q in nb.prange(nq):
+        for r in range(q * per_query, (q + 1) * per_query):
+            for j in range(k):
+                s = more_d[r, j]
+                if not s < best_d[q, k - 1]:
+                    break
+                _insert(best_d, best_e, q, s, more_e[r, j])
+
+
+def _by_list(lists: np.ndarray) -> np.ndarray:
+    """The order that sorts pairs by their list (stable, so results do not depend on it)."""
+    return np.argsort(lists, kind="stable")
+
+
+def search_lists(x, centroids_t, offsets, data_t, ids, probes, k):
+    """``(squared distances, entries)``, ``[N, k]`` (entry −1 where fewer were found), of the
+    ``k`` nearest entries among the ``probes`` lists nearest each ``[N, D]`` float32 query.
+
+    Args:
+        centroids_t: ``[D, L]`` the lists' centroids, transposed.
+        offsets: ``[L + 1]`` int64: list ``l`` is columns ``offsets[l] … offsets[l + 1] − 1``.
+        data_t: ``[D, M]`` the indexed entries' features, transposed, grouped by list.
+        ids: ``[M]`` int64 library entry of each column.
+
+    The nearest list of every query is scanned first; the others then only for entries closer
+    than the k-th found there, which spares most of the insertions into the k best.
+    """
+    nq = len(x)
+    best_d = np.full((nq, k), np.inf, np.float32)
+    best_e = np.full((nq, k), -1, np.int64)
+    if nq == 0:
+        return best_d, best_e
+    near = nearest_lists(x, centroids_t, probes)
+    queries = np.arange(nq, dtype=np.int64)
+    order = _by_list(near[:, 0])
+    unbounded = np.full(nq, np.inf, np.float32)
+    _scan_lists(
+        x, near[order, 0], queries[order], queries[order], unbounded, offsets, data_t, ids,
+        best_d, best_e,
+    )  # fmt: skip
+    rest = near.shape[1] - 1
+    if rest > 0:
+        lists = near[:, 1:].reshape(-1)
+        pair_query = np.repeat(queries, rest)
+        order = _by_list(lists)
+        more_d = np.full((nq * rest, k), np.inf, np.float32)
+        more_e = np.full((nq * rest, k), -1, np.int64)
+        _scan_lists(
+            x, lists[order], pair_query[order], order.astype(np.int64),
+            best_d[pair_query[order], k - 1], offsets, data_t, ids, more_d, more_e,
+        )  # fmt: skip
+        _merge(best_d, best_e, more_d, more_e, rest)
+    return best_d, best_e

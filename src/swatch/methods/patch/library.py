@@ -50,18 +50,21 @@ def gaussian(size: int) -> torch.Tensor:
 class Features:
     """What turns a log image into matching features, as one convolution.
 
+    Texture and chroma are the PCA projection of the neighbourhood with its Gaussian-weighted
+    mean luminance (the level) removed; the level itself comes last, relative to a reference.
+    Removing the level is linear in the image, so it is folded into the filters: one
+    convolution with a bias computes everything.
+
     Attributes:
-        filters: ``[D + 1, 3, k, k]``: PCA directions × √(Gaussian weights), then the
-            Gaussian-weighted mean luminance (the level).
-        offsets: ``[D + 1]``: what a constant log offset adds to each output (zero for the level).
-        centre: ``[D + 1]``: the projection of the mean patch, and the level reference.
-        level_weight: weight of the level output.
+        filters: ``[D + 1, 3, k, k]``: the PCA directions × √(Gaussian weights), minus what a
+            constant log offset adds through them times the level filter; then the level filter
+            (Gaussian-weighted mean luminance) × its weight.
+        bias: ``[D + 1]``: minus the projection of the mean patch, and minus the weighted level
+            reference.
     """
 
     filters: torch.Tensor
-    offsets: torch.Tensor
-    centre: torch.Tensor
-    level_weight: float
+    bias: torch.Tensor
 
     @property
     def dims(self) -> int:
@@ -73,12 +76,12 @@ class Features:
         # Channels-last in and out: the result is already pixel-major, and oneDNN's direct
         # convolution is fastest on this layout (docs/benchmarks.md).
         cl = torch.channels_last
-        out = F.conv2d(log.contiguous(memory_format=cl), self.filters.contiguous(memory_format=cl))
-        out = out[0].permute(1, 2, 0)  # [H', W', D + 1], contiguous
-        level = out[..., -1:].clone()
-        out.sub_(level * self.offsets).sub_(self.centre)
-        out[..., -1:] *= self.level_weight
-        return out
+        out = F.conv2d(
+            log.contiguous(memory_format=cl),
+            self.filters.contiguous(memory_format=cl),
+            self.bias,
+        )
+        return out[0].permute(1, 2, 0)  # [H', W', D + 1], contiguous
 
 
 def fit_features(
@@ -111,10 +114,12 @@ def fit_features(
     basis = basis * sign[:, None]
     pca = (basis * sqrt_g).view(-1, 3, k, k)
     level = (g / 3).view(1, 1, k, k).expand(1, 3, k, k)
-    filters = torch.cat([pca, level]).contiguous()
-    offsets = torch.cat([pca.sum((1, 2, 3)), torch.zeros(1)])
-    centre = torch.cat([basis @ mu.float(), torch.tensor([level_ref])])
-    return Features(filters, offsets, centre, cfg.level_weight)
+    # A constant log offset c adds c · Σ(direction) to each projection and c to the level:
+    # subtracting Σ(direction) × the level filter makes the projections blind to it.
+    pca = pca - pca.sum((1, 2, 3)).view(-1, 1, 1, 1) * level
+    filters = torch.cat([pca, level * cfg.level_weight]).contiguous()
+    bias = -torch.cat([basis @ mu.float(), torch.tensor([level_ref * cfg.level_weight])])
+    return Features(filters, bias)
 
 
 @dataclass
@@ -343,6 +348,8 @@ class Index:
         else:
             import faiss
 
+            from swatch.methods.patch import kernels
+
             d = data.shape[1]
             # About √N lists: with a few probes a query scans ≈ as many entries as there are
             # lists (faiss wants ≥ 39 training points per list).
@@ -354,9 +361,15 @@ class Index:
             index.cp.max_points_per_centroid = 32
             index.cp.niter = 10
             index.train(data)
-            index.add(data)
-            index.nprobe = min(cfg.probes, nlist)
-            self.index = index
+            # FAISS's k-means makes the lists; the scan is ours (kernels.search_lists).
+            centroids = quantizer.reconstruct_n(0, nlist)
+            self.centroids_t = np.ascontiguousarray(centroids.T)
+            lists = kernels.nearest_lists(data, self.centroids_t, 1)[:, 0]
+            order = np.argsort(lists, kind="stable")
+            self.offsets = np.concatenate([[0], np.cumsum(np.bincount(lists, minlength=nlist))])
+            self.data_t = np.ascontiguousarray(data[order].T)
+            self.list_ids = self.ids[order].astype(np.int64)
+            self.probes = min(cfg.probes, nlist)
 
     def query(self, q: np.ndarray, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """``(squared distances, library entries)``, ``[N, k]``, of the ``k`` nearest indexed
@@ -364,14 +377,16 @@ class Index:
         x = np.ascontiguousarray(q, dtype=np.float32)
         if len(x) == 0:
             return np.zeros((0, k), np.float32), np.zeros((0, k), np.int64)
-        if self.kind == "kdtree":
-            d, i = self.tree.query(x, k=k, eps=self.eps, workers=-1)
-            d = np.asarray(d, dtype=np.float32).reshape(len(x), k) ** 2
-            i = np.asarray(i, dtype=np.int64).reshape(len(x), k)
-            missing = i >= len(self.ids)
-        else:
-            d, i = self.index.search(x, k)
-            missing = i < 0  # an empty probe
+        if self.kind != "kdtree":
+            from swatch.methods.patch import kernels
+
+            return kernels.search_lists(
+                x, self.centroids_t, self.offsets, self.data_t, self.list_ids, self.probes, k
+            )
+        d, i = self.tree.query(x, k=k, eps=self.eps, workers=-1)
+        d = np.asarray(d, dtype=np.float32).reshape(len(x), k) ** 2
+        i = np.asarray(i, dtype=np.int64).reshape(len(x), k)
+        missing = i >= len(self.ids)
         d[missing], i[missing] = np.inf, 0
         e = self.ids[i]
         e[missing] = -1
