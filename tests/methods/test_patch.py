@@ -308,3 +308,26 @@ def test_maps_do_not_depend_on_the_number_of_threads(two_materials, single_threa
         numba.set_num_threads(before)
     for name, t in one.items():
         assert torch.equal(t, getattr(two, name)), name
+
+
+def test_soft_region_edges_blend_the_exemplars_in_proportion(two_materials, single_thread):
+    from swatch.regions import Regions, allowed_exemplars
+
+    gt, photo, exemplars = two_materials
+    # Exemplar 0 on the left, exemplar 1 on the right, a 48-px linear edge between them.
+    share = ((88 - torch.arange(128, dtype=torch.float32)) / 48).clamp(0, 1)
+    w0 = share.view(1, 1, 1, 128).expand(1, 1, 64, 128)
+    regions = Regions(torch.cat([w0, 1 - w0], 1).contiguous(), ["test"])
+    allowed = allowed_exemplars(regions)
+    info: dict = {}
+    pred = patch_transfer(photo, exemplars, PatchConfig(**FAST), info=info, allowed=allowed)
+    source = info["source_exemplar"][0, 0]
+    assert torch.equal(source, allowed.long())  # every pixel matched within its share
+    # In every 4-column block, exemplar 0 is copied by as many pixels as its share.
+    copied = (source == 0).float().mean(0).view(32, 4).mean(1)
+    assert (copied - share.view(32, 4).mean(1)).abs().max() <= 0.07
+    # The maps blend: roughness along the edge lies between the two sides' and rises with it.
+    rough = pred.roughness[0, 0].mean(0).view(16, 8).mean(1)
+    left, right = float(rough[:4].mean()), float(rough[-4:].mean())
+    middle = float(rough[7:9].mean())
+    assert left + 0.2 * (right - left) < middle < right - 0.2 * (right - left)

@@ -59,13 +59,27 @@ class RegionConfig:
         return asdict(self)
 
 
+# An ordered-dither threshold pattern (4×4 Bayer): in any 4×4 block its 16 thresholds are
+# (k + ½)/16, spread so that every share is laid out evenly.
+_BAYER = (torch.tensor([[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]]) + 0.5) / 16
+
+
 def allowed_exemplars(regions: Regions) -> torch.Tensor:
-    """``[H, W]`` int8: the exemplar (0-based) each pixel's region gives it, −1 where the pixel
-    is mostly free — what a method that honours regions while matching may copy from there.
-    A soft edge goes to the larger share; the method's vote blends across it."""
-    w = regions.weights[0]
-    shares = torch.cat([regions.free[0], w])  # [1 + K, H, W]
-    return (shares.argmax(0) - 1).to(torch.int8)
+    """``[H, W]`` int8: the exemplar (0-based) each pixel's region gives it, −1 where it is
+    free — what a method that honours regions while matching may copy from there.
+
+    Pixels of one region (or free) get it outright. On a soft edge, where a pixel's weight is
+    shared, the pixels are dithered among the shares (an ordered 4×4 pattern), so that each
+    exemplar is copied by as many of them as its share: the method's vote, which averages
+    neighbouring matches, then blends the results of the exemplars as the edge does.
+    """
+    shares = torch.cat([regions.free[0], regions.weights[0]])  # [1 + K, H, W]
+    shares = shares / shares.sum(0, keepdim=True).clamp_min(1e-12)
+    h, w = shares.shape[1:]
+    threshold = _BAYER.repeat(-(-h // 4), -(-w // 4))[:h, :w]
+    # The first share whose running total passes the pixel's threshold.
+    label = (shares.cumsum(0) <= threshold).sum(0).clamp(max=shares.shape[0] - 1)
+    return (label - 1).to(torch.int8)
 
 
 def feather(weights: torch.Tensor, sigma: float) -> torch.Tensor:

@@ -348,6 +348,8 @@ class PatchMatcher:
             q, fb, fy, fx, fd, place, lib.features, lib.base, lib.bh, lib.bw, lib.bex, allowed,
             1.0 / (1.0 + cfg.coherence), cfg.propagation_passes, PROPAGATION_ROWS,
         )  # fmt: skip
+        if self.allowed is not None:
+            self._match_unmatched(q, place, ya, fb, fy, fx, fd)
         clock = self._lap("propagate_s", clock)
         maps = kernels.vote_band(
             fb,
@@ -365,6 +367,28 @@ class PatchMatcher:
         self._lap("vote_s", clock)
         rows = slice(y0 - ya, y1 - ya)
         return maps, lib.bex[fb[rows]].astype(np.int8), fd[rows]
+
+    def _match_unmatched(self, q, place, ya, fb, fy, fx, fd) -> None:
+        """Search the index of its own exemplar for every band pixel that neither its searched
+        neighbours nor propagation gave an allowed match (a pixel of one region among another's,
+        e.g. dithered on a soft edge), in place."""
+        ii, jj = np.nonzero(~np.isfinite(fd))
+        if len(ii) == 0:
+            return
+        row0, cx, cy, pitch = place
+        flat = q[ii, jj]
+        if self.lib.features.shape[1] > q.shape[2]:
+            xy = np.stack([(jj - cx) * pitch, (cy - (row0 + ii)) * pitch], -1).astype(np.float32)
+            flat = np.concatenate([flat, xy], -1)
+        labels = self.allowed[ya + ii, jj]
+        for label in np.unique(labels):
+            sel = labels == label
+            idx = self.index if label < 0 else self.exemplar_indexes[int(label)]
+            d, entry = idx.query(flat[sel], 1)
+            b, y, x = self.lib.split(entry[:, 0])
+            found = b >= 0
+            pick = (ii[sel][found], jj[sel][found])
+            fb[pick], fy[pick], fx[pick], fd[pick] = b[found], y[found], x[found], d[found, 0]
 
     def bands(
         self, on_band: Callable[[int, int], None] | None = None
