@@ -4,8 +4,8 @@ Pillow neither reads nor writes 16-bit RGB(A) PNGs (it reduces them to 8 bits), 
 16-bit PNG has one codec here: :func:`decode_png16` (libpng through ``imagecodecs``: all
 filters, interlacing, every colour type) and :func:`encode_png16` (numpy and zlib; its bytes
 are those of every 16-bit map swatch has written). :class:`PngStripWriter` writes 8/16-bit
-PNGs of any size a strip at a time. Every PNG swatch writes uses zlib level
-:data:`PNG_LEVEL`.
+PNGs of any size a strip at a time. Both deflate at :data:`PNG_LEVEL` with Intel's ISA-L
+(``isal``) where it is installed, else with zlib: standard zlib streams either way.
 """
 
 from __future__ import annotations
@@ -27,7 +27,14 @@ def _png_chunk(tag: bytes, payload: bytes) -> bytes:
     return struct.pack(">I", len(payload)) + tag + payload + struct.pack(">I", crc)
 
 
-# zlib level of every PNG swatch writes. On a 2-core AMD EPYC, Pillow wrote a 1024² diffuse map
+try:
+    # ISA-L's deflate: on the maps of a 16-MP photo 140–250 MB/s of CPU at level 1 against
+    # zlib's 30–55 MB/s, into files 1–7 % smaller (docs/decisions.md).
+    from isal import isal_zlib as _deflate
+except ImportError:  # a platform without its wheels
+    _deflate = zlib
+
+# Deflate level of every PNG swatch writes. On a 2-core AMD EPYC, Pillow wrote a 1024² diffuse map
 # in 0.18 s of CPU at level 1 against 0.53 s at level 6 (Pillow's default), into a file 8 % larger
 # (normal map 0.22 s vs 0.26 s, 4 % larger; roughness 0.06 s vs 0.10 s, 12 % larger). At level 6
 # writing the maps took half of a 1-MP inference (docs/decisions.md, docs/benchmarks.md).
@@ -38,7 +45,8 @@ def encode_png16(levels: np.ndarray) -> bytes:
     """A 16-bit PNG of a ``uint16`` ``H×W×C`` array (C = 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA).
 
     Pillow cannot write 16-bit RGB, so this writes the format directly: every row uses the
-    "Sub" filter, computed for the whole image at once, and one zlib (:data:`PNG_LEVEL`) IDAT chunk.
+    "Sub" filter, computed for the whole image at once, and one deflate (:data:`PNG_LEVEL`) IDAT
+    chunk.
     :func:`decode_png16` reads it back.
     """
     if levels.dtype != np.uint16:
@@ -56,7 +64,7 @@ def encode_png16(levels: np.ndarray) -> bytes:
     return (
         PNG_SIGNATURE
         + _png_chunk(b"IHDR", ihdr)
-        + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), PNG_LEVEL))
+        + _png_chunk(b"IDAT", _deflate.compress(rows.tobytes(), PNG_LEVEL))
         + _png_chunk(b"IEND", b"")
     )
 
@@ -76,9 +84,9 @@ class PngStripWriter:
         channels: 1 gray, 2 gray+alpha, 3 RGB, 4 RGBA.
         bits: 8 or 16.
         chunk_bytes: compressed bytes per IDAT chunk.
-        level: zlib level (default :data:`PNG_LEVEL`). Level 6 compressed "Sub"-filtered map
-            rows at 9–16 MB/s of CPU on a busy 2-core EPYC, level 1 at 55–90 MB/s into files
-            25–60 % larger.
+        level: deflate level (default :data:`PNG_LEVEL`; ISA-L takes 0–3). zlib level 6
+            compressed "Sub"-filtered map rows at 9–16 MB/s of CPU on a busy 2-core EPYC, level 1
+            at 55–90 MB/s into files 25–60 % larger, ISA-L level 1 at 140–250 MB/s.
 
     Example:
         >>> with open("big.png", "wb") as fh:  # doctest: +SKIP
@@ -107,7 +115,7 @@ class PngStripWriter:
         self.fh, self.width, self.height = fh, width, height
         self.channels, self.bits, self.chunk_bytes = channels, bits, chunk_bytes
         self.rows = 0
-        self._zlib = zlib.compressobj(level)
+        self._zlib = _deflate.compressobj(level)
         self._pending: list[bytes] = []
         self._pending_size = 0
         color_type = {1: 0, 2: 4, 3: 2, 4: 6}[channels]
