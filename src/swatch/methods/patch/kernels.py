@@ -228,9 +228,9 @@ def vote_band(  # noqa: C901 (one compiled loop nest)
 # The index's search (:class:`~swatch.methods.patch.library.Index`): k-means lists of the
 # indexed entries, each stored transposed (``[D, n]``), so a query's distances to a list are
 # one vectorised loop per dimension. Queries are scanned list by list — all the queries that
-# probe a list while it sits in the first-level cache — which on these features is 2–3× faster
-# than scanning query by query (FAISS's CPU inverted file). Distances are exact differences,
-# so the lists return FAISS's neighbours.
+# probe a list while it sits in the first-level cache — which on these features is 1.5–1.9×
+# faster than scanning query by query (FAISS's CPU inverted file). Distances are exact
+# differences, so the lists return FAISS's neighbours.
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
