@@ -167,3 +167,44 @@ def test_full_size_export_that_cannot_fit_asks_for_a_size(tmp_path, monkeypatch,
     assert main(args) == 2
     assert "--size" in capsys.readouterr().err
     assert not (tmp_path / "m.glb").exists()
+
+
+def test_cli_streams_a_photo_with_regions_and_matches_the_whole_photo(
+    photo_file, tmp_path, monkeypatch
+):
+    """Regions constrain the patch method's matches on a streamed photo too (read at the
+    preview's size — here the photo's own — and dithered band by band), as on the whole photo."""
+    import json
+
+    import torch
+
+    import swatch.pipeline as pipeline
+    from swatch.cli import main
+
+    photo, ex = photo_file
+    other = generate(8, size=(64, 64))
+    save_material(ex[0], tmp_path / "ex0")
+    save_material(other, tmp_path / "ex1")
+    # Exemplar 1 on the left, exemplar 2 on the right, a 24-px soft edge between.
+    t = ((torch.arange(280, dtype=torch.float32) - 128) / 24).clamp(0, 1).view(1, 1, 280)
+    masks = []
+    for i, m in enumerate([1 - t, t]):
+        masks += ["--mask", str(write_image(m.expand(1, 300, 280), tmp_path / f"m{i}.png"))]
+    base = ["transfer", str(photo), "-e", str(tmp_path / "ex0"), "-e", str(tmp_path / "ex1")]
+    base += masks
+    assert main([*base, "-o", str(tmp_path / "whole")]) == 0
+    monkeypatch.setattr(pipeline, "STREAM_PIXELS", 1000)
+    assert main([*base, "-o", str(tmp_path / "streamed")]) == 0
+    meta = json.loads((tmp_path / "streamed" / "material.json").read_text())["metadata"]
+    whole = json.loads((tmp_path / "whole" / "material.json").read_text())["metadata"]
+    assert meta["streamed"] is True and "streamed" not in whole
+    assert meta["regions"]["constraint"] == whole["regions"]["constraint"] == "matching"
+    for name in MAPS:
+        a = read_image(tmp_path / "whole" / f"{name}.png")
+        b = read_image(tmp_path / "streamed" / f"{name}.png")
+        assert abs(a - b).max() <= 1 / 255 + 1e-6, name
+    # The two exemplars' roughness differs, and each side shows its own.
+    r = read_image(tmp_path / "streamed" / "roughness.png")
+    r0, r1 = float(ex[0].roughness.mean()), float(other.roughness.mean())
+    left, right = float(r[:, :100].mean()), float(r[:, -100:].mean())
+    assert abs(left - r0) < abs(left - r1) and abs(right - r1) < abs(right - r0)

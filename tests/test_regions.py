@@ -457,3 +457,22 @@ def test_run_transfer_takes_each_region_from_its_exemplar():
     assert "regions_s" in ruled.info["timings"]
     with pytest.raises(ParameterError, match="3 weight plane"):
         run_transfer(photo, [glossy, rough], method="lookup", regions=torch.ones(1, 3, 48, 64))
+
+
+def test_allowed_exemplars_resample_small_regions_to_the_photo_band_by_band():
+    import torch.nn.functional as F
+
+    from swatch.regions import Regions, allowed_exemplars
+
+    g = torch.Generator().manual_seed(0)
+    w = torch.rand(1, 2, 25, 9, generator=g)
+    w = w / w.sum(1, keepdim=True) * torch.rand(1, 1, 25, 9, generator=g)  # some free share
+    size = (2000, 700)  # two bands of rows
+    got = allowed_exemplars(Regions(w, ["test"]), size)
+    big = F.interpolate(w, size=size, mode="bilinear", align_corners=False)
+    want = allowed_exemplars(Regions(big, ["test"]))
+    assert got.shape == size and got.dtype == torch.int8
+    assert (got == want).float().mean() > 0.999  # float rounding at a threshold, no more
+    for k in (-1, 0, 1):  # each label as often as its share
+        share = (1 - big.sum(1)) if k < 0 else big[:, k]
+        assert abs(float((got == k).float().mean()) - float(share.mean())) < 0.01

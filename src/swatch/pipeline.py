@@ -245,9 +245,12 @@ def iter_transfer(
     runtime = resolve_runtime(cfg.runtime, cfg.device)
     photos = _checked_photos(photos)
     timings: dict[str, float] = {}
-    # Regions constrain the whole result at once, so a photo with regions is not streamed.
+    # A method that honours regions while matching streams a photo with regions too (they are
+    # read at the preview's size and resampled band by band); for the others the regions
+    # correct the whole result at once, so such a photo is read whole.
     with_regions = regions is not None or bool(masks)
-    streams = method_class(cfg.method).streams and not with_regions
+    kind = method_class(cfg.method)
+    streams = kind.streams and (not with_regions or kind.constrains_regions)
     stream = cfg.stream_pixels if streams else None
     source = _photo_rows(photos[0], cfg.gamma, stream)
     linear, ex, info = _load_inputs(
@@ -315,11 +318,14 @@ def iter_transfer(
             on_photo(i, len(photos))
         info["timings"] = timings
         if source is not None:
-            out = runner.run_streamed(source, info["exposure"]["gain"], info, timings)
+            allowed = None
+            if user is not None:  # read at the preview's size (linear is the preview)
+                allowed = allowed_exemplars(user, (source.height, source.width))
+            out = runner.run_streamed(source, info["exposure"]["gain"], info, timings, allowed)
             streamed = StreamedMaps(source.height, source.width, out.rows)
             result = TransferResult(None, info, runner.model, runner.history, linear, streamed)
             # The assignment of a streamed photo is made at its preview size.
-            yield _finish(result, ex, None, cfg.regions, out)
+            yield _finish(result, ex, user, cfg.regions, out)
             continue
         allowed = None
         if user is not None and runner.constrains_regions:

@@ -94,8 +94,11 @@ class TransferMethod:
         """
         raise NotImplementedError
 
-    def run_streamed(self, source, gain: float, info: dict, timings: dict) -> MethodOutput:
-        """The streamed maps of a :class:`~swatch.images.photo.PhotoRows` photo times ``gain``."""
+    def run_streamed(
+        self, source, gain: float, info: dict, timings: dict, allowed: torch.Tensor | None = None
+    ) -> MethodOutput:
+        """The streamed maps of a :class:`~swatch.images.photo.PhotoRows` photo times ``gain``
+        (``allowed`` as for :meth:`run`, at the photo's size)."""
         raise NotImplementedError(f"{self.name} does not stream")
 
 

@@ -322,7 +322,9 @@ class NetMethod(TransferMethod):
         timings["inference_s"] = time.perf_counter() - t
         return MethodOutput(svbrdf=svbrdf)
 
-    def run_streamed(self, source, gain: float, info: dict, timings: dict) -> MethodOutput:
+    def run_streamed(
+        self, source, gain: float, info: dict, timings: dict, allowed=None
+    ) -> MethodOutput:
         from swatch.tiling import blend_rows
 
         s, device = self.options.settings, self.options.device

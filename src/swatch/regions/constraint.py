@@ -64,7 +64,7 @@ class RegionConfig:
 _BAYER = (torch.tensor([[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]]) + 0.5) / 16
 
 
-def allowed_exemplars(regions: Regions) -> torch.Tensor:
+def allowed_exemplars(regions: Regions, size: tuple[int, int] | None = None) -> torch.Tensor:
     """``[H, W]`` int8: the exemplar (0-based) each pixel's region gives it, −1 where it is
     free — what a method that honours regions while matching may copy from there.
 
@@ -72,11 +72,44 @@ def allowed_exemplars(regions: Regions) -> torch.Tensor:
     shared, the pixels are dithered among the shares (an ordered 4×4 pattern), so that each
     exemplar is copied by as many of them as its share: the method's vote, which averages
     neighbouring matches, then blends the results of the exemplars as the edge does.
+
+    Args:
+        regions: the user's regions.
+        size: ``(H, W)`` of the photo when the regions were read smaller (a streamed photo's
+            preview): the shares are resampled bilinearly a band of rows at a time, so no float
+            image of the photo's size is held; ``None``: the regions' own size.
     """
-    shares = torch.cat([regions.free[0], regions.weights[0]])  # [1 + K, H, W]
+    shares = torch.cat([regions.free[0], regions.weights[0]])  # [1 + K, h, w]
     shares = shares / shares.sum(0, keepdim=True).clamp_min(1e-12)
-    h, w = shares.shape[1:]
-    threshold = _BAYER.repeat(-(-h // 4), -(-w // 4))[:h, :w]
+    hs, ws = shares.shape[1:]
+    h, w = size or (hs, ws)
+    if (h, w) == (hs, ws):
+        return _dithered(shares, 0)
+    out = torch.empty((h, w), dtype=torch.int8)
+    x0, x1, fx = _bilinear(ws, w)
+    step = max(1, (1 << 20) // w)
+    for y in range(0, h, step):
+        y0, y1, fy = _bilinear(hs, h, y, min(h, y + step))
+        rows = shares[:, y0] * (1 - fy[:, None]) + shares[:, y1] * fy[:, None]  # [C, n, ws]
+        rows = rows[..., x0] * (1 - fx) + rows[..., x1] * fx
+        out[y : y + rows.shape[1]] = _dithered(rows, y)
+    return out
+
+
+def _bilinear(n_in: int, n_out: int, start: int = 0, stop: int | None = None):
+    """Source indices and weights of output positions ``start … stop − 1`` resampled from
+    ``n_in`` to ``n_out`` (pixel centres aligned, as ``F.interpolate(align_corners=False)``)."""
+    pos = (torch.arange(start, n_out if stop is None else stop) + 0.5) * (n_in / n_out) - 0.5
+    pos = pos.clamp(0, n_in - 1)
+    lo = pos.floor().long()
+    return lo, (lo + 1).clamp(max=n_in - 1), pos - lo
+
+
+def _dithered(shares: torch.Tensor, row0: int) -> torch.Tensor:
+    """``[n, w]`` int8 labels of ``[1 + K, n, w]`` shares of photo rows ``row0 …``."""
+    n, w = shares.shape[1:]
+    ys, xs = torch.arange(row0, row0 + n) % 4, torch.arange(w) % 4
+    threshold = _BAYER[ys[:, None], xs[None, :]]
     # The first share whose running total passes the pixel's threshold.
     label = (shares.cumsum(0) <= threshold).sum(0).clamp(max=shares.shape[0] - 1)
     return (label - 1).to(torch.int8)

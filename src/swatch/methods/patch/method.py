@@ -60,12 +60,15 @@ class PatchMethod(TransferMethod):
         self._record(m, info, timings, t)
         return MethodOutput(svbrdf=svbrdf, source=source, constrained=allowed is not None)
 
-    def run_streamed(self, source, gain: float, info: dict, timings: dict) -> MethodOutput:
+    def run_streamed(
+        self, source, gain: float, info: dict, timings: dict, allowed=None
+    ) -> MethodOutput:
         def read(index: np.ndarray) -> torch.Tensor:
             return (source.rows(index) * gain).clamp(0, 1)
 
         t = time.perf_counter()
-        m = self._matcher(read, (source.height, source.width), None)
+        labels = None if allowed is None else np.ascontiguousarray(allowed.numpy(), np.int8)
+        m = self._matcher(read, (source.height, source.width), labels)
         self._record(m, info, timings, t)
 
         def rows(progress=None):
@@ -75,4 +78,4 @@ class PatchMethod(TransferMethod):
             info["patch"]["stage_s"] = dict(m.timings)
             timings["patch_s"] += time.perf_counter() - t
 
-        return MethodOutput(rows=rows)
+        return MethodOutput(rows=rows, constrained=allowed is not None)
