@@ -2,8 +2,8 @@
 
 ``scene``: the two-material wall of :func:`swatch.demo.build_regions_scene` (one colour, two
 reflectances) is written as a photo, two exemplar folders and ``regions.png`` (the true
-layout in the regions palette); ``swatch transfer`` runs on it without and with
-``--regions``; the per-region roughness and specular RMSE against the truth are printed next
+layout in the regions palette); ``swatch transfer --method M`` (``patch``, the default, or
+``net``) runs on it without and with ``--regions``; the per-region roughness and specular RMSE against the truth are printed next
 to each exemplar's own spread (standard deviation of its map), with the timings.
 
 ``assignment``: on the bundled demo wall (three materials, truth known) each method's
@@ -12,7 +12,8 @@ exemplar by the result's map statistics (``experiments/region_assignment.py``), 
 exemplar the colour lookup copied from (what swatch writes for the network), and for ``patch``
 a vote of the exemplar its matches came from.
 
-    python examples/regions_check.py scene -o out/regions --iterations 150 --json report.json
+    python examples/regions_check.py scene -o out/regions --json report.json
+    python examples/regions_check.py scene -o out/regions_net --method net --iterations 150
     python examples/regions_check.py assignment --iterations 100
 """
 
@@ -60,7 +61,9 @@ def _labels(path: Path) -> torch.Tensor:
     return d.argmin(1).reshape(1, *rgb.shape[:2])
 
 
-def scene(out: Path, iterations: int, force: bool, json_path: Path | None = None) -> dict:
+def scene(
+    out: Path, iterations: int, force: bool, json_path: Path | None = None, method: str = "patch"
+) -> dict:
     s = build_regions_scene()
     out.mkdir(parents=True, exist_ok=True)
     write_image(linear_to_srgb(s.photo[0]), out / "photo.png", force=True)
@@ -76,21 +79,22 @@ def scene(out: Path, iterations: int, force: bool, json_path: Path | None = None
         out / "regions.png",
         force=True,
     )
-    # One fine-tune serves both: the regions run reuses the plain run's fine-tuned weights
-    # (the same seed gives bit-identical weights, so this is the result a regions run with
-    # its own fine-tune gives, at half the time).
-    tuned = out / "finetuned.safetensors"
-    runs = {
-        "plain": ["--iterations", str(iterations), "--save-finetuned", str(tuned)],
-        "regions": [
-            "--weights",
-            str(tuned),
-            "--no-finetune",
-            "--regions",
-            str(out / "regions.png"),
-        ],
-    }
-    report: dict = {"iterations": iterations, "erode_px": ERODE_PX, "runs": {}}
+    regions = ["--regions", str(out / "regions.png")]
+    if method == "net":
+        # One fine-tune serves both: the regions run reuses the plain run's fine-tuned weights
+        # (the same seed gives bit-identical weights, so this is the result a regions run with
+        # its own fine-tune gives, at half the time).
+        tuned = out / "finetuned.safetensors"
+        runs = {
+            "plain": ["--method", "net", "--iterations", str(iterations)]
+            + ["--save-finetuned", str(tuned)],
+            "regions": ["--method", "net", "--weights", str(tuned), "--no-finetune", *regions],
+        }
+    else:  # the regions constrain what each pixel may copy
+        runs = {"plain": ["--method", method], "regions": ["--method", method, *regions]}
+    report: dict = {"method": method, "erode_px": ERODE_PX, "runs": {}}
+    if method == "net":
+        report["iterations"] = iterations
     for name, extra in runs.items():
         argv = ["transfer", str(out / "photo.png")]
         for d in ex_dirs:
@@ -175,7 +179,8 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("what", choices=("scene", "assignment"))
     ap.add_argument("-o", "--output", type=Path, default=Path("out/regions"))
-    ap.add_argument("--iterations", type=int, default=150)
+    ap.add_argument("--iterations", type=int, default=150, help="scene, --method net")
+    ap.add_argument("--method", default="patch", help="scene: the transfer method")
     ap.add_argument("--force", action="store_true")
     ap.add_argument("--json", type=Path, help="scene: where the report goes (OUT/report.json)")
     ap.add_argument(
@@ -183,6 +188,6 @@ if __name__ == "__main__":
     )
     a = ap.parse_args()
     if a.what == "scene":
-        print(json.dumps(scene(a.output, a.iterations, a.force, a.json), indent=2))
+        print(json.dumps(scene(a.output, a.iterations, a.force, a.json, a.method), indent=2))
     else:
         print(json.dumps(assignment(a.iterations, a.methods.split(",")), indent=2))

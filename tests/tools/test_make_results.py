@@ -109,3 +109,18 @@ def test_make_results_is_the_runner_s_entry_point(tmp_path, capsys):
     runner.main(["--quick", "--dry-run", "--out", str(tmp_path), "--only", "quality,regions"])
     out = capsys.readouterr().out
     assert out.startswith("quality: would run") and "regions: would run" in out
+
+
+def test_regions_table_holds_the_patch_method_to_the_tighter_bar():
+    def run(ratio):
+        row = {"rmse": ratio * 0.05, "exemplar_std": 0.05, "ratio": ratio}
+        row |= {"pred_mean": 0.5, "truth_mean": 0.5}
+        maps = {"roughness": row, "specular": row}
+        timings = {"total_s": 4.0, "patch_s": 2.0, "regions_s": 0.1, "finetune_s": 300.0}
+        return {"regions": {"a": maps}, "timings": timings, "assignment_accuracy": 1.0}
+
+    doc = {"method": "patch", "erode_px": 8, "runs": {"plain": run(3.0), "regions": run(1.3)}}
+    patch = "\n".join(fm.regions_table(doc))
+    assert "RMSE ≤ 1.2 × spread" in patch and "FAIL" in patch and "`--method patch`" in patch
+    net = "\n".join(fm.regions_table({**doc, "method": "net", "iterations": 150}))
+    assert "RMSE ≤ 1.5 × spread" in net and "PASS" in net and "150 fine-tune steps" in net

@@ -311,12 +311,22 @@ def regions_table(doc: dict) -> list[str]:
     runs = doc["runs"]
     plain, ruled = runs["plain"], runs["regions"]
     names = list(ruled["regions"])
+    method = doc.get("method", "net")
+    # The patch method honours regions while matching: its bar is the tighter one.
+    bar = 1.2 if method == "patch" else 1.5
+    if method == "net":
+        how = (
+            f"`--method net`, {doc['iterations']} fine-tune steps, one fine-tune for both runs "
+            "(the regions run reuses its weights, `--no-finetune`; the regions correct the "
+            "result's statistics)"
+        )
+    else:
+        how = f"`--method {method}` (the regions restrict what each pixel may copy)"
     lines = [
         f"384-px wall of `swatch.demo.build_regions_scene`: {', '.join(names)}, one colour in "
-        f"the photo away from highlights; {doc['iterations']} fine-tune steps, one fine-tune "
-        "for both runs (the regions run reuses its weights, `--no-finetune`). RMSE against "
-        f"the truth inside each region, at least {doc['erode_px']} px from its edge; spread = "
-        "the standard deviation of that exemplar's own map; bar: RMSE ≤ 1.5 × spread.",
+        f"the photo away from highlights; {how}. RMSE against the truth inside each region, at "
+        f"least {doc['erode_px']} px from its edge; spread = the standard deviation of that "
+        f"exemplar's own map; bar: RMSE ≤ {bar} × spread.",
         "",
         "| region | map | exemplar spread | RMSE without regions (× spread) | "
         "RMSE with `--regions` (× spread) | mean truth / without / with |",
@@ -327,20 +337,26 @@ def regions_table(doc: dict) -> list[str]:
             a, b = plain["regions"][name][m], ruled["regions"][name][m]
             lines.append(
                 f"| {name} | {m} | {a['exemplar_std']:.4f} | {a['rmse']:.4f} ({a['ratio']:.1f}×) "
-                f"| {b['rmse']:.4f} ({b['ratio']:.1f}×) {verdict(b['ratio'] <= 1.5)} | "
+                f"| {b['rmse']:.4f} ({b['ratio']:.1f}×) {verdict(b['ratio'] <= bar)} | "
                 f"{a['truth_mean']:.3f} / {a['pred_mean']:.3f} / {b['pred_mean']:.3f} |"
             )
     t_plain, t_ruled = plain["timings"], ruled["timings"]
     read, step = t_ruled.get("regions_read_s", 0.0), t_ruled.get("regions_s", 0.0)
+    if method == "net":
+        parts = (
+            f"fine-tune {t_plain.get('finetune_s', 0):.0f} s, "
+            f"inference {t_plain.get('inference_s', 0):.0f} s"
+        )
+    else:
+        parts = f"the method {t_plain.get(f'{method}_s', 0):.1f} s"
     lines += [
         "",
         "Time (2-core AMD EPYC, shared with other jobs): the plain transfer took "
-        f"{t_plain['total_s']:.0f} s (fine-tune "
-        f"{t_plain.get('finetune_s', 0):.0f} s, inference {t_plain.get('inference_s', 0):.0f} s,"
-        f" deciding assignment.png {t_plain['regions_s']:.2f} s). In the regions run, reading "
-        f"the regions took {read:.2f} s and constraining the maps plus deciding the assignment "
-        f"{step:.2f} s: {(read + step) / t_plain['total_s']:.2%} of the plain transfer's time "
-        "at most (bar ≤ 20 %). Pixels whose assignment.png names the true material: "
+        f"{t_plain['total_s']:.1f} s ({parts}, deciding assignment.png "
+        f"{t_plain['regions_s']:.2f} s). In the regions run, reading the regions took "
+        f"{read:.2f} s and deciding the assignment (and, for the network, constraining the "
+        f"maps) {step:.2f} s: {(read + step) / t_plain['total_s']:.2%} of the plain transfer's "
+        "time (bar ≤ 20 %). Pixels whose assignment.png names the true material: "
         f"{plain['assignment_accuracy']:.1%} without regions (the photo cannot tell the two "
         "apart), "
         f"{ruled['assignment_accuracy']:.1%} with.",
@@ -681,6 +697,8 @@ def section_block(
     elif name == "regions":
         parts += command_block(st, sec)
         parts += regions_table(load(st.out / "regions.json"))
+        if (st.out / "regions_net.json").exists():
+            parts += regions_table(load(st.out / "regions_net.json"))
     return parts
 
 

@@ -274,10 +274,12 @@ def build_sections(st: Settings) -> dict[str, Section]:
         "Regions: which exemplar goes where (`--regions`)",
         [
             ["python", "examples/regions_check.py", "scene", "-o", "out/regions"]
-            + ["--iterations", "2" if st.quick else "150", "--force"]
-            + ["--json", rel(st.out / "regions.json")]
+            + ["--method", "patch", "--force", "--json", rel(st.out / "regions.json")],
+            ["python", "examples/regions_check.py", "scene", "-o", "out/regions_net"]
+            + ["--method", "net", "--iterations", "2" if st.quick else "150", "--force"]
+            + ["--json", rel(st.out / "regions_net.json")],
         ],
-        [st.out / "regions.json"],
+        [st.out / "regions.json", st.out / "regions_net.json"],
     )
     return sec
 
