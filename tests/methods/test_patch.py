@@ -187,6 +187,8 @@ def test_patch_maps_do_not_depend_on_the_photos_exposure(two_materials, single_t
         ("index", "annoy"),
         ("probes", 0),
         ("kdtree_eps", -1.0),
+        ("shrink", ("gloss",)),
+        ("shrink", "roughness"),
     ],
 )
 def test_bad_settings_name_the_field(field, value):

@@ -9,6 +9,7 @@ from swatch.errors import ParameterError
 
 LIGHT_MODES = ("fit", "guess")
 INDEXES = ("auto", "faiss", "kdtree")
+SHRINK_MAPS = ("diffuse", "roughness", "specular")
 # Exemplar scales tried when ``exemplar_scale`` is None: an exemplar pixel may be 4× finer
 # than a photo pixel (a close-up) or 2× coarser, in steps of a third of an octave.
 AUTO_SCALES = tuple(round(2 ** (k / 3), 4) for k in range(-6, 4))
@@ -79,10 +80,16 @@ class PatchConfig:
     exemplar; ``None`` chooses each exemplar's among :data:`AUTO_SCALES` by matching (on tuning
     materials it ties 1 on same-scale exemplars and finds most 2× and 3× close-ups, at the cost
     of a second library and search, docs/methods.md)."""
+    shrink: tuple[str, ...] = ("roughness", "specular")
+    """``fit``: maps (of ``diffuse``, ``roughness``, ``specular``) whose copied variation is
+    scaled by how well it predicts a held-out part of each exemplar
+    (:mod:`~swatch.methods.patch.shrinkage`; empty: copied as they are)."""
     seed: int = 0
     """Seed of the library subsample, PCA sample and index training."""
 
     def __post_init__(self) -> None:
+        if isinstance(self.shrink, list):  # from JSON
+            object.__setattr__(self, "shrink", tuple(self.shrink))
         self._check_features()
         self._check_lights()
         self._check_search()
@@ -101,6 +108,9 @@ class PatchConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 _bad(name, f"must be a finite number ≥ 0, got {v}")
+        bad = [m for m in self.shrink if m not in SHRINK_MAPS]
+        if isinstance(self.shrink, str) or bad:
+            _bad("shrink", f"must be a tuple of {SHRINK_MAPS}, got {self.shrink!r}")
         s = self.exemplar_scale
         if s is not None and not (math.isfinite(s) and 0.05 <= s <= 20):
             _bad("exemplar_scale", f"must be None or in [0.05, 20], got {s}")

@@ -20,9 +20,19 @@ import torch
 import torch.nn.functional as F
 
 from swatch.maps import Svbrdf
+from swatch.methods.patch import shrinkage
 from swatch.methods.patch.config import AUTO_SCALES, PatchConfig
-from swatch.methods.patch.library import Index, Library, build_library, gaussian, log_image
+from swatch.methods.patch.library import (
+    Index,
+    Library,
+    build_library,
+    gaussian,
+    log_image,
+    render_block,
+    scaled,
+)
 from swatch.methods.patch.light import FittedLight, fit_light
+from swatch.render.geometry import PlaneWindow
 
 # About this many photo pixels are matched per band (≈ 60 MB of features; with the next band
 # made while this one is written, larger bands raise the peak memory and run no faster).
@@ -46,6 +56,8 @@ SCALE_MIN_VOTES = 8
 # Neighbourhoods of each exemplar at each candidate scale in the scale vote (as many at every
 # scale: a scale with more entries would win more matches by their number alone).
 SCALE_ENTRIES = 20_000
+# Most held-out pixels per exemplar matched to fit its maps' shrinkage.
+SHRINK_PIXELS = 1 << 15
 # The scale vote's candidates shrink an exemplar to no less than this many pixels on its short
 # side (or half its side if that is less): a few thousand neighbourhoods match too few queries.
 SCALE_MIN_SIDE = 128
@@ -150,13 +162,19 @@ class PatchMatcher:
                     self.exemplar_indexes[int(k)] = Index(
                         self.lib, config, g, self.lib.entries_of(int(k))
                     )
-        self._lap("index_s", clock)
-        _return_freed_memory()
+        clock = self._lap("index_s", clock)
         self.weights = (
             gaussian(config.vote_size).numpy()
             if config.vote_size > 1
             else np.ones((1, 1), np.float32)
         )
+        self.centre = self._map_means()
+        self.slopes = np.ones_like(self.centre)
+        channels = tuple(c for m in config.shrink for c in shrinkage.MAP_CHANNELS[m])
+        if channels and self.fitted is not None:
+            self.slopes = self._fit_shrinkage(exemplars, channels, g)
+        self._lap("shrinkage_s", clock)
+        _return_freed_memory()
 
     def _lap(self, name: str, since: float) -> float:
         now = time.perf_counter()
@@ -300,18 +318,22 @@ class PatchMatcher:
         return np.concatenate(picked)
 
     # ------------------------------------------------------------------ matching
-    def _grid(self, q: np.ndarray, ya: int, yb: int, place) -> tuple[np.ndarray, ...]:
+    def _grid(
+        self, q: np.ndarray, ya: int, yb: int, place, index: Index | None = None
+    ) -> tuple[np.ndarray, ...]:
         """Index matches of the grid pixels (rows and columns that are multiples of the
         stride) among band rows ``ya … yb − 1``: ``(b, y, x)`` ``[gh, gw, k]`` and the first
-        grid row, band-local."""
+        grid row, band-local. ``index``: another index of the library, unconstrained."""
         s = self.cfg.query_stride
         row0 = -ya % s
-        rows, cols = np.arange(row0, yb - ya, s), np.arange(0, self.hw[1], s)
+        rows, cols = np.arange(row0, yb - ya, s), np.arange(0, q.shape[1], s)
         gh, gw = len(rows), len(cols)
         flat = self.queries(q, rows, cols, place)
         k = self.cfg.candidates
         entry = np.empty((gh * gw, k), np.int64)
-        if self.allowed is None:
+        if index is not None:
+            entry[:] = index.query(flat, k)[1]
+        elif self.allowed is None:
             entry[:] = self.index.query(flat, k)[1]
         else:
             rows = np.arange(ya + row0, yb, s)
@@ -364,9 +386,93 @@ class PatchMatcher:
             self.r,
             self.weights,
         )
-        self._lap("vote_s", clock)
         rows = slice(y0 - ya, y1 - ya)
-        return maps, lib.bex[fb[rows]].astype(np.int8), fd[rows]
+        source = lib.bex[fb[rows]]
+        shrinkage.apply_slopes(maps, source, self.centre, self.slopes)
+        self._lap("vote_s", clock)
+        return maps, source.astype(np.int8), fd[rows]
+
+    # ------------------------------------------------------------------ shrinkage
+    def _map_means(self) -> np.ndarray:
+        """``[E, 10]`` each exemplar's mean map values (over its first map image)."""
+        lib = self.lib
+        n_ex = int(lib.bex.max()) + 1
+        out = np.zeros((n_ex, 10), np.float32)
+        for e in range(n_ex):
+            m = lib.bmap[np.flatnonzero(lib.bex == e)[0]]
+            end = lib.moff[m + 1] if m + 1 < len(lib.moff) else len(lib.table)
+            out[e] = lib.table[lib.moff[m] : end].mean(0)
+        return out
+
+    def _fit_shrinkage(
+        self, exemplars: list[Svbrdf], channels: tuple[int, ...], g: torch.Generator
+    ) -> np.ndarray:
+        """``[E, 10]`` slopes of :mod:`~swatch.methods.patch.shrinkage`: each exemplar's
+        held-out squares, rendered under the photo's light at random places on its plane,
+        matched as photos are against an index of the rest of that exemplar alone (what the look tells of the maps
+        within one material; which material a pixel is, is the match's or the regions'
+        business)."""
+        from swatch.methods.patch import kernels
+
+        lib, cfg, r = self.lib, self.cfg, self.r
+        h, w = self.hw
+        longest = max(h, w, 2)
+        unit = 2 / (longest - 1)  # the photo's pixel pitch on the plane
+        none = np.zeros((0, 0), np.int8)
+        n = shrinkage.CELL
+        copied, truth, source = [], [], []
+        for e in range(len(exemplars)):
+            es = scaled(exemplars[e], self.scales[e])
+            cells = shrinkage.held_out_cells(es.height, es.width, r)
+            budget = max(1, SHRINK_PIXELS // (n * n))
+            if len(cells) > budget:  # a seeded few of a large exemplar's
+                pick = torch.randperm(len(cells), generator=g)[:budget].sort().values
+                cells = [cells[i] for i in pick.tolist()]
+            if not cells:
+                continue
+            blocks = np.flatnonzero(lib.bex == e)
+            keep = [
+                lib.base[b] + shrinkage.kept_entries(int(lib.bh[b]), int(lib.bw[b]), cells, r)
+                for b in blocks
+            ]
+            # As many indexed neighbourhoods per exemplar as the photo's index holds.
+            share = dataclasses.replace(cfg, library_size=cfg.library_size // len(exemplars))
+            index = Index(lib, share, g, np.concatenate(keep))
+            true = torch.cat([es.normal, es.diffuse, es.roughness, es.specular], 1)[0].numpy()
+            where = torch.rand(len(cells), 2, generator=g).tolist()
+            for (y, x), (u, v) in zip(cells, where, strict=True):
+                # The square and the context its neighbourhoods reach (cells lie ≥ r inside
+                # the exemplar), rendered at a random place on the photo's plane.
+                cx, cy = (u - 0.5) * (w - 1) * unit, (0.5 - v) * (h - 1) * unit
+                part = es.crop(y - r, x - r, n + 2 * r, n + 2 * r)
+                log = log_image(render_block(part, self.fitted, PlaneWindow(cx, cy, longest)))
+                q = lib.features_of(log).numpy()
+                mid = (n + 2 * r - 1) / 2 - r
+                place = (0.0, mid - cx / unit, mid + cy / unit, unit * cfg.position_weight)
+                gb, gy, gx, row0 = self._grid(q, 0, n, place, index)
+                fb, fy, fx, fd = kernels.start_field(
+                    q, gb, gy, gx, row0, cfg.query_stride, place, lib.features, lib.base,
+                    lib.bh, lib.bw, lib.bex, none,
+                )  # fmt: skip
+                kernels.propagate(
+                    q, fb, fy, fx, fd, place, lib.features, lib.base, lib.bh, lib.bw, lib.bex,
+                    none, 1.0 / (1.0 + cfg.coherence), cfg.propagation_passes, PROPAGATION_ROWS,
+                )  # fmt: skip
+                maps = kernels.vote_band(
+                    fb, fy, fx, 0, n, lib.bmap, lib.moff, lib.mw, lib.table, r, self.weights
+                )
+                copied.append(maps.reshape(10, -1))
+                truth.append(true[:, y : y + n, x : x + n].reshape(10, -1))
+                source.append(np.full(n * n, e))
+        if not copied:
+            return np.ones_like(self.centre)
+        return shrinkage.fit_slopes(
+            np.concatenate(copied, 1),
+            np.concatenate(truth, 1),
+            np.concatenate(source),
+            self.centre,
+            channels,
+        )
 
     def _match_unmatched(self, q, place, ya, fb, fy, fx, fd) -> None:
         """Search the index of its own exemplar for every band pixel that neither its searched
@@ -417,4 +523,6 @@ class PatchMatcher:
             out["scale_votes"] = self.scale_votes
         if self.fitted is not None:
             out["fitted_light"] = self.fitted.to_dict()
+        if (self.slopes < 1).any():
+            out["shrinkage"] = self.slopes.round(4).tolist()
         return out

@@ -214,6 +214,13 @@ def scaled(exemplar: Svbrdf, scale: float) -> Svbrdf:
     return exemplar.resize(h, w)
 
 
+def render_block(svbrdf: Svbrdf, fitted: FittedLight, window: PlaneWindow) -> torch.Tensor:
+    """``[1, 3, H, W]`` linear render of ``svbrdf`` through ``window`` under the fitted light,
+    as the library's blocks are rendered."""
+    light = point_light(torch.tensor(fitted.position), INPUT_LIGHT_INTENSITY)
+    return _render(svbrdf, light, window, fitted)
+
+
 def _render(
     svbrdf: Svbrdf, light: PointLight, window: PlaneWindow | None, fitted: FittedLight | None
 ) -> torch.Tensor:
