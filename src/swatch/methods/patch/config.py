@@ -46,9 +46,6 @@ class PatchConfig:
     fit_white_balance: bool = True
     """``fit``: fit the light's colour (per-channel gains); the photo's features are taken with
     it divided out."""
-    fit_shading: float = 0.0
-    """``fit``: share of the low-frequency shading the fitted light leaves unexplained (several
-    lamps, broad highlights) divided out of the photo before its features are taken (0: none)."""
     position_weight: float = 0.5
     """``fit``: weight of the place on the plane (plane units, the photo spans [−1, 1])."""
     guess_lights: int = 4
@@ -107,13 +104,7 @@ class PatchConfig:
                 f"must be in [1, 3·patch_size²] = [1, {3 * self.patch_size**2}], "
                 f"got {self.pca_dims}",
             )
-        for name in (
-            "level_weight",
-            "position_weight",
-            "coherence",
-            "exposure_prior",
-            "fit_shading",
-        ):
+        for name in ("level_weight", "position_weight", "coherence", "exposure_prior"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 _bad(name, f"must be a finite number ≥ 0, got {v}")

@@ -199,25 +199,13 @@ class PatchMatcher:
         renders)."""
         fl = self.fitted
         gx, gy = fl.gradient
-        share = self.cfg.fit_shading
-        if gx == gy == 0 and not any(fl.white_balance) and (share == 0 or fl.shading is None):
+        if gx == gy == 0 and not any(fl.white_balance):
             return 0.0
         h, w = self.hw
         pitch = 2 / max(max(h, w) - 1, 1)
         xs = (torch.arange(w, dtype=torch.float32) - (w - 1) / 2) * pitch
         ys = ((h - 1) / 2 - torch.arange(ya, yb, dtype=torch.float32)) * pitch
         field = gx * xs[None, :] + gy * ys[:, None]
-        if share > 0 and fl.shading is not None:
-            # The coarse map at these rows' pixel centres (it was made by area averaging).
-            rows = _reflect(np.arange(ya, yb), h)
-            gy_ = (2 * torch.from_numpy(rows).float() + 1) / h - 1
-            gx_ = (2 * torch.arange(w, dtype=torch.float32) + 1) / w - 1
-            grid = torch.stack(torch.broadcast_tensors(gx_[None, :], gy_[:, None]), -1)
-            coarse = fl.shading[None, None]
-            up = F.grid_sample(
-                coarse, grid[None], mode="bilinear", padding_mode="border", align_corners=False
-            )[0, 0]
-            field = field + share * up
         wb = torch.tensor(fl.white_balance, dtype=torch.float32).view(1, 3, 1, 1)
         return field[None, None] + wb
 

@@ -6,7 +6,7 @@ photo's low-frequency shading (:func:`fit_light`), or a fixed set of guessed lig
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -23,8 +23,6 @@ from swatch.render.scenes import (
 
 # Offset of the log image: keeps 8-bit shadows (≈ 1/255 after sRGB decoding) from dominating.
 LOG_OFFSET = 1.0 / 128
-# Smoothing of the unexplained shading map, in coarse pixels (of a 32-px long side).
-SHADING_SIGMA = 1.5
 
 
 @dataclass(frozen=True)
@@ -50,9 +48,6 @@ class FittedLight:
     gradient: tuple[float, float] = (0.0, 0.0)
     white_balance: tuple[float, float, float] = (0.0, 0.0, 0.0)
     residual: float = 0.0
-    shading: torch.Tensor | None = field(default=None, compare=False, repr=False)
-    """``[hs, ws]`` the log luminance the model leaves unexplained on the coarse photo,
-    smoothed (``None``: not kept); not in :meth:`to_dict`."""
 
     def to_dict(self) -> dict:
         return {
@@ -270,7 +265,6 @@ def fit_light(
     lum = torch.log(luminance(lit[..., None])[:, 0, :, 0] + LOG_OFFSET)  # [E, n]
     miss = (target - lum - coef @ design.T).gather(0, chosen[None])[0]
     residual = float(miss.square().mean().sqrt())
-    shading = _smooth_on(miss, valid, SHADING_SIGMA)
     # What the luminance fit leaves in each channel, at the chosen materials.
     balance = _colour_cast(target_rgb, lit, chosen, coef @ design.T) if white_balance else None
     return FittedLight(
@@ -280,21 +274,4 @@ def fit_light(
         (float(coef[1]), float(coef[2])),
         balance or (0.0, 0.0, 0.0),
         residual,
-        shading,
     )
-
-
-def _smooth_on(values: torch.Tensor, valid: torch.Tensor, sigma: float) -> torch.Tensor:
-    """``[h, w]`` Gaussian-smoothed map of ``values`` given at the ``valid`` pixels (a
-    normalised convolution: invalid pixels take their valid neighbours' values)."""
-    k = int(math.ceil(3 * sigma))
-    r = torch.arange(-k, k + 1, dtype=torch.float32)
-    g = torch.exp(-(r**2) / (2 * sigma**2))
-    g = (g / g.sum()).view(1, 1, 1, -1)
-    full = torch.zeros(valid.shape)
-    full[valid] = values
-    stack = torch.stack([full, valid.float()])[:, None]  # [2, 1, h, w]
-    pad = (k, k, 0, 0)
-    stack = F.conv2d(F.pad(stack, pad, mode="replicate"), g)
-    stack = F.conv2d(F.pad(stack.transpose(2, 3), pad, mode="replicate"), g).transpose(2, 3)
-    return (stack[0, 0] / stack[1, 0].clamp_min(1e-6)).contiguous()
