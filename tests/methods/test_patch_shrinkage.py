@@ -18,6 +18,15 @@ def test_held_out_cells_are_a_quarter_of_the_exemplar_and_inside_it():
     assert shrinkage.held_out_cells(60, 256, 3) == []  # too small to keep anything beside
 
 
+@pytest.mark.parametrize("side", [70, 83, 100, 305, 306, 333])
+def test_held_out_cells_leave_room_for_their_neighbourhoods(side):
+    r, n = 3, shrinkage.CELL
+    cells = shrinkage.held_out_cells(side, side + 7, r)
+    assert cells
+    for y, x in cells:
+        assert y >= r and x >= r and y + n + r <= side and x + n + r <= side + 7
+
+
 def test_kept_entries_stay_away_from_the_held_out_cells():
     r, bh, bw = 3, 122, 122  # a 128² exemplar's block
     cells = shrinkage.held_out_cells(128, 128, r)

@@ -124,3 +124,20 @@ def test_regions_table_holds_the_patch_method_to_the_tighter_bar():
     assert "RMSE ≤ 1.2 × spread" in patch and "FAIL" in patch and "`--method patch`" in patch
     net = "\n".join(fm.regions_table({**doc, "method": "net", "iterations": 150}))
     assert "RMSE ≤ 1.5 × spread" in net and "PASS" in net and "150 fine-tune steps" in net
+
+
+def test_fit_section_diagnoses_tuning_materials_at_the_default_steps(tmp_path):
+    from swatch.defaults import DEFAULT_ITERATIONS
+
+    st = sec.Settings(tmp_path, quick=False)
+    (cmd,) = sec.build_sections(st)["fit"].commands
+    assert cmd[:3] == ["python", "examples/experiments/fit_diagnosis.py", "demo"]
+    assert cmd[cmd.index("--steps") + 1] == str(DEFAULT_ITERATIONS)
+    scenes = cmd[3 : cmd.index("--steps")]
+    assert len(scenes) == len(sec.FIT)
+    assert not any(q.split("/")[-1] in s for q in sec.QUALITY for s in scenes)
+    # Its tables go on the page as the tool wrote them, under the command.
+    (tmp_path / "fit.jsonl").write_text("{}\n")
+    (tmp_path / "fit.md").write_text("| scene, exemplar, variant | map |\n|---|---|\n")
+    lines = fm.section_block(st, sec.build_sections(st)["fit"], tmp_path, {}, {}, None)
+    assert fm.FIT_INTRO in lines and "| scene, exemplar, variant | map |" in lines

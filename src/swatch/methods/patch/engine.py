@@ -45,6 +45,9 @@ MARGIN = 16
 PROPAGATION_ROWS = 32
 # The long side of the downsampled photo the light is fitted on.
 PREVIEW_SIDE = 1024
+import os
+
+SCALE_BY_FIELD = os.environ.get("SWATCH_SCALE_BY_FIELD") == "1"
 # Photo pixels whose matches vote for each exemplar's scale.
 SCALE_QUERIES = 30_000
 # The share of them, the most textured, whose matches vote.
@@ -248,7 +251,11 @@ class PatchMatcher:
         """
         # The place on the plane is left out: with one render per scale, a larger scale covers
         # more of the plane and would win on position alone.
-        cfg = dataclasses.replace(self.cfg, position_weight=0.0)
+        cfg = dataclasses.replace(
+            self.cfg,
+            position_weight=0.0,
+            level_weight=float(os.environ.get("SWATCH_SCALE_LEVEL", self.cfg.level_weight)),
+        )
         cands = []
         for e in exemplars:
             side = min(e.height, e.width)
@@ -260,21 +267,32 @@ class PatchMatcher:
         index = Index(lib, dataclasses.replace(cfg, library_size=len(entries)), g, entries)
         h, w = self.hw
         strips = min(8, max(1, h // 32))
-        q = []
-        for k in range(strips):
-            y = min(max(0, round((k + 0.5) * h / strips) - 16), max(0, h - 32))
-            f = self.features(y, min(h, y + 32), lib)
-            rows, cols = np.arange(0, f.shape[0], 4), np.arange(0, w, 4)
-            q.append(self.queries(f, rows, cols, self.place(y, 0.0), lib))
-        q = np.concatenate(q)
-        # Only textured neighbourhoods vote: a smooth one is matched about as well by an
-        # exemplar at any scale, and best by a blurred (enlarged) one.
-        texture = np.square(q[:, : cfg.pca_dims]).sum(1)
-        q = q[texture >= np.quantile(texture, 1 - SCALE_VOTE_SHARE)]
-        if len(q) > SCALE_QUERIES:
-            q = q[torch.randperm(len(q), generator=g)[:SCALE_QUERIES].sort().values.numpy()]
-        _, entry = index.query(q)
-        b, _, _ = lib.split(entry[:, 0])
+        if SCALE_BY_FIELD:
+            found, texture = [], []
+            for k in range(strips):
+                y = min(max(0, round((k + 0.5) * h / strips) - 16), max(0, h - 32))
+                f = self.features(y, min(h, y + 32), lib)
+                fb, _, _, _ = self._field(f, y, self.place(y, 0.0), lib, index)
+                found.append(fb.reshape(-1))
+                texture.append(np.square(f[..., : cfg.pca_dims]).sum(-1).reshape(-1))
+            found, texture = np.concatenate(found), np.concatenate(texture)
+            b = found[texture >= np.quantile(texture, 1 - SCALE_VOTE_SHARE)]
+        else:
+            q = []
+            for k in range(strips):
+                y = min(max(0, round((k + 0.5) * h / strips) - 16), max(0, h - 32))
+                f = self.features(y, min(h, y + 32), lib)
+                rows, cols = np.arange(0, f.shape[0], 4), np.arange(0, w, 4)
+                q.append(self.queries(f, rows, cols, self.place(y, 0.0), lib))
+            q = np.concatenate(q)
+            # Only textured neighbourhoods vote: a smooth one is matched about as well by an
+            # exemplar at any scale, and best by a blurred (enlarged) one.
+            texture = np.square(q[:, : cfg.pca_dims]).sum(1)
+            q = q[texture >= np.quantile(texture, 1 - SCALE_VOTE_SHARE)]
+            if len(q) > SCALE_QUERIES:
+                q = q[torch.randperm(len(q), generator=g)[:SCALE_QUERIES].sort().values.numpy()]
+            _, entry = index.query(q)
+            b, _, _ = lib.split(entry[:, 0])
         votes = np.bincount(lib.bmap[b], minlength=len(lib.mw))
         map_ex = np.empty(len(lib.mw), np.int64)
         map_ex[lib.bmap] = lib.bex
@@ -319,16 +337,23 @@ class PatchMatcher:
 
     # ------------------------------------------------------------------ matching
     def _grid(
-        self, q: np.ndarray, ya: int, yb: int, place, index: Index | None = None
+        self,
+        q: np.ndarray,
+        ya: int,
+        yb: int,
+        place,
+        index: Index | None = None,
+        lib: Library | None = None,
     ) -> tuple[np.ndarray, ...]:
         """Index matches of the grid pixels (rows and columns that are multiples of the
         stride) among band rows ``ya … yb − 1``: ``(b, y, x)`` ``[gh, gw, k]`` and the first
-        grid row, band-local. ``index``: another index of the library, unconstrained."""
+        grid row, band-local. ``index``: another index (of ``lib``), unconstrained."""
+        lib = lib or self.lib
         s = self.cfg.query_stride
         row0 = -ya % s
         rows, cols = np.arange(row0, yb - ya, s), np.arange(0, q.shape[1], s)
         gh, gw = len(rows), len(cols)
-        flat = self.queries(q, rows, cols, place)
+        flat = self.queries(q, rows, cols, place, lib)
         k = self.cfg.candidates
         entry = np.empty((gh * gw, k), np.int64)
         if index is not None:
@@ -342,8 +367,26 @@ class PatchMatcher:
                 sel = labels == label
                 idx = self.index if label < 0 else self.exemplar_indexes[int(label)]
                 entry[sel] = idx.query(flat[sel], k)[1]
-        b, y, x = (t.reshape(gh, gw, k) for t in self.lib.split(entry))
+        b, y, x = (t.reshape(gh, gw, k) for t in lib.split(entry))
         return b, y, x, row0
+
+    def _field(self, q: np.ndarray, ya: int, place, lib: Library, index: Index) -> tuple:
+        """The propagated nearest-neighbour field ``(b, y, x, dist)`` of the ``q`` pixels
+        (photo rows from ``ya``) in ``lib`` through ``index``, unconstrained."""
+        from swatch.methods.patch import kernels
+
+        cfg = self.cfg
+        none = np.zeros((0, 0), np.int8)
+        gb, gy, gx, row0 = self._grid(q, ya, ya + q.shape[0], place, index, lib)
+        fb, fy, fx, fd = kernels.start_field(
+            q, gb, gy, gx, row0, cfg.query_stride, place, lib.features, lib.base, lib.bh,
+            lib.bw, lib.bex, none,
+        )  # fmt: skip
+        kernels.propagate(
+            q, fb, fy, fx, fd, place, lib.features, lib.base, lib.bh, lib.bw, lib.bex, none,
+            1.0 / (1.0 + cfg.coherence), cfg.propagation_passes, PROPAGATION_ROWS,
+        )  # fmt: skip
+        return fb, fy, fx, fd
 
     def band(self, y0: int, y1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Maps ``[10, y1 − y0, W]``, source exemplar and match distance ``[y1 − y0, W]`` of
@@ -418,7 +461,6 @@ class PatchMatcher:
         h, w = self.hw
         longest = max(h, w, 2)
         unit = 2 / (longest - 1)  # the photo's pixel pitch on the plane
-        none = np.zeros((0, 0), np.int8)
         n = shrinkage.CELL
         copied, truth, source = [], [], []
         for e in range(len(exemplars)):
@@ -449,15 +491,7 @@ class PatchMatcher:
                 q = lib.features_of(log).numpy()
                 mid = (n + 2 * r - 1) / 2 - r
                 place = (0.0, mid - cx / unit, mid + cy / unit, unit * cfg.position_weight)
-                gb, gy, gx, row0 = self._grid(q, 0, n, place, index)
-                fb, fy, fx, fd = kernels.start_field(
-                    q, gb, gy, gx, row0, cfg.query_stride, place, lib.features, lib.base,
-                    lib.bh, lib.bw, lib.bex, none,
-                )  # fmt: skip
-                kernels.propagate(
-                    q, fb, fy, fx, fd, place, lib.features, lib.base, lib.bh, lib.bw, lib.bex,
-                    none, 1.0 / (1.0 + cfg.coherence), cfg.propagation_passes, PROPAGATION_ROWS,
-                )  # fmt: skip
+                fb, fy, fx, _ = self._field(q, 0, place, lib, index)
                 maps = kernels.vote_band(
                     fb, fy, fx, 0, n, lib.bmap, lib.moff, lib.mw, lib.table, r, self.weights
                 )

@@ -37,11 +37,12 @@ def held_out_cells(height: int, width: int, radius: int) -> list[tuple[int, int]
     the exemplar is too small to keep neighbourhoods beside them."""
     if min(height, width) < PERIOD + 2 * radius:
         return []
-    off = (PERIOD - CELL) // 2
+    off = max((PERIOD - CELL) // 2, radius)
+    # A cell and the context its neighbourhoods reach (radius) lie inside the exemplar.
     return [
         (y, x)
-        for y in range(off, height - CELL + 1, PERIOD)
-        for x in range(off, width - CELL + 1, PERIOD)
+        for y in range(off, height - CELL - radius + 1, PERIOD)
+        for x in range(off, width - CELL - radius + 1, PERIOD)
     ]
 
 
