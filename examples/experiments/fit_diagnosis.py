@@ -30,7 +30,8 @@ Each row also holds the loss of every step and the
 guard's rollbacks. One JSON line per (scene, variant, seed) is appended to ``--out``; rows
 already there are skipped, so an interrupted sweep resumes. ``--whole-image`` also scores one
 pass of the net over the whole photo (when its sides are multiples of 256) and
-``photo_whole``. ``--report`` prints the rows of ``--out`` as tables. Pick tuning materials,
+``photo_whole``. ``--report`` prints the rows of ``--out`` as tables, ``--markdown PATH`` writes
+them there after the run. Pick tuning materials,
 never the quality bar's.
 """
 
@@ -224,26 +225,34 @@ def _rounded(x):
 
 
 def report(path: Path) -> str:
-    """Markdown tables of the rows in ``path``: the fit table, then the variants' photo scores."""
+    """Markdown tables of the rows in ``path``: the fit table, then the variants' photo scores
+    (with one pass over the whole photo where it was scored: what ``--method net`` runs on
+    photos up to 2048²)."""
     rows = [json.loads(line) for line in path.read_text().splitlines()]
-    lines = [
-        "| scene, exemplar, variant | map | train renders | photo | spread | mean baseline |",
-        "|---|---|---|---|---|---|",
-    ]
+    whole = any("photo_all_whole" in r for r in rows)
+    head = "| scene, exemplar, variant | map | train renders | photo (512-px tiles) |"
+    head += " photo (one pass) |" if whole else ""
+    lines = [head + " spread | mean baseline |", "|---|---|" + "---|" * (5 if whole else 4)]
     for r in rows:
         for label, e in r["exemplars"].items():
             for m in (*MAPS, "specular_high"):
                 if m not in e["photo"] and m not in e["train"]:
                     continue
-                cells = [e["train"].get(m), e["photo"].get(m), e["spread"].get(m)]
-                cells.append(e["mean_baseline"].get(m))
+                cells = [e["train"].get(m), e["photo"].get(m)]
+                if whole:
+                    cells.append(e.get("photo_whole", {}).get(m))
+                cells += [e["spread"].get(m), e["mean_baseline"].get(m)]
                 text = " | ".join("–" if c is None else f"{c:.4f}" for c in cells)
                 lines.append(f"| {r['scene']}, {label}, {r['variant']} | {m} | {text} |")
-    lines += ["", "| scene | variant | " + " | ".join((*MAPS, "render_rmse")) + " | rollbacks |"]
-    lines.append("|---|---|" + "---|" * (len(MAPS) + 2))
+    keys = (*MAPS, "render_rmse")
+    lines += ["", "| scene | variant | inference | " + " | ".join(keys) + " | rollbacks |"]
+    lines.append("|---|---|---|" + "---|" * (len(keys) + 1))
     for r in rows:
-        cells = " | ".join(f"{r['photo_all'][k]:.4f}" for k in (*MAPS, "render_rmse"))
-        lines.append(f"| {r['scene']} | {r['variant']} | {cells} | {r['rollbacks']} |")
+        for name, scores in (("tiles", r["photo_all"]), ("one pass", r.get("photo_all_whole"))):
+            if scores is None:
+                continue
+            cells = " | ".join(f"{scores[k]:.4f}" for k in keys)
+            lines.append(f"| {r['scene']} | {r['variant']} | {name} | {cells} | {r['rollbacks']} |")
     return "\n".join(lines)
 
 
@@ -261,6 +270,8 @@ def main() -> None:
     p.add_argument("--out", default="runs/fit_diagnosis.jsonl")
     p.add_argument("--save-dir", default=None, help="save each fine-tuned net's weights here")
     p.add_argument("--report", action="store_true", help="print the tables of --out and stop")
+    p.add_argument("--markdown", default=None, help="also write the tables to this file")
+    p.add_argument("--force", action="store_true", help="start --out over instead of resuming")
     args = p.parse_args()
     if args.report:
         print(report(Path(args.out)))
@@ -272,6 +283,8 @@ def main() -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     done = set()
+    if args.force and out.exists():
+        out.unlink()
     if out.exists():
         for line in out.read_text().splitlines():
             r = json.loads(line)
@@ -286,6 +299,8 @@ def main() -> None:
                 f.write(json.dumps(row) + "\n")
             brief = {k: row["photo_all"][k] for k in ("roughness", "specular", "render_rmse")}
             print(key, row["seconds"], "s", brief, "rollbacks", row["rollbacks"], file=sys.stderr)
+    if args.markdown:
+        Path(args.markdown).write_text(report(out) + "\n")
 
 
 if __name__ == "__main__":

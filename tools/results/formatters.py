@@ -307,6 +307,19 @@ def exposure_table(doc: dict) -> list[str]:
     return [*lines, ""]
 
 
+FIT_INTRO = (
+    "`--method net`'s default fine-tune from the shipped prior, seed 0, on the demo wall (its "
+    "three 256-px exemplars) and three tuning materials (a 512-px photo, one 256-px exemplar). "
+    "Per exemplar and map, RMSE on fresh renders of that exemplar drawn as its fine-tune draws "
+    "its training targets (*train renders*), on the photo's pixels of that material with the "
+    "512-px tiles and with one pass over the whole photo (what the net runs on photos up to "
+    "2048²), beside the exemplar's own spread (standard deviation) and the error of its mean "
+    "map on the photo. A map whose error on its own training renders is above its spread is "
+    "not fitted: a constant would score better. `specular_high`: the pixels whose true "
+    "specular exceeds 0.3 (bare metal)."
+)
+
+
 def regions_table(doc: dict) -> list[str]:
     runs = doc["runs"]
     plain, ruled = runs["plain"], runs["regions"]
@@ -699,6 +712,9 @@ def section_block(
         parts += regions_table(load(st.out / "regions.json"))
         if (st.out / "regions_net.json").exists():
             parts += regions_table(load(st.out / "regions_net.json"))
+    elif name == "fit" and (st.out / "fit.md").exists():
+        parts += command_block(st, sec)
+        parts += [FIT_INTRO, "", *(st.out / "fit.md").read_text().splitlines(), ""]
     return parts
 
 

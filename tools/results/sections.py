@@ -35,6 +35,13 @@ CAPTURE = [QUALITY[0], QUALITY[2], QUALITY[5]]
 
 EXPOSURE = QUALITY[0]
 
+# Tuning materials (never the quality bar's) whose fine-tunes the fit section diagnoses.
+FIT = [
+    "ambientcg_via_simonwadsack/mossyrock",
+    "polyhaven_via_liminal/interior_concrete_wall_001",
+    "ambientcg_via_renderer_rs/Metal049A_1K-JPG",
+]
+
 # Procedural test materials: past pre-training's validation seeds (VALIDATION_SEED_BASE + i) and
 # the prior report's (+ REPORT_SEED_OFFSET + i); training seeds stay below VALIDATION_SEED_BASE.
 PROCEDURAL_SEED_OFFSET = 20_000
@@ -52,6 +59,7 @@ SECTIONS = (
     "raking",
     "overcast",
     "soft",
+    "fit",
     "markdown",
 )
 
@@ -280,6 +288,17 @@ def build_sections(st: Settings) -> dict[str, Section]:
             + ["--json", rel(st.out / "regions_net.json")],
         ],
         [st.out / "regions.json", st.out / "regions_net.json"],
+    )
+    sec["fit"] = Section(
+        "fit",
+        "Does the fine-tuned network fit its own exemplars?",
+        [
+            ["python", "examples/experiments/fit_diagnosis.py", "demo", *st.materials(FIT)]
+            + ["--steps", it, "--photo-size", "256" if q else "512", "--whole-image"]
+            + ["--threads", "2", "--force", "--out", rel(st.out / "fit.jsonl")]
+            + ["--markdown", rel(st.out / "fit.md")]
+        ],
+        [st.out / "fit.jsonl", st.out / "fit.md"],
     )
     return sec
 
