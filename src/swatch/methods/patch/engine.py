@@ -45,9 +45,6 @@ MARGIN = 16
 PROPAGATION_ROWS = 32
 # The long side of the downsampled photo the light is fitted on.
 PREVIEW_SIDE = 1024
-import os
-
-SCALE_BY_FIELD = os.environ.get("SWATCH_SCALE_BY_FIELD") == "1"
 # Photo pixels whose matches vote for each exemplar's scale.
 SCALE_QUERIES = 30_000
 # The share of them, the most textured, whose matches vote.
@@ -251,11 +248,7 @@ class PatchMatcher:
         """
         # The place on the plane is left out: with one render per scale, a larger scale covers
         # more of the plane and would win on position alone.
-        cfg = dataclasses.replace(
-            self.cfg,
-            position_weight=0.0,
-            level_weight=float(os.environ.get("SWATCH_SCALE_LEVEL", self.cfg.level_weight)),
-        )
+        cfg = dataclasses.replace(self.cfg, position_weight=0.0)
         cands = []
         for e in exemplars:
             side = min(e.height, e.width)
@@ -267,32 +260,21 @@ class PatchMatcher:
         index = Index(lib, dataclasses.replace(cfg, library_size=len(entries)), g, entries)
         h, w = self.hw
         strips = min(8, max(1, h // 32))
-        if SCALE_BY_FIELD:
-            found, texture = [], []
-            for k in range(strips):
-                y = min(max(0, round((k + 0.5) * h / strips) - 16), max(0, h - 32))
-                f = self.features(y, min(h, y + 32), lib)
-                fb, _, _, _ = self._field(f, y, self.place(y, 0.0), lib, index)
-                found.append(fb.reshape(-1))
-                texture.append(np.square(f[..., : cfg.pca_dims]).sum(-1).reshape(-1))
-            found, texture = np.concatenate(found), np.concatenate(texture)
-            b = found[texture >= np.quantile(texture, 1 - SCALE_VOTE_SHARE)]
-        else:
-            q = []
-            for k in range(strips):
-                y = min(max(0, round((k + 0.5) * h / strips) - 16), max(0, h - 32))
-                f = self.features(y, min(h, y + 32), lib)
-                rows, cols = np.arange(0, f.shape[0], 4), np.arange(0, w, 4)
-                q.append(self.queries(f, rows, cols, self.place(y, 0.0), lib))
-            q = np.concatenate(q)
-            # Only textured neighbourhoods vote: a smooth one is matched about as well by an
-            # exemplar at any scale, and best by a blurred (enlarged) one.
-            texture = np.square(q[:, : cfg.pca_dims]).sum(1)
-            q = q[texture >= np.quantile(texture, 1 - SCALE_VOTE_SHARE)]
-            if len(q) > SCALE_QUERIES:
-                q = q[torch.randperm(len(q), generator=g)[:SCALE_QUERIES].sort().values.numpy()]
-            _, entry = index.query(q)
-            b, _, _ = lib.split(entry[:, 0])
+        q = []
+        for k in range(strips):
+            y = min(max(0, round((k + 0.5) * h / strips) - 16), max(0, h - 32))
+            f = self.features(y, min(h, y + 32), lib)
+            rows, cols = np.arange(0, f.shape[0], 4), np.arange(0, w, 4)
+            q.append(self.queries(f, rows, cols, self.place(y, 0.0), lib))
+        q = np.concatenate(q)
+        # Only textured neighbourhoods vote: a smooth one is matched about as well by an
+        # exemplar at any scale, and best by a blurred (enlarged) one.
+        texture = np.square(q[:, : cfg.pca_dims]).sum(1)
+        q = q[texture >= np.quantile(texture, 1 - SCALE_VOTE_SHARE)]
+        if len(q) > SCALE_QUERIES:
+            q = q[torch.randperm(len(q), generator=g)[:SCALE_QUERIES].sort().values.numpy()]
+        _, entry = index.query(q)
+        b, _, _ = lib.split(entry[:, 0])
         votes = np.bincount(lib.bmap[b], minlength=len(lib.mw))
         map_ex = np.empty(len(lib.mw), np.int64)
         map_ex[lib.bmap] = lib.bex
