@@ -46,9 +46,6 @@ class PatchConfig:
     fit_white_balance: bool = True
     """``fit``: fit the light's colour (per-channel gains); the photo's features are taken with
     it divided out."""
-    fit_colour_gradient: bool = False
-    """``fit``: fit a linear change of the light's colour across the photo (lamps of several
-    colours); divided out of the photo like the gradient."""
     position_weight: float = 0.5
     """``fit``: weight of the place on the plane (plane units, the photo spans [−1, 1])."""
     guess_lights: int = 4

@@ -142,7 +142,6 @@ class PatchMatcher:
                 ambient=config.fit_ambient,
                 gradient=config.fit_gradient,
                 white_balance=config.fit_white_balance,
-                colour_gradient=config.fit_colour_gradient,
             )
         clock = self._lap("fit_light_s", clock)
         if config.exemplar_scale is not None:
@@ -200,8 +199,7 @@ class PatchMatcher:
         renders)."""
         fl = self.fitted
         gx, gy = fl.gradient
-        tint = torch.tensor(fl.colour_gradient, dtype=torch.float32)  # [3, 2]
-        if gx == gy == 0 and not any(fl.white_balance) and not tint.any():
+        if gx == gy == 0 and not any(fl.white_balance):
             return 0.0
         h, w = self.hw
         pitch = 2 / max(max(h, w) - 1, 1)
@@ -209,11 +207,7 @@ class PatchMatcher:
         ys = ((h - 1) / 2 - torch.arange(ya, yb, dtype=torch.float32)) * pitch
         field = gx * xs[None, :] + gy * ys[:, None]
         wb = torch.tensor(fl.white_balance, dtype=torch.float32).view(1, 3, 1, 1)
-        out = field[None, None] + wb
-        if tint.any():
-            out = out + (tint[:, 0].view(1, 3, 1, 1) * xs.view(1, 1, 1, -1))
-            out = out + (tint[:, 1].view(1, 3, 1, 1) * ys.view(1, 1, -1, 1))
-        return out
+        return field[None, None] + wb
 
     def place(self, ya: int, position_weight: float | None = None) -> tuple[float, ...]:
         """``(row, cx, cy, pitch)`` that put band pixels on the plane as the library's last two

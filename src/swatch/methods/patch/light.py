@@ -48,7 +48,6 @@ class FittedLight:
     gradient: tuple[float, float] = (0.0, 0.0)
     white_balance: tuple[float, float, float] = (0.0, 0.0, 0.0)
     residual: float = 0.0
-    colour_gradient: tuple[tuple[float, float], ...] = ((0.0, 0.0),) * 3
 
     def to_dict(self) -> dict:
         return {
@@ -58,7 +57,6 @@ class FittedLight:
             "gradient": list(self.gradient),
             "white_balance": list(self.white_balance),
             "residual": self.residual,
-            "colour_gradient": [list(g) for g in self.colour_gradient],
         }
 
 
@@ -132,26 +130,6 @@ def _simplest_good_model(errors: dict[str, float]) -> str:
     return model
 
 
-def _colour_gradient(
-    target_rgb: torch.Tensor,
-    lit: torch.Tensor,
-    chosen: torch.Tensor,
-    shading: torch.Tensor,
-    grid: torch.Tensor,
-) -> tuple[tuple[float, float], ...]:
-    """Per-channel gradients (mean zero over the channels) of what the fit leaves per channel:
-    a light whose colour changes across the photo (lamps of several colours)."""
-    picked = lit.gather(0, chosen.view(1, 1, -1).expand(1, 3, -1))[0]  # [3, n]
-    rest = target_rgb - torch.log(picked + LOG_OFFSET) - shading[None]  # [3, n]
-    design = torch.cat([torch.ones(1, grid.shape[1]), grid]).T  # [n, 3]
-    n = design.shape[0]
-    ridge = torch.diag(torch.tensor([0.0, GRADIENT_PRIOR, GRADIENT_PRIOR]))
-    coef = torch.linalg.solve(design.T @ design / n + ridge, design.T @ rest.T / n)  # [3, 3]
-    slopes = coef[1:].T  # [channel, (gx, gy)]
-    slopes = slopes - slopes.mean(0, keepdim=True)
-    return tuple((float(a), float(b)) for a, b in slopes)
-
-
 def _colour_cast(
     target_rgb: torch.Tensor, lit: torch.Tensor, chosen: torch.Tensor, shading: torch.Tensor
 ) -> tuple[float, float, float]:
@@ -172,7 +150,6 @@ def fit_light(
     ambient: bool = True,
     gradient: bool = True,
     white_balance: bool = True,
-    colour_gradient: bool = False,
 ) -> FittedLight:
     """The light that best explains the photo's low-frequency shading (:class:`FittedLight`).
 
@@ -290,9 +267,6 @@ def fit_light(
     residual = float(miss.square().mean().sqrt())
     # What the luminance fit leaves in each channel, at the chosen materials.
     balance = _colour_cast(target_rgb, lit, chosen, coef @ design.T) if white_balance else None
-    tint = None
-    if colour_gradient:
-        tint = _colour_gradient(target_rgb, lit, chosen, coef @ design.T, grid)
     return FittedLight(
         [float(v) for v in position],
         float(coef[0]),
@@ -300,5 +274,4 @@ def fit_light(
         (float(coef[1]), float(coef[2])),
         balance or (0.0, 0.0, 0.0),
         residual,
-        tint or ((0.0, 0.0),) * 3,
     )
