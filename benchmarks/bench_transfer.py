@@ -197,6 +197,7 @@ STAGES = (
     "fit_light_s",
     "library_s",
     "index_s",
+    "shrinkage_s",
     "features_s",
     "search_s",
     "start_s",
@@ -217,7 +218,8 @@ def run_default(args) -> None:
         print("swatch transfer PHOTO -e EX1 -e EX2 -o OUT (default options); process wall clock\n")
         header = (
             "| photo | MP | method | streamed | process s | MP/s | load s | method s "
-            "| stages s (fit, library, index, features, search, start, propagate, vote) | peak RSS MB |"
+            "| stages s (fit, library, index, shrinkage, features, search, start, propagate, vote) "
+            "| peak RSS MB |"
         )
         print(header)
         print(separator(header))
