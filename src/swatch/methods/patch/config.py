@@ -46,9 +46,6 @@ class PatchConfig:
     fit_white_balance: bool = True
     """``fit``: fit the light's colour (per-channel gains); the photo's features are taken with
     it divided out."""
-    extra_lights: int = 0
-    """``fit``: also render each exemplar at the plane's centre under this many other lights on a
-    ring (``guess_polar_deg``), for photos lit by several lamps."""
     position_weight: float = 0.5
     """``fit``: weight of the place on the plane (plane units, the photo spans [−1, 1])."""
     guess_lights: int = 4

@@ -197,15 +197,11 @@ def _views(
             return [0.0]
         return torch.linspace(-slack, slack, n).tolist()
 
-    views = [
+    return [
         (light, PlaneWindow(cx, cy, longest))
         for cy in centres(h, exemplar.height)
         for cx in centres(w, exemplar.width)
     ]
-    if cfg.extra_lights:
-        for p in guessed_lights(cfg.extra_lights, cfg.guess_polar_deg)[1:]:
-            views.append((point_light(p, INPUT_LIGHT_INTENSITY), PlaneWindow(0.0, 0.0, longest)))
-    return views
 
 
 def scaled(exemplar: Svbrdf, scale: float) -> Svbrdf:
