@@ -112,3 +112,17 @@ def test_maps_the_photo_does_not_show_fall_to_their_exemplars_mean(single_thread
     assert max(shrunk.values()) <= 1.2, shrunk
     for m in ("roughness", "specular"):  # the glossy region
         assert shrunk[0, m] < copied[0, m] - 0.1, (shrunk, copied)
+
+
+def test_shrunk_normals_tilt_less_and_stay_unit_length():
+    tilt = np.array([0.6, 0.0, 0.8], np.float32)
+    maps = np.zeros((10, 1, 2), np.float32)
+    maps[0:3] = tilt[:, None, None]
+    centre = np.zeros((1, 10), np.float32)
+    centre[0, 2] = 1.0  # a flat exemplar on average
+    slopes = np.ones((1, 10), np.float32)
+    slopes[0, 0] = slopes[0, 1] = 0.5
+    shrinkage.apply_slopes(maps, np.zeros((1, 2), int), centre, slopes)
+    np.testing.assert_allclose(maps[0], 0.3, rtol=1e-6)
+    np.testing.assert_allclose((maps[0:3] ** 2).sum(0), 1.0, rtol=1e-6)
+    assert (maps[2] > 0.8).all()

@@ -23,8 +23,9 @@ averaged.
    coherence factor, so texture comes across whole.
 5. **Voting.** Every output pixel averages the maps that all the matched neighbourhoods that
    cover it propose (Gaussian weights), then normals are renormalised.
-6. **Shrinkage** (:mod:`~swatch.methods.patch.shrinkage`). Copied roughness and specular are
-   pulled towards their exemplar's mean by how little they predict a held-out part of it.
+6. **Shrinkage** (:mod:`~swatch.methods.patch.shrinkage`). Copied normals (their tilt),
+   roughness and specular are pulled towards their exemplar's mean by how little they predict
+   a held-out part of it.
 
 The photo is matched band by band (:mod:`~swatch.methods.patch.engine`), so memory stays flat
 whatever its size. Everything is seeded: the same inputs and :class:`PatchConfig` give the same

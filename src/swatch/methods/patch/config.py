@@ -9,7 +9,7 @@ from swatch.errors import ParameterError
 
 LIGHT_MODES = ("fit", "guess")
 INDEXES = ("auto", "faiss", "kdtree")
-SHRINK_MAPS = ("diffuse", "roughness", "specular")
+SHRINK_MAPS = ("normal", "diffuse", "roughness", "specular")
 # Exemplar scales tried when ``exemplar_scale`` is None: an exemplar pixel may be 4× finer
 # than a photo pixel (a close-up) or 2× coarser, in steps of a third of an octave.
 AUTO_SCALES = tuple(round(2 ** (k / 3), 4) for k in range(-6, 4))
@@ -80,9 +80,9 @@ class PatchConfig:
     exemplar; ``None`` chooses each exemplar's among :data:`AUTO_SCALES` by matching (on tuning
     materials it ties 1 on same-scale exemplars and finds most 2× and 3× close-ups, at the cost
     of a second library and search, docs/methods.md)."""
-    shrink: tuple[str, ...] = ("roughness", "specular")
-    """``fit``: maps (of ``diffuse``, ``roughness``, ``specular``) whose copied variation is
-    scaled by how well it predicts a held-out part of each exemplar
+    shrink: tuple[str, ...] = ("normal", "roughness", "specular")
+    """``fit``: maps (of ``normal`` — its tilt —, ``diffuse``, ``roughness``, ``specular``)
+    whose copied variation is scaled by how well it predicts a held-out part of each exemplar
     (:mod:`~swatch.methods.patch.shrinkage`; empty: copied as they are)."""
     seed: int = 0
     """Seed of the library subsample, PCA sample and index training."""

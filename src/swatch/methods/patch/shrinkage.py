@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
-# Map channels of the library's table (normal 0–2, diffuse 3–5, roughness 6, specular 7–9).
-MAP_CHANNELS = {"diffuse": (3, 4, 5), "roughness": (6,), "specular": (7, 8, 9)}
+# Map channels of the library's table (normal 0–2, diffuse 3–5, roughness 6, specular 7–9); a
+# normal is shrunk in its tilt, its z follows.
+MAP_CHANNELS = {"normal": (0, 1), "diffuse": (3, 4, 5), "roughness": (6,), "specular": (7, 8, 9)}
 # Fewer held-out pixels than this matched to an exemplar leave its maps unshrunk.
 MIN_PIXELS = 256
 # Side of a held-out square, and the period of their grid, in exemplar pixels.
@@ -101,7 +102,10 @@ def apply_slopes(
         source: ``[H, W]`` exemplar each pixel's match came from.
         centre, slopes: ``[E, 10]`` from :func:`fit_slopes`.
     """
-    for c in np.flatnonzero((slopes < 1).any(0)):
+    changed = np.flatnonzero((slopes < 1).any(0))
+    for c in changed:
         mu = centre[:, c][source]
         maps[c] = mu + slopes[:, c][source] * (maps[c] - mu)
+    if 0 in changed or 1 in changed:  # the normal's tilt shrunk: back to unit length
+        maps[2] = np.sqrt(np.clip(1 - maps[0] ** 2 - maps[1] ** 2, 1e-6, 1))
     return maps
